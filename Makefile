@@ -1,0 +1,36 @@
+# Two commands do everything from a fresh clone with only Python 3.11:
+#   make demo   the main job (paper scenario end to end)
+#   make test   linters + the whole test suite
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed-$(shell sha1sum requirements.txt setup.py | sha1sum | cut -c1-12)
+export AMENT_PREFIX_PATH := $(abspath $(VENV))
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+export MPLBACKEND := Agg
+
+.PHONY: demo sim test lint bench clean
+
+$(STAMP): requirements.txt setup.py
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/pip install --disable-pip-version-check -q -r requirements.txt
+	$(BIN)/pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
+	rm -f $(VENV)/.installed-* && touch $@
+
+demo: $(STAMP)
+	$(BIN)/dtdo sim --scenario paper --out runs/paper --json -
+
+sim: demo
+
+lint: $(STAMP)
+	$(BIN)/python -m flake8 dtdo_attitude test setup.py launch
+	$(BIN)/python -m pydocstyle --convention=pep257 --add-ignore=D105,D107 dtdo_attitude
+
+test: lint
+	$(BIN)/python -m pytest -q -p no:cacheprovider test
+
+bench: $(STAMP)
+	$(BIN)/dtdo bench
+
+clean:
+	rm -rf $(VENV) build install log runs

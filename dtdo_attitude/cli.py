@@ -1,0 +1,164 @@
+"""The ``dtdo`` command: sim | stability | analyze | replay | bench.
+
+Errors in what the user gave (a bad ``--set``, an unknown scenario key, a
+gain outside (-1, 1)) print one line ``dtdo: error: ...`` and exit 2; a
+diverged simulation prints one line and exits 3.
+"""
+
+import argparse
+import json
+import os
+import sys
+
+from .exceptions import DtdoError
+
+EXIT_USAGE = 2
+EXIT_DIVERGED = 3
+
+
+def _write_json(text, target):
+    if target == '-':
+        print(text)
+    elif target:
+        os.makedirs(os.path.dirname(os.path.abspath(target)), exist_ok=True)
+        with open(target, 'w', encoding='utf-8') as fh:
+            fh.write(text + '\n')
+
+
+def _scenario_from_args(args):
+    from . import scenario as sc
+    from .parameters import parse_overrides
+
+    overrides = parse_overrides(args.set)
+    if getattr(args, 'plant', None):
+        overrides['plant'] = args.plant
+    if getattr(args, 'discretization', None):
+        overrides['discretization'] = args.discretization
+    if getattr(args, 'no_observer', False):
+        overrides['use_observer'] = False
+    if getattr(args, 'duration', None) is not None:
+        overrides['duration'] = args.duration
+    return sc.load(args.scenario, overrides)
+
+
+def cmd_sim(args):
+    """Run one scenario offline; print/write the metrics JSON; plot with --out."""
+    from dataclasses import replace
+
+    from .simulate import simulate
+
+    scen = _scenario_from_args(args)
+    result = simulate(scen)
+    metrics = result.metrics()
+    text = metrics.to_json()
+    _write_json(text, args.json)
+    if args.out:
+        from .report import simulation_figures
+
+        comparison = None
+        if scen.gains.use_observer:
+            comparison = simulate(replace(scen, gains=replace(scen.gains, use_observer=False)))
+        paths = simulation_figures(args.out, result, comparison)
+        _write_json(text, os.path.join(args.out, 'metrics.json'))
+        if comparison is not None:
+            _write_json(comparison.metrics().to_json(),
+                        os.path.join(args.out, 'metrics_no_observer.json'))
+        print(f'wrote {len(paths)} figures and metrics.json to {args.out}', file=sys.stderr)
+    if result.diverged:
+        print(f'dtdo sim: {scen.name}: {result.message} (spectral radius '
+              f'{result.spectral_radius:.3f})', file=sys.stderr)
+        return EXIT_DIVERGED
+    return 0
+
+
+def cmd_stability(args):
+    """Print spectral radii (both plant samplings) and the delay margin."""
+    from dataclasses import replace
+
+    from .stability import analyze, delay_margin, noise_gain
+
+    scen = _scenario_from_args(args)
+    rows = {}
+    for obs in (True, False):
+        g = replace(scen.gains, use_observer=obs)
+        rows['with_observer' if obs else 'without_observer'] = {
+            'spectral_radius_euler_plant': analyze(scen.model, g, 'euler').spectral_radius,
+            'spectral_radius_zoh_plant': analyze(scen.model, g, 'zoh', args.delay,
+                                                 scen.inertia_scale).spectral_radius,
+            'delay_margin_zoh_plant': delay_margin(scen.model, g, 'zoh'),
+            'noise_gain_zoh_plant': noise_gain(scen.model, g, 'zoh', args.delay)[0],
+        }
+    report = {'a1': scen.gains.a1, 'zeta': scen.gains.zeta,
+              'discretization': scen.gains.discretization, 'input_delay': args.delay, **rows}
+    if args.json:
+        _write_json(json.dumps(report, indent=2, default=str), args.json)
+        return 0
+    print(f'a1 = {list(scen.gains.a1)}, zeta = {list(scen.gains.zeta)}, '
+          f'discretization = {scen.gains.discretization}, input delay = {args.delay:g} T0')
+    print(f'{"":18s} {"rho(euler plant)":>17s} {"rho(zoh plant)":>15s} '
+          f'{"delay margin":>13s} {"noise gain":>11s}')
+    for name, r in rows.items():
+        print(f'{name:18s} {r["spectral_radius_euler_plant"]:17.4f} '
+              f'{r["spectral_radius_zoh_plant"]:15.4f} '
+              f'{r["delay_margin_zoh_plant"]:10.3f} T0 {r["noise_gain_zoh_plant"]:11.3f}')
+    return 0
+
+
+def cmd_bench(args):
+    """Run the core benchmarks and print percentiles."""
+    from .bench import run_core_bench
+
+    print(json.dumps(run_core_bench(repeats=args.repeats), indent=2))
+    return 0
+
+
+def build_parser():
+    """Return the argument parser of ``dtdo``."""
+    p = argparse.ArgumentParser(prog='dtdo', description=__doc__.splitlines()[0])
+    sub = p.add_subparsers(dest='command', required=True)
+
+    def scenario_args(sp):
+        sp.add_argument('--scenario', default='paper',
+                        help='shipped scenario name or YAML path (default: paper)')
+        sp.add_argument('--plant', choices=('euler', 'continuous'))
+        sp.add_argument('--discretization', choices=('euler', 'zoh'))
+        sp.add_argument('--no-observer', action='store_true',
+                        help="the paper's comparison run (D_hat = 0)")
+        sp.add_argument('--set', action='append', metavar='NAME=VALUE', default=[],
+                        help='override a parameter, e.g. --set a1=0.1 --set fault.type=stuck')
+
+    s = sub.add_parser('sim', help='run a scenario offline, write metrics JSON and figures')
+    scenario_args(s)
+    s.add_argument('--duration', type=float)
+    s.add_argument('--out', help='folder for figures and metrics.json')
+    s.add_argument('--json', default='-', help="metrics JSON path, '-' for stdout (default)")
+    s.set_defaults(func=cmd_sim)
+
+    s = sub.add_parser('stability', help='spectral radius, delay margin and noise gain')
+    scenario_args(s)
+    s.add_argument('--delay', type=float, default=0.0, help='input delay in units of T0')
+    s.add_argument('--json', help="write the figures as JSON ('-' for stdout)")
+    s.set_defaults(func=cmd_stability)
+
+    s = sub.add_parser('bench', help='controller step time and simulator real-time factor')
+    s.add_argument('--repeats', type=int, default=20000)
+    s.set_defaults(func=cmd_bench)
+    return p
+
+
+def main(argv=None):
+    """Entry point of ``dtdo``."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except DtdoError as exc:
+        print(f'dtdo: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    except (ValueError, TypeError) as exc:
+        print(f'dtdo: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,109 @@
+r"""Quadrotor attitude model of the paper (Table 1, continuous and Euler forms).
+
+State, per the paper: :math:`X_1 = (\phi, \theta, \psi)` (rad) and
+:math:`X_2 = (\dot\phi, \dot\theta, \dot\psi)` (rad/s); the input
+:math:`U = (U_1, U_2, U_3)` is in the paper's control units (N for the roll
+and pitch thrust differences, N·m for the yaw moment).
+
+.. math::
+
+    \dot X_1 = X_2 + d_1, \qquad
+    \dot X_2 = F(X_2) + \beta (U + \mu) + d_2,
+
+    F(X_2) = (\alpha_1 x_4 x_6,\ \alpha_2 x_2 x_6,\ \alpha_3 x_2 x_4)
+
+References
+----------
+Paper, "Mathematical Modeling of the Quadrotor Drone Dynamics": the
+continuous model and the Euler discrete model
+:math:`X_1(k+1) = T_0 X_2(k) + X_1(k) + D_1(k)`,
+:math:`X_2(k+1) = T_0 F(k) + X_2(k) + T_0 \beta U(k) + D_2(k)`.
+"""
+
+from dataclasses import dataclass, field
+
+from .validation import positive
+
+
+@dataclass(frozen=True)
+class QuadModel:
+    """Rigid-body constants of the attitude model (paper Table 1 defaults).
+
+    Attributes
+    ----------
+    arm_length : float
+        l, centre of mass to rotor (m).
+    ixx, iyy, izz : float
+        Body-frame principal moments of inertia (kg·m²).
+    drag_coefficient : float
+        K_d (N·m); maps PWM to yaw moment, not used by the attitude dynamics.
+    sample_period : float
+        T_0, the control sampling period (s).
+    """
+
+    arm_length: float = 0.2
+    ixx: float = 0.03
+    iyy: float = 0.03
+    izz: float = 0.04
+    drag_coefficient: float = 0.4
+    sample_period: float = 0.01
+    alpha: tuple = field(init=False, repr=False, compare=False)
+    beta: tuple = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        for name in ('arm_length', 'ixx', 'iyy', 'izz', 'drag_coefficient', 'sample_period'):
+            object.__setattr__(self, name, positive(f'model.{name}' if name != 'sample_period'
+                                                    else 'sample_period', getattr(self, name)))
+        ixx, iyy, izz = self.ixx, self.iyy, self.izz
+        # alpha and beta, paper eq. after the continuous model.
+        object.__setattr__(self, 'alpha', ((iyy - izz) / ixx, (izz - ixx) / iyy,
+                                           (ixx - iyy) / izz))
+        object.__setattr__(self, 'beta', (self.arm_length / ixx, self.arm_length / iyy,
+                                          1.0 / izz))
+
+    def coupling(self, x2):
+        r"""Return :math:`F(X_2) = (\alpha_1 x_4 x_6, \alpha_2 x_2 x_6, \alpha_3 x_2 x_4)`."""
+        p, q, r = x2
+        a1, a2, a3 = self.alpha
+        return (a1 * q * r, a2 * p * r, a3 * p * q)
+
+    def torque(self, u):
+        """Body torque (N·m) of a command in control units: (l·U1, l·U2, U3)."""
+        return (self.arm_length * u[0], self.arm_length * u[1], float(u[2]))
+
+    def command_from_torque(self, torque):
+        """Inverse of :meth:`torque`."""
+        return (torque[0] / self.arm_length, torque[1] / self.arm_length, float(torque[2]))
+
+    def derivative(self, x1, x2, u, d1=(0.0, 0.0, 0.0), d2=(0.0, 0.0, 0.0)):
+        r"""Continuous-time derivative :math:`(\dot X_1, \dot X_2)`.
+
+        ``u`` is the effective input :math:`U + \mu` (control units); ``d1``
+        (rad/s) and ``d2`` (rad/s²) are the paper's external disturbances.
+        """
+        f = self.coupling(x2)
+        b = self.beta
+        return (tuple(x2[j] + d1[j] for j in range(3)),
+                tuple(f[j] + b[j] * u[j] + d2[j] for j in range(3)))
+
+    def euler_step(self, x1, x2, u, big_d1=(0.0, 0.0, 0.0), big_d2=(0.0, 0.0, 0.0)):
+        r"""One step of the paper's Euler model.
+
+        .. math::
+
+            X_1(k+1) = T_0 X_2 + X_1 + D_1, \quad
+            X_2(k+1) = T_0 F + X_2 + T_0 \beta U + D_2
+
+        ``big_d1``/``big_d2`` are the lumped discrete disturbances D1, D2.
+        """
+        t0 = self.sample_period
+        f = self.coupling(x2)
+        b = self.beta
+        return (tuple(t0 * x2[j] + x1[j] + big_d1[j] for j in range(3)),
+                tuple(t0 * f[j] + x2[j] + t0 * b[j] * u[j] + big_d2[j] for j in range(3)))
+
+    def scaled(self, inertia_scale):
+        """Return a copy whose three inertias are multiplied by ``inertia_scale``."""
+        s = positive('inertia_scale', inertia_scale)
+        return QuadModel(self.arm_length, self.ixx * s, self.iyy * s, self.izz * s,
+                         self.drag_coefficient, self.sample_period)

@@ -1,0 +1,216 @@
+"""One table of every tunable name, shared by scenario files, ``--set`` and ROS.
+
+A name such as ``a1`` or ``fault.onset_time`` means the same thing in
+``config/*.yaml``, on the ``dtdo`` command line and as a ROS parameter. Each
+entry carries its kind, default, range and a description that the ROS nodes
+turn into parameter descriptors.
+"""
+
+import math
+from dataclasses import dataclass
+
+from .exceptions import ScenarioError
+
+
+@dataclass(frozen=True)
+class ParamSpec:
+    """One parameter.
+
+    Attributes
+    ----------
+    name : str
+        Dotted name.
+    kind : str
+        ``float``, ``int``, ``bool``, ``str``, ``float[N]`` or ``bool[N]``.
+    default : object
+        Default value (tuples for vectors).
+    description : str
+        With units.
+    low, high : float or None
+        Inclusive bounds for numbers (documentation and ROS ranges).
+    choices : tuple of str
+        Allowed strings.
+    open_range : bool
+        Bounds are exclusive: values in (low, high).
+    """
+
+    name: str
+    kind: str
+    default: object
+    description: str
+    low: float = None
+    high: float = None
+    choices: tuple = ()
+    open_range: bool = False
+
+    @property
+    def size(self):
+        """Vector length, or 0 for a scalar."""
+        return int(self.kind.split('[')[1][:-1]) if '[' in self.kind else 0
+
+    def coerce(self, value):
+        """Return ``value`` converted to this kind, or raise ScenarioError."""
+        base = self.kind.split('[')[0]
+        if self.size:
+            if isinstance(value, str):
+                value = [v for v in value.strip('[]()').split(',') if v.strip()]
+            try:
+                items = list(value)
+            except TypeError:
+                items = [value]
+            if len(items) == 1:
+                items = items * self.size
+            if len(items) != self.size:
+                raise ScenarioError(f'{self.name}: expected {self.size} values, got {value!r}')
+            return tuple(self._scalar(base, v) for v in items)
+        return self._scalar(base, value)
+
+    def _scalar(self, base, value):
+        try:
+            if base == 'bool':
+                if isinstance(value, str):
+                    low = value.strip().lower()
+                    if low not in ('true', 'false', '1', '0', 'yes', 'no', 'on', 'off'):
+                        raise ValueError(value)
+                    return low in ('true', '1', 'yes', 'on')
+                if not isinstance(value, (bool, int)) or value not in (0, 1):
+                    raise ValueError(value)
+                return bool(value)
+            if base == 'str':
+                value = str(value).strip()
+                if self.choices and value not in self.choices:
+                    raise ScenarioError(f'{self.name}: expected one of '
+                                        f'{", ".join(self.choices)}, got {value!r}')
+                return value
+            if isinstance(value, bool):
+                raise ValueError(value)
+            number = float(value)
+            if base == 'int':
+                if number != int(number):
+                    raise ValueError(value)
+                number = int(number)
+        except (TypeError, ValueError):
+            raise ScenarioError(f'{self.name}: expected a {base}, got {value!r}') from None
+        if isinstance(number, float) and not math.isfinite(number):
+            raise ScenarioError(f'{self.name}: expected a finite number, got {value!r}')
+        if self.open_range:
+            bad = not self.low < number < self.high
+            span = f'({self.low:g}, {self.high:g})'
+        else:
+            bad = (self.low is not None and number < self.low) or \
+                (self.high is not None and number > self.high)
+            span = f'[{self.low:g}, {self.high:g}]'
+        if bad:
+            raise ScenarioError(f'{self.name}: expected values in {span}, got {value!r}')
+        return number
+
+
+_PI = math.pi
+CONTROLLER_PARAMETERS = (
+    ParamSpec('sample_period', 'float', 0.01, 'T0, control sampling period (s)', 1e-4, 1.0),
+    ParamSpec('model.arm_length', 'float', 0.2, 'l, arm length (m)', 1e-4, 10.0),
+    ParamSpec('model.ixx', 'float', 0.03, 'Ixx, roll inertia (kg m^2)', 1e-6, 100.0),
+    ParamSpec('model.iyy', 'float', 0.03, 'Iyy, pitch inertia (kg m^2)', 1e-6, 100.0),
+    ParamSpec('model.izz', 'float', 0.04, 'Izz, yaw inertia (kg m^2)', 1e-6, 100.0),
+    ParamSpec('model.drag_coefficient', 'float', 0.4, 'Kd, drag coefficient (N m)', 1e-6, 100.0),
+    ParamSpec('a1', 'float[3]', (0.02, 0.02, 0.02),
+              'A1 diagonal; e1 pole at -a1 per axis (roll, pitch, yaw)', -1.0, 1.0,
+              open_range=True),
+    ParamSpec('zeta', 'float[3]', (0.2, 0.2, 0.2),
+              'zeta diagonal; e2 pole at -zeta per axis', -1.0, 1.0, open_range=True),
+    ParamSpec('rho', 'float', 0.1, 'DTDO gain rho (> 0; cancels in the estimate)', 1e-9, 1e9),
+    ParamSpec('rho2', 'float', 0.1, 'DTDO gain rho2 (> 0; cancels in the estimate)', 1e-9, 1e9),
+    ParamSpec('use_observer', 'bool', True, 'feed the DTDO estimates to the law'),
+    ParamSpec('discretization', 'str', 'euler', 'euler (paper) or zoh (exact for sampled plant)',
+              choices=('euler', 'zoh')),
+    ParamSpec('command_limit', 'float[3]', (0.0, 0.0, 0.0),
+              'per-axis |U| limit (control units: N roll/pitch, N m yaw); 0 = none', 0.0, 1e9),
+)
+
+SCENARIO_PARAMETERS = (
+    ParamSpec('duration', 'float', 30.0, 'simulated time (s)', 0.0, 1e6),
+    ParamSpec('plant', 'str', 'euler', 'euler (the paper model) or continuous (RK4, ZOH input)',
+              choices=('euler', 'continuous')),
+    ParamSpec('integration_step', 'float', 1e-3, 'largest RK4 step of the continuous plant (s)',
+              1e-6, 1.0),
+    ParamSpec('input_delay', 'float', 0.0, 'input delay in units of T0 (continuous plant)',
+              0.0, 100.0),
+    ParamSpec('plant.inertia_scale', 'float', 1.0, 'true inertia / controller model inertia',
+              1e-3, 1e3),
+    ParamSpec('reference.type', 'str', 'erf', 'erf | step | sine | hold',
+              choices=('erf', 'step', 'sine', 'hold')),
+    ParamSpec('reference.amplitude', 'float[3]', (1.5, 2.0, 0.0), 'per-axis amplitude (rad)',
+              -10.0, 10.0),
+    ParamSpec('reference.rate', 'float', 0.3, 'erf time scale c in a*erf(c t) (1/s)', 1e-6, 1e3),
+    ParamSpec('reference.frequency', 'float', 0.5, 'sine frequency (Hz)', 1e-6, 1e3),
+    ParamSpec('reference.start', 'float', 0.0, 'step time (s)', 0.0, 1e6),
+    ParamSpec('disturbance.enabled', 'bool', True, 'apply the sinusoidal d1/d2'),
+    ParamSpec('disturbance.d1', 'bool', True, 'apply d1 (on the angle rates)'),
+    ParamSpec('disturbance.d2', 'bool', True, 'apply d2 (on the angular accelerations)'),
+    ParamSpec('disturbance.amplitudes', 'float[2]', (0.002, 0.002),
+              'amplitudes of the two sines (rad/s for d1, rad/s^2 for d2)', -1e3, 1e3),
+    ParamSpec('disturbance.omegas', 'float[2]', (_PI, 10.0 * _PI),
+              'angular frequencies of the two sines (rad/s)', 0.0, 1e5),
+    ParamSpec('disturbance.step', 'float[3]', (0.0, 0.0, 0.0),
+              'constant torque disturbance from fault.onset_time (control units)', -1e6, 1e6),
+    ParamSpec('fault.type', 'str', 'additive', 'none | additive | loss_of_effectiveness | stuck',
+              choices=('none', 'additive', 'loss_of_effectiveness', 'stuck')),
+    ParamSpec('fault.magnitude', 'float[3]', (5.0, 5.0, 5.0),
+              'additive: mu (control units); loss_of_effectiveness: lost fraction in [0, 1]; '
+              'stuck: held input (control units)', -1e6, 1e6),
+    ParamSpec('fault.axes', 'bool[3]', (True, True, True), 'axes the fault acts on'),
+    ParamSpec('fault.onset_time', 'float', 10.0, 'fault onset (s); negative = never', -1e6, 1e6),
+    ParamSpec('fault.time_constant', 'float', 1.0, 'first-order time constant (s); 0 = step',
+              0.0, 1e6),
+    ParamSpec('noise.angle_std', 'float', 0.0, 'attitude measurement noise std (rad)', 0.0, 10.0),
+    ParamSpec('noise.rate_std', 'float', 0.0, 'rate measurement noise std (rad/s)', 0.0, 100.0),
+    ParamSpec('seed', 'int', 0, 'random seed of the sensor noise', 0, 2 ** 32 - 1),
+    ParamSpec('initial.attitude', 'float[3]', (0.0, 0.0, 0.0), 'initial attitude (rad)',
+              -100.0, 100.0),
+    ParamSpec('initial.rates', 'float[3]', (0.0, 0.0, 0.0), 'initial rates (rad/s)',
+              -1e3, 1e3),
+)
+
+ALL_PARAMETERS = {p.name: p for p in CONTROLLER_PARAMETERS + SCENARIO_PARAMETERS}
+
+
+def flatten(tree, prefix=''):
+    """Flatten nested mappings to dotted names (``{'fault': {'type': x}}`` -> ``fault.type``)."""
+    out = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            out.update(flatten(value, name + '.'))
+        else:
+            out[name] = value
+    return out
+
+
+def parse_overrides(items):
+    """Parse ``name=value`` strings (YAML values) into a dict, rejecting bad syntax."""
+    import yaml
+
+    out = {}
+    for item in items or ():
+        if '=' not in item:
+            raise ScenarioError(f'--set: expected name=value, got {item!r}')
+        name, text = item.split('=', 1)
+        name = name.strip()
+        try:
+            value = yaml.safe_load(text) if text.strip() else text
+        except yaml.YAMLError:
+            value = text
+        out[name] = value
+    return out
+
+
+def resolve(values, table=ALL_PARAMETERS):
+    """Return defaults updated with ``values``, every key known and coerced."""
+    unknown = sorted(set(values) - set(table))
+    if unknown:
+        raise ScenarioError(f'unknown parameter {unknown[0]!r} (known: '
+                            f'{", ".join(sorted(table))})')
+    out = {name: spec.default for name, spec in table.items()}
+    for name, value in values.items():
+        out[name] = table[name].coerce(value)
+    return out

@@ -1,0 +1,220 @@
+r"""Linear stability of the sampled closed loop: spectral radius and delay margin.
+
+Per axis, around zero rates (where :math:`F` vanishes to first order) and a
+zero reference, the closed loop is linear in
+
+.. math:: s(k) = (x_1, x_2, M_1, M_2, U(k-1), \dots, U(k-d-1))
+
+where :math:`M_1, M_2` are the observer memory (see
+:attr:`DisturbanceObserver.memory`) and the :math:`U` buffer models an input
+delay :math:`\tau = (d + f) T_0`, :math:`0 \le f < 1`: over each period the
+plant sees :math:`U(k-d-1)` for :math:`f T_0`, then :math:`U(k-d)`.
+
+The controller's row is not derived by hand: it is read off the real
+:class:`~dtdo_attitude.controller.DtdoController` by probing it with unit
+states (the law is linear there), so the analysis cannot drift from the code.
+The plant is the paper's Euler model or the exact zero-order-hold sampling
+of :math:`\ddot x = \beta U` (:func:`scipy.signal.cont2discrete`).
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import cont2discrete
+
+from .controller import DtdoController, DtdoGains
+from .model import QuadModel
+from .types import ZERO3, AttitudeState, ReferencePreview
+from .validation import choice, positive
+
+PLANT_SAMPLINGS = ('euler', 'zoh')
+_HOLD0 = ReferencePreview((ZERO3, ZERO3, ZERO3))
+
+
+@dataclass(frozen=True)
+class StabilityReport:
+    """Result of :func:`analyze`.
+
+    Attributes
+    ----------
+    spectral_radius : float
+        Largest eigenvalue modulus over the three axes (< 1 is stable).
+    per_axis : tuple of float
+        Spectral radius of each axis.
+    delay_fraction : float
+        Input delay analysed, in units of T0.
+    """
+
+    spectral_radius: float
+    per_axis: tuple
+    delay_fraction: float
+
+    @property
+    def stable(self):
+        """True if the spectral radius is below one."""
+        return self.spectral_radius < 1.0
+
+
+def _controller_rows(model, gains, axis):
+    """Read the linear law of one axis off the real controller.
+
+    Returns (row of U, rows of M1', M2') over (x1, x2, M1, M2).
+    """
+    ctrl = DtdoController(model, gains)
+    rows_u, rows_m1, rows_m2 = [], [], []
+    for i in range(4):
+        e = [0.0, 0.0, 0.0, 0.0]
+        e[i] = 1.0
+        vec = [ZERO3] * 4
+        for n in range(4):
+            v = [0.0, 0.0, 0.0]
+            v[axis] = e[n]
+            vec[n] = tuple(v)
+        ctrl.observer.memory = (vec[2], vec[3])
+        u = ctrl.update(AttitudeState(vec[0], vec[1]), _HOLD0)
+        m1, m2 = ctrl.observer.memory
+        rows_u.append(u[axis])
+        rows_m1.append(m1[axis])
+        rows_m2.append(m2[axis])
+    return np.array(rows_u), np.array(rows_m1), np.array(rows_m2)
+
+
+def _plant_split(t0, beta, fraction, sampling):
+    """Return (Phi, G_new, G_old) for one period with the input switching at f*T0."""
+    if sampling == 'euler':
+        phi = np.array([[1.0, t0], [0.0, 1.0]])
+        return (phi, np.array([0.0, t0 * beta * (1.0 - fraction)]),
+                np.array([0.0, t0 * beta * fraction]))
+    a = np.array([[0.0, 1.0], [0.0, 0.0]])
+    b = np.array([[0.0], [beta]])
+    c, d = np.eye(2), np.zeros((2, 1))
+
+    def zoh(dt):
+        if dt <= 0.0:
+            return np.eye(2), np.zeros(2)
+        phi, gam, *_ = cont2discrete((a, b, c, d), dt, method='zoh')
+        return phi, gam.ravel()
+
+    phi_old, g_old = zoh(fraction * t0)
+    phi_new, g_new = zoh((1.0 - fraction) * t0)
+    return phi_new @ phi_old, g_new, phi_new @ g_old
+
+
+def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
+                       plant_sampling: str = 'zoh', delay_fraction: float = 0.0,
+                       plant_inertia_scale: float = 1.0):
+    """Return the per-axis closed-loop transition matrix.
+
+    Parameters
+    ----------
+    model, gains
+        The controller's model and gains (saturation is ignored: linear).
+    axis : int
+        0 roll, 1 pitch, 2 yaw.
+    plant_sampling : str
+        ``euler`` (the paper's model) or ``zoh`` (the sampled continuous plant).
+    delay_fraction : float
+        Input delay in units of T0 (>= 0).
+    plant_inertia_scale : float
+        True inertia / model inertia (1 = no mismatch).
+    """
+    choice('plant_sampling', plant_sampling, PLANT_SAMPLINGS)
+    delay = positive('input_delay', delay_fraction, allow_zero=True)
+    scale = positive('plant_inertia_scale', plant_inertia_scale)
+    t0 = model.sample_period
+    d = int(math.floor(delay + 1e-12))
+    frac = max(0.0, delay - d)
+    nb = d + 1
+    n = 4 + nb
+    ku, km1, km2 = _controller_rows(model, gains, axis)
+    phi, g_new, g_old = _plant_split(t0, model.beta[axis] / scale, frac, plant_sampling)
+    m = np.zeros((n, n))
+    # Command computed at k: u = ku . (x1, x2, M1, M2); buffer holds u(k-1..k-nb).
+    u_row = np.zeros(n)
+    u_row[:4] = ku
+    # Input acting now: u(k-d) (new part) and u(k-d-1) (old part).
+    new_row = u_row if d == 0 else np.eye(n)[4 + d - 1]
+    old_row = np.eye(n)[4 + d]
+    m[0:2, 0:2] = phi
+    m[0:2, :] += np.outer(g_new, new_row) + np.outer(g_old, old_row)
+    m[2, :4] = km1
+    m[3, :4] = km2
+    m[4, :] = u_row
+    for i in range(1, nb):
+        m[4 + i, 4 + i - 1] = 1.0
+    return m
+
+
+def _measurement_input(model, gains, axis, plant_sampling, delay_fraction, scale):
+    """Return (M, B): B maps measurement noise (angle, rate) into the state.
+
+    Columns 0, 1 of M are the plant's own transition plus what the controller
+    does with the measured x1, x2; noise on the measurement excites the second
+    part only.
+    """
+    m = closed_loop_matrix(model, gains, axis, plant_sampling, delay_fraction, scale)
+    frac = delay_fraction - math.floor(delay_fraction + 1e-12)
+    phi = _plant_split(model.sample_period, model.beta[axis] / scale, max(frac, 0.0),
+                       plant_sampling)[0]
+    b = m[:, 0:2].copy()
+    b[0:2, :] -= phi
+    return m, b
+
+
+def noise_gain(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
+               delay_fraction: float = 0.0, plant_inertia_scale: float = 1.0):
+    """Steady-state RMS of the true attitude per unit white measurement noise.
+
+    Returns ``(angle_gain, rate_gain)``, the worst axis of each: rad of true
+    attitude RMS per rad of attitude-noise std, and per rad/s of rate-noise
+    std. Infinite for an unstable loop.
+    """
+    from scipy.linalg import solve_discrete_lyapunov
+
+    out = []
+    for j in range(3):
+        m, b = _measurement_input(model, gains, j, plant_sampling, delay_fraction,
+                                  plant_inertia_scale)
+        if np.max(np.abs(np.linalg.eigvals(m))) >= 1.0:
+            return math.inf, math.inf
+        gains_j = []
+        for col in range(2):
+            p = solve_discrete_lyapunov(m, np.outer(b[:, col], b[:, col]))
+            gains_j.append(math.sqrt(max(p[0, 0], 0.0)))
+        out.append(gains_j)
+    return max(g[0] for g in out), max(g[1] for g in out)
+
+
+def analyze(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
+            delay_fraction: float = 0.0, plant_inertia_scale: float = 1.0) -> StabilityReport:
+    """Return the spectral radius of the closed loop, per axis and overall."""
+    radii = tuple(float(np.max(np.abs(np.linalg.eigvals(
+        closed_loop_matrix(model, gains, j, plant_sampling, delay_fraction,
+                           plant_inertia_scale))))) for j in range(3))
+    return StabilityReport(max(radii), radii, float(delay_fraction))
+
+
+def delay_margin(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
+                 max_fraction: float = 3.0, resolution: float = 1e-3) -> float:
+    """Return the smallest input delay (units of T0) that destabilizes the loop.
+
+    Returns 0.0 if the loop is unstable without delay and ``math.inf`` if no
+    delay up to ``max_fraction`` destabilizes it. The scan steps by 0.02 T0
+    and then bisects to ``resolution``.
+    """
+    def unstable(f):
+        return analyze(model, gains, plant_sampling, f).spectral_radius >= 1.0
+
+    if unstable(0.0):
+        return 0.0
+    lo = 0.0
+    for f in np.arange(0.02, max_fraction + 1e-9, 0.02):
+        if unstable(float(f)):
+            hi = float(f)
+            while hi - lo > resolution:
+                mid = 0.5 * (lo + hi)
+                lo, hi = (lo, mid) if unstable(mid) else (mid, hi)
+            return 0.5 * (lo + hi)
+        lo = float(f)
+    return math.inf
