@@ -9,7 +9,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export MPLBACKEND := Agg
 
-.PHONY: demo sim test lint bench clean
+.PHONY: demo sim test bench clean
 
 $(STAMP): requirements.txt setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -22,11 +22,8 @@ demo: $(STAMP)
 
 sim: demo
 
-lint: $(STAMP)
-	$(BIN)/python -m flake8 dtdo_attitude test setup.py launch
-	$(BIN)/python -m pydocstyle --convention=pep257 --add-ignore=D105,D107 dtdo_attitude
-
-test: lint
+# The ament linters run as tests (test/test_flake8.py, test/test_pep257.py).
+test: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider test
 
 bench: $(STAMP)

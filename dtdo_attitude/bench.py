@@ -1,4 +1,5 @@
-"""Speed figures of the core: one controller step, and the offline simulator.
+"""
+Speed figures of the core: one controller step, and the offline simulator.
 
 These are measurements, printed with percentiles; no test asserts them.
 """

@@ -1,4 +1,5 @@
-"""The ``dtdo`` command: sim | stability | analyze | replay | bench.
+"""
+The ``dtdo`` command: sim | stability | analyze | replay | bench.
 
 Errors in what the user gave (a bad ``--set``, an unknown scenario key, a
 gain outside (-1, 1)) print one line ``dtdo: error: ...`` and exit 2; a

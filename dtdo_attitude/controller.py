@@ -1,4 +1,5 @@
-r"""The paper's discrete backstepping law with the DTDO, per axis.
+r"""
+The paper's discrete backstepping law with the DTDO, per axis.
 
 .. math::
 
@@ -33,6 +34,7 @@ References
 ----------
 Paper, "Discrete-Time Fault-Tolerant Controller Design via Backstepping",
 Table 3 (virtual control, actual control, closed-loop error dynamics).
+
 """
 
 import math
@@ -53,22 +55,24 @@ DISCRETIZATIONS = ('euler', 'zoh')
 
 @dataclass(frozen=True)
 class DtdoGains:
-    """Gains and options of the DTDO backstepping law.
+    r"""
+    Gains and options of the DTDO backstepping law.
 
     Attributes
     ----------
     a1 : tuple of float
         Diagonal of :math:`A_1`; the e1 pole per axis is at ``-a1`` (in (-1, 1)).
     zeta : tuple of float
-        Diagonal of :math:`\\zeta`; the e2 pole per axis is at ``-zeta``.
+        Diagonal of :math:`\zeta`; the e2 pole per axis is at ``-zeta``.
     rho, rho2 : float
         Observer gains of the paper (> 0; they cancel in the estimate).
     use_observer : bool
-        False reproduces the paper's comparison run (:math:`\\hat D = 0`).
+        False reproduces the paper's comparison run (:math:`\hat D = 0`).
     discretization : str
         ``euler`` (paper) or ``zoh``.
     command_limit : tuple of float
         Per-axis saturation of U (control units); 0 means no limit.
+
     """
 
     a1: tuple = (0.02, 0.02, 0.02)
@@ -92,12 +96,13 @@ class DtdoGains:
 
 @dataclass(frozen=True)
 class ControllerStatus:
-    """What one :meth:`DtdoController.update` computed, for logging.
+    r"""
+    What one :meth:`DtdoController.update` computed, for logging.
 
     All tuples are per axis (roll, pitch, yaw). ``tracking_error`` is
     :math:`X_1 - X_{1d}` (rad) whatever the discretization; ``e1`` is the
     law's own error (on :math:`z_1` for ``zoh``). ``d2_hat_command`` is
-    :math:`\\hat D_2/(T_0\\beta)`, the estimate as an equivalent additive
+    :math:`\hat D_2/(T_0\beta)`, the estimate as an equivalent additive
     fault in control units.
     """
 
@@ -128,7 +133,8 @@ class AttitudeController(Protocol):
 
 @dataclass
 class DtdoController:
-    """DTDO + discrete backstepping attitude controller (the paper's scheme).
+    """
+    DTDO + discrete backstepping attitude controller (the paper's scheme).
 
     Parameters
     ----------
@@ -141,6 +147,7 @@ class DtdoController:
     --------
     >>> ctrl = DtdoController(QuadModel(), DtdoGains())
     >>> u = ctrl.update(AttitudeState(), ReferencePreview.hold((0.1, 0.0, 0.0)))
+
     """
 
     model: QuadModel = field(default_factory=QuadModel)
@@ -162,12 +169,14 @@ class DtdoController:
         self.observer.rho2 = gains.rho2
 
     def update(self, state: AttitudeState, reference: ReferencePreview):
-        """Return U(k) for the measured ``state`` and the reference preview.
+        """
+        Return U(k) for the measured ``state`` and the reference preview.
 
         Raises
         ------
         StateError
             If the state or the reference has a non-finite entry.
+
         """
         x1, x2 = state.attitude, state.rates
         ref, rref = reference.angles, reference.rates
@@ -216,4 +225,3 @@ class DtdoController:
             d2_hat_command=tuple(d2_hat[j] / (t0 * beta[j]) for j in range(3)),
             command_raw=tuple(raw), command=command, saturated=tuple(sat))
         return command
-

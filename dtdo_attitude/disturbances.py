@@ -1,4 +1,5 @@
-r"""External disturbances, actuator faults and sensor noise (swappable parts).
+r"""
+External disturbances, actuator faults and sensor noise (swappable parts).
 
 Each family is a small :class:`typing.Protocol`; the plants evaluate them on an
 array of times so that one call serves a whole control period.
@@ -12,6 +13,7 @@ References
 Paper, Table 4: :math:`d_{1j} = d_{2j} = 0.002\sin(\pi t) + 0.002\sin(10\pi t)`,
 additive fault :math:`\mu(k+1) = \mu(k) + T_0(-\mu(k) + \Delta\mu)` from
 t = 10 s with :math:`\Delta\mu = (5, 5, 5)`.
+
 """
 
 import math
@@ -28,10 +30,10 @@ class Disturbance(Protocol):
     """External disturbance :math:`d_1(t), d_2(t)`."""
 
     def d1(self, t: np.ndarray) -> np.ndarray:
-        """Return d1 at times ``t`` (shape (n,)) as an (n, 3) array, rad/s."""
+        """Return the rate disturbance at times ``t`` (shape (n,)) as (n, 3), rad/s."""
 
     def d2(self, t: np.ndarray) -> np.ndarray:
-        """Return d2 at times ``t`` as an (n, 3) array, rad/s²."""
+        """Return the acceleration disturbance at times ``t`` as (n, 3), rad/s²."""
 
 
 class Fault(Protocol):
@@ -56,7 +58,8 @@ class NoDisturbance:
 
 @dataclass(frozen=True)
 class SinusoidalDisturbance:
-    r"""Sum of two sines, the same on every axis (the paper's d1 and d2).
+    r"""
+    Sum of two sines, the same on every axis (the paper's d1 and d2).
 
     .. math:: d(t) = a_1 \sin(\omega_1 t) + a_2 \sin(\omega_2 t)
 
@@ -68,6 +71,7 @@ class SinusoidalDisturbance:
         :math:`(\omega_1, \omega_2)` in rad/s (paper: :math:`\pi, 10\pi`).
     d1_enabled, d2_enabled : bool
         Switch each channel.
+
     """
 
     amplitudes: tuple = (0.002, 0.002)
@@ -87,26 +91,28 @@ class SinusoidalDisturbance:
         return np.repeat(v.reshape(-1, 1), 3, axis=1)
 
     def d1(self, t):
-        """Return d1(t), rad/s."""
+        """Return the rate disturbance at ``t``, rad/s."""
         return self._value(t) if self.d1_enabled else np.zeros((np.size(t), 3))
 
     def d2(self, t):
-        """Return d2(t), rad/s²."""
+        """Return the acceleration disturbance at ``t``, rad/s²."""
         return self._value(t) if self.d2_enabled else np.zeros((np.size(t), 3))
 
 
 @dataclass(frozen=True)
 class StepTorqueDisturbance:
-    """A constant torque disturbance from ``onset`` on, given in control units.
+    r"""
+    A constant torque disturbance from ``onset`` on, given in control units.
 
     Attributes
     ----------
     magnitude : tuple of float
         Equivalent additive input per axis (control units).
     beta : tuple of float
-        The plant's :math:`\\beta`, to turn it into rad/s².
+        The plant's :math:`\beta`, to turn it into rad/s².
     onset : float
         Start time (s).
+
     """
 
     magnitude: tuple
@@ -134,7 +140,8 @@ class NoFault:
 
 @dataclass(frozen=True)
 class AdditiveFault:
-    r"""The paper's additive first-order fault :math:`U + \mu`.
+    r"""
+    The paper's additive first-order fault :math:`U + \mu`.
 
     Continuous form :math:`\dot\mu = (\Delta\mu - \mu)/\tau` from ``onset``,
     i.e. :math:`\mu = \Delta\mu(1 - e^{-(t - t_0)/\tau})`; with ``period`` set
@@ -153,6 +160,7 @@ class AdditiveFault:
         :math:`\tau` (s); the paper's recursion has :math:`\tau = 1` s.
     period : float or None
         :math:`T_0` to use the paper's discrete recursion, None for continuous.
+
     """
 
     magnitude: tuple = (5.0, 5.0, 5.0)
@@ -167,7 +175,7 @@ class AdditiveFault:
                            positive('fault.time_constant', self.time_constant, allow_zero=True))
 
     def bias(self, t):
-        """Return :math:`\\mu(t)` as an (n, 3) array."""
+        r"""Return :math:`\mu(t)` as an (n, 3) array."""
         t = np.asarray(t, dtype=float).reshape(-1)
         s = t - self.onset
         on = s >= -1e-12
@@ -182,13 +190,14 @@ class AdditiveFault:
         return shape.reshape(-1, 1) * np.asarray(self.magnitude)
 
     def effective(self, u, t):
-        """Return :math:`U + \\mu(t)`."""
+        r"""Return :math:`U + \mu(t)`."""
         return np.asarray(u, dtype=float) + self.bias(t)
 
 
 @dataclass(frozen=True)
 class LossOfEffectiveness:
-    """Multiplicative fault: each axis produces ``(1 - loss) * U`` after onset.
+    """
+    Multiplicative fault: each axis produces ``(1 - loss) * U`` after onset.
 
     Attributes
     ----------
@@ -196,6 +205,7 @@ class LossOfEffectiveness:
         Lost fraction per axis in [0, 1] (0.5 = half the authority).
     onset : float
         Start time (s).
+
     """
 
     loss: tuple = (0.5, 0.0, 0.0)
@@ -215,7 +225,8 @@ class LossOfEffectiveness:
 
 @dataclass(frozen=True)
 class StuckActuator:
-    """Axes whose actuator stops responding and holds ``value`` after onset.
+    """
+    Axes whose actuator stops responding and holds ``value`` after onset.
 
     Attributes
     ----------
@@ -225,6 +236,7 @@ class StuckActuator:
         Which axes are stuck.
     onset : float
         Start time (s).
+
     """
 
     value: tuple = ZERO3
@@ -246,7 +258,8 @@ class StuckActuator:
 
 @dataclass
 class SensorNoise:
-    """White Gaussian measurement noise, drawn from a generator the caller seeds.
+    """
+    White Gaussian measurement noise, drawn from a generator the caller seeds.
 
     Attributes
     ----------
@@ -256,6 +269,7 @@ class SensorNoise:
         Standard deviation on the rates (rad/s).
     rng : numpy.random.Generator
         Source of randomness (pass ``np.random.default_rng(seed)``).
+
     """
 
     angle_std: float = 0.0
@@ -270,7 +284,7 @@ class SensorNoise:
 
     @property
     def active(self):
-        """True if any standard deviation is positive."""
+        """Tell whether any standard deviation is positive."""
         return self.angle_std > 0.0 or self.rate_std > 0.0
 
     def sample(self):
@@ -280,4 +294,3 @@ class SensorNoise:
         n = self.rng.standard_normal(6)
         return (tuple((self.angle_std * n[:3]).tolist()),
                 tuple((self.rate_std * n[3:]).tolist()))
-

@@ -1,4 +1,5 @@
-"""The package's error types.
+"""
+The package's error types.
 
 Every error raised for bad input derives from :class:`ValueError` or
 :class:`TypeError`, so callers that already catch those keep working, and the

@@ -1,4 +1,5 @@
-"""The metrics JSON of DESIGN.md §3, computed the same way from simulations and bags.
+"""
+The metrics JSON of DESIGN.md §3, computed the same way from simulations and bags.
 
 Pre/post fault: samples with t < fault_time / t >= fault_time. Errors are in
 rad per axis (roll, pitch, yaw); the estimation error is the true lumped D2

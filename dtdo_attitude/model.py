@@ -1,4 +1,5 @@
-r"""Quadrotor attitude model of the paper (Table 1, continuous and Euler forms).
+r"""
+Quadrotor attitude model of the paper (Table 1, continuous and Euler forms).
 
 State, per the paper: :math:`X_1 = (\phi, \theta, \psi)` (rad) and
 :math:`X_2 = (\dot\phi, \dot\theta, \dot\psi)` (rad/s); the input
@@ -18,6 +19,7 @@ Paper, "Mathematical Modeling of the Quadrotor Drone Dynamics": the
 continuous model and the Euler discrete model
 :math:`X_1(k+1) = T_0 X_2(k) + X_1(k) + D_1(k)`,
 :math:`X_2(k+1) = T_0 F(k) + X_2(k) + T_0 \beta U(k) + D_2(k)`.
+
 """
 
 from dataclasses import dataclass, field
@@ -27,7 +29,8 @@ from .validation import positive
 
 @dataclass(frozen=True)
 class QuadModel:
-    """Rigid-body constants of the attitude model (paper Table 1 defaults).
+    """
+    Rigid-body constants of the attitude model (paper Table 1 defaults).
 
     Attributes
     ----------
@@ -39,6 +42,7 @@ class QuadModel:
         K_d (N·m); maps PWM to yaw moment, not used by the attitude dynamics.
     sample_period : float
         T_0, the control sampling period (s).
+
     """
 
     arm_length: float = 0.2
@@ -68,7 +72,7 @@ class QuadModel:
         return (a1 * q * r, a2 * p * r, a3 * p * q)
 
     def torque(self, u):
-        """Body torque (N·m) of a command in control units: (l·U1, l·U2, U3)."""
+        """Return the body torque in N·m of a command in control units: l·U1, l·U2, U3."""
         return (self.arm_length * u[0], self.arm_length * u[1], float(u[2]))
 
     def command_from_torque(self, torque):
@@ -76,7 +80,8 @@ class QuadModel:
         return (torque[0] / self.arm_length, torque[1] / self.arm_length, float(torque[2]))
 
     def derivative(self, x1, x2, u, d1=(0.0, 0.0, 0.0), d2=(0.0, 0.0, 0.0)):
-        r"""Continuous-time derivative :math:`(\dot X_1, \dot X_2)`.
+        r"""
+        Continuous-time derivative :math:`(\dot X_1, \dot X_2)`.
 
         ``u`` is the effective input :math:`U + \mu` (control units); ``d1``
         (rad/s) and ``d2`` (rad/s²) are the paper's external disturbances.
@@ -87,7 +92,8 @@ class QuadModel:
                 tuple(f[j] + b[j] * u[j] + d2[j] for j in range(3)))
 
     def euler_step(self, x1, x2, u, big_d1=(0.0, 0.0, 0.0), big_d2=(0.0, 0.0, 0.0)):
-        r"""One step of the paper's Euler model.
+        r"""
+        One step of the paper's Euler model.
 
         .. math::
 

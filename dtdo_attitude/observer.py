@@ -1,4 +1,5 @@
-r"""The paper's discrete-time disturbance observer (DTDO).
+r"""
+The paper's discrete-time disturbance observer (DTDO).
 
 .. math::
 
@@ -16,6 +17,7 @@ are kept because the paper has them, not because they tune anything.
 References
 ----------
 Paper, "Design of the Discrete-Time Disturbance Observer", Table 2.
+
 """
 
 from dataclasses import dataclass
@@ -28,14 +30,16 @@ _ZERO3 = (0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
 class ObserverStatus:
-    """Estimates of the last :meth:`DisturbanceObserver.estimate` call.
+    r"""
+    Estimates of the last :meth:`DisturbanceObserver.estimate` call.
 
     Attributes
     ----------
     d1_hat : tuple of float
-        :math:`\\hat D_1(k)` (rad, per sample).
+        :math:`\hat D_1(k)` (rad, per sample).
     d2_hat : tuple of float
-        :math:`\\hat D_2(k)` (rad/s, per sample).
+        :math:`\hat D_2(k)` (rad/s, per sample).
+
     """
 
     d1_hat: tuple = _ZERO3
@@ -43,15 +47,16 @@ class ObserverStatus:
 
 
 class DisturbanceObserver:
-    """Paper DTDO for the two subsystems, one call pair per sample.
+    r"""
+    Paper DTDO for the two subsystems, one call pair per sample.
 
     Call :meth:`estimate` with the measured state of sample k, then
     :meth:`advance` with the same state and the command actually applied
-    (after saturation), which forms :math:`\\hat\\eta(k+1)`.
+    (after saturation), which forms :math:`\hat\eta(k+1)`.
 
     Before the first sample the memory is empty; the first :meth:`estimate`
-    initialises :math:`\\hat\\eta(0) = -\\rho X(0)` so that
-    :math:`\\hat D(0) = 0` instead of a spike of the size of the state.
+    initialises :math:`\hat\eta(0) = -\rho X(0)` so that
+    :math:`\hat D(0) = 0` instead of a spike of the size of the state.
     """
 
     def __init__(self, model: QuadModel, rho: float = 0.1, rho2: float = 0.1):
@@ -68,7 +73,8 @@ class DisturbanceObserver:
 
     @property
     def memory(self):
-        """Observer memory :math:`(M_1, M_2)` with :math:`\hat D(k) = X(k) - M(k)`.
+        r"""
+        Observer memory :math:`(M_1, M_2)` with :math:`\hat D(k) = X(k) - M(k)`.
 
         :math:`M_1(k) = X_1(k-1) + T_0 X_2(k-1)` and
         :math:`M_2(k) = T_0 F(k-1) + X_2(k-1) + T_0 \beta U(k-1)`, that is
@@ -87,22 +93,25 @@ class DisturbanceObserver:
 
     @property
     def primed(self):
-        """True once the observer holds :math:`\\hat\\eta(k)` from a previous sample."""
+        r"""Tell whether the observer holds :math:`\hat\eta(k)` from a previous sample."""
         return self._eta1 is not None
 
     def estimate(self, x1, x2):
-        """Return :math:`(\\hat D_1(k), \\hat D_2(k))` from the stored memory."""
+        r"""Return :math:`(\hat D_1(k), \hat D_2(k))` from the stored memory."""
         rho, rho2 = self.rho, self.rho2
         if self._eta1 is None:
             self._eta1 = tuple(-rho * v for v in x1)
             self._eta2 = tuple(-rho2 * v for v in x2)
+            self.status = ObserverStatus()
+            return _ZERO3, _ZERO3
         d1 = tuple(self._eta1[j] / rho + x1[j] for j in range(3))
         d2 = tuple(self._eta2[j] / rho2 + x2[j] for j in range(3))
         self.status = ObserverStatus(d1, d2)
         return d1, d2
 
     def advance(self, x1, x2, u_applied, coupling=None):
-        """Form :math:`\\hat\\eta_1(k+1), \\hat\\eta_2(k+1)` from sample k.
+        r"""
+        Form :math:`\hat\eta_1(k+1), \hat\eta_2(k+1)` from sample k.
 
         ``coupling`` is :math:`F(k)` if the caller has it already.
         """

@@ -1,4 +1,5 @@
-"""One table of every tunable name, shared by scenario files, ``--set`` and ROS.
+"""
+One table of every tunable name, shared by scenario files, ``--set`` and ROS.
 
 A name such as ``a1`` or ``fault.onset_time`` means the same thing in
 ``config/*.yaml``, on the ``dtdo`` command line and as a ROS parameter. Each
@@ -14,7 +15,8 @@ from .exceptions import ScenarioError
 
 @dataclass(frozen=True)
 class ParamSpec:
-    """One parameter.
+    """
+    One parameter.
 
     Attributes
     ----------
@@ -32,6 +34,7 @@ class ParamSpec:
         Allowed strings.
     open_range : bool
         Bounds are exclusive: values in (low, high).
+
     """
 
     name: str
@@ -65,7 +68,15 @@ class ParamSpec:
             return tuple(self._scalar(base, v) for v in items)
         return self._scalar(base, value)
 
+    def _choice(self, value):
+        if self.choices and value not in self.choices:
+            raise ScenarioError(f'{self.name}: expected one of {", ".join(self.choices)}, '
+                                f'got {value!r}')
+        return value
+
     def _scalar(self, base, value):
+        if base == 'str':
+            return self._choice(str(value).strip())
         try:
             if base == 'bool':
                 if isinstance(value, str):
@@ -76,12 +87,6 @@ class ParamSpec:
                 if not isinstance(value, (bool, int)) or value not in (0, 1):
                     raise ValueError(value)
                 return bool(value)
-            if base == 'str':
-                value = str(value).strip()
-                if self.choices and value not in self.choices:
-                    raise ScenarioError(f'{self.name}: expected one of '
-                                        f'{", ".join(self.choices)}, got {value!r}')
-                return value
             if isinstance(value, bool):
                 raise ValueError(value)
             number = float(value)

@@ -1,4 +1,5 @@
-r"""Plants that stand in for the vehicle: the paper's Euler model and a continuous one.
+r"""
+Plants that stand in for the vehicle: the paper's Euler model and a continuous one.
 
 Both follow :class:`Plant`: :meth:`~Plant.advance` holds a command for a
 duration (zero-order hold) and returns the new true state; after each call
@@ -10,6 +11,7 @@ References
 ----------
 Paper, the continuous model and the Euler discrete model (with
 :math:`D_1 = T_0 d_1`, :math:`D_2 = T_0\beta\mu + T_0 d_2`).
+
 """
 
 import math
@@ -59,14 +61,15 @@ class _PlantBase:
 
 
 class EulerPlant(_PlantBase):
-    """The paper's discrete model, exactly: one :meth:`advance` per period T0.
+    r"""
+    The paper's discrete model, exactly: one :meth:`advance` per period T0.
 
     .. math::
 
-        X_1(k+1) = T_0 X_2 + X_1 + D_1, \\quad
-        X_2(k+1) = T_0 F + X_2 + T_0\\beta U + D_2,
+        X_1(k+1) = T_0 X_2 + X_1 + D_1, \quad
+        X_2(k+1) = T_0 F + X_2 + T_0\beta U + D_2,
 
-        D_1 = T_0 d_1(t_k), \\quad D_2 = T_0\\beta(U_{eff} - U) + T_0 d_2(t_k)
+        D_1 = T_0 d_1(t_k), \quad D_2 = T_0\beta(U_{eff} - U) + T_0 d_2(t_k)
 
     The step counter, not a float sum, gives :math:`t_k = k T_0`.
     """
@@ -102,7 +105,8 @@ class EulerPlant(_PlantBase):
 
 
 class ContinuousPlant(_PlantBase):
-    """The continuous model integrated with RK4 under a held input.
+    """
+    The continuous model integrated with RK4 under a held input.
 
     Parameters
     ----------
@@ -112,6 +116,7 @@ class ContinuousPlant(_PlantBase):
         Swappable parts; evaluated at the RK4 stage times.
     max_step : float
         Largest internal integration step (s); default 1 ms.
+
     """
 
     def __init__(self, model, disturbance=None, fault=None, max_step=1e-3):

@@ -1,4 +1,5 @@
-r"""Reference attitude trajectories (rad) and their rates (rad/s).
+r"""
+Reference attitude trajectories (rad) and their rates (rad/s).
 
 The paper's profile (Table 4) is :math:`\phi_d = 1.5\,\mathrm{erf}(0.3t)`,
 :math:`\theta_d = 2.0\,\mathrm{erf}(0.3t)`, :math:`\psi_d = 0`.
@@ -29,7 +30,8 @@ def preview(reference: Reference, t: float, period: float) -> ReferencePreview:
 
 @dataclass(frozen=True)
 class ErfReference:
-    r"""The paper's profile :math:`a_j\,\mathrm{erf}(c\,t)` per axis.
+    r"""
+    The paper's profile :math:`a_j\,\mathrm{erf}(c\,t)` per axis.
 
     Attributes
     ----------
@@ -37,6 +39,7 @@ class ErfReference:
         :math:`a_j` (rad); paper (1.5, 2.0, 0).
     rate : float
         :math:`c` (1/s); paper 0.3.
+
     """
 
     amplitude: tuple = (1.5, 2.0, 0.0)

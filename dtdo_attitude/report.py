@@ -1,4 +1,5 @@
-"""Figures a reader of the paper expects, drawn headless (Matplotlib, Agg).
+"""
+Figures a reader of the paper expects, drawn headless (Matplotlib, Agg).
 
 Every function takes named arrays (a :class:`~dtdo_attitude.simulate.SimulationResult`
 or the same fields read from a bag) and writes one PNG.
@@ -58,7 +59,7 @@ def tracking_error(path, series, fault_time=None):
 
 
 def disturbance(path, t, d2_true, d2_hat, fault_time=None):
-    """Estimated vs true lumped disturbance (control units), one panel per axis."""
+    """Plot the estimated vs true lumped disturbance, in control units, per axis."""
     fig, axs = plt.subplots(3, 1, sharex=True, figsize=(8, 6.5))
     for j, ax in enumerate(axs):
         ax.plot(t, d2_true[:, j], 'k', lw=1.6, label='true D2/(T0 beta)')

@@ -1,4 +1,5 @@
-"""Scenarios: typed bundles of model, gains, plant, reference, disturbance and fault.
+"""
+Scenarios: typed bundles of model, gains, plant, reference, disturbance and fault.
 
 A scenario file in ``config/scenarios/<name>.yaml`` (nested or dotted keys of
 :mod:`dtdo_attitude.parameters`) plus ``--set`` overrides resolve to one
@@ -13,14 +14,14 @@ import numpy as np
 
 from .controller import DtdoController, DtdoGains
 from .disturbances import (AdditiveFault, LossOfEffectiveness, NoDisturbance, NoFault,
-                           SensorNoise, SinusoidalDisturbance, StepTorqueDisturbance, StuckActuator)
+                           SensorNoise, SinusoidalDisturbance, StepTorqueDisturbance,
+                           StuckActuator)
 from .exceptions import ScenarioError
 from .model import QuadModel
 from .parameters import flatten, resolve
 from .plant import ContinuousPlant, EulerPlant
 from .references import make_reference
 from .types import AttitudeState
-
 
 
 def config_dir():
@@ -51,7 +52,7 @@ class FaultSpec:
 
     @property
     def active(self):
-        """True if the fault ever happens."""
+        """Tell whether the fault ever happens."""
         return self.type != 'none' and self.onset_time >= 0.0
 
     def build(self, period=None):
@@ -69,7 +70,8 @@ class FaultSpec:
 
 @dataclass(frozen=True)
 class Scenario:
-    """Everything one closed-loop simulation needs, typed.
+    """
+    Everything one closed-loop simulation needs, typed.
 
     Attributes
     ----------
@@ -83,6 +85,7 @@ class Scenario:
         ``euler`` or ``continuous``.
     duration : float
         Simulated time (s).
+
     """
 
     name: str
@@ -107,7 +110,7 @@ class Scenario:
         return self.fault.onset_time if self.fault.active else None
 
     def plant_model(self):
-        """The true plant constants (inertia mismatch applied)."""
+        """Return the true plant constants (inertia mismatch applied)."""
         return self.model if self.inertia_scale == 1.0 else self.model.scaled(self.inertia_scale)
 
     def make_plant(self):
@@ -143,8 +146,8 @@ def from_values(values, name='custom'):
                             f'{v["input_delay"]!r} (use plant=continuous)')
     fault = FaultSpec(v['fault.type'], v['fault.magnitude'], v['fault.axes'],
                       v['fault.onset_time'], v['fault.time_constant'])
-    if fault.type == 'loss_of_effectiveness' and not all(0.0 <= m <= 1.0
-                                                          for m in fault.magnitude):
+    fractions = all(0.0 <= m <= 1.0 for m in fault.magnitude)
+    if fault.type == 'loss_of_effectiveness' and not fractions:
         raise ScenarioError(f'fault.magnitude: loss_of_effectiveness expects fractions in '
                             f'[0, 1], got {list(fault.magnitude)}')
     if any(v['disturbance.step']):

@@ -1,4 +1,5 @@
-"""Offline closed loop: plant, sensor noise, input delay, controller, reference.
+"""
+Offline closed loop: plant, sensor noise, input delay, controller, reference.
 
 :func:`simulate` runs one :class:`~dtdo_attitude.scenario.Scenario` and returns
 a :class:`SimulationResult` with named arrays; divergence stops the run and is
@@ -21,7 +22,8 @@ DIVERGENCE_BOUND = 1e3  # rad or rad/s; beyond this the run is declared diverged
 
 @dataclass(frozen=True)
 class SimulationResult:
-    """Time series of one run, sample k at ``t[k] = k T0``.
+    """
+    Time series of one run, sample k at ``t[k] = k T0``.
 
     Attributes
     ----------
@@ -43,6 +45,7 @@ class SimulationResult:
         True if the state left the bound or stopped being finite.
     message : str
         One line on how the run ended.
+
     """
 
     scenario: object
@@ -82,7 +85,8 @@ def _finite_bounded(state):
 
 
 def simulate(scenario, controller=None):
-    """Run ``scenario`` in closed loop and return a :class:`SimulationResult`.
+    """
+    Run ``scenario`` in closed loop and return a :class:`SimulationResult`.
 
     Parameters
     ----------
@@ -91,6 +95,7 @@ def simulate(scenario, controller=None):
     controller : AttitudeController, optional
         Defaults to the scenario's DTDO controller; any object of the
         controller protocol works (baselines).
+
     """
     plant = scenario.make_plant()
     ctrl = scenario.make_controller() if controller is None else controller
@@ -140,6 +145,7 @@ def simulate(scenario, controller=None):
             arrays['d2_hat'][k] = ctrl.status.d2_hat_command
     cut = {k: v[:kept] for k, v in arrays.items()}
     return SimulationResult(
-        scenario=scenario, t=np.arange(kept) * t0, tracking_error=cut['attitude'] - cut['reference'],
+        scenario=scenario, t=np.arange(kept) * t0,
+        tracking_error=cut['attitude'] - cut['reference'],
         diverged=diverged, message=message,
         spectral_radius=scenario_spectral_radius(scenario), **cut)

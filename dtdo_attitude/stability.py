@@ -1,4 +1,5 @@
-r"""Linear stability of the sampled closed loop: spectral radius and delay margin.
+r"""
+Linear stability of the sampled closed loop: spectral radius and delay margin.
 
 Per axis, around zero rates (where :math:`F` vanishes to first order) and a
 zero reference, the closed loop is linear in
@@ -34,7 +35,8 @@ _HOLD0 = ReferencePreview((ZERO3, ZERO3, ZERO3))
 
 @dataclass(frozen=True)
 class StabilityReport:
-    """Result of :func:`analyze`.
+    """
+    Result of :func:`analyze`.
 
     Attributes
     ----------
@@ -44,6 +46,7 @@ class StabilityReport:
         Spectral radius of each axis.
     delay_fraction : float
         Input delay analysed, in units of T0.
+
     """
 
     spectral_radius: float
@@ -52,12 +55,13 @@ class StabilityReport:
 
     @property
     def stable(self):
-        """True if the spectral radius is below one."""
+        """Tell whether the spectral radius is below one."""
         return self.spectral_radius < 1.0
 
 
 def _controller_rows(model, gains, axis):
-    """Read the linear law of one axis off the real controller.
+    """
+    Read the linear law of one axis off the real controller.
 
     Returns (row of U, rows of M1', M2') over (x1, x2, M1, M2).
     """
@@ -104,7 +108,8 @@ def _plant_split(t0, beta, fraction, sampling):
 def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
                        plant_sampling: str = 'zoh', delay_fraction: float = 0.0,
                        plant_inertia_scale: float = 1.0):
-    """Return the per-axis closed-loop transition matrix.
+    """
+    Return the per-axis closed-loop transition matrix.
 
     Parameters
     ----------
@@ -118,6 +123,7 @@ def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
         Input delay in units of T0 (>= 0).
     plant_inertia_scale : float
         True inertia / model inertia (1 = no mismatch).
+
     """
     choice('plant_sampling', plant_sampling, PLANT_SAMPLINGS)
     delay = positive('input_delay', delay_fraction, allow_zero=True)
@@ -147,7 +153,8 @@ def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
 
 
 def _measurement_input(model, gains, axis, plant_sampling, delay_fraction, scale):
-    """Return (M, B): B maps measurement noise (angle, rate) into the state.
+    """
+    Return (M, B): B maps measurement noise (angle, rate) into the state.
 
     Columns 0, 1 of M are the plant's own transition plus what the controller
     does with the measured x1, x2; noise on the measurement excites the second
@@ -164,7 +171,8 @@ def _measurement_input(model, gains, axis, plant_sampling, delay_fraction, scale
 
 def noise_gain(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
                delay_fraction: float = 0.0, plant_inertia_scale: float = 1.0):
-    """Steady-state RMS of the true attitude per unit white measurement noise.
+    """
+    Steady-state RMS of the true attitude per unit white measurement noise.
 
     Returns ``(angle_gain, rate_gain)``, the worst axis of each: rad of true
     attitude RMS per rad of attitude-noise std, and per rad/s of rate-noise
@@ -180,7 +188,7 @@ def noise_gain(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
             return math.inf, math.inf
         gains_j = []
         for col in range(2):
-            p = solve_discrete_lyapunov(m, np.outer(b[:, col], b[:, col]))
+            p = solve_discrete_lyapunov(m, np.outer(b[:, col], b[:, col]), method='bilinear')
             gains_j.append(math.sqrt(max(p[0, 0], 0.0)))
         out.append(gains_j)
     return max(g[0] for g in out), max(g[1] for g in out)
@@ -197,7 +205,8 @@ def analyze(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
 
 def delay_margin(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
                  max_fraction: float = 3.0, resolution: float = 1e-3) -> float:
-    """Return the smallest input delay (units of T0) that destabilizes the loop.
+    """
+    Return the smallest input delay (units of T0) that destabilizes the loop.
 
     Returns 0.0 if the loop is unstable without delay and ``math.inf`` if no
     delay up to ``max_fraction`` destabilizes it. The scan steps by 0.02 T0

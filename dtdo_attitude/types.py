@@ -1,4 +1,5 @@
-"""Value objects shared by the core: states, reference previews, commands.
+"""
+Value objects shared by the core: states, reference previews, commands.
 
 Frames and units: angles are the model's Euler angles (roll, pitch, yaw; rad);
 rates are the model's :math:`X_2` (rad/s), which the paper's attitude model
@@ -16,14 +17,16 @@ ZERO3 = (0.0, 0.0, 0.0)
 
 @dataclass(frozen=True)
 class AttitudeState:
-    """Attitude state of one sample.
+    r"""
+    Attitude state of one sample.
 
     Attributes
     ----------
     attitude : tuple of float
-        :math:`X_1 = (\\phi, \\theta, \\psi)` (rad).
+        :math:`X_1 = (\phi, \theta, \psi)` (rad).
     rates : tuple of float
-        :math:`X_2 = (\\dot\\phi, \\dot\\theta, \\dot\\psi)` (rad/s).
+        :math:`X_2 = (\dot\phi, \dot\theta, \dot\psi)` (rad/s).
+
     """
 
     attitude: tuple = ZERO3
@@ -37,15 +40,17 @@ class AttitudeState:
 
 @dataclass(frozen=True)
 class ReferencePreview:
-    """Reference at samples k, k+1 and k+2, as the discrete law needs it.
+    r"""
+    Reference at samples k, k+1 and k+2, as the discrete law needs it.
 
     Attributes
     ----------
     angles : tuple of three 3-tuples
         :math:`X_{1d}(k), X_{1d}(k+1), X_{1d}(k+2)` (rad).
     rates : tuple of three 3-tuples
-        :math:`\\dot X_{1d}` at the same samples (rad/s); used by the ``zoh``
+        :math:`\dot X_{1d}` at the same samples (rad/s); used by the ``zoh``
         discretization only.
+
     """
 
     angles: tuple

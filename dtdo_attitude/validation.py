@@ -1,4 +1,5 @@
-"""Input checks used once, at the boundary of every public object.
+"""
+Input checks used once, at the boundary of every public object.
 
 Each helper returns a clean value (a tuple of floats or a float) or raises a
 :mod:`dtdo_attitude.exceptions` error whose message names the value, e.g.

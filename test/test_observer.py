@@ -1,0 +1,75 @@
+"""Tests of the DTDO (paper Table 2) and its one-step reconstruction identity."""
+
+import numpy as np
+import pytest
+
+from dtdo_attitude import scenario as sc
+from dtdo_attitude.exceptions import ParameterError
+from dtdo_attitude.model import QuadModel
+from dtdo_attitude.observer import DisturbanceObserver
+from dtdo_attitude.references import preview
+from dtdo_attitude.types import AttitudeState
+
+
+def test_first_estimate_is_zero_not_a_state_sized_spike():
+    obs = DisturbanceObserver(QuadModel())
+    d1, d2 = obs.estimate((1.0, 2.0, 3.0), (0.5, 0.5, 0.5))
+    assert d1 == (0.0, 0.0, 0.0) and d2 == (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize('rho,rho2', [(0.1, 0.1), (3.0, 0.01), (1e-4, 50.0)])
+def test_rho_cancels_estimate_is_one_step_reconstruction(rho, rho2):
+    m = QuadModel()
+    obs = DisturbanceObserver(m, rho, rho2)
+    x1, x2, u = (0.1, 0.2, -0.1), (0.3, -0.4, 0.2), (1.0, 2.0, -3.0)
+    obs.estimate(x1, x2)
+    obs.advance(x1, x2, u)
+    y1, y2 = (0.2, 0.1, 0.0), (0.1, 0.0, 0.3)
+    d1, d2 = obs.estimate(y1, y2)
+    f = m.coupling(x2)
+    for j in range(3):
+        assert d1[j] == pytest.approx(y1[j] - x1[j] - 0.01 * x2[j], abs=1e-14)
+        assert d2[j] == pytest.approx(y2[j] - x2[j] - 0.01 * f[j] - 0.01 * m.beta[j] * u[j],
+                                      abs=1e-13)
+
+
+def test_on_the_paper_plant_d_hat_equals_previous_true_d_to_1e12():
+    scen = sc.load('paper', {'duration': 30.0})
+    plant = scen.make_plant()
+    ctrl = scen.make_controller()
+    prev_d1 = prev_d2 = None
+    worst = 0.0
+    for k in range(int(round(scen.duration / 0.01))):
+        ctrl.update(plant.state, preview(scen.reference, k * 0.01, 0.01))
+        st = ctrl.observer.status
+        if prev_d2 is not None:
+            worst = max(worst, np.max(np.abs(np.subtract(st.d2_hat, prev_d2))),
+                        np.max(np.abs(np.subtract(st.d1_hat, prev_d1))))
+        plant.advance(ctrl.status.command)
+        prev_d1, prev_d2 = plant.last_d1, plant.last_d2
+    assert worst < 1e-12
+    # The fault is in there: D2 reached T0*beta*mu ~ 0.33 rad/s per sample.
+    assert abs(prev_d2[0]) > 0.3
+
+
+def test_memory_round_trip_and_reset():
+    obs = DisturbanceObserver(QuadModel(), 0.3, 0.7)
+    assert obs.memory is None
+    obs.memory = ((1.0, 2.0, 3.0), (4.0, 5.0, 6.0))
+    assert obs.memory[0] == pytest.approx((1.0, 2.0, 3.0))
+    assert obs.estimate((1.5, 2.0, 3.0), (4.0, 5.0, 6.5))[1] == pytest.approx((0.0, 0.0, 0.5))
+    obs.reset()
+    assert not obs.primed
+
+
+@pytest.mark.parametrize('rho,rho2,match', [(0.0, 0.1, 'rho: expected'), (0.1, -1.0, 'rho2'),
+                                            (float('nan'), 0.1, 'rho')])
+def test_non_positive_gains_rejected(rho, rho2, match):
+    with pytest.raises(ParameterError, match=match):
+        DisturbanceObserver(QuadModel(), rho, rho2)
+
+
+def test_state_value_object_checks_finiteness():
+    from dtdo_attitude.exceptions import StateError
+    with pytest.raises(StateError, match='rates: expected 3 finite values'):
+        AttitudeState.checked((0, 0, 0), (0, float('nan'), 0))

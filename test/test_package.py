@@ -1,0 +1,66 @@
+"""Package-level checks: the core needs no ROS, colcon builds the package."""
+
+import os
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CORE = ['model', 'observer', 'controller', 'plant', 'disturbances', 'references', 'stability',
+        'simulate', 'scenario', 'metrics', 'parameters', 'cli', 'report', 'ros.defaults']
+EXECUTABLES = ['dtdo']
+
+
+def test_core_imports_without_rclpy():
+    code = ('import sys\n'
+            'class Block:\n'
+            '    def find_spec(self, name, path=None, target=None):\n'
+            '        if name.split(".")[0] in ("rclpy", "rosidl_runtime_py", "sensor_msgs"):\n'
+            '            raise ImportError("blocked " + name)\n'
+            'sys.meta_path.insert(0, Block())\n'
+            + ''.join(f'import dtdo_attitude.{m}\n' for m in CORE)
+            + 'from dtdo_attitude.simulate import simulate\n'
+              'from dtdo_attitude import scenario\n'
+              'r = simulate(scenario.load("paper", {"duration": 1.0}))\n'
+              'assert "rclpy" not in sys.modules\n'
+              'print("ok", len(r.t))\n')
+    r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd=ROOT,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == 'ok 100'
+
+
+def test_package_xml_is_format_3_ament_python_with_maintainer():
+    root = ET.parse(os.path.join(ROOT, 'package.xml')).getroot()
+    assert root.get('format') == '3'
+    assert root.findtext('name') == 'dtdo_attitude'
+    assert root.find('export/build_type').text == 'ament_python'
+    m = root.find('maintainer')
+    assert '@' in m.get('email') and m.text.strip()
+    deps = {e.text for e in root.findall('exec_depend')}
+    assert {'rclpy', 'sensor_msgs', 'geometry_msgs', 'std_srvs', 'diagnostic_msgs'} <= deps
+
+
+def test_colcon_build_installs_executables_where_ros2_run_looks(tmp_path):
+    colcon = shutil.which('colcon') or os.path.join(os.path.dirname(sys.executable), 'colcon')
+    src = tmp_path / 'src' / 'dtdo_attitude'
+    shutil.copytree(ROOT, src, ignore=shutil.ignore_patterns(
+        '.venv', '.git', 'build', 'install', 'log', 'runs', '__pycache__', '*.egg-info',
+        '.hypothesis', '.pytest_cache'))
+    env = dict(os.environ)
+    env['PATH'] = os.path.dirname(sys.executable) + os.pathsep + env.get('PATH', '')
+    r = subprocess.run([colcon, 'build', '--base-paths', str(tmp_path / 'src'),
+                        '--build-base', str(tmp_path / 'build'),
+                        '--install-base', str(tmp_path / 'install')],
+                       capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600)
+    assert r.returncode == 0, r.stdout + r.stderr
+    lib = tmp_path / 'install' / 'dtdo_attitude' / 'lib' / 'dtdo_attitude'
+    for exe in EXECUTABLES + getattr(sys.modules[__name__], 'ROS_EXECUTABLES', []):
+        assert (lib / exe).is_file(), sorted(os.listdir(lib))
+        assert os.access(lib / exe, os.X_OK)
+    share = tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'dtdo_attitude'
+    assert (share / 'package.xml').is_file()
+    assert (share / 'config' / 'scenarios' / 'paper.yaml').is_file()
+    assert (tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'ament_index' / 'resource_index'
+            / 'packages' / 'dtdo_attitude').is_file()

@@ -1,0 +1,63 @@
+"""Tests of scenario files, the parameter table and overrides."""
+
+import pytest
+
+from dtdo_attitude import scenario as sc
+from dtdo_attitude.exceptions import ParameterError, ScenarioError
+from dtdo_attitude.parameters import ALL_PARAMETERS, parse_overrides
+
+
+def test_paper_scenario_is_table_4():
+    s = sc.load('paper')
+    assert s.gains.a1 == (0.02,) * 3 and s.gains.zeta == (0.2,) * 3
+    assert (s.gains.rho, s.gains.rho2) == (0.1, 0.1)
+    assert s.fault.magnitude == (5.0,) * 3 and s.fault_time == 10.0
+    assert s.reference.sample(1.0)[0][1] == pytest.approx(2.0 * 0.328626759, rel=1e-6)
+    assert s.plant == 'euler' and s.duration == 30.0
+
+
+def test_overrides_parse_yaml_values():
+    ov = parse_overrides(['a1=[0.1, 0.2, 0.3]', 'use_observer=false', 'fault.type=stuck'])
+    s = sc.load('paper', ov)
+    assert s.gains.a1 == (0.1, 0.2, 0.3) and not s.gains.use_observer
+    assert s.fault.type == 'stuck'
+
+
+@pytest.mark.parametrize('ov,error,match', [
+    ({'a_1': 0.1}, ScenarioError, "unknown parameter 'a_1'"),
+    ({'zeta': 1.0}, ScenarioError, r'zeta: expected values in \(-1, 1\), got 1.0'),
+    ({'sample_period': 0.0}, ScenarioError, 'sample_period: expected values in'),
+    ({'model.ixx': -0.03}, ScenarioError, 'model.ixx'),
+    ({'plant': 'gazebo'}, ScenarioError, 'plant: expected one of euler, continuous'),
+    ({'duration': 'long'}, ScenarioError, "duration: expected a float, got 'long'"),
+    ({'use_observer': 'maybe'}, ScenarioError, 'use_observer: expected a bool'),
+    ({'a1': [0.1, 0.2]}, ScenarioError, 'a1: expected 3 values'),
+    ({'duration': float('nan')}, ScenarioError, 'duration: expected a finite number'),
+    ({'plant': 'euler', 'input_delay': 0.3}, ScenarioError, 'input_delay: the euler plant'),
+    ({'fault.type': 'loss_of_effectiveness'}, ScenarioError, 'fractions in'),
+])
+def test_bad_scenario_values_fail_with_one_clear_message(ov, error, match):
+    with pytest.raises(error, match=match):
+        sc.load('paper', ov)
+
+
+def test_unknown_scenario_file_lists_the_shipped_ones():
+    with pytest.raises(ScenarioError, match='shipped: .*paper'):
+        sc.load('no-such-scenario')
+
+
+def test_scenario_file_with_unknown_key_is_rejected(tmp_path):
+    p = tmp_path / 'bad.yaml'
+    p.write_text('fault: {type: additive, onset: 3}\n')
+    with pytest.raises(ScenarioError, match="unknown parameter 'fault.onset'"):
+        sc.load(str(p))
+
+
+def test_errors_are_value_errors_for_callers():
+    assert issubclass(ScenarioError, ValueError) and issubclass(ParameterError, ValueError)
+
+
+def test_every_parameter_has_a_description_and_a_valid_default():
+    for spec in ALL_PARAMETERS.values():
+        assert spec.description
+        assert spec.coerce(spec.default) == spec.default

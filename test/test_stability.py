@@ -1,0 +1,100 @@
+"""Tests of the sampled-data stability analysis (DESIGN.md §2 facts, property tests)."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import assume, given, settings, strategies as st
+
+from dtdo_attitude import scenario as sc
+from dtdo_attitude.controller import DtdoGains
+from dtdo_attitude.exceptions import ParameterError
+from dtdo_attitude.model import QuadModel
+from dtdo_attitude.simulate import simulate
+from dtdo_attitude.stability import analyze, closed_loop_matrix, delay_margin, noise_gain
+
+M = QuadModel()
+PAPER = DtdoGains()
+
+
+def test_paper_gains_on_paper_plant_have_the_designed_poles():
+    assert analyze(M, PAPER, 'euler').spectral_radius == pytest.approx(0.2, abs=1e-9)
+    eig = np.sort(np.abs(np.linalg.eigvals(closed_loop_matrix(M, PAPER, 0, 'euler'))))
+    assert eig[-2:] == pytest.approx([0.02, 0.2], abs=1e-9)
+
+
+@pytest.mark.parametrize('observer,expected', [(True, 3.0), (False, 1.3)])
+def test_paper_gains_are_unstable_on_the_sampled_continuous_plant(observer, expected):
+    g = DtdoGains(use_observer=observer)
+    assert analyze(M, g, 'zoh').spectral_radius == pytest.approx(expected, abs=0.02)
+
+
+def test_zoh_discretization_restores_the_designed_poles_on_the_continuous_plant():
+    g = DtdoGains(discretization='zoh')
+    assert analyze(M, g, 'zoh').spectral_radius == pytest.approx(0.2, abs=1e-9)
+
+
+def test_paper_gains_tolerate_about_a_tenth_of_a_period_of_delay():
+    margin = delay_margin(M, DtdoGains(discretization='zoh'), 'zoh')
+    assert 0.05 < margin < 0.12
+    assert analyze(M, DtdoGains(discretization='zoh'), 'zoh', margin + 0.01).spectral_radius > 1
+
+
+def test_default_ros_gains_have_at_least_30_percent_delay_margin():
+    from dtdo_attitude.ros.defaults import DEFAULT_GAINS
+    margin = delay_margin(M, DEFAULT_GAINS, 'zoh')
+    assert margin >= 0.3
+    assert analyze(M, DEFAULT_GAINS, 'zoh', 0.3).spectral_radius < 0.9
+
+
+def test_no_positive_gains_stabilize_euler_law_on_continuous_plant():
+    grid = np.linspace(0.0, 0.99, 12)
+    best = min(analyze(M, DtdoGains(a1=(a,) * 3, zeta=(z,) * 3), 'zoh').spectral_radius
+               for a in grid for z in grid)
+    assert best > 1.0
+
+
+def test_integer_and_fractional_delays_build_consistent_matrices():
+    g = DtdoGains(a1=(-0.7,) * 3, zeta=(-0.7,) * 3, discretization='zoh')
+    assert closed_loop_matrix(M, g, 0, 'zoh', 1.5).shape == (6, 6)
+    r_below = analyze(M, g, 'zoh', 0.999).spectral_radius
+    r_at = analyze(M, g, 'zoh', 1.0).spectral_radius
+    assert r_below == pytest.approx(r_at, abs=1e-2)  # continuous in the delay
+
+
+def test_noise_gain_grows_with_faster_gains_and_is_inf_when_unstable():
+    slow = noise_gain(M, DtdoGains(a1=(-0.8,) * 3, zeta=(-0.8,) * 3, discretization='zoh'))
+    fast = noise_gain(M, DtdoGains(discretization='zoh'))
+    assert fast[0] > slow[0] > 0.0
+    assert noise_gain(M, PAPER, 'zoh') == (math.inf, math.inf)
+
+
+@pytest.mark.parametrize('kwargs,match', [({'plant_sampling': 'tustin'}, 'plant_sampling'),
+                                          ({'delay_fraction': -0.1}, 'input_delay'),
+                                          ({'plant_inertia_scale': 0.0}, 'plant_inertia_scale')])
+def test_bad_analysis_arguments_are_named(kwargs, match):
+    with pytest.raises(ParameterError, match=match):
+        closed_loop_matrix(M, PAPER, **kwargs)
+
+
+gain = st.floats(-0.98, 0.98)
+
+
+@settings(max_examples=25, deadline=None)
+@given(a=gain, z=gain, disc=st.sampled_from(['euler', 'zoh']),
+       plant=st.sampled_from(['euler', 'continuous']), observer=st.booleans())
+def test_analysis_and_long_simulation_agree_on_stability(a, z, disc, plant, observer):
+    g = DtdoGains(a1=(a,) * 3, zeta=(z,) * 3, discretization=disc, use_observer=observer)
+    radius = analyze(M, g, 'euler' if plant == 'euler' else 'zoh').spectral_radius
+    assume(abs(radius - 1.0) > 0.03)
+    scen = sc.load('paper', {
+        'plant': plant, 'discretization': disc, 'use_observer': observer, 'a1': a, 'zeta': z,
+        'duration': 20.0, 'reference.type': 'hold', 'reference.amplitude': 0.0,
+        'disturbance.enabled': False, 'fault.type': 'none',
+        'initial.attitude': [1e-3, -1e-3, 1e-3]})
+    r = simulate(scen)
+    final = 0.0 if r.diverged else float(np.max(np.abs(r.tracking_error[-50:])))
+    if radius < 1.0:
+        assert not r.diverged and final < 1e-6, (radius, final)
+    else:
+        assert r.diverged or final > 1e-2, (radius, final)
