@@ -113,6 +113,16 @@ def cmd_bench(args):
     return 0
 
 
+def cmd_params(args):
+    """List every parameter name with its default and description."""
+    from .parameters import ALL_PARAMETERS
+
+    for spec in ALL_PARAMETERS.values():
+        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
+        print(f'{spec.name:24s} {str(default):28s} {spec.description}')
+    return 0
+
+
 def build_parser():
     """Return the argument parser of ``dtdo``."""
     p = argparse.ArgumentParser(prog='dtdo', description=__doc__.splitlines()[0])
@@ -140,6 +150,9 @@ def build_parser():
     s.add_argument('--delay', type=float, default=0.0, help='input delay in units of T0')
     s.add_argument('--json', help="write the figures as JSON ('-' for stdout)")
     s.set_defaults(func=cmd_stability)
+
+    s = sub.add_parser('params', help='list parameter names, defaults and descriptions')
+    s.set_defaults(func=cmd_params)
 
     s = sub.add_parser('bench', help='controller step time and simulator real-time factor')
     s.add_argument('--repeats', type=int, default=20000)

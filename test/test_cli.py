@@ -80,3 +80,10 @@ def test_installed_console_script_runs():
                        text=True, cwd=ROOT, timeout=120)
     assert r.returncode == 0, r.stderr
     assert json.loads(r.stdout)['duration'] == 0.5
+
+
+def test_params_lists_every_name(capsys):
+    from dtdo_attitude.parameters import ALL_PARAMETERS
+    assert main(['params']) == 0
+    out = capsys.readouterr().out
+    assert all(name in out for name in ALL_PARAMETERS)
