@@ -1,0 +1,60 @@
+r"""ZYX (yaw-pitch-roll) quaternions and a continuous Euler-angle extraction.
+
+:math:`q = q_z(\psi)\,q_y(\theta)\,q_x(\phi)`. A quaternion has two ZYX
+solutions, :math:`(\phi, \theta, \psi)` and
+:math:`(\phi + \pi, \pi - \theta, \psi + \pi)`, each defined up to
+:math:`2\pi`; :func:`euler_nearest` returns the one nearest a prediction, so
+a pitch that passes :math:`\pm\pi/2` (the paper's reference reaches 2.0 rad)
+stays continuous. At the singularity itself only :math:`\phi \mp \psi` is
+defined; the split keeps the prediction's.
+"""
+
+import math
+
+_TWO_PI = 2.0 * math.pi
+
+
+def quaternion_from_euler(roll, pitch, yaw):
+    """Return ``(x, y, z, w)`` of the ZYX rotation (rad)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (sr * cp * cy - cr * sp * sy,
+            cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy,
+            cr * cp * cy + sr * sp * sy)
+
+
+def _wrap_near(angle, target):
+    return angle + _TWO_PI * round((target - angle) / _TWO_PI)
+
+
+def euler_nearest(q, prediction=(0.0, 0.0, 0.0)):
+    """Return the ZYX Euler angles of unit quaternion ``q = (x, y, z, w)`` nearest ``prediction``.
+
+    The caller normalizes ``q``. Both ZYX solutions and their 2π wraps are
+    considered; the one with the smallest squared distance wins.
+    """
+    x, y, z, w = q
+    pr, pp, py = prediction
+    s = 2.0 * (w * y - z * x)
+    s = 1.0 if s > 1.0 else (-1.0 if s < -1.0 else s)
+    pitch = math.asin(s)
+    if 1.0 - abs(s) < 1e-12:
+        # Gimbal lock: only roll - yaw (pitch = +pi/2) or roll + yaw (-pi/2) is defined.
+        sign = 1.0 if s > 0 else -1.0
+        combo = 2.0 * math.atan2(x, w)
+        target = pr - sign * py
+        combo = _wrap_near(combo, target)
+        delta = combo - target
+        pitch = _wrap_near(pitch, pp)
+        return (pr + 0.5 * delta, pitch, py - sign * 0.5 * delta)
+    roll = math.atan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    yaw = math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    best, best_d = None, math.inf
+    for r, p, yw in ((roll, pitch, yaw), (roll + math.pi, math.pi - pitch, yaw + math.pi)):
+        cand = (_wrap_near(r, pr), _wrap_near(p, pp), _wrap_near(yw, py))
+        d = (cand[0] - pr) ** 2 + (cand[1] - pp) ** 2 + (cand[2] - py) ** 2
+        if d < best_d:
+            best, best_d = cand, d
+    return best
