@@ -1,4 +1,5 @@
-r"""ZYX (yaw-pitch-roll) quaternions and a continuous Euler-angle extraction.
+r"""
+ZYX (yaw-pitch-roll) quaternions and a continuous Euler-angle extraction.
 
 :math:`q = q_z(\psi)\,q_y(\theta)\,q_x(\phi)`. A quaternion has two ZYX
 solutions, :math:`(\phi, \theta, \psi)` and
@@ -30,7 +31,8 @@ def _wrap_near(angle, target):
 
 
 def euler_nearest(q, prediction=(0.0, 0.0, 0.0)):
-    """Return the ZYX Euler angles of unit quaternion ``q = (x, y, z, w)`` nearest ``prediction``.
+    """
+    Return the ZYX Euler angles of unit quaternion ``q = (x, y, z, w)`` nearest ``prediction``.
 
     The caller normalizes ``q``. Both ZYX solutions and their 2π wraps are
     considered; the one with the smallest squared distance wins.

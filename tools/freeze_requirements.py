@@ -1,4 +1,5 @@
-"""Regenerate requirements.txt from the venv: every distribution pinned.
+"""
+Regenerate requirements.txt from the venv: every distribution pinned.
 
 The ROS wheels ship ``*.egg-info`` metadata stubs for the packages they carry
 (``rclpy``, ``std_msgs``, ...); those are not PyPI distributions and are left

@@ -1,0 +1,213 @@
+"""Lifecycle node ``dtdo_controller``: the DTDO + backstepping law on a 10 ms steady timer."""
+
+import time
+from collections import deque
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from sensor_msgs.msg import Imu
+
+from . import messages as m
+from .defaults import DEFAULT_A1, DEFAULT_ZETA
+from .params import changes_of, declare, read
+from ..controller import DtdoController
+from ..exceptions import StateError
+from ..parameters import CONTROLLER_PARAMETERS, ParamSpec
+from ..runtime import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, build_core, \
+    check_change
+
+NODE_PARAMETERS = (
+    ParamSpec('autostart', 'bool', True, 'configure and activate at start (ros2 run flies)'),
+    ParamSpec('state_timeout', 'float', 0.05, 'imu older than this -> zero torque (s)', 1e-3, 10.),
+    ParamSpec('reference_timeout', 'float', 0.2, 'reference older than this -> zero torque (s)',
+              1e-3, 100.0),
+    ParamSpec('max_rate', 'float', 50.0, 'imu rates above this are dropped (rad/s)', 0.1, 1e4),
+    ParamSpec('stability_check.plant', 'str', 'zoh',
+              'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
+              choices=('zoh', 'euler')),
+    ParamSpec('stability_check.delay', 'float', 0.2,
+              'input delay assumed when validating gains (units of T0)', 0.0, 10.0),
+)
+ROS_DEFAULTS = {'a1': DEFAULT_A1, 'zeta': DEFAULT_ZETA, 'discretization': 'zoh'}
+
+
+class ControllerNode(LifecycleNode):
+    """Subscribe ``imu`` and ``attitude_reference``; publish ``torque_command`` every tick."""
+
+    def __init__(self, **kwargs):
+        super().__init__('dtdo_controller', **kwargs)
+        self.values = declare(self, CONTROLLER_PARAMETERS, ROS_DEFAULTS)
+        self.opts = declare(self, NODE_PARAMETERS, read_only=('autostart',))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._timer = self._pending = None
+        self.active = False
+        self.latencies, self.cpu = deque(maxlen=6000), deque(maxlen=6000)
+        if self.opts['autostart']:
+            self.trigger_configure()
+            self.trigger_activate()
+
+    def _now(self):
+        return self._steady.now().nanoseconds * 1e-9
+
+    # Lifecycle ------------------------------------------------------------------------
+    def on_configure(self, state):
+        """Build the core and the ROS entities."""
+        model, gains = build_core(self.values)
+        self.controller = DtdoController(model, gains)
+        self.gate, self.refs = ImuGate(self.opts['max_rate']), ReferenceBuffer()
+        self.supervisor = LoopSupervisor(self.opts['state_timeout'],
+                                         self.opts['reference_timeout'])
+        self.monitor = TickMonitor(model.sample_period)
+        self.state = self.state_rx = self.ref_rx = self.imu_stamp = None
+        self._last_diag, self._last_log = -1e9, -1e9
+        self.pub_torque = self.create_lifecycle_publisher(WrenchStamped, 'torque_command',
+                                                          m.RELIABLE_QOS)
+        self.pub_est = self.create_lifecycle_publisher(
+            Vector3Stamped, 'dtdo_controller/disturbance_estimate', m.RELIABLE_QOS)
+        self.pub_err = self.create_lifecycle_publisher(
+            Vector3Stamped, 'dtdo_controller/tracking_error', m.RELIABLE_QOS)
+        self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.sub_imu = self.create_subscription(Imu, 'imu', self._on_imu, m.SENSOR_QOS)
+        self.sub_ref = self.create_subscription(Vector3Stamped, 'attitude_reference',
+                                                self._on_reference, m.RELIABLE_QOS)
+        self._timer = self.create_timer(model.sample_period, self._on_tick, clock=self._steady)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        """Start flying on the next tick (observer fresh)."""
+        self.controller.reset()
+        self.active = True
+        return super().on_activate(state)
+
+    def on_deactivate(self, state):
+        """Stop publishing; a managed stack takes over."""
+        self.pub_torque.publish(m.wrench_stamped(self.get_clock().now().to_msg(), (0, 0, 0)))
+        self.active = False
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        """Destroy the ROS entities."""
+        self.destroy_timer(self._timer)
+        for sub in (self.sub_imu, self.sub_ref):
+            self.destroy_subscription(sub)
+        for pub in (self.pub_torque, self.pub_est, self.pub_err, self.pub_diag):
+            self.destroy_lifecycle_publisher(pub)
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        """Leave with zero torque."""
+        self.active = False
+        return TransitionCallbackReturn.SUCCESS
+
+    # Callbacks: conversions only -------------------------------------------------------
+    def _on_imu(self, msg):
+        quat, rates = m.imu_fields(msg)
+        state = self.gate.accept(quat, rates, m.stamp_seconds(msg.header.stamp))
+        if state is not None:
+            self.state, self.state_rx, self.imu_stamp = state, self._now(), msg.header.stamp
+
+    def _on_reference(self, msg):
+        if self.refs.add(m.stamp_seconds(msg.header.stamp), m.vector3_values(msg)):
+            self.ref_rx = self._now()
+
+    def _on_set_parameters(self, params):
+        changes = changes_of(params, CONTROLLER_PARAMETERS)
+        if changes:
+            ok, reason, model, gains = check_change(
+                self.values, changes, self.opts['stability_check.plant'],
+                self.opts['stability_check.delay'])
+            if not ok:
+                return SetParametersResult(successful=False, reason=reason)
+            self._pending = (model, gains)
+        return SetParametersResult(successful=True)
+
+    def _apply_pending(self):
+        model, gains = self._pending
+        self._pending = None
+        self.values = read(self, CONTROLLER_PARAMETERS)
+        self.opts = read(self, NODE_PARAMETERS)
+        if model != self.controller.model:
+            self.controller = DtdoController(model, gains)  # new model: observer restarts
+            if model.sample_period != self.monitor.period:
+                self.destroy_timer(self._timer)
+                self._timer = self.create_timer(model.sample_period, self._on_tick,
+                                                clock=self._steady)
+                self.monitor = TickMonitor(model.sample_period)
+        else:
+            self.controller.set_gains(gains)  # observer memory kept
+
+    def _on_tick(self):
+        cpu0, now = time.thread_time(), self._now()
+        self.monitor.tick(now)
+        if not self.active:
+            return
+        if self._pending is not None:
+            self._apply_pending()
+        ros_now = self.get_clock().now()
+        stamp = ros_now.to_msg()
+        fly, reason, reset = self.supervisor.decide(now, self.state_rx, self.ref_rx)
+        torque = (0.0, 0.0, 0.0)
+        if fly:
+            if reset:
+                self.controller.reset()
+                self.get_logger().info('inputs fresh again: observer reset, flying')
+            t0 = self.controller.model.sample_period
+            try:
+                u = self.controller.update(self.state,
+                                           self.refs.preview(ros_now.nanoseconds * 1e-9, t0))
+                torque = self.controller.model.torque(u)
+            except StateError as exc:  # cannot happen after the gates; never crash the loop
+                reason = str(exc)
+        self.pub_torque.publish(m.wrench_stamped(stamp, torque))
+        if reason is not None and now - self._last_log > 1.0:
+            self._last_log = now
+            self.get_logger().error(f'zero torque: {reason}')
+        if fly and reason is None:
+            st = self.controller.status
+            self.pub_est.publish(m.vector3_stamped(stamp, st.d2_hat_command))
+            self.pub_err.publish(m.vector3_stamped(stamp, st.tracking_error))
+            self.latencies.append(ros_now.nanoseconds * 1e-9 - m.stamp_seconds(self.imu_stamp))
+        if now - self._last_diag >= 1.0:
+            self._last_diag = now
+            self._publish_diagnostics(stamp, reason)
+        self.cpu.append(time.thread_time() - cpu0)
+
+    def _publish_diagnostics(self, stamp, reason):
+        p50, p99, pmax = self.monitor.percentiles()
+        level = 'ERROR' if reason else ('WARN' if self.monitor.missed else 'OK')
+        values = {'ticks': self.monitor.ticks, 'missed_ticks': self.monitor.missed,
+                  'period_p50_ms': _ms(p50), 'period_p99_ms': _ms(p99),
+                  'period_max_ms': _ms(pmax), 'imu_accepted': self.gate.accepted,
+                  'imu_dropped': sum(self.gate.dropped.values()),
+                  'reference_dropped': sum(self.refs.dropped.values()),
+                  'stale_events': self.supervisor.faults,
+                  'discretization': self.controller.gains.discretization,
+                  **{f'imu_dropped.{k}': v for k, v in self.gate.dropped.items()}}
+        self.pub_diag.publish(m.diagnostics(stamp, 'dtdo_controller: control loop', level,
+                                            reason or 'flying', values))
+
+
+def _ms(value):
+    return 'n/a' if value is None else f'{1e3 * value:.3f}'
+
+
+def main(args=None):
+    """Run ``dtdo_controller`` until shut down."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ControllerNode()
+        rclpy.spin(node, executor=EventsExecutor())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,82 @@
+"""Message conversions and QoS profiles of the interface contract (DESIGN.md §3)."""
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import Imu
+
+from ..euler import quaternion_from_euler
+
+SENSOR_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        history=HistoryPolicy.KEEP_LAST)
+RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                          history=HistoryPolicy.KEEP_LAST)
+FRAME = 'base_link'
+
+
+def stamp_seconds(stamp):
+    """Return a builtin_interfaces/Time as float seconds."""
+    return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def vector3_stamped(stamp, values, frame=FRAME):
+    """Return a Vector3Stamped of three floats."""
+    msg = Vector3Stamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame
+    msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in values)
+    return msg
+
+
+def vector3_values(msg):
+    """Return (x, y, z) of a Vector3Stamped."""
+    return (msg.vector.x, msg.vector.y, msg.vector.z)
+
+
+def wrench_stamped(stamp, torque):
+    """Return the torque command (force zero, frame base_link)."""
+    msg = WrenchStamped()
+    msg.header.stamp = stamp
+    msg.header.frame_id = FRAME
+    msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = (float(v) for v in torque)
+    return msg
+
+
+def wrench_torque(msg):
+    """Return the torque of a WrenchStamped."""
+    t = msg.wrench.torque
+    return (t.x, t.y, t.z)
+
+
+def imu_message(stamp, attitude, rates):
+    """Return an Imu with the ZYX quaternion of ``attitude`` and body ``rates``."""
+    msg = Imu()
+    msg.header.stamp = stamp
+    msg.header.frame_id = FRAME
+    q = quaternion_from_euler(*attitude)
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
+    msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = \
+        (float(v) for v in rates)
+    msg.linear_acceleration_covariance[0] = -1.0  # no accelerometer data
+    return msg
+
+
+def imu_fields(msg):
+    """Return ((x, y, z, w), (p, q, r)) of an Imu."""
+    o, w = msg.orientation, msg.angular_velocity
+    return (o.x, o.y, o.z, o.w), (w.x, w.y, w.z)
+
+
+LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+          'ERROR': DiagnosticStatus.ERROR}
+
+
+def diagnostics(stamp, name, level, message, values):
+    """Return a DiagnosticArray with one status; ``values`` a mapping of key -> value."""
+    status = DiagnosticStatus(level=LEVELS[level], name=name, message=message,
+                              hardware_id='dtdo_attitude')
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in values.items()]
+    arr = DiagnosticArray()
+    arr.header.stamp = stamp
+    arr.status = [status]
+    return arr

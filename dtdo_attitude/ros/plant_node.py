@@ -1,0 +1,210 @@
+"""
+Node ``quad_plant_sim``: the continuous plant in real time, standing in for the vehicle.
+
+``mode: realtime`` integrates the core's RK4 plant on a 1 kHz steady timer
+with the last torque held; ``mode: paper`` steps the paper's Euler model once
+per received command, to reproduce the paper through the ROS loop.
+"""
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from sensor_msgs.msg import Imu
+from std_srvs.srv import SetBool, Trigger
+
+from . import messages as m
+from .params import changes_of, declare, read
+from ..disturbances import NoDisturbance, NoFault
+from ..exceptions import DtdoError
+from ..parameters import ALL_PARAMETERS, ParamSpec
+from ..plant import ContinuousPlant, EulerPlant
+from ..scenario import from_values
+
+_SHARED = ('sample_period', 'model.arm_length', 'model.ixx', 'model.iyy', 'model.izz',
+           'model.drag_coefficient', 'integration_step', 'disturbance.enabled', 'disturbance.d1',
+           'disturbance.d2', 'disturbance.amplitudes', 'disturbance.omegas',
+           'disturbance.step', 'fault.type', 'fault.magnitude', 'fault.axes',
+           'fault.onset_time', 'fault.time_constant', 'noise.angle_std', 'noise.rate_std',
+           'seed', 'initial.attitude', 'initial.rates')
+PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _SHARED) + (
+    ParamSpec('mode', 'str', 'realtime', 'realtime (continuous RK4, 1 kHz) or paper (Euler model '
+              'stepped once per command)', choices=('realtime', 'paper')),
+    ParamSpec('physics_rate', 'float', 1000.0, 'physics timer rate (Hz)', 1.0, 10000.0),
+    ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), at most physics_rate',
+              1.0, 10000.0),
+    ParamSpec('truth_rate', 'float', 100.0, 'true attitude/disturbance publish rate (Hz)',
+              1.0, 10000.0),
+)
+PLANT_DEFAULTS = {'fault.onset_time': -1.0, 'disturbance.enabled': True}
+
+
+class PlantNode(Node):
+    """Publish ``imu`` and the truth; take ``torque_command``; serve fault services."""
+
+    def __init__(self, **kwargs):
+        super().__init__('quad_plant_sim', **kwargs)
+        self.values = declare(self, PLANT_PARAMETERS, PLANT_DEFAULTS, read_only=('mode',))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.scenario = self._scenario(self.values)
+        self.paper = self.values['mode'] == 'paper'
+        model = self.scenario.plant_model()
+        self.plant = EulerPlant(model) if self.paper else \
+            ContinuousPlant(model, max_step=self.values['integration_step'])
+        self.noise = self.scenario.make_noise()
+        self.u, self.commands, self.dropped, self.fault_stamp = (0.0, 0.0, 0.0), 0, 0, None
+        self.pub_imu = self.create_publisher(Imu, 'imu', m.SENSOR_QOS)
+        self.pub_att = self.create_publisher(Vector3Stamped, 'quad_plant_sim/attitude',
+                                             m.RELIABLE_QOS)
+        self.pub_dist = self.create_publisher(Vector3Stamped, 'quad_plant_sim/true_disturbance',
+                                              m.RELIABLE_QOS)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.create_subscription(WrenchStamped, 'torque_command', self._on_command,
+                                 m.RELIABLE_QOS)
+        self.create_service(Trigger, 'quad_plant_sim/inject_fault', self._inject)
+        self.create_service(Trigger, 'quad_plant_sim/clear_fault', self._clear)
+        self.create_service(SetBool, 'quad_plant_sim/enable_disturbance', self._enable)
+        self.create_service(Trigger, 'quad_plant_sim/reset', self._reset)
+        self._reset(None, Trigger.Response())
+        rate = self.values['physics_rate']
+        self._imu_every = max(1, round(rate / self.values['imu_rate']))
+        self._truth_every = max(1, round(rate / self.values['truth_rate']))
+        period = self.scenario.model.sample_period if self.paper else 1.0 / rate
+        self.create_timer(period, self._on_physics, clock=self._steady)
+        self.create_timer(1.0, self._on_diagnostics, clock=self._steady)
+
+    @staticmethod
+    def _scenario(values):
+        known = {k: v for k, v in values.items() if k in ALL_PARAMETERS}
+        return from_values({**known, 'plant': 'continuous', 'duration': 0.0})
+
+    def _now(self):
+        return self._steady.now().nanoseconds * 1e-9
+
+    def _publish(self, truth=True):
+        stamp = self.get_clock().now().to_msg()
+        st = self.plant.state
+        da, dr = self.noise.sample()
+        self.pub_imu.publish(m.imu_message(
+            stamp, [st.attitude[j] + da[j] for j in range(3)],
+            [st.rates[j] + dr[j] for j in range(3)]))
+        if truth:
+            self.pub_att.publish(m.vector3_stamped(stamp, st.attitude))
+            self.pub_dist.publish(m.vector3_stamped(stamp, self.plant.last_disturbance))
+
+    def _watch_fault(self):
+        onset = getattr(self.plant.fault, 'onset', None)
+        if self.fault_stamp is None and onset is not None and self.plant.time >= onset:
+            self.fault_stamp = self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_physics(self):
+        if self.paper:  # heartbeat until commands flow; each command publishes its own state
+            if self._now() - self._last_step > 2.0 * self.scenario.model.sample_period:
+                self._publish()
+            return
+        now = self._now()
+        dt, self._last_step = min(now - self._last_step, 0.05), now
+        if dt > 0.0:
+            self.plant.advance(self.u, dt)
+        self._watch_fault()
+        self._ticks += 1
+        if self._ticks % self._imu_every == 0:
+            self._publish(truth=self._ticks % self._truth_every == 0)
+
+    def _on_command(self, msg):
+        torque = m.wrench_torque(msg)
+        try:
+            u = self.plant.model.command_from_torque(torque)
+            if not all(abs(v) < 1e12 for v in u):
+                raise ValueError(torque)
+        except (ValueError, TypeError):
+            self.dropped += 1
+            return
+        self.u, self.commands = u, self.commands + 1
+        if self.paper:
+            self.plant.advance(u)
+            self._last_step = self._now()
+            self._watch_fault()
+            self._publish()
+
+    def _inject(self, request, response):
+        try:
+            spec = self._scenario(read(self, PLANT_PARAMETERS)).fault
+        except DtdoError as exc:
+            response.success, response.message = False, f'fault not injected: {exc}'
+            return response
+        if spec.type == 'none':
+            response.success, response.message = False, 'fault.type is none: nothing to inject'
+            return response
+        spec = type(spec)(spec.type, spec.magnitude, spec.axes, self.plant.time,
+                          spec.time_constant)
+        self.plant.fault = spec.build(self.plant.model.sample_period if self.paper else None)
+        self.fault_stamp = None
+        self._watch_fault()
+        response.success = True
+        response.message = f'{spec.type} fault {list(spec.magnitude)} at t = {self.plant.time:.3f} s'
+        return response
+
+    def _clear(self, request, response):
+        self.plant.fault, self.fault_stamp = NoFault(), None
+        response.success, response.message = True, 'fault cleared'
+        return response
+
+    def _enable(self, request, response):
+        self.plant.disturbance = self.scenario.disturbance if request.data else NoDisturbance()
+        response.success = True
+        response.message = 'disturbance ' + ('enabled' if request.data else 'disabled')
+        return response
+
+    def _reset(self, request, response):
+        self.plant.reset(self.scenario.initial)
+        self.plant.disturbance = self.scenario.disturbance
+        self.plant.fault = self.scenario.fault.build(
+            self.plant.model.sample_period if self.paper else None)
+        self.u, self.fault_stamp, self._ticks, self._last_step = (0.0, 0.0, 0.0), None, 0, \
+            self._now()
+        response.success, response.message = True, 'plant reset to its initial state, t = 0'
+        return response
+
+    def _on_set_parameters(self, params):
+        changes = changes_of(params, PLANT_PARAMETERS)
+        try:
+            scenario = self._scenario({**self.values, **changes})
+        except DtdoError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.values.update(changes)
+        if any(n.startswith('disturbance.') for n in changes):
+            self.plant.disturbance = scenario.disturbance
+        self.scenario = scenario
+        return SetParametersResult(successful=True)
+
+    def _on_diagnostics(self):
+        fault = type(self.plant.fault).__name__
+        values = {'mode': self.values['mode'], 'sim_time': f'{self.plant.time:.3f}',
+                  'commands': self.commands, 'commands_dropped': self.dropped,
+                  'fault': fault, 'fault.onset_stamp': self.fault_stamp or 'n/a',
+                  'disturbance': type(self.plant.disturbance).__name__}
+        self.pub_diag.publish(m.diagnostics(self.get_clock().now().to_msg(),
+                                            'quad_plant_sim: plant', 'OK',
+                                            'fault active' if self.fault_stamp else 'nominal',
+                                            values))
+
+
+def main(args=None):
+    """Run ``quad_plant_sim`` until shut down."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlantNode()
+        rclpy.spin(node, executor=EventsExecutor())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

@@ -1,0 +1,69 @@
+"""Node ``attitude_reference``: the paper's erf profile (default), step, sine or hold."""
+
+import rclpy
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+from . import messages as m
+from .params import changes_of, declare
+from ..exceptions import DtdoError
+from ..parameters import ALL_PARAMETERS, ParamSpec
+from ..references import make_reference
+
+REFERENCE_PARAMETERS = tuple(ALL_PARAMETERS[f'reference.{n}'] for n in
+                             ('type', 'amplitude', 'rate', 'frequency', 'start')) + (
+    ParamSpec('publish_rate', 'float', 100.0, 'publish rate (Hz)', 0.1, 10000.0),)
+
+
+def _build(values):
+    return make_reference(values['reference.type'], values['reference.amplitude'],
+                          values['reference.rate'], values['reference.frequency'],
+                          values['reference.start'])
+
+
+class ReferenceNode(Node):
+    """Publish ``attitude_reference`` with t counted from the node's start."""
+
+    def __init__(self, **kwargs):
+        super().__init__('attitude_reference', **kwargs)
+        self.values = declare(self, REFERENCE_PARAMETERS, read_only=('publish_rate',))
+        self.reference = _build(self.values)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._t0 = self._steady.now().nanoseconds
+        self.pub = self.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
+        self.create_timer(1.0 / self.values['publish_rate'], self._on_timer, clock=self._steady)
+
+    def _on_timer(self):
+        t = (self._steady.now().nanoseconds - self._t0) * 1e-9
+        angles, _ = self.reference.sample(t)
+        self.pub.publish(m.vector3_stamped(self.get_clock().now().to_msg(), angles))
+
+    def _on_set_parameters(self, params):
+        changes = changes_of(params, REFERENCE_PARAMETERS)
+        try:
+            reference = _build({**self.values, **changes})
+        except DtdoError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        self.values.update(changes)
+        self.reference = reference
+        return SetParametersResult(successful=True)
+
+
+def main(args=None):
+    """Run ``attitude_reference`` until shut down."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = ReferenceNode()
+        rclpy.spin(node, executor=EventsExecutor())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

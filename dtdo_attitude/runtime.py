@@ -1,0 +1,247 @@
+"""
+ROS-free pieces of the live control loop, so the nodes only convert messages.
+
+- :class:`ImuGate` checks an Imu sample and extracts continuous Euler angles.
+- :class:`ReferenceBuffer` turns a stamped reference stream into the preview
+  X1d(k), X1d(k+1), X1d(k+2) the law needs.
+- :class:`TickMonitor` measures timer periods and missed ticks.
+- :class:`LoopSupervisor` decides, each tick, whether the law may fly.
+- :func:`check_change` validates a parameter change with the stability analysis.
+"""
+
+import math
+from collections import Counter, deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .controller import DtdoGains
+from .euler import euler_nearest
+from .exceptions import DtdoError
+from .model import QuadModel
+from .parameters import CONTROLLER_PARAMETERS
+from .stability import analyze
+from .types import ZERO3, AttitudeState, ReferencePreview
+
+
+class ImuGate:
+    """
+    Validate Imu samples and track a continuous ZYX attitude.
+
+    Parameters
+    ----------
+    max_rate : float
+        Rates above this (rad/s) are rejected as out of range.
+
+    """
+
+    def __init__(self, max_rate=50.0):
+        self.max_rate = float(max_rate)
+        self.dropped = Counter()
+        self.accepted = 0
+        self.reset()
+
+    def reset(self):
+        """Forget the attitude history (the next sample picks the principal solution)."""
+        self.state = None
+        self.stamp = None
+
+    def accept(self, quaternion, rates, stamp):
+        """
+        Return the new :class:`AttitudeState`, or None (and count why) if rejected.
+
+        ``quaternion`` is (x, y, z, w); ``rates`` rad/s; ``stamp`` in s.
+        """
+        values = (*quaternion, *rates, stamp)
+        if not all(math.isfinite(v) for v in values):
+            self.dropped['non_finite'] += 1
+            return None
+        norm = math.sqrt(sum(v * v for v in quaternion))
+        if not 0.9 < norm < 1.1:
+            self.dropped['bad_quaternion_norm'] += 1
+            return None
+        if max(abs(v) for v in rates) > self.max_rate:
+            self.dropped['rate_out_of_range'] += 1
+            return None
+        q = tuple(v / norm for v in quaternion)
+        if self.state is None:
+            prediction = ZERO3
+        else:
+            dt = min(max(stamp - self.stamp, 0.0), 0.1)
+            prediction = tuple(self.state.attitude[j] + dt * self.state.rates[j]
+                               for j in range(3))
+        attitude = euler_nearest(q, prediction)
+        self.state = AttitudeState(attitude, tuple(float(v) for v in rates))
+        self.stamp = stamp
+        self.accepted += 1
+        return self.state
+
+
+class ReferenceBuffer:
+    """
+    Stamped reference samples -> preview at arbitrary times.
+
+    A quadratic through the last three samples (linear with two, hold with
+    one) is evaluated at t, t + T0, t + 2 T0; its derivative gives the rates.
+    """
+
+    def __init__(self, max_angle=10.0):
+        self.max_angle = float(max_angle)
+        self.samples = deque(maxlen=3)
+        self.dropped = Counter()
+
+    def clear(self):
+        """Drop every sample."""
+        self.samples.clear()
+
+    @property
+    def last_stamp(self):
+        """Stamp of the newest sample (s), or None."""
+        return self.samples[-1][0] if self.samples else None
+
+    def add(self, stamp, angles):
+        """Add a sample; return False (and count why) if it is rejected."""
+        if not all(math.isfinite(v) for v in (stamp, *angles)):
+            self.dropped['non_finite'] += 1
+            return False
+        if max(abs(v) for v in angles) > self.max_angle:
+            self.dropped['angle_out_of_range'] += 1
+            return False
+        if self.samples and stamp <= self.samples[-1][0]:
+            if stamp == self.samples[-1][0]:
+                self.samples[-1] = (stamp, tuple(angles))
+                return True
+            self.samples.clear()  # time went backwards (a restart): start over
+        self.samples.append((float(stamp), tuple(float(v) for v in angles)))
+        return True
+
+    def preview(self, t, period):
+        """Return the :class:`ReferencePreview` at ``t`` (s) for period ``period``."""
+        n = len(self.samples)
+        if n == 0:
+            return None
+        times = [t + i * period for i in range(3)]
+        if n == 1:
+            a = self.samples[0][1]
+            return ReferencePreview((a, a, a))
+        ts = np.array([s[0] for s in self.samples])
+        ys = np.array([s[1] for s in self.samples])
+        tau = np.asarray(times) - ts[-1]
+        if n == 2:
+            slope = (ys[1] - ys[0]) / (ts[1] - ts[0])
+            ang = ys[-1] + np.outer(tau, slope)
+            rate = np.repeat(slope.reshape(1, 3), 3, axis=0)
+        else:
+            # Newton form around the newest sample.
+            t0, t1, t2 = ts
+            d1 = (ys[2] - ys[1]) / (t2 - t1)
+            d0 = (ys[1] - ys[0]) / (t1 - t0)
+            c2 = (d1 - d0) / (t2 - t0)
+            ang = ys[2] + np.outer(tau, d1) + np.outer(tau * (tau + t2 - t1), c2)
+            rate = d1 + np.outer(2.0 * tau + t2 - t1, c2)
+        return ReferencePreview(tuple(map(tuple, ang.tolist())), tuple(map(tuple, rate.tolist())))
+
+
+class TickMonitor:
+    """Timer period statistics and missed ticks (a tick later than 1.5 periods)."""
+
+    def __init__(self, period, keep=6000):
+        self.period = float(period)
+        self.periods = deque(maxlen=keep)
+        self.missed = 0
+        self.ticks = 0
+        self._last = None
+
+    def tick(self, now):
+        """Record a tick at steady time ``now`` (s)."""
+        self.ticks += 1
+        if self._last is not None:
+            dt = now - self._last
+            self.periods.append(dt)
+            if dt > 1.5 * self.period:
+                self.missed += int(round(dt / self.period)) - 1
+        self._last = now
+
+    def percentiles(self):
+        """Return (p50, p99, max) of the recorded periods (s), or Nones."""
+        if not self.periods:
+            return None, None, None
+        p = np.asarray(self.periods)
+        return float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max())
+
+
+@dataclass
+class LoopSupervisor:
+    """
+    Staleness watchdog of the control loop.
+
+    ``decide(now, state_rx, reference_rx)`` returns ``(fly, reason, reset)``:
+    ``fly`` False means publish zero torque; ``reset`` True means the
+    controller must reset its observer before flying again (after a fault).
+    """
+
+    state_timeout: float = 0.05
+    reference_timeout: float = 0.2
+    faulted: bool = False
+    faults: int = 0
+
+    def decide(self, now, state_rx, reference_rx):
+        """Decide for the tick at steady time ``now`` given the last receive times."""
+        reason = None
+        if state_rx is None:
+            reason = 'no imu received yet'
+        elif now - state_rx > self.state_timeout:
+            reason = (f'imu stale: {1e3 * (now - state_rx):.1f} ms > '
+                      f'{1e3 * self.state_timeout:g} ms')
+        elif reference_rx is None:
+            reason = 'no attitude_reference received yet'
+        elif now - reference_rx > self.reference_timeout:
+            reason = (f'attitude_reference stale: {1e3 * (now - reference_rx):.1f} ms > '
+                      f'{1e3 * self.reference_timeout:g} ms')
+        if reason is not None:
+            if not self.faulted:
+                self.faults += 1
+            self.faulted = True
+            return False, reason, False
+        reset = self.faulted
+        self.faulted = False
+        return True, None, reset
+
+
+CONTROLLER_NAMES = tuple(p.name for p in CONTROLLER_PARAMETERS)
+
+
+def build_core(values):
+    """Return ``(QuadModel, DtdoGains)`` from flat controller parameter values."""
+    model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
+                      values['model.izz'], values['model.drag_coefficient'],
+                      values['sample_period'])
+    gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
+                      values['use_observer'], values['discretization'],
+                      values['command_limit'])
+    return model, gains
+
+
+def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0):
+    """
+    Validate a parameter change; return ``(ok, reason, model, gains)``.
+
+    ``current`` holds every controller parameter; ``changes`` the new values.
+    The candidate must build (ranges) and be stable by the analysis at the
+    configured discretization on ``plant_sampling`` with the given delay.
+    """
+    values = dict(current)
+    try:
+        for name, value in changes.items():
+            spec = next(p for p in CONTROLLER_PARAMETERS if p.name == name)
+            values[name] = spec.coerce(value)
+        model, gains = build_core(values)
+    except DtdoError as exc:
+        return False, str(exc), None, None
+    radius = analyze(model, gains, plant_sampling, delay_fraction).spectral_radius
+    if not radius < 1.0:
+        return (False, f'rejected: spectral radius {radius:.3f} >= 1 with discretization '
+                f'{gains.discretization} on the {plant_sampling} plant at delay '
+                f'{delay_fraction:g} T0 (a1={list(gains.a1)}, zeta={list(gains.zeta)})',
+                None, None)
+    return True, f'accepted: spectral radius {radius:.3f}', model, gains
