@@ -27,6 +27,9 @@ setup(
     entry_points={
         'console_scripts': [
             'dtdo = dtdo_attitude.cli:main',
+            'controller = dtdo_attitude.ros.controller_node:main',
+            'quad_plant_sim = dtdo_attitude.ros.plant_node:main',
+            'reference = dtdo_attitude.ros.reference_node:main',
         ],
     },
 )

@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORE = ['model', 'observer', 'controller', 'plant', 'disturbances', 'references', 'stability',
         'simulate', 'scenario', 'metrics', 'parameters', 'cli', 'report', 'ros.defaults']
-EXECUTABLES = ['dtdo']
+EXECUTABLES = ['dtdo', 'controller', 'quad_plant_sim', 'reference']
 
 
 def test_core_imports_without_rclpy():
@@ -56,7 +56,7 @@ def test_colcon_build_installs_executables_where_ros2_run_looks(tmp_path):
                        capture_output=True, text=True, cwd=tmp_path, env=env, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
     lib = tmp_path / 'install' / 'dtdo_attitude' / 'lib' / 'dtdo_attitude'
-    for exe in EXECUTABLES + getattr(sys.modules[__name__], 'ROS_EXECUTABLES', []):
+    for exe in EXECUTABLES:
         assert (lib / exe).is_file(), sorted(os.listdir(lib))
         assert os.access(lib / exe, os.X_OK)
     share = tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'dtdo_attitude'

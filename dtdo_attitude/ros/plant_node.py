@@ -147,7 +147,8 @@ class PlantNode(Node):
         self.fault_stamp = None
         self._watch_fault()
         response.success = True
-        response.message = f'{spec.type} fault {list(spec.magnitude)} at t = {self.plant.time:.3f} s'
+        response.message = (f'{spec.type} fault {list(spec.magnitude)} at '
+                            f't = {self.plant.time:.3f} s')
         return response
 
     def _clear(self, request, response):

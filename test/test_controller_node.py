@@ -1,0 +1,177 @@
+"""In-process tests of ``dtdo_controller`` over real DDS (private context and domain)."""
+
+import math
+import time
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+
+from dtdo_attitude.ros import messages as m
+from dtdo_attitude.ros.controller_node import ControllerNode
+from dtdo_attitude.ros.plant_node import PlantNode
+from dtdo_attitude.ros.reference_node import ReferenceNode
+
+
+def _closed_loop(ros, use_observer, fault_time=4.0, duration=12.0):
+    t0 = time.time()
+    ros.add(PlantNode(context=ros.context,
+                      parameter_overrides=[Parameter('fault.onset_time', value=fault_time)]))
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('use_observer', value=use_observer)]))
+    ros.add(ReferenceNode(context=ros.context))
+    errors = []
+    probe = ros.node('probe')
+    probe.create_subscription(Vector3Stamped, 'dtdo_controller/tracking_error',
+                              lambda msg: errors.append((m.stamp_seconds(msg.header.stamp) - t0,
+                                                         *m.vector3_values(msg))), 100)
+    ros.spin(duration)
+    e = np.array(errors)
+    post = e[e[:, 0] >= fault_time, 1:]
+    assert np.all(np.isfinite(e)) and np.max(np.abs(e[:, 1:])) < 0.5  # bounded
+    return np.sqrt(np.mean(post ** 2, axis=0)), ctrl
+
+
+@pytest.fixture(scope='module')
+def loop_rms():
+    from conftest import RosHarness
+    out = {}
+    for obs in (True, False):
+        h = RosHarness()
+        try:
+            out[obs] = _closed_loop(h, obs)[0]
+        finally:
+            h.close()
+    return out
+
+
+def test_closed_loop_through_topics_meets_post_fault_accuracy(loop_rms):
+    assert np.all(loop_rms[True] <= 5e-4), loop_rms[True]
+
+
+def test_observer_is_at_least_20x_better_through_topics(loop_rms):
+    ratio = loop_rms[False] / loop_rms[True]
+    assert np.all(ratio >= 20.0), ratio
+
+
+class _Feeder:
+    """Publish a fixed Imu and reference, with switches for staleness and bad samples."""
+
+    def __init__(self, ros, attitude=(0.05, -0.02, 0.01)):
+        self.node = ros.node('feeder')
+        self.pub_imu = self.node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
+        self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
+                                                  m.RELIABLE_QOS)
+        self.attitude, self.imu_on, self.bad = attitude, True, None
+        self.torques = []
+        self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
+                                      self.torques.append((time.monotonic(),
+                                                           m.wrench_torque(msg))), 100)
+        self.node.create_timer(0.002, self._imu)
+        self.node.create_timer(0.01, self._ref)
+
+    def _imu(self):
+        if not self.imu_on:
+            return
+        msg = m.imu_message(self.node.get_clock().now().to_msg(), self.attitude, (0, 0, 0))
+        if self.bad is not None:
+            self.bad(msg)
+            self.bad = None
+        self.pub_imu.publish(msg)
+        self.last_imu = time.monotonic()
+
+    def _ref(self):
+        self.pub_ref.publish(m.vector3_stamped(self.node.get_clock().now().to_msg(), (0, 0, 0)))
+
+
+def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = _Feeder(ros)
+    ros.spin(1.0)
+    assert feed.torques and np.any(np.abs(feed.torques[-1][1]) > 1e-6)
+    feed.imu_on = False
+    stop = feed.last_imu
+    ros.spin(0.3)
+    zero = [t for t, tq in feed.torques if t > stop and tq == (0.0, 0.0, 0.0)]
+    assert zero, 'no zero torque after the imu stopped'
+    assert zero[0] - stop <= 0.05 + 2 * 0.01 + 0.005
+    assert ctrl.supervisor.faulted
+    feed.imu_on = True
+    n = len(feed.torques)
+    ros.spin(0.5)
+    assert not ctrl.supervisor.faulted
+    assert np.any(np.abs(feed.torques[-1][1]) > 1e-6) and len(feed.torques) > n
+
+
+@pytest.mark.parametrize('corrupt,reason', [
+    (lambda msg: setattr(msg.angular_velocity, 'y', math.nan), 'non_finite'),
+    (lambda msg: setattr(msg.orientation, 'w', math.inf), 'non_finite'),
+    (lambda msg: [setattr(msg.orientation, a, 0.0) for a in 'xyzw'], 'bad_quaternion_norm'),
+    (lambda msg: setattr(msg.angular_velocity, 'x', 1e3), 'rate_out_of_range'),
+])
+def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, reason):
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('use_observer', value=False)]))
+    feed = _Feeder(ros)
+    ros.spin(1.0)
+    steady = feed.torques[-1][1]
+    for _ in range(5):
+        feed.bad = corrupt
+        ros.spin(0.05)
+    ros.spin(0.2)
+    assert ctrl.gate.dropped[reason] == 5
+    after = np.array([tq for t, tq in feed.torques[-20:]])
+    assert np.all(np.isfinite(after))
+    assert np.max(np.abs(after - np.array(steady))) < 1e-9
+
+
+def _set(ros, name, values, kind=ParameterType.PARAMETER_DOUBLE_ARRAY):
+    client = ros.nodes[-1].create_client(SetParameters, 'dtdo_controller/set_parameters')
+    value = ParameterValue(type=kind)
+    if kind == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        value.double_array_value = values
+    elif kind == ParameterType.PARAMETER_STRING:
+        value.string_value = values
+    return ros.call(client, SetParameters.Request(
+        parameters=[ParameterMsg(name=name, value=value)])).results[0]
+
+
+def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applied(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = _Feeder(ros)
+    ros.node('param_client')
+    ros.spin(0.5)
+    result = _set(ros, 'zeta', [0.2, 0.2, 0.2])  # paper zeta: margin 0.08 T0 < 0.2 T0
+    assert not result.successful
+    assert 'spectral radius' in result.reason and '>= 1' in result.reason
+    assert list(ctrl.get_parameter('zeta').value) == [-0.7, -0.7, -0.7]
+    bad = _set(ros, 'discretization', 'tustin', ParameterType.PARAMETER_STRING)
+    assert not bad.successful and 'discretization: expected one of euler, zoh' in bad.reason
+    memory = ctrl.controller.observer.memory
+    ok = _set(ros, 'a1', [-0.6, -0.6, -0.6])
+    assert ok.successful
+    ros.spin(0.1)
+    assert ctrl.controller.gains.a1 == (-0.6, -0.6, -0.6)
+    assert ctrl.controller.observer.primed and memory is not None  # not reset
+    assert feed.torques[-1][1] != (0.0, 0.0, 0.0)
+
+
+def test_lifecycle_without_autostart_waits_for_activation(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('autostart', value=False)]))
+    feed = _Feeder(ros)
+    ros.spin(0.3)
+    assert not feed.torques
+    ctrl.trigger_configure()
+    ctrl.trigger_activate()
+    ros.spin(0.5)
+    assert feed.torques
+    ctrl.trigger_deactivate()
+    n = len(feed.torques)
+    ros.spin(0.3)
+    assert len(feed.torques) <= n + 3  # what was in flight, then the final zero
+    assert feed.torques[-1][1] == (0.0, 0.0, 0.0)
