@@ -1,0 +1,125 @@
+"""In-process tests of ``quad_plant_sim`` over real DDS: services, faults, paper mode."""
+
+import time
+
+import numpy as np
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+from std_srvs.srv import SetBool, Trigger
+
+from dtdo_attitude.ros import messages as m
+from dtdo_attitude.ros.controller_node import ControllerNode
+from dtdo_attitude.ros.plant_node import PlantNode
+from dtdo_attitude.ros.reference_node import ReferenceNode
+
+HOLD = [Parameter('reference.type', value='hold'),
+        Parameter('reference.amplitude', value=[0.1, -0.1, 0.05])]
+
+
+def _recorder(ros, topic, kind=Vector3Stamped):
+    out = []
+    ros.nodes[-1].create_subscription(
+        kind, topic, lambda msg: out.append((time.monotonic(), msg)),
+        m.SENSOR_QOS if kind is Imu else 100)
+    return out
+
+
+def test_injected_step_fault_is_tracked_within_10_percent_in_under_200_ms(ros):
+    ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('fault.time_constant', value=0.0), Parameter('fault.magnitude',
+                                                               value=[2.0, -1.5, 0.5]),
+        Parameter('disturbance.enabled', value=False)]))
+    ros.add(ControllerNode(context=ros.context))
+    ros.add(ReferenceNode(context=ros.context, parameter_overrides=HOLD))
+    ros.node('probe')
+    est = _recorder(ros, 'dtdo_controller/disturbance_estimate')
+    ros.spin(1.0)
+    assert np.max(np.abs([m.vector3_values(e) for _, e in est[-20:]])) < 1e-3
+    client = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/inject_fault')
+    t_inject = time.monotonic()
+    resp = ros.call(client, Trigger.Request())
+    assert resp.success and 'additive fault [2.0, -1.5, 0.5]' in resp.message
+    ros.spin(1.0)
+    final = np.array([2.0, -1.5, 0.5])
+    values = np.array([m.vector3_values(e) for _, e in est])
+    times = np.array([t for t, _ in est])
+    inside = np.all(np.abs(values - final) <= 0.1 * np.abs(final), axis=1)
+    after = times > t_inject
+    first = next(i for i in np.flatnonzero(after) if inside[i:].all())
+    assert times[first] - t_inject < 0.2
+    clear = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/clear_fault')
+    assert ros.call(clear, Trigger.Request()).success
+    ros.spin(0.5)
+    assert np.max(np.abs(m.vector3_values(est[-1][1]))) < 0.05
+
+
+def test_bad_requests_and_parameters_fail_with_a_reason_and_the_plant_keeps_running(ros):
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('fault.type', value='none')]))
+    ros.node('probe')
+    imu = _recorder(ros, 'imu', Imu)
+    inject = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/inject_fault')
+    resp = ros.call(inject, Trigger.Request())
+    assert not resp.success and 'fault.type is none' in resp.message
+    setp = ros.nodes[-1].create_client(SetParameters, 'quad_plant_sim/set_parameters')
+
+    def set_param(name, **value):
+        v = ParameterValue(**value)
+        return ros.call(setp, SetParameters.Request(
+            parameters=[ParameterMsg(name=name, value=v)])).results[0]
+
+    r = set_param('fault.type', type=ParameterType.PARAMETER_STRING, string_value='melted')
+    assert not r.successful and 'fault.type: expected one of' in r.reason
+    r = set_param('model.ixx', type=ParameterType.PARAMETER_DOUBLE, double_value=-1.0)
+    assert not r.successful
+    r = set_param('fault.type', type=ParameterType.PARAMETER_STRING,
+                  string_value='loss_of_effectiveness')
+    assert not r.successful and 'fractions in [0, 1]' in r.reason  # magnitude is 5, 5, 5
+    r = set_param('fault.magnitude', type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                  double_array_value=[0.5, 0.0, 0.0])
+    assert r.successful
+    r = set_param('fault.type', type=ParameterType.PARAMETER_STRING,
+                  string_value='loss_of_effectiveness')
+    assert r.successful
+    assert ros.call(inject, Trigger.Request()).success
+    assert type(plant.plant.fault).__name__ == 'LossOfEffectiveness'
+    n = len(imu)
+    ros.spin(0.3)
+    assert len(imu) > n + 100  # ~1 kHz, still running
+
+
+def test_reset_and_disturbance_switch(ros):
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('initial.attitude', value=[0.2, 0.0, 0.0])]))
+    ros.node('probe')
+    ros.spin(0.3)
+    assert plant.plant.time > 0.2
+    off = ros.nodes[-1].create_client(SetBool, 'quad_plant_sim/enable_disturbance')
+    assert ros.call(off, SetBool.Request(data=False)).message == 'disturbance disabled'
+    assert type(plant.plant.disturbance).__name__ == 'NoDisturbance'
+    reset = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/reset')
+    assert ros.call(reset, Trigger.Request()).success
+    assert plant.plant.time < 0.05
+    assert plant.plant.state.attitude[0] == 0.2 or abs(plant.plant.state.attitude[0] - 0.2) < 1e-3
+
+
+def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
+    t0 = time.time()
+    ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('mode', value='paper'), Parameter('fault.onset_time', value=2.0)]))
+    ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('a1', value=[0.02] * 3), Parameter('zeta', value=[0.2] * 3),
+        Parameter('discretization', value='euler'),
+        Parameter('stability_check.plant', value='euler'),
+        Parameter('stability_check.delay', value=0.0)]))
+    ros.add(ReferenceNode(context=ros.context))
+    ros.node('probe')
+    err = _recorder(ros, 'dtdo_controller/tracking_error')
+    ros.spin(6.0)
+    e = np.array([(m.stamp_seconds(x.header.stamp) - t0, *m.vector3_values(x)) for _, x in err])
+    post = e[e[:, 0] > 3.0, 1:]
+    assert np.all(np.isfinite(post)) and len(post) > 200
+    assert np.max(np.sqrt(np.mean(post ** 2, axis=0))) < 2e-4

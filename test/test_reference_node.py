@@ -1,0 +1,39 @@
+"""In-process test of ``attitude_reference`` over real DDS."""
+
+import math
+import time
+
+import numpy as np
+from geometry_msgs.msg import Vector3Stamped
+from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
+from dtdo_attitude.ros import messages as m
+from dtdo_attitude.ros.reference_node import ReferenceNode
+
+
+def test_publishes_the_paper_erf_profile_at_100_hz_and_validates_changes(ros):
+    node = ros.add(ReferenceNode(context=ros.context))
+    start = time.monotonic()
+    probe = ros.node('probe')
+    got = []
+    probe.create_subscription(Vector3Stamped, 'attitude_reference',
+                              lambda msg: got.append((time.monotonic(), m.vector3_values(msg))),
+                              m.RELIABLE_QOS)
+    ros.spin(1.5)
+    rate = (len(got) - 1) / (got[-1][0] - got[0][0])
+    assert 90 < rate < 110
+    t, v = got[-1]
+    expect = 2.0 * math.erf(0.3 * (t - start))
+    assert v[1] == np.clip(v[1], expect - 0.01, expect + 0.01) and v[2] == 0.0
+    client = probe.create_client(SetParameters, 'attitude_reference/set_parameters')
+    bad = ros.call(client, SetParameters.Request(parameters=[ParameterMsg(
+        name='reference.type', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                    string_value='square'))])).results[0]
+    assert not bad.successful and 'reference.type: expected one of' in bad.reason
+    ok = ros.call(client, SetParameters.Request(parameters=[ParameterMsg(
+        name='reference.type', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
+                                                    string_value='hold'))])).results[0]
+    assert ok.successful
+    ros.spin(0.3)
+    assert got[-1][1] == (1.5, 2.0, 0.0) and type(node.reference).__name__ == 'HoldReference'

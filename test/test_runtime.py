@@ -1,0 +1,77 @@
+"""Tests of the ROS-free live-loop pieces (gates, reference preview, supervisor, checks)."""
+
+import math
+
+import pytest
+
+from dtdo_attitude.euler import quaternion_from_euler
+from dtdo_attitude.parameters import CONTROLLER_PARAMETERS
+from dtdo_attitude.references import ErfReference
+from dtdo_attitude.runtime import (ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor,
+                                   check_change)
+
+
+def test_reference_buffer_previews_the_paper_profile_to_micro_radians():
+    ref, buf = ErfReference(), ReferenceBuffer()
+    for k in range(300):
+        buf.add(k * 0.01, ref.sample(k * 0.01)[0])
+    t = 2.995  # between the last sample and the next: extrapolate 5, 15, 25 ms
+    p = buf.preview(t, 0.01)
+    for i in range(3):
+        a, r = ref.sample(t + 0.01 * i)
+        assert p.angles[i] == pytest.approx(a, abs=2e-6)
+        assert p.rates[i] == pytest.approx(r, abs=2e-4)
+
+
+def test_reference_buffer_rejects_bad_samples_and_restarts_on_time_reversal():
+    buf = ReferenceBuffer()
+    assert not buf.add(0.0, (math.nan, 0, 0))
+    assert not buf.add(0.0, (20.0, 0, 0))
+    assert buf.dropped == {'non_finite': 1, 'angle_out_of_range': 1}
+    assert buf.preview(0.0, 0.01) is None
+    buf.add(1.0, (0.1, 0, 0))
+    buf.add(2.0, (0.2, 0, 0))
+    buf.add(0.5, (0.3, 0, 0))  # the publisher restarted
+    assert len(buf.samples) == 1 and buf.preview(0.6, 0.01).angles[0] == (0.3, 0, 0)
+
+
+def test_imu_gate_normalizes_and_counts():
+    gate = ImuGate(max_rate=10.0)
+    q = tuple(1.01 * v for v in quaternion_from_euler(0.1, 0.2, 0.3))
+    s = gate.accept(q, (0.0, 0.0, 0.0), 0.0)
+    assert s.attitude == pytest.approx((0.1, 0.2, 0.3))
+    assert gate.accept((0, 0, 0, 0), (0, 0, 0), 0.001) is None
+    assert gate.accept(q, (11.0, 0, 0), 0.002) is None
+    assert gate.dropped == {'bad_quaternion_norm': 1, 'rate_out_of_range': 1}
+
+
+def test_supervisor_faults_on_staleness_and_asks_for_reset_on_recovery():
+    sup = LoopSupervisor(0.05, 0.2)
+    assert sup.decide(1.0, None, 1.0)[:2] == (False, 'no imu received yet')
+    assert sup.decide(1.0, 0.99, 0.99) == (True, None, True)
+    fly, reason, _ = sup.decide(2.0, 1.9, 1.99)
+    assert not fly and reason.startswith('imu stale: 100.0 ms > 50 ms')
+    assert sup.decide(2.01, 2.0, 2.0) == (True, None, True)
+    assert sup.decide(2.02, 2.01, 2.0) == (True, None, False)
+    assert sup.faults == 2
+
+
+def test_tick_monitor_counts_missed_ticks():
+    mon = TickMonitor(0.01)
+    for t in (0.0, 0.01, 0.02, 0.05, 0.06):
+        mon.tick(t)
+    assert mon.missed == 2 and mon.ticks == 5
+    assert mon.percentiles()[2] == pytest.approx(0.03)
+
+
+def test_check_change_rejects_unstable_with_the_radius_and_accepts_stable():
+    values = {p.name: p.default for p in CONTROLLER_PARAMETERS}
+    values.update(a1=(-0.7,) * 3, zeta=(-0.7,) * 3, discretization='zoh')
+    paper = {'a1': (0.02,) * 3, 'zeta': (0.2,) * 3, 'discretization': 'euler'}
+    ok, reason, _, _ = check_change(values, paper)
+    assert not ok and 'spectral radius 3.006 >= 1' in reason and 'discretization euler' in reason
+    assert check_change(values, paper, 'euler')[0]  # fine on the paper's own model
+    ok, reason, model, gains = check_change(values, {'a1': (-0.5, -0.5, -0.5)}, 'zoh', 0.2)
+    assert ok and gains.a1 == (-0.5,) * 3 and 'spectral radius 0.' in reason
+    ok, reason, _, _ = check_change(values, {'model.izz': -1.0})
+    assert not ok and 'model.izz' in reason
