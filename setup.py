@@ -30,6 +30,8 @@ setup(
             'controller = dtdo_attitude.ros.controller_node:main',
             'quad_plant_sim = dtdo_attitude.ros.plant_node:main',
             'reference = dtdo_attitude.ros.reference_node:main',
+            'recorder = dtdo_attitude.ros.recorder_node:main',
+            'demo = dtdo_attitude.ros.demo:main',
         ],
     },
 )

@@ -12,9 +12,10 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
-from .defaults import DEFAULT_A1, DEFAULT_ZETA
+from .defaults import ROS_DEFAULTS
 from .params import changes_of, declare, read
 from ..controller import DtdoController
 from ..exceptions import StateError
@@ -34,7 +35,6 @@ NODE_PARAMETERS = (
     ParamSpec('stability_check.delay', 'float', 0.2,
               'input delay assumed when validating gains (units of T0)', 0.0, 10.0),
 )
-ROS_DEFAULTS = {'a1': DEFAULT_A1, 'zeta': DEFAULT_ZETA, 'discretization': 'zoh'}
 
 
 class ControllerNode(LifecycleNode):
@@ -66,6 +66,7 @@ class ControllerNode(LifecycleNode):
                                          self.opts['reference_timeout'])
         self.monitor = TickMonitor(model.sample_period)
         self.state = self.state_rx = self.ref_rx = self.imu_stamp = None
+        self.ref_ns = 0
         self._last_diag, self._last_log = -1e9, -1e9
         self.pub_torque = self.create_lifecycle_publisher(WrenchStamped, 'torque_command',
                                                           m.RELIABLE_QOS)
@@ -74,6 +75,8 @@ class ControllerNode(LifecycleNode):
         self.pub_err = self.create_lifecycle_publisher(
             Vector3Stamped, 'dtdo_controller/tracking_error', m.RELIABLE_QOS)
         self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_inputs = self.create_lifecycle_publisher(
+            Int64MultiArray, 'dtdo_controller/loop_inputs', m.RELIABLE_QOS)
         self.sub_imu = self.create_subscription(Imu, 'imu', self._on_imu, m.SENSOR_QOS)
         self.sub_ref = self.create_subscription(Vector3Stamped, 'attitude_reference',
                                                 self._on_reference, m.RELIABLE_QOS)
@@ -97,7 +100,8 @@ class ControllerNode(LifecycleNode):
         self.destroy_timer(self._timer)
         for sub in (self.sub_imu, self.sub_ref):
             self.destroy_subscription(sub)
-        for pub in (self.pub_torque, self.pub_est, self.pub_err, self.pub_diag):
+        for pub in (self.pub_torque, self.pub_est, self.pub_err, self.pub_diag,
+                    self.pub_inputs):
             self.destroy_lifecycle_publisher(pub)
         return TransitionCallbackReturn.SUCCESS
 
@@ -115,7 +119,7 @@ class ControllerNode(LifecycleNode):
 
     def _on_reference(self, msg):
         if self.refs.add(m.stamp_seconds(msg.header.stamp), m.vector3_values(msg)):
-            self.ref_rx = self._now()
+            self.ref_rx, self.ref_ns = self._now(), m.stamp_nanoseconds(msg.header.stamp)
 
     def _on_set_parameters(self, params):
         changes = changes_of(params, CONTROLLER_PARAMETERS)
@@ -166,6 +170,9 @@ class ControllerNode(LifecycleNode):
             except StateError as exc:  # cannot happen after the gates; never crash the loop
                 reason = str(exc)
         self.pub_torque.publish(m.wrench_stamped(stamp, torque))
+        imu_ns = 0 if self.imu_stamp is None else m.stamp_nanoseconds(self.imu_stamp)
+        self.pub_inputs.publish(m.loop_inputs(ros_now.nanoseconds, imu_ns, self.ref_ns,
+                                              fly and reason is None))
         if reason is not None and now - self._last_log > 1.0:
             self._last_log = now
             self.get_logger().error(f'zero torque: {reason}')

@@ -11,7 +11,14 @@ This module imports no ROS package; the nodes read it.
 """
 
 from ..controller import DtdoGains
+from ..parameters import CONTROLLER_PARAMETERS
 
 DEFAULT_A1 = (-0.7, -0.7, -0.7)
 DEFAULT_ZETA = (-0.7, -0.7, -0.7)
 DEFAULT_GAINS = DtdoGains(a1=DEFAULT_A1, zeta=DEFAULT_ZETA, discretization='zoh')
+ROS_DEFAULTS = {'a1': DEFAULT_A1, 'zeta': DEFAULT_ZETA, 'discretization': 'zoh'}
+
+
+def controller_defaults():
+    """Return ``{name: value}`` of every controller parameter as the node declares it."""
+    return {p.name: ROS_DEFAULTS.get(p.name, p.default) for p in CONTROLLER_PARAMETERS}

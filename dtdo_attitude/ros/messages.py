@@ -4,6 +4,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Int64MultiArray, MultiArrayDimension
 
 from ..euler import quaternion_from_euler
 
@@ -17,6 +18,28 @@ FRAME = 'base_link'
 def stamp_seconds(stamp):
     """Return a builtin_interfaces/Time as float seconds."""
     return stamp.sec + 1e-9 * stamp.nanosec
+
+
+def stamp_nanoseconds(stamp):
+    """Return a builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+LOOP_INPUT_FIELDS = ('tick_ns', 'imu_stamp_ns', 'reference_stamp_ns', 'flying')
+
+
+def loop_inputs(tick_ns, imu_ns, reference_ns, flying):
+    """
+    Return the record of what one controller tick consumed (for exact bag replay).
+
+    ``data`` = (tick time, header stamp of the imu sample used, header stamp of
+    the newest reference sample used, 1 if the law ran), nanoseconds.
+    """
+    msg = Int64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),
+                                          size=len(LOOP_INPUT_FIELDS), stride=1)]
+    msg.data = [int(tick_ns), int(imu_ns), int(reference_ns), int(bool(flying))]
+    return msg
 
 
 def vector3_stamped(stamp, values, frame=FRAME):

@@ -1,0 +1,219 @@
+"""
+Metrics and figures from a recorded bag (the same metrics JSON as the simulator).
+
+Time origin: the first ``attitude_reference`` stamp (the reference trajectory's
+t = 0). The fault time comes from the plant's ``/diagnostics``
+(``fault.onset_stamp``) unless given. Tracking error: the controller's
+``tracking_error`` topic (X1 - X1d at each tick); estimation error: the
+plant's ``true_disturbance`` interpolated at the estimate stamps, minus the
+estimate.
+"""
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import metrics as metrics_mod
+from .bag import read_topics
+from .exceptions import BagError
+from .parameters import CONTROLLER_PARAMETERS
+from .simulate import DIVERGENCE_BOUND
+
+TOPICS = {
+    'reference': 'attitude_reference', 'error': 'dtdo_controller/tracking_error',
+    'estimate': 'dtdo_controller/disturbance_estimate', 'torque': 'torque_command',
+    'truth': 'quad_plant_sim/true_disturbance', 'attitude': 'quad_plant_sim/attitude',
+    'inputs': 'dtdo_controller/loop_inputs', 'imu': 'imu',
+    'diagnostics': '/diagnostics', 'parameters': '/parameter_events'}
+REQUIRED = ('error',)
+
+
+def _name(namespace, rel):
+    return rel if rel.startswith('/') else f'{namespace.rstrip("/")}/{rel}'
+
+
+def parameter_value(value):
+    """Return the Python value of a decoded rcl_interfaces/ParameterValue."""
+    fields = {1: 'bool_value', 2: 'integer_value', 3: 'double_value', 4: 'string_value',
+              5: 'byte_array_value', 6: 'bool_array_value', 7: 'integer_array_value',
+              8: 'double_array_value', 9: 'string_array_value'}
+    f = fields.get(value.type)
+    v = getattr(value, f) if f else None
+    return tuple(v) if isinstance(v, (list, tuple)) else v
+
+
+def node_parameters(events, node):
+    """Return ``[(log_ns, {name: value})]`` for ``node`` from /parameter_events, in order."""
+    out = []
+    if events is None:
+        return out
+    for log, ev in zip(events.log_ns, events.raw):
+        if ev.node != node:
+            continue
+        changes = {p.name: parameter_value(p.value)
+                   for p in list(ev.new_parameters) + list(ev.changed_parameters)}
+        if changes:
+            out.append((int(log), changes))
+    return out
+
+
+@dataclass
+class BagRun:
+    """What one bag holds, as time series relative to the reference start."""
+
+    path: str
+    topics: dict
+    t0_ns: int
+    namespace: str = ''
+    missing: list = field(default_factory=list)
+
+    def series(self, key):
+        """Return the TopicData of a role ('error', 'estimate', ...) or None."""
+        return self.topics.get(_name(self.namespace, TOPICS[key]))
+
+    def seconds(self, ns):
+        """Return times relative to the origin, in s."""
+        return (np.asarray(ns, dtype=np.int64) - self.t0_ns) * 1e-9
+
+    def controller_values(self):
+        """Return the controller's initial parameters (defaults where not recorded)."""
+        from .ros.defaults import controller_defaults
+
+        values = controller_defaults()
+        events = node_parameters(self.series('parameters'),
+                                 _name(self.namespace, '/dtdo_controller'))
+        if events:
+            known = {p.name for p in CONTROLLER_PARAMETERS}
+            values.update({k: v for k, v in events[0][1].items() if k in known})
+        return values
+
+    def plant_mode(self):
+        """Return 'paper' or 'realtime' from the plant's recorded parameters."""
+        events = node_parameters(self.series('parameters'),
+                                 _name(self.namespace, '/quad_plant_sim'))
+        for _, ch in events:
+            if 'mode' in ch:
+                return ch['mode']
+        return 'realtime'
+
+    def fault_time(self):
+        """Return the fault onset (s from the origin) from the plant diagnostics, or None."""
+        diag = self.series('diagnostics')
+        if diag is None:
+            return None
+        for arr in diag.raw:
+            for st in arr.status:
+                if st.name.endswith('quad_plant_sim: plant'):
+                    kv = {v.key: v.value for v in st.values}
+                    stamp = kv.get('fault.onset_stamp', 'n/a')
+                    if stamp not in ('n/a', 'None'):
+                        return float(stamp) - self.t0_ns * 1e-9
+        return None
+
+
+def load(path, namespace=''):
+    """Read a bag for analysis; raise BagError if it lacks the tracking error."""
+    topics = read_topics(path)
+    if not topics:
+        raise BagError(f'{path}: the bag holds no messages')
+    run = BagRun(path, topics, 0, namespace)
+    run.missing = [TOPICS[k] for k in TOPICS if run.series(k) is None]
+    for key in REQUIRED:
+        if run.series(key) is None:
+            raise BagError(f'{path}: no {_name(namespace, TOPICS[key])} topic; have '
+                           f'{", ".join(sorted(topics))}')
+    ref = run.series('reference')
+    origin = ref.stamp_ns if ref is not None else run.series('error').stamp_ns
+    run.t0_ns = int(origin.min())
+    return run
+
+
+def compute_metrics(run, fault_time=None, scenario=None):
+    """Return the contract :class:`~dtdo_attitude.metrics.Metrics` of a bag."""
+    from .runtime import build_core
+    from .stability import analyze
+
+    values = run.controller_values()
+    model, gains = build_core(values)
+    mode = run.plant_mode()
+    err = run.series('error')
+    t = run.seconds(err.stamp_ns)
+    ft = run.fault_time() if fault_time is None else float(fault_time)
+    d2_true = d2_hat = None
+    est, truth = run.series('estimate'), run.series('truth')
+    if est is not None and truth is not None and len(truth.values) > 1:
+        te = run.seconds(est.stamp_ns)
+        tt = run.seconds(truth.stamp_ns)
+        keep = (te >= tt[0]) & (te <= tt[-1])
+        d2_hat = est.values[keep]
+        d2_true = np.column_stack([np.interp(te[keep], tt, truth.values[:, j])
+                                   for j in range(3)])
+        est_t = te[keep]
+    torque = run.series('torque')
+    command = np.zeros((0, 3)) if torque is None else \
+        torque.values / np.array([model.arm_length, model.arm_length, 1.0])
+    att = run.series('attitude')
+    diverged = bool(not np.all(np.isfinite(err.values)))
+    if att is not None:
+        diverged |= bool(not np.all(np.isfinite(att.values)) or
+                         np.max(np.abs(att.values)) > DIVERGENCE_BOUND)
+    radius = analyze(model, gains, 'euler' if mode == 'paper' else 'zoh').spectral_radius
+    m = metrics_mod.compute(
+        scenario=scenario or f'bag:{os.path.basename(os.path.normpath(run.path))}',
+        plant='euler' if mode == 'paper' else 'continuous',
+        discretization=gains.discretization, observer=gains.use_observer,
+        duration=float(t[-1]) if len(t) else 0.0, fault_time=ft, diverged=diverged,
+        spectral_radius=radius, t=t, tracking_error=err.values, command=command)
+    if d2_hat is not None and ft is not None and np.any(est_t >= ft):
+        post = est_t >= ft
+        est_rms = [float(v) for v in np.sqrt(np.mean((d2_true[post] - d2_hat[post]) ** 2,
+                                                     axis=0))]
+        from dataclasses import replace
+        m = replace(m, rms_estimation_error_post_fault=est_rms)
+    return m
+
+
+def figures(run, out_dir, fault_time=None):
+    """Write the bag's PNG figures; return their paths (skipping what is missing)."""
+    from . import report
+
+    os.makedirs(out_dir, exist_ok=True)
+    ft = run.fault_time() if fault_time is None else fault_time
+    paths = []
+    att, ref = run.series('attitude'), run.series('reference')
+    if att is not None and ref is not None:
+        ta, tr = run.seconds(att.stamp_ns), run.seconds(ref.stamp_ns)
+        ref_at = np.column_stack([np.interp(ta, tr, ref.values[:, j]) for j in range(3)])
+        paths.append(report.attitude(os.path.join(out_dir, 'attitude.png'), ta, att.values,
+                                     ref_at, ft, f'Attitude vs reference ({run.path})'))
+    err = run.series('error')
+    paths.append(report.tracking_error(os.path.join(out_dir, 'tracking_error.png'),
+                                       {'recorded': (run.seconds(err.stamp_ns), err.values)}, ft))
+    est, truth = run.series('estimate'), run.series('truth')
+    if est is not None and truth is not None:
+        te, tt = run.seconds(est.stamp_ns), run.seconds(truth.stamp_ns)
+        tru = np.column_stack([np.interp(te, tt, truth.values[:, j]) for j in range(3)])
+        paths.append(report.disturbance(os.path.join(out_dir, 'disturbance_estimate.png'), te,
+                                        tru, est.values, ft))
+    torque = run.series('torque')
+    if torque is not None:
+        paths.append(report.commands(os.path.join(out_dir, 'commands.png'),
+                                     run.seconds(torque.stamp_ns), torque.values, ft))
+        period = np.diff(torque.stamp_ns) * 1e-6
+        if len(period):
+            paths.append(report.histogram(os.path.join(out_dir, 'tick_period.png'), period,
+                                          'controller tick period (ms)',
+                                          f'Tick period: p50 {np.percentile(period, 50):.3f} ms,'
+                                          f' p99 {np.percentile(period, 99):.3f} ms'))
+    return paths
+
+
+def tick_period_stats(run):
+    """Return (p50, p99, max) of the torque command period in ms, or Nones."""
+    torque = run.series('torque')
+    if torque is None or len(torque.stamp_ns) < 2:
+        return None, None, None
+    p = np.diff(torque.stamp_ns) * 1e-6
+    return float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max())
+

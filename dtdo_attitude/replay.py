@@ -1,0 +1,123 @@
+"""
+Deterministic replay of a recorded bag through the controller core (no DDS).
+
+The controller records, per tick, which inputs it consumed
+(``dtdo_controller/loop_inputs``: tick time, stamp of the imu sample used,
+stamp of the newest reference sample, whether the law ran). Replay feeds the
+recorded ``imu`` and ``attitude_reference`` messages, in stamp order up to
+those stamps, through the same :class:`~dtdo_attitude.runtime.ImuGate`,
+:class:`~dtdo_attitude.runtime.ReferenceBuffer` and
+:class:`~dtdo_attitude.controller.DtdoController` the node uses, recomputes
+every torque and compares it with the recorded ``torque_command``.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .analysis import _name, load, node_parameters
+from .controller import DtdoController
+from .exceptions import BagError
+from .parameters import CONTROLLER_PARAMETERS
+from .runtime import ImuGate, ReferenceBuffer, build_core
+
+NEEDED = ('imu', 'reference', 'torque', 'inputs')
+
+
+@dataclass(frozen=True)
+class ReplayResult:
+    """
+    Outcome of :func:`replay`.
+
+    Attributes
+    ----------
+    max_deviation : tuple of float
+        Largest |recomputed - recorded| torque per axis (N·m).
+    ticks : int
+        Ticks compared.
+    flying_ticks : int
+        Ticks on which the law ran.
+
+    """
+
+    max_deviation: tuple
+    ticks: int
+    flying_ticks: int
+
+    def within(self, tolerance):
+        """Tell whether every axis deviates by at most ``tolerance``."""
+        return max(self.max_deviation) <= tolerance
+
+
+def _imu_rows(data):
+    rows = []
+    for stamp, msg in zip(data.stamp_ns, data.raw):
+        o, w = msg.orientation, msg.angular_velocity
+        rows.append((int(stamp), (o.x, o.y, o.z, o.w), (w.x, w.y, w.z)))
+    rows.sort(key=lambda r: r[0])
+    return rows
+
+
+def replay(path, overrides=None, namespace=''):
+    """
+    Recompute every recorded torque; return a :class:`ReplayResult`.
+
+    ``overrides`` (``{name: value}``) replaces controller parameters, to
+    re-run a recording against a new tuning.
+    """
+    run = load(path, namespace)
+    missing = [_name(namespace, k) for k in NEEDED if run.series(k) is None]
+    if missing:
+        raise BagError(f'{path}: replay needs {", ".join(missing)}, which the bag lacks')
+    values = run.controller_values()
+    specs = {p.name: p for p in CONTROLLER_PARAMETERS}
+    for name, value in (overrides or {}).items():
+        if name not in specs:
+            raise BagError(f'--set {name}: not a controller parameter '
+                           f'(known: {", ".join(specs)})')
+        values[name] = specs[name].coerce(value)
+    model, gains = build_core(values)
+    changes = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))[1:]
+    changes = [(t, {k: v for k, v in ch.items() if k in specs and k not in (overrides or {})})
+               for t, ch in changes]
+    ctrl = DtdoController(model, gains)
+    gate, refs = ImuGate(), ReferenceBuffer()
+    imu = _imu_rows(run.series('imu'))
+    ref = run.series('reference')
+    ref_rows = sorted(zip(ref.stamp_ns.tolist(), map(tuple, ref.values.tolist())))
+    torque = run.series('torque')
+    recorded = dict(zip(torque.stamp_ns.tolist(), map(tuple, torque.values.tolist())))
+    inputs = run.series('inputs').values
+    i_imu = i_ref = 0
+    worst = np.zeros(3)
+    ticks = flying_ticks = 0
+    was_flying = False
+    for tick_ns, imu_ns, ref_ns, flying in inputs.tolist():
+        while changes and changes[0][0] <= tick_ns:
+            values.update(changes.pop(0)[1])
+            new_model, new_gains = build_core(values)
+            if new_model != ctrl.model:
+                ctrl = DtdoController(new_model, new_gains)
+            else:
+                ctrl.set_gains(new_gains)
+        while i_imu < len(imu) and imu[i_imu][0] <= imu_ns:
+            stamp, quat, rates = imu[i_imu]
+            gate.accept(quat, rates, stamp * 1e-9)
+            i_imu += 1
+        while i_ref < len(ref_rows) and ref_rows[i_ref][0] <= ref_ns:
+            refs.add(ref_rows[i_ref][0] * 1e-9, ref_rows[i_ref][1])
+            i_ref += 1
+        out = (0.0, 0.0, 0.0)
+        if flying:
+            if not was_flying:
+                ctrl.reset()
+            u = ctrl.update(gate.state, refs.preview(tick_ns * 1e-9, ctrl.model.sample_period))
+            out = ctrl.model.torque(u)
+            flying_ticks += 1
+        was_flying = bool(flying)
+        if tick_ns in recorded:
+            worst = np.maximum(worst, np.abs(np.subtract(out, recorded[tick_ns])))
+            ticks += 1
+    if ticks == 0:
+        raise BagError(f'{path}: no torque_command matches a recorded controller tick')
+    return ReplayResult(tuple(float(v) for v in worst), ticks, flying_ticks)

@@ -1,0 +1,108 @@
+"""
+``demo``: plant, controller, reference and recorder in one process, the paper scenario.
+
+Runs for ``duration`` seconds with the additive fault at ``fault_time``,
+records every contract topic into ``<output_dir>/<run>/bag``, then computes the
+metrics JSON from the bag (the same code as ``dtdo analyze``), writes it and
+the figures to the run folder and prints both.
+"""
+
+import os
+import sys
+import time
+
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from .controller_node import ControllerNode
+from .params import declare
+from .plant_node import PlantNode
+from .recorder_node import RecorderNode
+from .reference_node import ReferenceNode
+from ..parameters import ParamSpec
+
+DEMO_PARAMETERS = (
+    ParamSpec('duration', 'float', 30.0, 'run length (s)', 0.5, 86400.0),
+    ParamSpec('fault_time', 'float', 10.0, 'additive fault onset (s); negative = none',
+              -1.0, 86400.0),
+    ParamSpec('output_dir', 'str', 'runs', 'folder that receives the run folder'),
+    ParamSpec('record', 'bool', True, 'record the topics and analyse the bag'),
+    ParamSpec('figures', 'bool', True, 'write PNG figures into the run folder'),
+)
+
+
+def run_demo(context=None, overrides=None):
+    """Run the demo; return ``(metrics or None, run folder)``."""
+    # The recorder's writer thread shares the GIL with the control loop: hand it over
+    # every 0.5 ms (default 5 ms) so a long write cannot delay a tick noticeably.
+    sys.setswitchinterval(5e-4)
+    params = [Parameter(k, value=v) for k, v in (overrides or {}).items()]
+    holder = Node('dtdo_demo', context=context, parameter_overrides=params)
+    opts = declare(holder, DEMO_PARAMETERS)
+    folder = os.path.abspath(os.path.join(
+        opts['output_dir'], time.strftime('paper_%Y%m%d_%H%M%S', time.localtime())))
+    os.makedirs(folder, exist_ok=True)
+    executor = EventsExecutor(context=context)
+    nodes = []
+    if opts['record']:
+        nodes.append(RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=os.path.join(folder, 'bag'))]))
+    nodes += [PlantNode(context=context, parameter_overrides=[
+                  Parameter('fault.onset_time', value=opts['fault_time'])]),
+              ControllerNode(context=context), ReferenceNode(context=context)]
+    for n in nodes:
+        executor.add_node(n)
+    steady = Clock(clock_type=ClockType.STEADY_TIME)
+    end = steady.now().nanoseconds + int(opts['duration'] * 1e9)
+    try:
+        while steady.now().nanoseconds < end and context_ok(context):
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        if opts['record']:
+            nodes[0].close()
+        for n in nodes:
+            executor.remove_node(n)
+            n.destroy_node()
+        holder.destroy_node()
+        executor.shutdown()
+    if not opts['record']:
+        return None, folder
+    from .. import analysis
+
+    run = analysis.load(os.path.join(folder, 'bag'))
+    metrics = analysis.compute_metrics(run)
+    with open(os.path.join(folder, 'metrics.json'), 'w', encoding='utf-8') as fh:
+        fh.write(metrics.to_json() + '\n')
+    if opts['figures']:
+        analysis.figures(run, folder)
+    return metrics, folder
+
+
+def context_ok(context):
+    """Tell whether the rclpy context is still up (no SIGINT)."""
+    return rclpy.ok(context=context)
+
+
+def main(args=None):
+    """Entry point: run, print the metrics JSON and the run folder; exit 3 if diverged."""
+    rclpy.init(args=args)
+    code = 0
+    try:
+        metrics, folder = run_demo()
+        if metrics is not None:
+            print(metrics.to_json())
+            code = 3 if metrics.diverged else 0
+        print(f'run folder: {folder}', file=sys.stderr)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        code = 130
+    finally:
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())

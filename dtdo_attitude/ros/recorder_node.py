@@ -1,0 +1,182 @@
+"""
+Node ``mcap_recorder``: record topics to a rosbag2-compatible MCAP bag directory.
+
+Each topic is subscribed raw (the CDR bytes rclpy receives are what
+``serialize_message`` produces) with its own QoS; log_time is the receive time
+and publish_time the header stamp. Callbacks only queue the bytes; a writer
+thread writes them and closes a chunk every ``flush_period``, so compression
+and file I/O never stall the executor (or a controller sharing the process).
+Per topic, received == written is checked and reported at close;
+SIGINT/SIGTERM close the file with its summary.
+"""
+
+import importlib
+import os
+import queue
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.clock import Clock, ClockType
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental import EventsExecutor
+from rclpy.node import Node
+
+from . import messages as m
+from .params import declare
+from ..bag import BagWriter, QosSpec
+from ..exceptions import BagError
+from ..parameters import ParamSpec
+
+CONTRACT_TOPICS = {  # relative name -> (type, QoS)
+    'imu': ('sensor_msgs/msg/Imu', m.SENSOR_QOS),
+    'attitude_reference': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
+    'torque_command': ('geometry_msgs/msg/WrenchStamped', m.RELIABLE_QOS),
+    'dtdo_controller/disturbance_estimate': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
+    'dtdo_controller/tracking_error': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
+    'dtdo_controller/loop_inputs': ('std_msgs/msg/Int64MultiArray', m.RELIABLE_QOS),
+    'quad_plant_sim/true_disturbance': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
+    'quad_plant_sim/attitude': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
+    '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 10),
+    '/parameter_events': ('rcl_interfaces/msg/ParameterEvent', 10),
+}
+RECORDER_PARAMETERS = (
+    ParamSpec('topics', 'str', ','.join(CONTRACT_TOPICS),
+              'comma-separated topics to record (relative names resolve in the namespace)'),
+    ParamSpec('output', 'str', '', 'bag directory to create (default bags/dtdo_<date>_<time>)'),
+    ParamSpec('chunk_size', 'int', 262144, 'bytes of messages per MCAP chunk', 1024, 1 << 30),
+    ParamSpec('flush_period', 'float', 1.0, 'close the open chunk at least this often (s)',
+              0.05, 3600.0),
+    ParamSpec('compression', 'str', 'zstd', 'chunk compression', choices=('zstd', 'lz4', 'none')),
+)
+
+
+def _qos_spec(qos):
+    if isinstance(qos, int):
+        return QosSpec(depth=qos)
+    return QosSpec('keep_last', qos.depth, qos.reliability.name.lower(),
+                   qos.durability.name.lower())
+
+
+def _msg_class(type_name):
+    pkg, _, name = type_name.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+class RecorderNode(Node):
+    """Record the configured topics until shut down; :meth:`close` finishes the bag."""
+
+    def __init__(self, **kwargs):
+        super().__init__('mcap_recorder', **kwargs)
+        self.opts = declare(self, RECORDER_PARAMETERS, read_only=[s.name for s in
+                                                                   RECORDER_PARAMETERS])
+        out = self.opts['output'] or os.path.join(
+            'bags', time.strftime('dtdo_%Y%m%d_%H%M%S', time.localtime()))
+        self.error, self.writer, self.received = None, None, {}
+        try:
+            self.writer = BagWriter(out, self.opts['chunk_size'], self.opts['compression'])
+        except (OSError, BagError) as exc:
+            self.error = f'not recording: cannot create bag {os.path.abspath(out)}: {exc}'
+            self.get_logger().error(self.error)
+        for name in (t.strip() for t in self.opts['topics'].split(',') if t.strip()):
+            type_name, qos = CONTRACT_TOPICS.get(name, (None, None))
+            if type_name is None:
+                self.get_logger().error(f'topic {name!r}: not a contract topic, type unknown; '
+                                        f'skipped')
+                continue
+            topic = self.resolve_topic_name(name)
+            if self.writer is not None:
+                self.writer.add_topic(topic, type_name, _qos_spec(qos))
+            self.received[topic] = 0
+            self.create_subscription(_msg_class(type_name), topic,
+                                     lambda data, topic=topic: self._on_message(topic, data),
+                                     qos, raw=True)
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._queue = queue.SimpleQueue()
+        self._thread = threading.Thread(target=self._drain, name='mcap_writer', daemon=True)
+        self._thread.start()
+        self.create_timer(1.0, self._report, clock=self._steady)
+        self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        if self.writer is not None:
+            self.get_logger().info(f'recording {len(self.received)} topics to '
+                                   f'{self.writer.directory}')
+
+    def _on_message(self, topic, data):
+        self.received[topic] += 1
+        self._queue.put((topic, data, self.get_clock().now().nanoseconds))
+
+    def _drain(self):
+        """Writer thread: write queued messages; flush every flush_period."""
+        period = self.opts['flush_period']
+        next_flush = time.monotonic() + period
+        while True:
+            try:
+                item = self._queue.get(timeout=max(0.0, next_flush - time.monotonic()))
+            except queue.Empty:
+                item = ()
+            if item is None:
+                return
+            ok = self.error is None and self.writer is not None
+            if item and ok:
+                try:
+                    self.writer.write(*item)
+                except OSError as exc:
+                    self._fail(exc)
+            if time.monotonic() >= next_flush:
+                next_flush = time.monotonic() + period
+                if ok:
+                    try:
+                        self.writer.flush()
+                    except OSError as exc:
+                        self._fail(exc)
+
+    def _fail(self, exc):
+        self.error = f'recording stopped: cannot write {self.writer.path}: {exc}'
+        self.get_logger().error(self.error)  # once: later writes are skipped, and counted
+
+    def _written(self, topic):
+        return 0 if self.writer is None else self.writer.topics[topic].written
+
+    def _report(self):
+        lost = {t: n - self._written(t) for t, n in self.received.items()
+                if n != self._written(t)}
+        self.pub_diag.publish(m.diagnostics(
+            self.get_clock().now().to_msg(), 'mcap_recorder: bag',
+            'ERROR' if self.error or lost else 'OK', self.error or self.writer.directory,
+            {'messages_written': sum(self._written(t) for t in self.received),
+             **{f'lost{t}': n for t, n in lost.items()}}))
+
+    def close(self):
+        """Finish the bag; return ``{topic: (received, written)}`` and log it."""
+        if self._thread.is_alive():
+            self._queue.put(None)
+            self._thread.join()
+        if self.error is None and self.writer is not None:
+            try:
+                self.writer.close()
+            except OSError as exc:
+                self._fail(exc)
+        counts = {t: (n, self._written(t)) for t, n in self.received.items()}
+        lost = sum(r - w for r, w in counts.values())
+        where = self.writer.directory if self.writer is not None else '(none)'
+        self.get_logger().info(
+            f'bag {where}: {sum(w for _, w in counts.values())} messages '
+            f'written, {lost} lost; ' + ', '.join(f'{t} {w}/{r}' for t, (r, w) in counts.items()))
+        return counts
+
+
+def main(args=None):
+    """Run ``mcap_recorder`` until SIGINT/SIGTERM, then close the bag cleanly."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = RecorderNode()
+        rclpy.spin(node, executor=EventsExecutor())
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
