@@ -67,6 +67,15 @@ class BagRun:
     t0_ns: int
     namespace: str = ''
     missing: list = field(default_factory=list)
+    custom_data: dict = field(default_factory=dict)
+
+    @property
+    def scenario(self):
+        """Scenario name recorded in the bag's custom_data, else ``bag:<file stem>``."""
+        name = self.custom_data.get('scenario')
+        if name:
+            return name
+        return 'bag:' + os.path.basename(self.path).rsplit('.', 1)[0].rsplit('_', 1)[0]
 
     def series(self, key):
         """Return the TopicData of a role ('error', 'estimate', ...) or None."""
@@ -114,10 +123,11 @@ class BagRun:
 
 def load(path, namespace=''):
     """Read a bag for analysis; raise BagError if it lacks the tracking error."""
-    topics = read_topics(path)
+    bag = read_topics(path)
+    topics = bag.topics
     if not topics:
         raise BagError(f'{path}: the bag holds no messages')
-    run = BagRun(path, topics, 0, namespace)
+    run = BagRun(bag.path, topics, 0, namespace, custom_data=bag.custom_data)
     run.missing = [TOPICS[k] for k in TOPICS if run.series(k) is None]
     for key in REQUIRED:
         if run.series(key) is None:
@@ -160,7 +170,7 @@ def compute_metrics(run, fault_time=None, scenario=None):
                          np.max(np.abs(att.values)) > DIVERGENCE_BOUND)
     radius = analyze(model, gains, 'euler' if mode == 'paper' else 'zoh').spectral_radius
     m = metrics_mod.compute(
-        scenario=scenario or f'bag:{os.path.basename(os.path.normpath(run.path))}',
+        scenario=scenario or run.scenario,
         plant='euler' if mode == 'paper' else 'continuous',
         discretization=gains.discretization, observer=gains.use_observer,
         duration=float(t[-1]) if len(t) else 0.0, fault_time=ft, diverged=diverged,
@@ -216,4 +226,3 @@ def tick_period_stats(run):
         return None, None, None
     p = np.diff(torque.stamp_ns) * 1e-6
     return float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max())
-

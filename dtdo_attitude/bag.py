@@ -160,7 +160,7 @@ class BagWriter:
 
     """
 
-    def __init__(self, directory, chunk_size=256 * 1024, compression='zstd'):
+    def __init__(self, directory, chunk_size=256 * 1024, compression='zstd', custom_data=None):
         from mcap.writer import CompressionType, Writer
 
         self.directory = os.path.abspath(directory)
@@ -179,6 +179,7 @@ class BagWriter:
         self._writer.start(profile='ros2', library='dtdo_attitude mcap recorder')
         self.topics, self._schemas = {}, {}
         self.first_ns, self.last_ns = None, None
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()}
         self.closed = False
 
     def add_topic(self, topic, type_name, qos=QosSpec()):
@@ -231,7 +232,7 @@ class BagWriter:
             'compression_format': '', 'compression_mode': '',
             'files': [{'path': self.file_name, 'starting_time': {'nanoseconds_since_epoch': start},
                        'duration': {'nanoseconds': duration}, 'message_count': total}],
-            'custom_data': None, 'ros_distro': 'jazzy'}
+            'custom_data': self.custom_data or None, 'ros_distro': 'jazzy'}
 
     def _write_metadata_yaml(self):
         text = yaml.dump({'rosbag2_bagfile_information': self._metadata()}, sort_keys=False,
@@ -300,9 +301,18 @@ _FAST = {'geometry_msgs/msg/Vector3Stamped': 0, 'geometry_msgs/msg/WrenchStamped
          'std_msgs/msg/Int64MultiArray': None}
 
 
+@dataclass
+class Bag:
+    """A bag read by :func:`read_topics`: series per topic and rosbag2 custom_data."""
+
+    topics: dict
+    custom_data: dict
+    path: str
+
+
 def read_topics(path, topics=None):
     """
-    Read a bag into ``{topic: TopicData}``, robust to a truncated tail.
+    Read a bag into a :class:`Bag` of ``{topic: TopicData}``, robust to a truncated tail.
 
     Raises
     ------
@@ -312,11 +322,12 @@ def read_topics(path, topics=None):
     """
     from mcap.exceptions import McapError
     from mcap.stream_reader import StreamReader
-    from mcap.records import Channel, Message, Schema
+    from mcap.records import Channel, Message, Metadata, Schema
 
     mcap_path = resolve_mcap(path)
     schemas, channels, rows = {}, {}, {}
     counts = Counter()
+    custom = {}
     try:
         with open(mcap_path, 'rb') as fh:
             reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
@@ -326,6 +337,9 @@ def read_topics(path, topics=None):
                         schemas[rec.id] = rec
                     elif isinstance(rec, Channel):
                         channels[rec.id] = rec
+                    elif isinstance(rec, Metadata) and rec.name == 'rosbag2':
+                        info = yaml.safe_load(rec.metadata.get('serialized_metadata', '')) or {}
+                        custom = info.get('custom_data') or {}
                     elif isinstance(rec, Message):
                         ch = channels[rec.channel_id]
                         if topics is not None and ch.topic not in topics:
@@ -343,7 +357,14 @@ def read_topics(path, topics=None):
         ch = channels[recs[0].channel_id]
         type_name = schemas[ch.schema_id].name if ch.schema_id in schemas else ''
         out[topic] = _decode(type_name, recs, schemas[ch.schema_id])
-    return out
+    if not custom and os.path.isdir(path):
+        try:
+            with open(os.path.join(path, 'metadata.yaml'), encoding='utf-8') as fh:
+                info = yaml.safe_load(fh)['rosbag2_bagfile_information']
+            custom = info.get('custom_data') or {}
+        except (OSError, KeyError, TypeError, yaml.YAMLError):
+            custom = {}
+    return Bag(out, custom, mcap_path)
 
 
 def _decode(type_name, recs, schema):

@@ -105,6 +105,40 @@ def cmd_stability(args):
     return 0
 
 
+def cmd_analyze(args):
+    """Metrics JSON and figures from a recorded bag."""
+    from . import analysis
+
+    run = analysis.load(args.bag, args.namespace)
+    if run.missing:
+        print(f'dtdo analyze: not in the bag (skipped): {", ".join(run.missing)}',
+              file=sys.stderr)
+    metrics = analysis.compute_metrics(run, args.fault_time)
+    _write_json(metrics.to_json(), args.json)
+    if args.out:
+        paths = analysis.figures(run, args.out, metrics.fault_time)
+        _write_json(metrics.to_json(), os.path.join(args.out, 'metrics.json'))
+        print(f'wrote {len(paths)} figures and metrics.json to {args.out}', file=sys.stderr)
+    return EXIT_DIVERGED if metrics.diverged else 0
+
+
+def cmd_replay(args):
+    """Recompute the recorded torques with the current (or --set) controller."""
+    from .parameters import parse_overrides
+    from .replay import replay
+
+    result = replay(args.bag, parse_overrides(args.set), args.namespace)
+    dev = result.max_deviation
+    print(f'replayed {result.ticks} ticks ({result.flying_ticks} flying): max |torque '
+          f'deviation| roll {dev[0]:.3e}, pitch {dev[1]:.3e}, yaw {dev[2]:.3e} N m '
+          f'(tolerance {args.tolerance:g})')
+    if not result.within(args.tolerance):
+        print('dtdo replay: FAILED: the controller no longer reproduces this recording',
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 def cmd_bench(args):
     """Run the core benchmarks and print percentiles."""
     from .bench import run_core_bench
@@ -150,6 +184,22 @@ def build_parser():
     s.add_argument('--delay', type=float, default=0.0, help='input delay in units of T0')
     s.add_argument('--json', help="write the figures as JSON ('-' for stdout)")
     s.set_defaults(func=cmd_stability)
+
+    s = sub.add_parser('analyze', help='metrics JSON and figures from a recorded bag')
+    s.add_argument('bag', help='bag directory or .mcap file')
+    s.add_argument('--out', help='folder for figures and metrics.json')
+    s.add_argument('--json', default='-', help="metrics JSON path, '-' for stdout (default)")
+    s.add_argument('--fault-time', type=float, help='fault onset (s from the reference start)')
+    s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
+    s.set_defaults(func=cmd_analyze)
+
+    s = sub.add_parser('replay', help='re-run a bag through the controller and compare torques')
+    s.add_argument('bag', help='bag directory or .mcap file')
+    s.add_argument('--tolerance', type=float, default=1e-9, help='max torque deviation (N m)')
+    s.add_argument('--set', action='append', metavar='NAME=VALUE', default=[],
+                   help='controller parameter to change for the re-run')
+    s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
+    s.set_defaults(func=cmd_replay)
 
     s = sub.add_parser('params', help='list parameter names, defaults and descriptions')
     s.set_defaults(func=cmd_params)

@@ -102,16 +102,16 @@ def replay(path, overrides=None, namespace=''):
                 ctrl.set_gains(new_gains)
         while i_imu < len(imu) and imu[i_imu][0] <= imu_ns:
             stamp, quat, rates = imu[i_imu]
-            gate.accept(quat, rates, stamp * 1e-9)
+            gate.accept(quat, rates, stamp)
             i_imu += 1
         while i_ref < len(ref_rows) and ref_rows[i_ref][0] <= ref_ns:
-            refs.add(ref_rows[i_ref][0] * 1e-9, ref_rows[i_ref][1])
+            refs.add(ref_rows[i_ref][0], ref_rows[i_ref][1])
             i_ref += 1
         out = (0.0, 0.0, 0.0)
         if flying:
             if not was_flying:
                 ctrl.reset()
-            u = ctrl.update(gate.state, refs.preview(tick_ns * 1e-9, ctrl.model.sample_period))
+            u = ctrl.update(gate.state, refs.preview(tick_ns, ctrl.model.sample_period))
             out = ctrl.model.torque(u)
             flying_ticks += 1
         was_flying = bool(flying)

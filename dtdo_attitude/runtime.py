@@ -46,13 +46,13 @@ class ImuGate:
         self.state = None
         self.stamp = None
 
-    def accept(self, quaternion, rates, stamp):
+    def accept(self, quaternion, rates, stamp_ns):
         """
         Return the new :class:`AttitudeState`, or None (and count why) if rejected.
 
-        ``quaternion`` is (x, y, z, w); ``rates`` rad/s; ``stamp`` in s.
+        ``quaternion`` is (x, y, z, w); ``rates`` rad/s; ``stamp_ns`` integer ns.
         """
-        values = (*quaternion, *rates, stamp)
+        values = (*quaternion, *rates)
         if not all(math.isfinite(v) for v in values):
             self.dropped['non_finite'] += 1
             return None
@@ -67,12 +67,12 @@ class ImuGate:
         if self.state is None:
             prediction = ZERO3
         else:
-            dt = min(max(stamp - self.stamp, 0.0), 0.1)
+            dt = min(max((stamp_ns - self.stamp) * 1e-9, 0.0), 0.1)
             prediction = tuple(self.state.attitude[j] + dt * self.state.rates[j]
                                for j in range(3))
         attitude = euler_nearest(q, prediction)
         self.state = AttitudeState(attitude, tuple(float(v) for v in rates))
-        self.stamp = stamp
+        self.stamp = int(stamp_ns)
         self.accepted += 1
         return self.state
 
@@ -83,6 +83,9 @@ class ReferenceBuffer:
 
     A quadratic through the last three samples (linear with two, hold with
     one) is evaluated at t, t + T0, t + 2 T0; its derivative gives the rates.
+    Stamps are integer nanoseconds: times since the epoch in float seconds
+    carry only ~0.2 µs of resolution, so every difference is taken in
+    integers before it becomes a float.
     """
 
     def __init__(self, max_angle=10.0):
@@ -96,43 +99,44 @@ class ReferenceBuffer:
 
     @property
     def last_stamp(self):
-        """Stamp of the newest sample (s), or None."""
+        """Stamp of the newest sample (ns), or None."""
         return self.samples[-1][0] if self.samples else None
 
-    def add(self, stamp, angles):
-        """Add a sample; return False (and count why) if it is rejected."""
-        if not all(math.isfinite(v) for v in (stamp, *angles)):
+    def add(self, stamp_ns, angles):
+        """Add a sample stamped ``stamp_ns``; return False (and count why) if rejected."""
+        if not all(math.isfinite(v) for v in angles):
             self.dropped['non_finite'] += 1
             return False
         if max(abs(v) for v in angles) > self.max_angle:
             self.dropped['angle_out_of_range'] += 1
             return False
-        if self.samples and stamp <= self.samples[-1][0]:
-            if stamp == self.samples[-1][0]:
-                self.samples[-1] = (stamp, tuple(angles))
+        stamp_ns = int(stamp_ns)
+        if self.samples and stamp_ns <= self.samples[-1][0]:
+            if stamp_ns == self.samples[-1][0]:
+                self.samples[-1] = (stamp_ns, tuple(angles))
                 return True
             self.samples.clear()  # time went backwards (a restart): start over
-        self.samples.append((float(stamp), tuple(float(v) for v in angles)))
+        self.samples.append((stamp_ns, tuple(float(v) for v in angles)))
         return True
 
-    def preview(self, t, period):
-        """Return the :class:`ReferencePreview` at ``t`` (s) for period ``period``."""
+    def preview(self, t_ns, period):
+        """Return the :class:`ReferencePreview` at ``t_ns`` for period ``period`` (s)."""
         n = len(self.samples)
         if n == 0:
             return None
-        times = [t + i * period for i in range(3)]
         if n == 1:
             a = self.samples[0][1]
             return ReferencePreview((a, a, a))
-        ts = np.array([s[0] for s in self.samples])
+        newest = self.samples[-1][0]
+        ts = np.array([(s[0] - newest) * 1e-9 for s in self.samples])
         ys = np.array([s[1] for s in self.samples])
-        tau = np.asarray(times) - ts[-1]
+        tau = (int(t_ns) - newest) * 1e-9 + period * np.arange(3)
         if n == 2:
             slope = (ys[1] - ys[0]) / (ts[1] - ts[0])
             ang = ys[-1] + np.outer(tau, slope)
             rate = np.repeat(slope.reshape(1, 3), 3, axis=0)
         else:
-            # Newton form around the newest sample.
+            # Newton form around the newest sample (ts[2] = 0).
             t0, t1, t2 = ts
             d1 = (ys[2] - ys[1]) / (t2 - t1)
             d0 = (ys[1] - ys[0]) / (t1 - t0)

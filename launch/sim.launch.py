@@ -1,4 +1,5 @@
-"""Start plant, controller, reference and recorder with the shipped config files.
+"""
+Start plant, controller, reference and recorder with the shipped config files.
 
     ros2 launch dtdo_attitude sim.launch.py namespace:=uav1 record:=true
 

@@ -13,10 +13,11 @@ from dtdo_attitude.runtime import (ImuGate, LoopSupervisor, ReferenceBuffer, Tic
 
 def test_reference_buffer_previews_the_paper_profile_to_micro_radians():
     ref, buf = ErfReference(), ReferenceBuffer()
+    epoch = 1_797_000_000 * 10 ** 9  # stamps since the epoch, as ROS has them
     for k in range(300):
-        buf.add(k * 0.01, ref.sample(k * 0.01)[0])
+        buf.add(epoch + k * 10_000_000, ref.sample(k * 0.01)[0])
     t = 2.995  # between the last sample and the next: extrapolate 5, 15, 25 ms
-    p = buf.preview(t, 0.01)
+    p = buf.preview(epoch + 2_995_000_000, 0.01)
     for i in range(3):
         a, r = ref.sample(t + 0.01 * i)
         assert p.angles[i] == pytest.approx(a, abs=2e-6)
@@ -28,20 +29,20 @@ def test_reference_buffer_rejects_bad_samples_and_restarts_on_time_reversal():
     assert not buf.add(0.0, (math.nan, 0, 0))
     assert not buf.add(0.0, (20.0, 0, 0))
     assert buf.dropped == {'non_finite': 1, 'angle_out_of_range': 1}
-    assert buf.preview(0.0, 0.01) is None
-    buf.add(1.0, (0.1, 0, 0))
-    buf.add(2.0, (0.2, 0, 0))
-    buf.add(0.5, (0.3, 0, 0))  # the publisher restarted
-    assert len(buf.samples) == 1 and buf.preview(0.6, 0.01).angles[0] == (0.3, 0, 0)
+    assert buf.preview(0, 0.01) is None
+    buf.add(10 ** 9, (0.1, 0, 0))
+    buf.add(2 * 10 ** 9, (0.2, 0, 0))
+    buf.add(5 * 10 ** 8, (0.3, 0, 0))  # the publisher restarted
+    assert len(buf.samples) == 1 and buf.preview(6 * 10 ** 8, 0.01).angles[0] == (0.3, 0, 0)
 
 
 def test_imu_gate_normalizes_and_counts():
     gate = ImuGate(max_rate=10.0)
     q = tuple(1.01 * v for v in quaternion_from_euler(0.1, 0.2, 0.3))
-    s = gate.accept(q, (0.0, 0.0, 0.0), 0.0)
+    s = gate.accept(q, (0.0, 0.0, 0.0), 0)
     assert s.attitude == pytest.approx((0.1, 0.2, 0.3))
-    assert gate.accept((0, 0, 0, 0), (0, 0, 0), 0.001) is None
-    assert gate.accept(q, (11.0, 0, 0), 0.002) is None
+    assert gate.accept((0, 0, 0, 0), (0, 0, 0), 1_000_000) is None
+    assert gate.accept(q, (11.0, 0, 0), 2_000_000) is None
     assert gate.dropped == {'bad_quaternion_norm': 1, 'rate_out_of_range': 1}
 
 

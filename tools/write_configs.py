@@ -1,4 +1,5 @@
-"""Write config/{controller,quad_plant_sim,reference}.yaml from the nodes' parameter tables.
+"""
+Write config/{controller,quad_plant_sim,reference}.yaml from the nodes' parameter tables.
 
 The files are what the nodes declare by default, in ``/**: ros__parameters:``
 form; test_config.py fails if they drift from the code.

@@ -65,8 +65,8 @@ class ControllerNode(LifecycleNode):
         self.supervisor = LoopSupervisor(self.opts['state_timeout'],
                                          self.opts['reference_timeout'])
         self.monitor = TickMonitor(model.sample_period)
-        self.state = self.state_rx = self.ref_rx = self.imu_stamp = None
-        self.ref_ns = 0
+        self.state = self.state_rx = self.ref_rx = None
+        self.imu_ns = self.ref_ns = 0
         self._last_diag, self._last_log = -1e9, -1e9
         self.pub_torque = self.create_lifecycle_publisher(WrenchStamped, 'torque_command',
                                                           m.RELIABLE_QOS)
@@ -113,13 +113,15 @@ class ControllerNode(LifecycleNode):
     # Callbacks: conversions only -------------------------------------------------------
     def _on_imu(self, msg):
         quat, rates = m.imu_fields(msg)
-        state = self.gate.accept(quat, rates, m.stamp_seconds(msg.header.stamp))
+        stamp = m.stamp_nanoseconds(msg.header.stamp)
+        state = self.gate.accept(quat, rates, stamp)
         if state is not None:
-            self.state, self.state_rx, self.imu_stamp = state, self._now(), msg.header.stamp
+            self.state, self.state_rx, self.imu_ns = state, self._now(), stamp
 
     def _on_reference(self, msg):
-        if self.refs.add(m.stamp_seconds(msg.header.stamp), m.vector3_values(msg)):
-            self.ref_rx, self.ref_ns = self._now(), m.stamp_nanoseconds(msg.header.stamp)
+        stamp = m.stamp_nanoseconds(msg.header.stamp)
+        if self.refs.add(stamp, m.vector3_values(msg)):
+            self.ref_rx, self.ref_ns = self._now(), stamp
 
     def _on_set_parameters(self, params):
         changes = changes_of(params, CONTROLLER_PARAMETERS)
@@ -164,14 +166,12 @@ class ControllerNode(LifecycleNode):
                 self.get_logger().info('inputs fresh again: observer reset, flying')
             t0 = self.controller.model.sample_period
             try:
-                u = self.controller.update(self.state,
-                                           self.refs.preview(ros_now.nanoseconds * 1e-9, t0))
+                u = self.controller.update(self.state, self.refs.preview(ros_now.nanoseconds, t0))
                 torque = self.controller.model.torque(u)
             except StateError as exc:  # cannot happen after the gates; never crash the loop
                 reason = str(exc)
         self.pub_torque.publish(m.wrench_stamped(stamp, torque))
-        imu_ns = 0 if self.imu_stamp is None else m.stamp_nanoseconds(self.imu_stamp)
-        self.pub_inputs.publish(m.loop_inputs(ros_now.nanoseconds, imu_ns, self.ref_ns,
+        self.pub_inputs.publish(m.loop_inputs(ros_now.nanoseconds, self.imu_ns, self.ref_ns,
                                               fly and reason is None))
         if reason is not None and now - self._last_log > 1.0:
             self._last_log = now
@@ -180,7 +180,7 @@ class ControllerNode(LifecycleNode):
             st = self.controller.status
             self.pub_est.publish(m.vector3_stamped(stamp, st.d2_hat_command))
             self.pub_err.publish(m.vector3_stamped(stamp, st.tracking_error))
-            self.latencies.append(ros_now.nanoseconds * 1e-9 - m.stamp_seconds(self.imu_stamp))
+            self.latencies.append((ros_now.nanoseconds - self.imu_ns) * 1e-9)
         if now - self._last_diag >= 1.0:
             self._last_diag = now
             self._publish_diagnostics(stamp, reason)

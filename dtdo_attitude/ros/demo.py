@@ -50,7 +50,8 @@ def run_demo(context=None, overrides=None):
     nodes = []
     if opts['record']:
         nodes.append(RecorderNode(context=context, parameter_overrides=[
-            Parameter('output', value=os.path.join(folder, 'bag'))]))
+            Parameter('output', value=os.path.join(folder, 'bag')),
+            Parameter('scenario', value='paper')]))
     nodes += [PlantNode(context=context, parameter_overrides=[
                   Parameter('fault.onset_time', value=opts['fault_time'])]),
               ControllerNode(context=context), ReferenceNode(context=context)]

@@ -49,6 +49,7 @@ RECORDER_PARAMETERS = (
     ParamSpec('flush_period', 'float', 1.0, 'close the open chunk at least this often (s)',
               0.05, 3600.0),
     ParamSpec('compression', 'str', 'zstd', 'chunk compression', choices=('zstd', 'lz4', 'none')),
+    ParamSpec('scenario', 'str', '', 'scenario name stored in the bag (rosbag2 custom_data)'),
 )
 
 
@@ -69,13 +70,15 @@ class RecorderNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('mcap_recorder', **kwargs)
-        self.opts = declare(self, RECORDER_PARAMETERS, read_only=[s.name for s in
-                                                                   RECORDER_PARAMETERS])
+        self.opts = declare(self, RECORDER_PARAMETERS,
+                            read_only=[p.name for p in RECORDER_PARAMETERS])
         out = self.opts['output'] or os.path.join(
             'bags', time.strftime('dtdo_%Y%m%d_%H%M%S', time.localtime()))
         self.error, self.writer, self.received = None, None, {}
         try:
-            self.writer = BagWriter(out, self.opts['chunk_size'], self.opts['compression'])
+            custom = {'scenario': self.opts['scenario']} if self.opts['scenario'] else None
+            self.writer = BagWriter(out, self.opts['chunk_size'], self.opts['compression'],
+                                    custom)
         except (OSError, BagError) as exc:
             self.error = f'not recording: cannot create bag {os.path.abspath(out)}: {exc}'
             self.get_logger().error(self.error)
