@@ -27,6 +27,11 @@ TOPICS = {
     'inputs': 'dtdo_controller/loop_inputs', 'imu': 'imu',
     'diagnostics': '/diagnostics', 'parameters': '/parameter_events'}
 REQUIRED = ('error',)
+_V3 = 'geometry_msgs/msg/Vector3Stamped'
+TYPES = {'reference': _V3, 'error': _V3, 'estimate': _V3, 'truth': _V3, 'attitude': _V3,
+         'torque': 'geometry_msgs/msg/WrenchStamped', 'inputs': 'std_msgs/msg/Int64MultiArray', 'imu': 'sensor_msgs/msg/Imu',
+         'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+         'parameters': 'rcl_interfaces/msg/ParameterEvent'}
 
 
 def _name(namespace, rel):
@@ -123,8 +128,13 @@ class BagRun:
 
 def load(path, namespace=''):
     """Read a bag for analysis; raise BagError if it lacks the tracking error."""
-    bag = read_topics(path)
+    wanted = {_name(namespace, TOPICS[k]): k for k in TOPICS}
+    bag = read_topics(path, set(wanted))
     topics = bag.topics
+    for name, data in topics.items():
+        if data.type != TYPES[wanted[name]]:
+            raise BagError(f'{path}: topic {name} has type {data.type or "(no schema)"}, '
+                           f'expected {TYPES[wanted[name]]}')
     if not topics:
         raise BagError(f'{path}: the bag holds no messages')
     run = BagRun(bag.path, topics, 0, namespace, custom_data=bag.custom_data)

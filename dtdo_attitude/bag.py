@@ -355,8 +355,15 @@ def read_topics(path, topics=None):
     out = {}
     for topic, recs in rows.items():
         ch = channels[recs[0].channel_id]
-        type_name = schemas[ch.schema_id].name if ch.schema_id in schemas else ''
-        out[topic] = _decode(type_name, recs, schemas[ch.schema_id])
+        schema = schemas.get(ch.schema_id)
+        type_name = schema.name if schema is not None else ''
+        try:
+            out[topic] = _decode(type_name, recs, schema)
+        except BagError:
+            raise
+        except Exception as exc:  # noqa: B902 - any decoder failure is a bad bag
+            raise BagError(f'{mcap_path}: cannot decode {topic} ({type_name or "no schema"}): '
+                           f'{exc}') from None
     if not custom and os.path.isdir(path):
         try:
             with open(os.path.join(path, 'metadata.yaml'), encoding='utf-8') as fh:
@@ -370,6 +377,9 @@ def read_topics(path, topics=None):
 def _decode(type_name, recs, schema):
     log = np.fromiter((r.log_time for r in recs), dtype=np.int64, count=len(recs))
     stamp = np.fromiter((r.publish_time for r in recs), dtype=np.int64, count=len(recs))
+    if schema is None or schema.encoding != 'ros2msg':
+        raise BagError(f'{type_name or "topic without schema"}: unknown type (no ros2msg '
+                       f'schema to decode it)')
     if type_name in ('geometry_msgs/msg/Vector3Stamped', 'geometry_msgs/msg/WrenchStamped'):
         extra = _FAST[type_name]
         vals = np.empty((len(recs), 3))

@@ -3,18 +3,16 @@
 import time
 from collections import deque
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
+from .spinning import run
 from .defaults import ROS_DEFAULTS
 from .params import changes_of, declare, read
 from ..controller import DtdoController
@@ -207,14 +205,8 @@ def _ms(value):
 
 def main(args=None):
     """Run ``dtdo_controller`` until shut down."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node, executor=EventsExecutor())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(ControllerNode, args)
+
+
+if __name__ == '__main__':
+    main()

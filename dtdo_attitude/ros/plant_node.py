@@ -6,18 +6,16 @@ with the last torque held; ``mode: paper`` steps the paper's Euler model once
 per received command, to reproduce the paper through the ROS loop.
 """
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
 from . import messages as m
+from .spinning import run
 from .params import changes_of, declare, read
 from ..disturbances import NoDisturbance, NoFault
 from ..exceptions import DtdoError
@@ -198,14 +196,8 @@ class PlantNode(Node):
 
 def main(args=None):
     """Run ``quad_plant_sim`` until shut down."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlantNode()
-        rclpy.spin(node, executor=EventsExecutor())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(PlantNode, args)
+
+
+if __name__ == '__main__':
+    main()

@@ -16,14 +16,12 @@ import queue
 import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from . import messages as m
+from .spinning import run
 from .params import declare
 from ..bag import BagWriter, QosSpec
 from ..exceptions import BagError
@@ -171,15 +169,8 @@ class RecorderNode(Node):
 
 def main(args=None):
     """Run ``mcap_recorder`` until SIGINT/SIGTERM, then close the bag cleanly."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = RecorderNode()
-        rclpy.spin(node, executor=EventsExecutor())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(RecorderNode, args, on_exit=lambda node: node.close())
+
+
+if __name__ == '__main__':
+    main()

@@ -1,14 +1,12 @@
 """Node ``attitude_reference``: the paper's erf profile (default), step, sine or hold."""
 
-import rclpy
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 
 from . import messages as m
+from .spinning import run
 from .params import changes_of, declare
 from ..exceptions import DtdoError
 from ..parameters import ALL_PARAMETERS, ParamSpec
@@ -56,14 +54,8 @@ class ReferenceNode(Node):
 
 def main(args=None):
     """Run ``attitude_reference`` until shut down."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ReferenceNode()
-        rclpy.spin(node, executor=EventsExecutor())
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    run(ReferenceNode, args)
+
+
+if __name__ == '__main__':
+    main()

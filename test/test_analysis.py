@@ -1,0 +1,140 @@
+"""Tests of bag analysis and its CLI on the demo's fixture bag."""
+
+import json
+import os
+import shutil
+
+import pytest
+
+from dtdo_attitude import analysis
+from dtdo_attitude.bag import BagWriter
+from dtdo_attitude.cli import main
+from dtdo_attitude.exceptions import BagError
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+FIXTURE = os.path.join(HERE, 'fixtures', 'demo_bag')
+RECORDED = os.path.join(HERE, 'fixtures', 'demo_bag_metrics.json')
+
+
+def test_fixture_is_small():
+    size = sum(os.path.getsize(os.path.join(FIXTURE, f)) for f in os.listdir(FIXTURE))
+    assert size < 600_000
+
+
+def test_analyze_gives_the_metrics_of_the_run_that_recorded_the_bag():
+    with open(RECORDED, encoding='utf-8') as fh:
+        recorded = json.load(fh)
+    got = analysis.compute_metrics(analysis.load(FIXTURE)).to_dict()
+    assert got == recorded
+    assert got['scenario'] == 'paper' and got['plant'] == 'continuous'
+    assert 1.0 < got['fault_time'] < 1.4 and not got['diverged']
+
+
+def test_analyze_reads_the_mcap_file_directly_too():
+    mcap = os.path.join(FIXTURE, 'bag_0.mcap')
+    a = analysis.compute_metrics(analysis.load(mcap)).to_dict()
+    b = analysis.compute_metrics(analysis.load(FIXTURE)).to_dict()
+    assert a == b
+
+
+def test_cli_analyze_writes_json_and_all_figures(tmp_path, capsys):
+    assert main(['analyze', FIXTURE, '--out', str(tmp_path), '--json', '-']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out['rms_error_post_fault'] == json.load(open(RECORDED))['rms_error_post_fault']
+    assert {'attitude.png', 'tracking_error.png', 'disturbance_estimate.png', 'commands.png',
+            'tick_period.png', 'metrics.json'} <= set(os.listdir(tmp_path))
+
+
+def test_fault_time_override():
+    m = analysis.compute_metrics(analysis.load(FIXTURE), fault_time=2.0)
+    assert m.fault_time == 2.0
+
+
+def _partial_bag(tmp_path, topics):
+    """Copy only some topics of the fixture into a new bag."""
+    from mcap.reader import make_reader
+    w = BagWriter(str(tmp_path / 'partial'))
+    with open(os.path.join(FIXTURE, 'bag_0.mcap'), 'rb') as fh:
+        reader = make_reader(fh)
+        for schema, channel, msg in reader.iter_messages(topics=topics):
+            if channel.topic not in w.topics:
+                w.add_topic(channel.topic, schema.name)
+            w.write(channel.topic, msg.data, msg.log_time, msg.publish_time)
+    w.close()
+    return str(tmp_path / 'partial')
+
+
+def test_bag_with_some_topics_missing_still_analyzes_and_says_what_is_missing(tmp_path, capsys):
+    path = _partial_bag(tmp_path, ['/dtdo_controller/tracking_error', '/attitude_reference'])
+    assert main(['analyze', path, '--json', '-', '--out', str(tmp_path / 'fig')]) == 0
+    cap = capsys.readouterr()
+    assert 'not in the bag (skipped)' in cap.err and 'quad_plant_sim/true_disturbance' in cap.err
+    d = json.loads(cap.out)
+    assert d['rms_estimation_error_post_fault'] is None and d['fault_time'] is None
+    assert d['rms_error_pre_fault'] is not None
+
+
+@pytest.mark.parametrize('make,match', [
+    (lambda p: p.write_bytes(b'hello'), 'not an MCAP file'),
+    (lambda p: p.write_bytes(open(os.path.join(FIXTURE, 'bag_0.mcap'), 'rb').read()[:20]),
+     'not a readable MCAP bag'),
+])
+def test_bad_files_give_one_error_line_and_exit_2(tmp_path, capsys, make, match):
+    p = tmp_path / 'x.mcap'
+    make(p)
+    assert main(['analyze', str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and match in err and 'Traceback' not in err
+
+
+def test_truncated_fixture_still_analyzes(tmp_path):
+    data = open(os.path.join(FIXTURE, 'bag_0.mcap'), 'rb').read()
+    p = tmp_path / 'cut.mcap'
+    p.write_bytes(data[:len(data) * 2 // 3])
+    m = analysis.compute_metrics(analysis.load(str(p)))
+    assert 0.5 < m.duration < 2.4
+
+
+def test_bag_without_the_needed_topics_is_rejected(tmp_path, capsys):
+    path = _partial_bag(tmp_path, ['/imu'])
+    assert main(['analyze', path]) == 2
+    assert 'no /dtdo_controller/tracking_error topic' in capsys.readouterr().err
+
+
+def test_needed_topic_of_an_unexpected_type_is_rejected(tmp_path, capsys):
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.serialization import serialize_message
+    w = BagWriter(str(tmp_path / 'odd'))
+    w.add_topic('/dtdo_controller/tracking_error', 'geometry_msgs/msg/WrenchStamped')
+    w.write('/dtdo_controller/tracking_error', serialize_message(WrenchStamped()), 1)
+    w.close()
+    assert main(['analyze', str(tmp_path / 'odd')]) == 2
+    err = capsys.readouterr().err
+    assert 'has type geometry_msgs/msg/WrenchStamped, expected' in err
+
+
+def test_topic_of_an_unknown_type_without_schema_is_rejected(tmp_path, capsys):
+    from mcap.writer import Writer
+    p = tmp_path / 'noschema.mcap'
+    with open(p, 'wb') as fh:
+        w = Writer(fh)
+        w.start(profile='ros2')
+        ch = w.register_channel('/dtdo_controller/tracking_error', 'cdr', 0)
+        w.add_message(ch, log_time=1, data=b'\x00\x01\x00\x00', publish_time=1)
+        w.finish()
+    assert main(['analyze', str(p)]) == 2
+    assert 'unknown type' in capsys.readouterr().err
+
+
+def test_missing_bag_path(capsys):
+    assert main(['analyze', '/no/such/bag']) == 2
+    assert 'no such bag file or directory' in capsys.readouterr().err
+    with pytest.raises(BagError):
+        analysis.load('/no/such/bag')
+
+
+def test_copy_of_fixture_dir_analyzes_identically(tmp_path):
+    dst = tmp_path / 'copy'
+    shutil.copytree(FIXTURE, dst)
+    assert analysis.compute_metrics(analysis.load(str(dst))).to_dict() == \
+        json.load(open(RECORDED))

@@ -1,0 +1,177 @@
+"""Tests of ``mcap_recorder`` over real DDS, with SIGKILL/SIGTERM of a recorder process."""
+
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+
+from dtdo_attitude.bag import read_topics
+from dtdo_attitude.ros import messages as m
+from dtdo_attitude.ros.recorder_node import RecorderNode
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _publisher(ros, n_ref=50):
+    node = ros.node('talker')
+    pubs = {'imu': node.create_publisher(Imu, 'imu', m.SENSOR_QOS),
+            'ref': node.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS),
+            'tq': node.create_publisher(WrenchStamped, 'torque_command', m.RELIABLE_QOS)}
+    return node, pubs
+
+
+def test_recorded_topics_types_counts_and_fields_match_what_was_published(ros, tmp_path):
+    from rosbags.highlevel import AnyReader
+    rec = ros.add(RecorderNode(context=ros.context, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'bag'))]))
+    node, pubs = _publisher(ros)
+    ros.spin(1.0)  # discovery
+    sent = []
+    for k in range(100):
+        stamp = node.get_clock().now().to_msg()
+        pubs['ref'].publish(m.vector3_stamped(stamp, (0.01 * k, -0.5, 1e-3 * k)))
+        pubs['tq'].publish(m.wrench_stamped(stamp, (k, 2 * k, -k)))
+        pubs['imu'].publish(m.imu_message(stamp, (0.1, 0.2, 0.3), (k, 0, 0)))
+        sent.append((m.stamp_nanoseconds(stamp), (0.01 * k, -0.5, 1e-3 * k)))
+        ros.spin(0.005)
+    ros.spin(0.5)
+    counts = rec.close()
+    assert counts['/attitude_reference'] == (100, 100)
+    assert counts['/torque_command'] == (100, 100)
+    assert counts['/imu'][0] == counts['/imu'][1] >= 95  # best effort, on loopback
+    with AnyReader([tmp_path / 'bag']) as reader:
+        by_topic = {c.topic: c for c in reader.connections}
+        assert by_topic['/imu'].msgtype == 'sensor_msgs/msg/Imu'
+        assert by_topic['/attitude_reference'].msgcount == 100
+        refs = [(reader.deserialize(raw, c.msgtype), t) for c, t, raw in
+                reader.messages(connections=[by_topic['/attitude_reference']])]
+    for (msg, log_ns), (stamp_ns, xyz) in zip(refs, sent):
+        assert m.stamp_nanoseconds(msg.header.stamp) == stamp_ns
+        assert (msg.vector.x, msg.vector.y, msg.vector.z) == xyz
+        assert msg.header.frame_id == 'base_link'
+        assert log_ns >= stamp_ns  # log_time = receive time
+    data = read_topics(str(tmp_path / 'bag'))
+    assert np.array_equal(data.topics['/attitude_reference'].stamp_ns, [s for s, _ in sent])
+    md = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    got = {t['topic_metadata']['name']: t['message_count']
+           for t in md['rosbag2_bagfile_information']['topics_with_message_count']}
+    assert got['/torque_command'] == 100
+
+
+def test_unwritable_output_is_reported_once_and_the_node_stays_up(ros, tmp_path):
+    blocker = tmp_path / 'file'
+    blocker.write_text('x')
+    rec = ros.add(RecorderNode(context=ros.context, parameter_overrides=[
+        Parameter('output', value=str(blocker / 'bag'))]))
+    assert rec.error.startswith('not recording: cannot create bag')
+    node, pubs = _publisher(ros)
+    ros.spin(0.8)
+    for k in range(10):
+        pubs['ref'].publish(m.vector3_stamped(node.get_clock().now().to_msg(), (0, 0, 0)))
+        ros.spin(0.01)
+    ros.spin(0.3)
+    assert rec.received['/attitude_reference'] == 10  # still subscribed, losses counted
+    assert rec.close()['/attitude_reference'] == (10, 0)
+
+
+def _recorder_process(tmp_path, ros, topics='attitude_reference', file_limit=None):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain), PYTHONPATH=ROOT)
+
+    def limit():  # a file that cannot grow: the same write error as a full disk
+        import resource
+        signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+        resource.setrlimit(resource.RLIMIT_FSIZE, (file_limit, file_limit))
+
+    return subprocess.Popen(
+        [sys.executable, '-m', 'dtdo_attitude.ros.recorder_node', '--ros-args',
+         '-p', f'output:={tmp_path / "bag"}', '-p', 'flush_period:=0.2',
+         '-p', f'topics:={topics}'],
+        env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        preexec_fn=limit if file_limit else None)
+
+
+def _publish_for(ros, pubs, node, seconds):
+    n = 0
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        pubs['ref'].publish(m.vector3_stamped(node.get_clock().now().to_msg(), (n, 0, 0)))
+        n += 1
+        ros.spin(0.01)
+    return n
+
+
+def _wait_for_subscriber(ros, pub):
+    assert ros.spin(15.0, lambda: pub.get_subscription_count() > 0), 'recorder never appeared'
+
+
+def test_sigkill_leaves_every_completed_chunk_readable(ros, tmp_path):
+    proc = _recorder_process(tmp_path, ros)
+    try:
+        node, pubs = _publisher(ros)
+        _wait_for_subscriber(ros, pubs['ref'])
+        sent = _publish_for(ros, pubs, node, 2.0)
+        ros.spin(0.5)  # > 2 flush periods after the last message
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        proc.kill()
+    data = read_topics(str(tmp_path / 'bag'))
+    xs = data.topics['/attitude_reference'].values[:, 0]
+    assert len(xs) >= sent - 5  # everything flushed before the kill (bar discovery)
+    assert np.all(np.diff(xs) == 1)  # in order, none missing in between
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_sigint_and_sigterm_close_the_file_with_its_summary(ros, tmp_path, sig):
+    from mcap.reader import make_reader
+    proc = _recorder_process(tmp_path, ros)
+    try:
+        node, pubs = _publisher(ros)
+        _wait_for_subscriber(ros, pubs['ref'])
+        sent = _publish_for(ros, pubs, node, 1.0)
+        ros.spin(0.3)
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, out
+    got = re.search(r'/attitude_reference (\d+)/(\d+)', out)
+    assert got and got.group(1) == got.group(2) and ' 0 lost' in out, out
+    assert int(got.group(1)) >= 0.8 * sent
+    with open(next(Path(tmp_path / 'bag').glob('*.mcap')), 'rb') as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary is not None and summary.statistics.message_count == int(got.group(1))
+
+
+def test_write_error_mid_run_is_reported_once_and_the_recorder_stays_up(ros, tmp_path):
+    proc = _recorder_process(tmp_path, ros, 'imu', file_limit=6_000)
+    try:
+        node, pubs = _publisher(ros)
+        _wait_for_subscriber(ros, pubs['imu'])
+        end = time.monotonic() + 2.0
+        k = 0
+        while time.monotonic() < end:
+            noise = [random.random() for _ in range(6)]  # incompressible payload
+            pubs['imu'].publish(m.imu_message(node.get_clock().now().to_msg(), noise[:3],
+                                              noise[3:]))
+            k += 1
+            ros.spin(0.002)
+        assert proc.poll() is None  # still up
+        proc.send_signal(signal.SIGTERM)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        proc.kill()
+    assert out.count('recording stopped: cannot write') == 1, out
+    assert 'File too large' in out
+    assert proc.returncode == 0 and 'lost' in out and ' 0 lost' not in out

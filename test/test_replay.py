@@ -1,0 +1,42 @@
+"""Bag replay as a regression test: the fixture's torques are reproduced exactly."""
+
+import os
+
+import pytest
+
+from dtdo_attitude.cli import main
+from dtdo_attitude.exceptions import BagError
+from dtdo_attitude.replay import replay
+
+FIXTURE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'fixtures', 'demo_bag')
+
+
+def test_current_controller_reproduces_the_recorded_torques_to_1e9():
+    r = replay(FIXTURE)
+    assert r.ticks >= 240 and r.flying_ticks >= 240
+    assert max(r.max_deviation) <= 1e-9
+
+
+@pytest.mark.parametrize('change', [{'zeta': (-0.6, -0.6, -0.6)}, {'use_observer': False},
+                                    {'model.izz': 0.041}])
+def test_changing_a_gain_or_the_model_makes_replay_fail(change):
+    r = replay(FIXTURE, change)
+    assert max(r.max_deviation) > 1e-3
+    assert not r.within(1e-9)
+
+
+def test_cli_replay_exit_codes(capsys):
+    assert main(['replay', FIXTURE]) == 0
+    assert 'max |torque deviation| roll 0.000e+00' in capsys.readouterr().out
+    assert main(['replay', FIXTURE, '--set', 'a1=-0.6']) == 1
+    assert 'FAILED' in capsys.readouterr().err
+    assert main(['replay', FIXTURE, '--set', 'a1=2']) == 2
+    assert main(['replay', FIXTURE, '--set', 'fault.type=none']) == 2
+    assert 'not a controller parameter' in capsys.readouterr().err
+
+
+def test_replay_needs_the_loop_inputs(tmp_path):
+    from test_analysis import _partial_bag
+    path = _partial_bag(tmp_path, ['/dtdo_controller/tracking_error', '/imu'])
+    with pytest.raises(BagError, match='replay needs'):
+        replay(path)
