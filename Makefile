@@ -1,6 +1,7 @@
 # Two commands do everything from a fresh clone with only Python 3.11:
-#   make demo   the main job (paper scenario end to end)
+#   make demo   the main job: the paper scenario through the ROS 2 nodes, recorded to MCAP
 #   make test   linters + the whole test suite
+# DEMO_ARGS passes ROS arguments: make demo DEMO_ARGS='-p duration:=12.0 -p fault_time:=4.0'
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
@@ -18,9 +19,10 @@ $(STAMP): requirements.txt setup.py
 	rm -f $(VENV)/.installed-* && touch $@
 
 demo: $(STAMP)
-	$(BIN)/dtdo sim --scenario paper --out runs/paper --json -
+	$(BIN)/python -m dtdo_attitude.ros.demo --ros-args -p output_dir:=runs $(DEMO_ARGS)
 
-sim: demo
+sim: $(STAMP)
+	$(BIN)/dtdo sim --scenario paper --out runs/offline_paper --json -
 
 # The ament linters run as tests (test/test_flake8.py, test/test_pep257.py).
 test: $(STAMP)

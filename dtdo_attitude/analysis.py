@@ -29,7 +29,8 @@ TOPICS = {
 REQUIRED = ('error',)
 _V3 = 'geometry_msgs/msg/Vector3Stamped'
 TYPES = {'reference': _V3, 'error': _V3, 'estimate': _V3, 'truth': _V3, 'attitude': _V3,
-         'torque': 'geometry_msgs/msg/WrenchStamped', 'inputs': 'std_msgs/msg/Int64MultiArray', 'imu': 'sensor_msgs/msg/Imu',
+         'torque': 'geometry_msgs/msg/WrenchStamped', 'inputs': 'std_msgs/msg/Int64MultiArray',
+         'imu': 'sensor_msgs/msg/Imu',
          'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
          'parameters': 'rcl_interfaces/msg/ParameterEvent'}
 

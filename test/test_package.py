@@ -9,7 +9,7 @@ import xml.etree.ElementTree as ET
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 CORE = ['model', 'observer', 'controller', 'plant', 'disturbances', 'references', 'stability',
         'simulate', 'scenario', 'metrics', 'parameters', 'cli', 'report', 'ros.defaults']
-EXECUTABLES = ['dtdo', 'controller', 'quad_plant_sim', 'reference']
+EXECUTABLES = ['dtdo', 'controller', 'quad_plant_sim', 'reference', 'recorder', 'demo']
 
 
 def test_core_imports_without_rclpy():
