@@ -127,9 +127,13 @@ class BagRun:
         return None
 
 
-def load(path, namespace=''):
+ANALYSIS_ROLES = ('reference', 'error', 'estimate', 'torque', 'truth', 'attitude',
+                  'diagnostics', 'parameters')
+
+
+def load(path, namespace='', roles=ANALYSIS_ROLES):
     """Read a bag for analysis; raise BagError if it lacks the tracking error."""
-    wanted = {_name(namespace, TOPICS[k]): k for k in TOPICS}
+    wanted = {_name(namespace, TOPICS[k]): k for k in roles}
     bag = read_topics(path, set(wanted))
     topics = bag.topics
     for name, data in topics.items():
@@ -139,7 +143,7 @@ def load(path, namespace=''):
     if not topics:
         raise BagError(f'{path}: the bag holds no messages')
     run = BagRun(bag.path, topics, 0, namespace, custom_data=bag.custom_data)
-    run.missing = [TOPICS[k] for k in TOPICS if run.series(k) is None]
+    run.missing = [TOPICS[k] for k in roles if run.series(k) is None]
     for key in REQUIRED:
         if run.series(key) is None:
             raise BagError(f'{path}: no {_name(namespace, TOPICS[key])} topic; have '

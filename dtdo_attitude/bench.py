@@ -4,6 +4,7 @@ Speed figures of the core: one controller step, and the offline simulator.
 These are measurements, printed with percentiles; no test asserts them.
 """
 
+import os
 import time
 
 import numpy as np
@@ -52,3 +53,71 @@ def run_core_bench(repeats=20000, sim_repeats=5):
                                      'realtime_factor_min': float(scen.duration / walls.max()),
                                      'runs': int(sim_repeats)},
     }
+
+
+def synthetic_bag(directory, minutes=10.0, source=None):
+    """
+    Write a bag of ``minutes`` at the demo's rates (1 kHz imu, 100 Hz others).
+
+    Payloads are real messages taken from ``source`` (the fixture bag) and
+    re-stamped; returns the message count.
+    """
+    import struct
+
+    from mcap.reader import make_reader
+
+    from .bag import BagWriter, resolve_mcap
+
+    src = resolve_mcap(source)
+    samples, types = {}, {}
+    with open(src, 'rb') as fh:
+        for schema, channel, msg in make_reader(fh).iter_messages():
+            if channel.topic == '/parameter_events' or channel.topic in samples:
+                continue
+            samples[channel.topic], types[channel.topic] = bytearray(msg.data), schema.name
+    w = BagWriter(directory)
+    for topic, type_name in types.items():
+        w.add_topic(topic, type_name)
+    t0 = 1_800_000_000 * 10 ** 9
+    n = 0
+    for k in range(int(minutes * 60_000)):
+        t = t0 + k * 1_000_000
+        every = [t for t in ('/imu',) if t in samples]
+        if k % 10 == 0:
+            every += [t for t in samples if t not in ('/imu', '/diagnostics')]
+        if k % 1000 == 0 and '/diagnostics' in samples:
+            every.append('/diagnostics')
+        for topic in every:
+            data = samples[topic]
+            if types[topic] != 'std_msgs/msg/Int64MultiArray':
+                struct.pack_into('<iI', data, 4, t // 10 ** 9, t % 10 ** 9)
+            w.write(topic, data, t)
+            n += 1
+    w.close()
+    return n
+
+
+def run_analysis_bench(minutes=10.0, source=None, repeats=3):
+    """Time ``analysis.load`` + ``compute_metrics`` on a synthetic bag of ``minutes``."""
+    import shutil
+    import tempfile
+
+    from . import analysis
+
+    folder = tempfile.mkdtemp(prefix='dtdo_bench_')
+    try:
+        path = f'{folder}/bag'
+        t = time.perf_counter()
+        count = synthetic_bag(path, minutes, source)
+        write = time.perf_counter() - t
+        walls = []
+        for _ in range(repeats):
+            t = time.perf_counter()
+            analysis.compute_metrics(analysis.load(path))
+            walls.append(time.perf_counter() - t)
+        size = sum(os.path.getsize(os.path.join(path, f)) for f in os.listdir(path))
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+    return {'minutes': minutes, 'messages': count, 'bag_bytes': size,
+            'write_s': round(write, 2), 'analyze_s_median': round(float(np.median(walls)), 2),
+            'analyze_s_max': round(max(walls), 2), 'repeats': repeats}

@@ -140,10 +140,22 @@ def cmd_replay(args):
 
 
 def cmd_bench(args):
-    """Run the core benchmarks and print percentiles."""
-    from .bench import run_core_bench
-
-    print(json.dumps(run_core_bench(repeats=args.repeats), indent=2))
+    """Run a benchmark and print its figures (percentiles, ratios) as JSON."""
+    if args.what == 'core':
+        from .bench import run_core_bench
+        result = run_core_bench(repeats=args.repeats)
+    elif args.what == 'analysis':
+        from .bench import run_analysis_bench
+        fixture = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                               'test', 'fixtures', 'demo_bag')
+        result = run_analysis_bench(args.minutes, args.source or fixture)
+    elif args.what == 'ros':
+        from .ros.bench import run_ros_bench
+        result = run_ros_bench(args.seconds)
+    else:
+        from .ros.bench import run_recorder_bench
+        result = run_recorder_bench(args.seconds)
+    print(json.dumps(result, indent=2))
     return 0
 
 
@@ -204,8 +216,13 @@ def build_parser():
     s = sub.add_parser('params', help='list parameter names, defaults and descriptions')
     s.set_defaults(func=cmd_params)
 
-    s = sub.add_parser('bench', help='controller step time and simulator real-time factor')
-    s.add_argument('--repeats', type=int, default=20000)
+    s = sub.add_parser('bench', help='benchmarks: core | ros | recorder | analysis')
+    s.add_argument('what', nargs='?', default='core',
+                   choices=('core', 'ros', 'recorder', 'analysis'))
+    s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')
+    s.add_argument('--seconds', type=float, default=60.0, help='ros/recorder: run length')
+    s.add_argument('--minutes', type=float, default=10.0, help='analysis: bag length')
+    s.add_argument('--source', help='analysis: bag whose messages are replicated')
     s.set_defaults(func=cmd_bench)
     return p
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import _name, load, node_parameters
+from .analysis import ANALYSIS_ROLES, _name, load, node_parameters
 from .controller import DtdoController
 from .exceptions import BagError
 from .parameters import CONTROLLER_PARAMETERS
@@ -65,7 +65,7 @@ def replay(path, overrides=None, namespace=''):
     ``overrides`` (``{name: value}``) replaces controller parameters, to
     re-run a recording against a new tuning.
     """
-    run = load(path, namespace)
+    run = load(path, namespace, ANALYSIS_ROLES + ('imu', 'inputs'))
     missing = [_name(namespace, k) for k in NEEDED if run.series(k) is None]
     if missing:
         raise BagError(f'{path}: replay needs {", ".join(missing)}, which the bag lacks')

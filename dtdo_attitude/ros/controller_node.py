@@ -3,6 +3,8 @@
 import time
 from collections import deque
 
+import numpy as np
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -193,6 +195,10 @@ class ControllerNode(LifecycleNode):
                   'imu_dropped': sum(self.gate.dropped.values()),
                   'reference_dropped': sum(self.refs.dropped.values()),
                   'stale_events': self.supervisor.faults,
+                  'latency_p50_ms': _ms(_pct(self.latencies, 50)),
+                  'latency_p99_ms': _ms(_pct(self.latencies, 99)),
+                  'cpu_per_tick_p50_us': _us(_pct(self.cpu, 50)),
+                  'cpu_per_tick_p99_us': _us(_pct(self.cpu, 99)),
                   'discretization': self.controller.gains.discretization,
                   **{f'imu_dropped.{k}': v for k, v in self.gate.dropped.items()}}
         self.pub_diag.publish(m.diagnostics(stamp, 'dtdo_controller: control loop', level,
@@ -201,6 +207,14 @@ class ControllerNode(LifecycleNode):
 
 def _ms(value):
     return 'n/a' if value is None else f'{1e3 * value:.3f}'
+
+
+def _us(value):
+    return 'n/a' if value is None else f'{1e6 * value:.1f}'
+
+
+def _pct(values, q):
+    return float(np.percentile(values, q)) if values else None
 
 
 def main(args=None):

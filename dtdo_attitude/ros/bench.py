@@ -1,0 +1,143 @@
+"""
+ROS benchmarks: the closed loop across processes, and the recorder's overhead.
+
+``dtdo bench ros`` starts the controller in one process and plant + reference
+in another (as ``ros2 run`` would), on a private domain, and reads the
+controller's own figures from its ``/diagnostics`` (period, missed ticks,
+Imu-stamp-to-publish latency, CPU per tick) after ``seconds``.
+``dtdo bench recorder`` adds a recorder process and measures its CPU share
+and drops. These print measurements; nothing asserts them.
+"""
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+
+
+def _spawn(module, domain, *ros_args, **popen):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env['PYTHONPATH'] = ROOT + os.pathsep + env.get('PYTHONPATH', '')
+    return subprocess.Popen([sys.executable, '-m', module, '--ros-args', *ros_args], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+
+
+def _cpu_seconds(pid):
+    with open(f'/proc/{pid}/stat', encoding='ascii') as fh:
+        fields = fh.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
+def _plant_and_reference(domain):
+    code = ('from dtdo_attitude.ros.spinning import run\n'
+            'from rclpy.node import Node\n'
+            'from dtdo_attitude.ros.plant_node import PlantNode\n'
+            'from dtdo_attitude.ros.reference_node import ReferenceNode\n'
+            'import rclpy\n'
+            'from rclpy.experimental import EventsExecutor\n'
+            'rclpy.init()\n'
+            'ex = EventsExecutor()\n'
+            'nodes = [PlantNode(), ReferenceNode()]\n'
+            '[ex.add_node(n) for n in nodes]\n'
+            'try:\n'
+            '    while rclpy.ok():\n'
+            '        ex.spin_once(timeout_sec=0.1)\n'
+            'except KeyboardInterrupt:\n'
+            '    pass\n')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    env['PYTHONPATH'] = ROOT + os.pathsep + env.get('PYTHONPATH', '')
+    return subprocess.Popen([sys.executable, '-c', code, '--ros-args', '-p',
+                             'fault.onset_time:=10.0'], env=env, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def _last_status(seconds, domain, name):
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('bench_probe', context=ctx)
+    latest = {}
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.startswith(name):
+                latest.update({kv.key: kv.value for kv in st.values})
+
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+    ex = EventsExecutor(context=ctx)
+    ex.add_node(node)
+    end = time.monotonic() + seconds
+    while time.monotonic() < end:
+        ex.spin_once(timeout_sec=0.1)
+    node.destroy_node()
+    rclpy.try_shutdown(context=ctx)
+    return latest
+
+
+def _stop(*procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    out = []
+    for p in procs:
+        try:
+            text, _ = p.communicate(timeout=20)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            text, _ = p.communicate()
+        out.append(text or '')
+    return out
+
+
+def run_ros_bench(seconds=60.0):
+    """Return the controller's loop figures after ``seconds`` of closed loop."""
+    domain = random.randint(150, 220)
+    plant = _plant_and_reference(domain)
+    ctrl = _spawn('dtdo_attitude.ros.controller_node', domain)
+    try:
+        time.sleep(2.0)  # start-up and discovery, not measured
+        cpu0 = _cpu_seconds(ctrl.pid)
+        status = _last_status(seconds, domain, 'dtdo_controller')
+        cpu = _cpu_seconds(ctrl.pid) - cpu0
+    finally:
+        _stop(ctrl, plant)
+    keys = ('ticks', 'missed_ticks', 'period_p50_ms', 'period_p99_ms', 'period_max_ms',
+            'latency_p50_ms', 'latency_p99_ms', 'cpu_per_tick_p50_us', 'cpu_per_tick_p99_us',
+            'imu_dropped', 'stale_events')
+    out = {k: status.get(k) for k in keys}
+    out['controller_process_cpu_share'] = round(cpu / seconds, 4)
+    out['seconds'] = seconds
+    return out
+
+
+def run_recorder_bench(seconds=60.0):
+    """Return the recorder's CPU share and drops at the demo's message rates."""
+    domain = random.randint(150, 220)
+    folder = tempfile.mkdtemp(prefix='dtdo_bench_')
+    plant = _plant_and_reference(domain)
+    ctrl = _spawn('dtdo_attitude.ros.controller_node', domain)
+    rec = _spawn('dtdo_attitude.ros.recorder_node', domain, '-p',
+                 f'output:={os.path.join(folder, "bag")}')
+    try:
+        time.sleep(2.0)
+        cpu0 = _cpu_seconds(rec.pid)
+        t0 = time.monotonic()
+        time.sleep(seconds)
+        cpu = _cpu_seconds(rec.pid) - cpu0
+        wall = time.monotonic() - t0
+    finally:
+        rec_out, _, _ = _stop(rec, ctrl, plant)
+    line = next((ln for ln in rec_out.splitlines() if 'messages written' in ln), '')
+    size = sum(os.path.getsize(os.path.join(folder, 'bag', f))
+               for f in os.listdir(os.path.join(folder, 'bag')))
+    return {'recorder_cpu_share': round(cpu / wall, 4), 'seconds': seconds,
+            'summary': line.split(']: ', 1)[-1], 'bag_bytes': size, 'bag': folder}
