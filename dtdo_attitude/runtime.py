@@ -128,22 +128,24 @@ class ReferenceBuffer:
             a = self.samples[0][1]
             return ReferencePreview((a, a, a))
         newest = self.samples[-1][0]
-        ts = np.array([(s[0] - newest) * 1e-9 for s in self.samples])
-        ys = np.array([s[1] for s in self.samples])
-        tau = (int(t_ns) - newest) * 1e-9 + period * np.arange(3)
+        # Plain floats: this runs every tick, and numpy is slower on 3-vectors.
+        taus = [(int(t_ns) - newest) * 1e-9 + period * i for i in range(3)]
+        y2 = self.samples[-1][1]
+        t1 = (self.samples[-2][0] - newest) * 1e-9
+        y1 = self.samples[-2][1]
+        d1 = [(y2[j] - y1[j]) / -t1 for j in range(3)]  # slope of the newest interval
         if n == 2:
-            slope = (ys[1] - ys[0]) / (ts[1] - ts[0])
-            ang = ys[-1] + np.outer(tau, slope)
-            rate = np.repeat(slope.reshape(1, 3), 3, axis=0)
-        else:
-            # Newton form around the newest sample (ts[2] = 0).
-            t0, t1, t2 = ts
-            d1 = (ys[2] - ys[1]) / (t2 - t1)
-            d0 = (ys[1] - ys[0]) / (t1 - t0)
-            c2 = (d1 - d0) / (t2 - t0)
-            ang = ys[2] + np.outer(tau, d1) + np.outer(tau * (tau + t2 - t1), c2)
-            rate = d1 + np.outer(2.0 * tau + t2 - t1, c2)
-        return ReferencePreview(tuple(map(tuple, ang.tolist())), tuple(map(tuple, rate.tolist())))
+            return ReferencePreview(
+                tuple(tuple(y2[j] + tau * d1[j] for j in range(3)) for tau in taus),
+                (tuple(d1),) * 3)
+        # Newton form around the newest sample (at 0), quadratic through three samples.
+        t0 = (self.samples[0][0] - newest) * 1e-9
+        y0 = self.samples[0][1]
+        c2 = [(d1[j] - (y1[j] - y0[j]) / (t1 - t0)) / -t0 for j in range(3)]
+        return ReferencePreview(
+            tuple(tuple(y2[j] + tau * d1[j] + tau * (tau - t1) * c2[j] for j in range(3))
+                  for tau in taus),
+            tuple(tuple(d1[j] + (2.0 * tau - t1) * c2[j] for j in range(3)) for tau in taus))
 
 
 class TickMonitor:

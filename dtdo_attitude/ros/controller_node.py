@@ -67,6 +67,11 @@ class ControllerNode(LifecycleNode):
         self.monitor = TickMonitor(model.sample_period)
         self.state = self.state_rx = self.ref_rx = None
         self.imu_ns = self.ref_ns = 0
+        self._flown = False
+        # Messages reused every tick (filled, not rebuilt: allocation is most of a tick).
+        self._out = {'torque': WrenchStamped(), 'inputs': None, 'est': Vector3Stamped(),
+                     'err': Vector3Stamped()}
+        self._out['inputs'] = m.loop_inputs(0, 0, 0, False)
         self._last_diag, self._last_log = -1e9, -1e9
         self.pub_torque = self.create_lifecycle_publisher(WrenchStamped, 'torque_command',
                                                           m.RELIABLE_QOS)
@@ -163,23 +168,28 @@ class ControllerNode(LifecycleNode):
         if fly:
             if reset:
                 self.controller.reset()
-                self.get_logger().info('inputs fresh again: observer reset, flying')
+                self.get_logger().info('inputs fresh: observer reset, flying')
+                if not self._flown:  # loop statistics count from the first flying tick
+                    self._flown = True
+                    self.monitor = TickMonitor(self.monitor.period)
+                    self.monitor.tick(now)
             t0 = self.controller.model.sample_period
             try:
                 u = self.controller.update(self.state, self.refs.preview(ros_now.nanoseconds, t0))
                 torque = self.controller.model.torque(u)
             except StateError as exc:  # cannot happen after the gates; never crash the loop
                 reason = str(exc)
-        self.pub_torque.publish(m.wrench_stamped(stamp, torque))
+        out = self._out
+        self.pub_torque.publish(m.wrench_stamped(stamp, torque, out['torque']))
         self.pub_inputs.publish(m.loop_inputs(ros_now.nanoseconds, self.imu_ns, self.ref_ns,
-                                              fly and reason is None))
+                                              fly and reason is None, out['inputs']))
         if reason is not None and now - self._last_log > 1.0:
             self._last_log = now
             self.get_logger().error(f'zero torque: {reason}')
         if fly and reason is None:
             st = self.controller.status
-            self.pub_est.publish(m.vector3_stamped(stamp, st.d2_hat_command))
-            self.pub_err.publish(m.vector3_stamped(stamp, st.tracking_error))
+            self.pub_est.publish(m.vector3_stamped(stamp, st.d2_hat_command, msg=out['est']))
+            self.pub_err.publish(m.vector3_stamped(stamp, st.tracking_error, msg=out['err']))
             self.latencies.append((ros_now.nanoseconds - self.imu_ns) * 1e-9)
         if now - self._last_diag >= 1.0:
             self._last_diag = now

@@ -28,23 +28,24 @@ def stamp_nanoseconds(stamp):
 LOOP_INPUT_FIELDS = ('tick_ns', 'imu_stamp_ns', 'reference_stamp_ns', 'flying')
 
 
-def loop_inputs(tick_ns, imu_ns, reference_ns, flying):
+def loop_inputs(tick_ns, imu_ns, reference_ns, flying, msg=None):
     """
     Return the record of what one controller tick consumed (for exact bag replay).
 
     ``data`` = (tick time, header stamp of the imu sample used, header stamp of
     the newest reference sample used, 1 if the law ran), nanoseconds.
     """
-    msg = Int64MultiArray()
-    msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),
-                                          size=len(LOOP_INPUT_FIELDS), stride=1)]
+    if msg is None:
+        msg = Int64MultiArray()
+        msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),
+                                              size=len(LOOP_INPUT_FIELDS), stride=1)]
     msg.data = [int(tick_ns), int(imu_ns), int(reference_ns), int(bool(flying))]
     return msg
 
 
-def vector3_stamped(stamp, values, frame=FRAME):
-    """Return a Vector3Stamped of three floats."""
-    msg = Vector3Stamped()
+def vector3_stamped(stamp, values, frame=FRAME, msg=None):
+    """Return a Vector3Stamped of three floats (filling ``msg`` if given, to save allocations)."""
+    msg = Vector3Stamped() if msg is None else msg
     msg.header.stamp = stamp
     msg.header.frame_id = frame
     msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in values)
@@ -56,9 +57,9 @@ def vector3_values(msg):
     return (msg.vector.x, msg.vector.y, msg.vector.z)
 
 
-def wrench_stamped(stamp, torque):
-    """Return the torque command (force zero, frame base_link)."""
-    msg = WrenchStamped()
+def wrench_stamped(stamp, torque, msg=None):
+    """Return the torque command (force zero, frame base_link); fills ``msg`` if given."""
+    msg = WrenchStamped() if msg is None else msg
     msg.header.stamp = stamp
     msg.header.frame_id = FRAME
     msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = (float(v) for v in torque)
