@@ -139,6 +139,42 @@ def cmd_replay(args):
     return 0
 
 
+def cmd_montecarlo(args):
+    """Success rate and error percentiles per controller over random draws."""
+    from . import montecarlo as mc
+
+    names = args.controller or ['dtdo', 'dtdo_none', 'pid', 'indi', 'ladrc']
+    gains = _tuned_gains()
+    out = []
+    for name in names:
+        res = mc.run(name, args.runs, args.seed, gains.get(name), args.duration,
+                     args.batch_size, args.scheduler, args.workers)
+        out.append(mc.summary(res))
+    _write_json(json.dumps(out, indent=2), args.json)
+    return 0
+
+
+def cmd_tune(args):
+    """Search one controller's gains over a Monte Carlo scenario distribution."""
+    from . import montecarlo as mc
+
+    best, score = mc.tune(args.controller, args.runs, args.budget, args.seed, args.duration)
+    _write_json(json.dumps({'controller': args.controller, 'gains': best,
+                            'median_post_fault_rms': score}, indent=2), args.json)
+    return 0 if best is not None else 1
+
+
+def _tuned_gains():
+    """Gains tuned by the benchmark (benchmarks/results.json), else the built-in defaults."""
+    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                        'benchmarks', 'results.json')
+    try:
+        with open(path, encoding='utf-8') as fh:
+            return {k: v['gains'] for k, v in json.load(fh)['tuned'].items()}
+    except (OSError, KeyError, ValueError):
+        return {}
+
+
 def cmd_bench(args):
     """Run a benchmark and print its figures (percentiles, ratios) as JSON."""
     if args.what == 'core':
@@ -149,6 +185,13 @@ def cmd_bench(args):
         fixture = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                'test', 'fixtures', 'demo_bag')
         result = run_analysis_bench(args.minutes, args.source or fixture)
+    elif args.what == 'controllers':
+        from .benchmark import regenerate
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        results = regenerate(args.root or root, seed=args.seed)
+        from .benchmark import goals
+        result = {'goals': [{'goal': g, 'met': ok} for g, ok in goals(results)],
+                  'written': os.path.join(args.root or root, 'BENCHMARKS.md')}
     elif args.what == 'ros':
         from .ros.bench import run_ros_bench
         result = run_ros_bench(args.seconds)
@@ -213,12 +256,36 @@ def build_parser():
     s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
     s.set_defaults(func=cmd_replay)
 
+    s = sub.add_parser('montecarlo', help='random fault/noise/delay/inertia draws per controller')
+    s.add_argument('--runs', type=int, default=1000)
+    s.add_argument('--seed', type=int, default=0)
+    s.add_argument('--duration', type=float, default=20.0)
+    s.add_argument('--controller', action='append', choices=('dtdo', 'dtdo_none', 'pid',
+                                                             'indi', 'ladrc'))
+    s.add_argument('--batch-size', type=int, default=500)
+    s.add_argument('--workers', type=int, default=2, help='local processes')
+    s.add_argument('--scheduler', help='Dask scheduler address (tcp://host:8786)')
+    s.add_argument('--json', default='-')
+    s.set_defaults(func=cmd_montecarlo)
+
+    s = sub.add_parser('tune', help='search gains over a Monte Carlo scenario distribution')
+    s.add_argument('--controller', default='dtdo', choices=('dtdo', 'dtdo_none', 'pid',
+                                                            'indi', 'ladrc'))
+    s.add_argument('--runs', type=int, default=64, help='draws every candidate flies')
+    s.add_argument('--budget', type=int, default=16, help='candidate gain sets')
+    s.add_argument('--seed', type=int, default=0)
+    s.add_argument('--duration', type=float, default=20.0)
+    s.add_argument('--json', default='-')
+    s.set_defaults(func=cmd_tune)
+
     s = sub.add_parser('params', help='list parameter names, defaults and descriptions')
     s.set_defaults(func=cmd_params)
 
-    s = sub.add_parser('bench', help='benchmarks: core | ros | recorder | analysis')
+    s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis')
     s.add_argument('what', nargs='?', default='core',
-                   choices=('core', 'ros', 'recorder', 'analysis'))
+                   choices=('core', 'controllers', 'ros', 'recorder', 'analysis'))
+    s.add_argument('--root', help='controllers: where BENCHMARKS.md and benchmarks/ go')
+    s.add_argument('--seed', type=int, default=1, help='controllers: tuning and noise seed')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')
     s.add_argument('--seconds', type=float, default=60.0, help='ros/recorder: run length')
     s.add_argument('--minutes', type=float, default=10.0, help='analysis: bag length')

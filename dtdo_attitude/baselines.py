@@ -1,0 +1,315 @@
+r"""
+Controllers batched over runs: the DTDO law and the baselines people fly today.
+
+Every controller here follows :class:`BatchController`: ``reset(n)`` for n
+runs, then ``update(x1, x2, ref, ref_rate)`` with arrays of shape (n, 3)
+(and the preview ``ref``/``ref_rate`` of shape (3, n, 3) for samples k, k+1,
+k+2) returning U (n, 3) in control units, and ``applied(u)`` telling the
+controller the command after saturation. Gains are arrays broadcast over
+runs, so one batch can hold many candidate tunings. :class:`ScalarAdapter`
+turns any of them into the single-vehicle
+:class:`~dtdo_attitude.controller.AttitudeController` protocol.
+
+- ``dtdo`` / ``dtdo_none``: the paper's law (``zoh``), with / without DTDO.
+- ``pid``: the PX4 multicopter structure: P on attitude -> rate setpoint
+  (feed-forward of the reference rate, rate limit), rate PID with D on the
+  filtered measurement, feed-forward, integrator limit and anti-windup that
+  stops integrating into saturation.
+- ``indi``: incremental nonlinear dynamic inversion (Smeur et al. 2016):
+  attitude P -> rate P -> angular-acceleration command, increment on a
+  filtered angular-acceleration estimate, the same filter on the input.
+- ``ladrc``: linear ADRC (Gao 2003): third-order ESO per axis with observer
+  bandwidth :math:`\omega_o` and a PD on the estimate with :math:`\omega_c`.
+
+References
+----------
+Paper, Table 3 (the DTDO law); PX4 ``mc_att_control``/``mc_rate_control``;
+E. Smeur, Q. Chu, G. de Croon, "Adaptive incremental nonlinear dynamic
+inversion for attitude control of micro air vehicles", JGCD 2016;
+Z. Gao, "Scaling and bandwidth-parameterization based controller tuning", ACC 2003.
+
+"""
+
+import math
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from .model import QuadModel
+from .types import AttitudeState, ReferencePreview
+
+CONTROLLERS = ('dtdo', 'dtdo_none', 'pid', 'indi', 'ladrc')
+
+
+class BatchController(Protocol):
+    """A controller for n runs at once."""
+
+    def reset(self, n: int) -> None:
+        """Forget all memory; prepare for ``n`` runs."""
+
+    def update(self, x1, x2, ref, ref_rate):
+        """Return U (n, 3) from the measured state and the reference preview."""
+
+    def applied(self, u) -> None:
+        """Report the command actually sent, after saturation."""
+
+
+def _g(value, n=None):
+    """Gain as an array broadcastable to (n, 3): scalar, (3,), (n,) or (n, 3)."""
+    a = np.asarray(value, dtype=float)
+    if a.ndim == 1 and n is not None and a.shape[0] == n and n != 3:
+        a = a[:, None]
+    return a
+
+
+class BatchDtdo:
+    """
+    The paper's law (Table 3) on ``z1 = X1 - (T0/2) X2`` (``zoh``), vectorized.
+
+    Same equations as :class:`~dtdo_attitude.controller.DtdoController`; a
+    test checks the two agree to 1e-12.
+    """
+
+    def __init__(self, model: QuadModel, a1=-0.7, zeta=-0.7, use_observer=True,
+                 discretization='zoh'):
+        self.model, self.a1, self.zeta = model, a1, zeta
+        self.use_observer = use_observer
+        self.c = 0.5 * model.sample_period if discretization == 'zoh' else 0.0
+        self.t0 = model.sample_period
+        self.beta = np.asarray(model.beta)
+        self.alpha = np.asarray(model.alpha)
+        self.n = None
+
+    def reset(self, n):
+        """Empty the observer memory."""
+        self.n, self.m1, self.m2 = n, None, None
+
+    def _coupling(self, x2):
+        return self.alpha * np.stack([x2[:, 1] * x2[:, 2], x2[:, 0] * x2[:, 2],
+                                      x2[:, 0] * x2[:, 1]], axis=1)
+
+    def update(self, x1, x2, ref, ref_rate):
+        """Return U(k) (paper Table 3)."""
+        t0, c = self.t0, self.c
+        a, zeta = _g(self.a1, self.n), _g(self.zeta, self.n)
+        f = self._coupling(x2)
+        z = x1 - c * x2
+        if self.m1 is None:
+            d1 = d2 = np.zeros_like(x1)
+        else:
+            d1, d2 = z - self.m1, x2 - self.m2       # D_hat = X - M (one-step reconstruction)
+        if not self.use_observer:
+            d1 = d2 = np.zeros_like(x1)
+        zd = ref - c * ref_rate                       # (3, n, 3)
+        e1 = z - zd[0]
+        v1 = -(z + d1 - zd[1] + a * e1) / t0
+        zp = z + t0 * x2 + d1
+        chi = -(zp + d1 - zd[2] + a * (zp - zd[1])) / t0
+        e2 = x2 - v1
+        u = -(t0 * f + x2 + d2 - chi + zeta * e2) / (t0 * self.beta)
+        self._z, self._x2, self._f = z, x2, f
+        return u
+
+    def applied(self, u):
+        """Form the observer memory from the applied command."""
+        t0 = self.t0
+        self.m1 = self._z + t0 * self._x2
+        self.m2 = t0 * self._f + self._x2 + t0 * self.beta * u
+
+
+class BatchPid:
+    """
+    PX4-structured cascaded P / PID attitude controller, vectorized.
+
+    Parameters (broadcast over runs): ``kp_att`` (1/s), ``kp_rate``, ``ki_rate``
+    (1/s² and 1/s³ after the inertia scaling), ``kd_rate``, ``kff_rate``,
+    ``rate_limit`` (rad/s), ``integrator_limit`` (rad/s²), ``d_cutoff`` (Hz),
+    ``command_limit`` (control units, for the anti-windup).
+    """
+
+    def __init__(self, model: QuadModel, kp_att=6.0, kp_rate=25.0, ki_rate=20.0, kd_rate=0.3,
+                 kff_rate=0.0, rate_limit=10.0, integrator_limit=50.0, d_cutoff=30.0,
+                 command_limit=math.inf):
+        self.model, self.t0 = model, model.sample_period
+        self.beta = np.asarray(model.beta)
+        self.kp_att, self.kp_rate, self.ki_rate, self.kd_rate = kp_att, kp_rate, ki_rate, kd_rate
+        self.kff_rate, self.rate_limit, self.i_limit = kff_rate, rate_limit, integrator_limit
+        self.alpha_d = 1.0 - math.exp(-2.0 * math.pi * d_cutoff * self.t0)
+        self.limit = command_limit
+        self.n = None
+
+    def reset(self, n):
+        """Zero the integrator and the derivative filter."""
+        self.n, self.integ, self.prev, self.dfilt = n, np.zeros((n, 3)), None, np.zeros((n, 3))
+        self.sat_hi = self.sat_lo = np.zeros((n, 3), dtype=bool)
+
+    def update(self, x1, x2, ref, ref_rate):
+        """Return U(k): attitude P -> rate setpoint -> rate PID (PX4 structure)."""
+        n, t0 = self.n, self.t0
+        rate_sp = _g(self.kp_att, n) * (ref[0] - x1) + ref_rate[0]
+        lim = _g(self.rate_limit, n)
+        rate_sp = np.clip(rate_sp, -lim, lim)
+        err = rate_sp - x2
+        raw_d = np.zeros_like(x2) if self.prev is None else (x2 - self.prev) / t0
+        self.prev = x2
+        self.dfilt = self.dfilt + self.alpha_d * (raw_d - self.dfilt)   # D on the measurement
+        # Anti-windup: no integration further into a saturated direction (PX4 rate control).
+        grow = ~((self.sat_hi & (err > 0)) | (self.sat_lo & (err < 0)))
+        ilim = _g(self.i_limit, n)
+        self.integ = np.clip(self.integ + np.where(grow, _g(self.ki_rate, n) * err * t0, 0.0),
+                             -ilim, ilim)
+        acc = (_g(self.kp_rate, n) * err + self.integ - _g(self.kd_rate, n) * self.dfilt
+               + _g(self.kff_rate, n) * rate_sp)
+        return acc / self.beta
+
+    def applied(self, u):
+        """Remember which axes saturated (anti-windup)."""
+        lim = np.broadcast_to(np.asarray(self.limit, dtype=float), u.shape)
+        self.sat_hi, self.sat_lo = u >= lim * (1 - 1e-12), u <= -lim * (1 - 1e-12)
+
+
+class _SecondOrderFilter:
+    """Discrete 2nd-order low-pass (ZOH of w²/(s² + 2 z w s + w²)); output and its rate."""
+
+    def __init__(self, cutoff, t0, damping=0.7071):
+        w = np.asarray(cutoff, dtype=float)
+        self.t0, self.w, self.z = t0, w, damping
+
+    def reset(self, y0):
+        self.y, self.yd = y0.copy(), np.zeros_like(y0)
+
+    def step(self, u):
+        # Semi-implicit Euler at T0 of y'' = w² (u - y) - 2 z w y' (stable for w T0 < ~1.4).
+        w, t0 = self.w, self.t0
+        self.yd = self.yd + t0 * (w * w * (u - self.y) - 2.0 * self.z * w * self.yd)
+        self.y = self.y + t0 * self.yd
+        return self.y, self.yd
+
+
+class BatchIndi:
+    """
+    INDI attitude control: attitude P -> rate P -> angular acceleration, incremental input.
+
+    ``kp_att`` (1/s), ``kp_rate`` (1/s), ``cutoff`` (rad/s) of the 2nd-order
+    filter applied to the rates (giving the angular-acceleration estimate) and,
+    identically, to the applied input (Smeur et al.).
+    """
+
+    def __init__(self, model: QuadModel, kp_att=8.0, kp_rate=30.0, cutoff=60.0):
+        self.model, self.t0 = model, model.sample_period
+        self.beta = np.asarray(model.beta)
+        self.kp_att, self.kp_rate, self.cutoff = kp_att, kp_rate, cutoff
+        self.n = None
+
+    def reset(self, n):
+        """Reset both filters."""
+        self.n = n
+        cut = _g(self.cutoff, n)
+        self.f_rate = _SecondOrderFilter(cut, self.t0)
+        self.f_input = _SecondOrderFilter(cut, self.t0)
+        self.f_input.reset(np.zeros((n, 3)))
+        self.started = False
+
+    def update(self, x1, x2, ref, ref_rate):
+        """Return U(k) = U_f + (nu - omega_dot_f) / beta."""
+        n = self.n
+        if not self.started:
+            self.f_rate.reset(x2)
+            self.started = True
+        _, omega_dot = self.f_rate.step(x2)
+        rate_sp = _g(self.kp_att, n) * (ref[0] - x1) + ref_rate[0]
+        ref_acc = (ref_rate[1] - ref_rate[0]) / self.t0
+        nu = _g(self.kp_rate, n) * (rate_sp - x2) + ref_acc
+        return self.f_input.y + (nu - omega_dot) / self.beta
+
+    def applied(self, u):
+        """Filter the applied command like the rates (synchronised increment)."""
+        self.f_input.step(u)
+
+
+class BatchLadrc:
+    r"""
+    Linear ADRC per axis: ESO bandwidth ``omega_o``, controller bandwidth ``omega_c`` (rad/s).
+
+    ESO (Euler at T0) on :math:`\ddot y = f + b_0 u` with :math:`b_0 = \beta`:
+    :math:`L = (3\omega_o, 3\omega_o^2, \omega_o^3)`; law
+    :math:`u = (\omega_c^2 (r - z_1) + 2\omega_c(\dot r - z_2) - z_3 + \ddot r)/b_0`.
+    """
+
+    def __init__(self, model: QuadModel, omega_c=12.0, omega_o=40.0):
+        self.model, self.t0 = model, model.sample_period
+        self.b0 = np.asarray(model.beta)
+        self.omega_c, self.omega_o = omega_c, omega_o
+        self.n = None
+
+    def reset(self, n):
+        """Empty the observer."""
+        self.n, self.z = n, None
+
+    def update(self, x1, x2, ref, ref_rate):
+        """Return U(k) from the ESO state."""
+        n, t0 = self.n, self.t0
+        if self.z is None:
+            self.z = [x1.copy(), x2.copy(), np.zeros_like(x1)]
+        wc = _g(self.omega_c, n)
+        z1, z2, z3 = self.z
+        ref_acc = (ref_rate[1] - ref_rate[0]) / t0
+        u = (wc * wc * (ref[0] - z1) + 2.0 * wc * (ref_rate[0] - z2) - z3 + ref_acc) / self.b0
+        self._y = x1
+        return u
+
+    def applied(self, u):
+        """Advance the ESO with the measurement and the applied command."""
+        wo, t0 = _g(self.omega_o, self.n), self.t0
+        z1, z2, z3 = self.z
+        e = self._y - z1
+        self.z = [z1 + t0 * (z2 + 3.0 * wo * e),
+                  z2 + t0 * (z3 + self.b0 * u + 3.0 * wo * wo * e),
+                  z3 + t0 * (wo ** 3 * e)]
+
+
+def make(name, model, gains=None, command_limit=math.inf):
+    """Build controller ``name`` of :data:`CONTROLLERS` with ``gains`` (a mapping)."""
+    gains = dict(gains or {})
+    if name == 'dtdo':
+        return BatchDtdo(model, use_observer=True, **gains)
+    if name == 'dtdo_none':
+        return BatchDtdo(model, use_observer=False, **gains)
+    if name == 'pid':
+        return BatchPid(model, command_limit=command_limit, **gains)
+    if name == 'indi':
+        return BatchIndi(model, **gains)
+    if name == 'ladrc':
+        return BatchLadrc(model, **gains)
+    from .exceptions import ParameterError
+    raise ParameterError(f'controller: expected one of {", ".join(CONTROLLERS)}, got {name!r}')
+
+
+@dataclass
+class ScalarAdapter:
+    """Run a :class:`BatchController` as a single-vehicle ``AttitudeController``."""
+
+    inner: object
+    model: QuadModel
+    command_limit: tuple = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        self.inner.reset(1)
+
+    def reset(self):
+        """Reset the inner controller."""
+        self.inner.reset(1)
+
+    def update(self, state: AttitudeState, reference: ReferencePreview):
+        """Return U(k) as a 3-tuple; saturation as in the DTDO controller."""
+        x1 = np.asarray(state.attitude, dtype=float)[None]
+        x2 = np.asarray(state.rates, dtype=float)[None]
+        ref = np.asarray(reference.angles, dtype=float)[:, None, :]
+        rate = np.asarray(reference.rates, dtype=float)[:, None, :]
+        u = self.inner.update(x1, x2, ref, rate)
+        lim = np.asarray(self.command_limit, dtype=float)
+        u = np.where(lim > 0, np.clip(u, -np.where(lim > 0, lim, np.inf),
+                                      np.where(lim > 0, lim, np.inf)), u)
+        self.inner.applied(u)
+        return tuple(float(v) for v in u[0])

@@ -1,0 +1,54 @@
+"""Tests of the vectorized simulator (faults, delay, mismatch, figures)."""
+
+import numpy as np
+
+from dtdo_attitude import scenario as sc
+from dtdo_attitude.baselines import make
+from dtdo_attitude.batch import ADDITIVE, LOSS, STUCK, Conditions, simulate_batch
+from dtdo_attitude.model import QuadModel
+from dtdo_attitude.simulate import simulate
+
+M = QuadModel()
+
+
+def test_batch_run_matches_the_scalar_simulator_on_the_paper_scenario():
+    r = simulate_batch(make('dtdo', M, {'a1': 0.02, 'zeta': 0.2}), M,
+                       Conditions.nominal(1, fault_type=ADDITIVE, fault_magnitude=[[5, 5, 5]]),
+                       30.0)
+    scalar = simulate(sc.load('paper', {'plant': 'continuous',
+                                        'discretization': 'zoh'})).metrics()
+    assert np.allclose(r.rms_post[0], scalar.rms_error_post_fault, rtol=1e-6)
+    assert np.allclose(r.rms_pre[0], scalar.rms_error_pre_fault, rtol=1e-6)
+
+
+def test_runs_in_one_batch_are_independent():
+    cond = Conditions.nominal(3, fault_type=[0, ADDITIVE, LOSS],
+                              fault_magnitude=[[0, 0, 0], [5, 5, 5], [0.5, 0, 0]],
+                              fault_onset=3.0)
+    both = simulate_batch(make('dtdo', M), M, cond, 6.0)
+    alone = simulate_batch(make('dtdo', M), M, cond.take([1]), 6.0)
+    assert np.allclose(both.rms_post[1], alone.rms_post[0], rtol=1e-12)
+
+
+def test_delay_beyond_the_margin_and_stuck_actuator_are_reported():
+    cond = Conditions.nominal(2, delay=[0.0, 0.3], fault_onset=np.inf)
+    r = simulate_batch(make('dtdo', M, {'a1': 0.02, 'zeta': 0.2}), M, cond, 3.0)
+    assert not r.diverged[0] and r.rms_pre[1].max() > 100 * r.rms_pre[0].max()
+    stuck = Conditions.nominal(1, fault_type=STUCK, fault_axes=[[True, False, False]],
+                               fault_onset=2.0)
+    s = simulate_batch(make('dtdo', M), M, stuck, 6.0)
+    assert np.isinf(s.recovery_time[0]) and s.peak_post[0, 0] > 1e-2
+
+
+def test_recovery_time_after_a_step_fault():
+    cond = Conditions.nominal(1, fault_type=ADDITIVE, fault_magnitude=[[3, 3, 3]],
+                              fault_time_constant=0.0, fault_onset=5.0,
+                              disturbance_amplitude=0.0)
+    r = simulate_batch(make('dtdo', M), M, cond, 8.0)
+    assert 0.0 < r.recovery_time[0] < 0.5
+
+
+def test_inertia_mismatch_changes_the_plant_not_the_controller():
+    cond = Conditions.nominal(2, inertia_scale=[1.0, 1.2], fault_onset=np.inf)
+    r = simulate_batch(make('dtdo', M), M, cond, 5.0)
+    assert not r.diverged.any() and not np.allclose(r.rms_pre[0], r.rms_pre[1])
