@@ -61,6 +61,11 @@ class Conditions:
     noise_rate: np.ndarray
     delay: np.ndarray
     inertia_scale: np.ndarray
+    run_id: np.ndarray = None
+
+    def __post_init__(self):
+        if self.run_id is None:
+            self.run_id = np.zeros(len(self.fault_type), dtype=np.int64)
 
     @property
     def n(self):
@@ -69,12 +74,13 @@ class Conditions:
 
     @classmethod
     def nominal(cls, n, **changes):
-        """Paper disturbances, no fault, no noise, no delay, exact model; then ``changes``."""
+        """Return paper disturbances, no fault, noise or delay, exact model; then ``changes``."""
         base = dict(fault_type=np.zeros(n, dtype=int), fault_onset=np.full(n, 10.0),
                     fault_magnitude=np.zeros((n, 3)), fault_axes=np.ones((n, 3), dtype=bool),
                     fault_time_constant=np.ones(n), step_torque=np.zeros((n, 3)),
                     disturbance_amplitude=np.full(n, 0.002), noise_angle=np.zeros(n),
-                    noise_rate=np.zeros(n), delay=np.zeros(n), inertia_scale=np.ones(n))
+                    noise_rate=np.zeros(n), delay=np.zeros(n), inertia_scale=np.ones(n),
+                    run_id=np.zeros(n, dtype=np.int64))
         for k, v in changes.items():
             base[k] = np.broadcast_to(np.asarray(v), np.shape(base[k])).copy()
         return cls(**base)
@@ -109,6 +115,31 @@ class BatchResult:
     history: dict = field(default_factory=dict)
 
 
+_M1, _M2, _G = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB), \
+    np.uint64(0x9E3779B97F4A7C15)
+
+
+def gaussian(keys, step, m):
+    """
+    Return (n, m) standard normals that depend only on (key, step, column).
+
+    Counter-based: splitmix64 of the counter, then Box-Muller, so a run's noise
+    is reproducible whatever batch, process or cluster simulates it.
+    """
+    half = (m + 1) // 2
+    ctr = (keys.astype(np.uint64)[:, None] * _G
+           + np.uint64(step * 2 * half) + np.arange(2 * half, dtype=np.uint64)[None, :])
+    z = ctr ^ (ctr >> np.uint64(30))
+    z = z * _M1
+    z = z ^ (z >> np.uint64(27))
+    z = z * _M2
+    z = z ^ (z >> np.uint64(31))
+    u = ((z >> np.uint64(11)).astype(np.float64) + 0.5) * (1.0 / 9007199254740992.0)
+    u1, u2 = u[:, :half], u[:, half:]
+    r = np.sqrt(-2.0 * np.log(u1))
+    return np.concatenate([r * np.cos(2 * np.pi * u2), r * np.sin(2 * np.pi * u2)], 1)[:, :m]
+
+
 def _reference_table(reference, k_total, t0):
     t = np.arange(k_total + 3) * t0
     s = [reference.sample(x) for x in t]
@@ -138,7 +169,7 @@ def simulate_batch(controller, model: QuadModel, cond: Conditions, duration=30.0
     command_limit : float or (3,)
         Per-axis |U| saturation (control units), the same for every controller.
     seed : int
-        Seed of the sensor noise generator.
+        Seed of the sensor noise (combined with each run's ``run_id``).
     history : bool
         Keep the (k, n, 3) attitude error and command series (small n only).
 
@@ -155,7 +186,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
     n_sub = max(1, int(round(t0 / integration_step)))
     h = t0 / n_sub
     ref_a, ref_r = _reference_table(reference or ErfReference(), k_total, t0)
-    rng = np.random.default_rng(seed)
+    keys = cond.run_id.astype(np.int64) + np.int64(1_000_003) * np.int64(seed)
     alpha = np.asarray(model.alpha)[None, :] * 1.0
     beta_true = np.asarray(model.beta)[None, :] / cond.inertia_scale[:, None]
     # alpha is a ratio of inertias: unchanged by a common scale.
@@ -193,6 +224,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         f = alpha * np.stack([p2[:, 1] * p2[:, 2], p2[:, 0] * p2[:, 2], p2[:, 0] * p2[:, 1]], 1)
         return p2 + d, f + beta_true * eff + d
 
+    noisy = bool(np.any(cond.noise_angle > 0) or np.any(cond.noise_rate > 0))
     for k in range(k_total):
         t = k * t0
         e = x1 - ref_a[k]
@@ -204,8 +236,12 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         n_post += post[:, None]
         peak_post = np.where(post[:, None], np.maximum(peak_post, ae), peak_post)
         last_out = np.where(post & (ae.max(axis=1) > RECOVERY_BAND), t, last_out)
-        m1 = x1 + cond.noise_angle[:, None] * rng.standard_normal((n, 3))
-        m2 = x2 + cond.noise_rate[:, None] * rng.standard_normal((n, 3))
+        if noisy:
+            g = gaussian(keys, k, 6)
+            m1 = x1 + cond.noise_angle[:, None] * g[:, :3]
+            m2 = x2 + cond.noise_rate[:, None] * g[:, 3:]
+        else:
+            m1, m2 = x1, x2
         u = controller.update(m1, m2, ref_a[k:k + 3][:, None, :], ref_r[k:k + 3][:, None, :])
         u = np.clip(np.nan_to_num(u, nan=0.0, posinf=lim.max(), neginf=-lim.max()), -lim, lim)
         controller.applied(u)

@@ -3,8 +3,8 @@ Monte Carlo over fault, noise, delay and inertia draws; local process pool or Da
 
 Runs are drawn from one seed up front (:func:`draw`), cut into batches, and
 each batch is simulated vectorized (:func:`~dtdo_attitude.batch.simulate_batch`)
-with a noise seed derived from the batch index. The result therefore depends
-only on the seed and the batch size, not on where the batches ran: a local
+with counter-based sensor noise keyed by each run's index. The result
+therefore depends only on the seed, not on the batch size or where the batches ran: a local
 ``ProcessPoolExecutor`` (default) or a Dask distributed cluster
 (``scheduler='tcp://host:8786'`` or a ``distributed.Client``).
 """
@@ -46,7 +46,7 @@ def draw(runs, seed=0):
         n, fault_type=kinds, fault_onset=rng.uniform(5.0, 15.0, n), fault_magnitude=mag,
         fault_axes=axes, fault_time_constant=rng.uniform(0.0, 1.0, n), step_torque=step,
         noise_angle=noise, noise_rate=10.0 * noise, delay=rng.uniform(0.0, 0.3, n),
-        inertia_scale=rng.uniform(0.8, 1.2, n))
+        inertia_scale=rng.uniform(0.8, 1.2, n), run_id=np.arange(n))
 
 
 def _batch(args):
@@ -54,7 +54,7 @@ def _batch(args):
     index, name, gains, cond, duration, seed = args
     res = evaluate(name, {k: np.full(cond.n, v) if np.ndim(v) == 0 else v
                           for k, v in gains.items()}, cond, QuadModel(), duration,
-                   seed=seed + 7919 * index)
+                   seed=seed)
     return index, res.rms_post.max(axis=1), res.diverged
 
 

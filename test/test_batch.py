@@ -52,3 +52,12 @@ def test_inertia_mismatch_changes_the_plant_not_the_controller():
     cond = Conditions.nominal(2, inertia_scale=[1.0, 1.2], fault_onset=np.inf)
     r = simulate_batch(make('dtdo', M), M, cond, 5.0)
     assert not r.diverged.any() and not np.allclose(r.rms_pre[0], r.rms_pre[1])
+
+
+def test_a_runs_noise_does_not_depend_on_its_batch():
+    base = dict(noise_angle=1e-3, noise_rate=1e-2, fault_onset=np.inf)
+    four = Conditions.nominal(4, run_id=[0, 1, 2, 3], **base)
+    r4 = simulate_batch(make('dtdo', M), M, four, 2.0, seed=3)
+    r1 = simulate_batch(make('dtdo', M), M, four.take([2]), 2.0, seed=3)
+    assert np.array_equal(r4.rms_pre[2], r1.rms_pre[0])
+    assert not np.array_equal(r4.rms_pre[1], r4.rms_pre[2])

@@ -15,8 +15,8 @@ def test_draws_are_seeded_and_cover_the_fault_types():
 
 
 def test_batching_does_not_change_results():
-    one = mc.run('dtdo', 12, seed=2, duration=8.0, batch_size=6, workers=1)
-    two = mc.run('dtdo', 12, seed=2, duration=8.0, batch_size=6, workers=2)
+    one = mc.run('dtdo', 12, seed=2, duration=8.0, batch_size=12, workers=1)
+    two = mc.run('dtdo', 12, seed=2, duration=8.0, batch_size=5, workers=2)
     assert np.isfinite(one['rms_post']).sum() >= 3  # some onsets fall inside 8 s
     assert np.array_equal(one['rms_post'], two['rms_post'], equal_nan=True)
 
