@@ -244,7 +244,7 @@ def render_markdown(results, plots=()):
              '|---|---|---|---|']
     for n in names:
         tu = results['tuned'][n]
-        g = ', '.join(f'{k}={v:.4g}' for k, v in tu['gains'].items())
+        g = ', '.join(f'{k}={v:.4g}' for k, v in sorted(tu['gains'].items()))
         lines.append(f'| {n} | {g} | {tu["nominal_rms"]:.2e} | {tu["evaluations"]} |')
     lines += ['', '## Results', '']
     for scen, desc in results['scenarios']:
