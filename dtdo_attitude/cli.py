@@ -143,7 +143,7 @@ def cmd_montecarlo(args):
     """Success rate and error percentiles per controller over random draws."""
     from . import montecarlo as mc
 
-    names = args.controller or ['dtdo', 'dtdo_none', 'pid', 'indi', 'ladrc']
+    names = args.controller or list(mc.NAMES)
     gains = _tuned_gains()
     out = []
     for name in names:
@@ -261,7 +261,8 @@ def build_parser():
     s.add_argument('--seed', type=int, default=0)
     s.add_argument('--duration', type=float, default=20.0)
     s.add_argument('--controller', action='append', choices=('dtdo', 'dtdo_none', 'pid',
-                                                             'indi', 'ladrc'))
+                                                             'indi', 'ladrc', 'dtdo_default'),
+                   help='repeatable; default: all (benchmark-tuned gains, dtdo_default = ROS)')
     s.add_argument('--batch-size', type=int, default=500)
     s.add_argument('--workers', type=int, default=2, help='local processes')
     s.add_argument('--scheduler', help='Dask scheduler address (tcp://host:8786)')

@@ -17,12 +17,13 @@ import numpy as np
 
 from .baselines import CONTROLLERS
 from .batch import ADDITIVE, LOSS, NONE, STUCK, Conditions
-from .benchmark import COMMAND_LIMIT, _feasible, evaluate
+from .benchmark import COMMAND_LIMIT, EXTRA, _feasible, _kind, evaluate
 from .model import QuadModel
 
 SUCCESS_RMS = 1e-2  # rad: a run succeeds if it stays bounded with post-fault RMS below this
 DEFAULT_GAINS = {'dtdo': {'a1': -0.7, 'zeta': -0.7}, 'dtdo_none': {'a1': -0.7, 'zeta': -0.7},
-                 'pid': {}, 'indi': {}, 'ladrc': {}}
+                 'pid': {}, 'indi': {}, 'ladrc': {}, **{k: g for k, (_, g) in EXTRA.items()}}
+NAMES = (*CONTROLLERS, *EXTRA)
 
 
 def draw(runs, seed=0):
@@ -52,7 +53,7 @@ def draw(runs, seed=0):
 def _batch(args):
     """Worker: simulate one batch; return (index, worst-axis RMS, diverged)."""
     index, name, gains, cond, duration, seed = args
-    res = evaluate(name, {k: np.full(cond.n, v) if np.ndim(v) == 0 else v
+    res = evaluate(_kind(name), {k: np.full(cond.n, v) if np.ndim(v) == 0 else v
                           for k, v in gains.items()}, cond, QuadModel(), duration,
                    seed=seed)
     return index, res.rms_post.max(axis=1), res.diverged
@@ -66,10 +67,9 @@ def run(name, runs=1000, seed=0, gains=None, duration=20.0, batch_size=500, sche
     ``scheduler``: None for a local process pool of ``workers`` processes, a Dask
     scheduler address, or a ``distributed.Client``.
     """
-    if name not in CONTROLLERS:
+    if name not in NAMES:
         from .exceptions import ParameterError
-        raise ParameterError(f'controller: expected one of {", ".join(CONTROLLERS)}, '
-                             f'got {name!r}')
+        raise ParameterError(f'controller: expected one of {", ".join(NAMES)}, got {name!r}')
     cond = draw(runs, seed)
     gains = DEFAULT_GAINS[name] if gains is None else gains
     jobs = [(i, name, gains, cond.take(slice(s, s + batch_size)), duration, seed)
