@@ -140,14 +140,12 @@ def load(path, namespace='', roles=ANALYSIS_ROLES):
         if data.type != TYPES[wanted[name]]:
             raise BagError(f'{path}: topic {name} has type {data.type or "(no schema)"}, '
                            f'expected {TYPES[wanted[name]]}')
-    if not topics:
-        raise BagError(f'{path}: the bag holds no messages')
     run = BagRun(bag.path, topics, 0, namespace, custom_data=bag.custom_data)
     run.missing = [TOPICS[k] for k in roles if run.series(k) is None]
     for key in REQUIRED:
         if run.series(key) is None:
-            raise BagError(f'{path}: no {_name(namespace, TOPICS[key])} topic; have '
-                           f'{", ".join(sorted(topics))}')
+            raise BagError(f'{path}: no {_name(namespace, TOPICS[key])} topic; the bag has '
+                           f'{", ".join(bag.available) or "no topics"}')
     ref = run.series('reference')
     origin = ref.stamp_ns if ref is not None else run.series('error').stamp_ns
     run.t0_ns = int(origin.min())

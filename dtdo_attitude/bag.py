@@ -308,6 +308,7 @@ class Bag:
     topics: dict
     custom_data: dict
     path: str
+    available: tuple = ()
 
 
 def read_topics(path, topics=None):
@@ -371,7 +372,7 @@ def read_topics(path, topics=None):
             custom = info.get('custom_data') or {}
         except (OSError, KeyError, TypeError, yaml.YAMLError):
             custom = {}
-    return Bag(out, custom, mcap_path)
+    return Bag(out, custom, mcap_path, tuple(sorted({c.topic for c in channels.values()})))
 
 
 def _decode(type_name, recs, schema):

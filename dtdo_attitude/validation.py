@@ -73,14 +73,19 @@ def positive_vector(name, value, size=3, allow_zero=False):
     return out
 
 
-def positive(name, value, allow_zero=False):
-    """Return ``value`` as a finite float > 0 (or >= 0)."""
+def _number(name, value):
+    """Return ``value`` as a float (numpy scalars and numeric strings too) or raise."""
     if isinstance(value, bool) or not isinstance(value, Real):
         try:
-            value = float(value)
+            return float(value)
         except (TypeError, ValueError):
             raise ParameterTypeError(f'{name}: expected a number, got {value!r}') from None
-    value = float(value)
+    return float(value)
+
+
+def positive(name, value, allow_zero=False):
+    """Return ``value`` as a finite float > 0 (or >= 0)."""
+    value = _number(name, value)
     if not math.isfinite(value) or value < 0 or (value == 0 and not allow_zero):
         what = 'non-negative' if allow_zero else 'positive'
         raise ParameterError(f'{name}: expected a finite {what} number, got {value!r}')
@@ -89,12 +94,7 @@ def positive(name, value, allow_zero=False):
 
 def finite(name, value):
     """Return ``value`` as a finite float."""
-    if isinstance(value, bool) or not isinstance(value, Real):
-        try:
-            value = float(value)
-        except (TypeError, ValueError):
-            raise ParameterTypeError(f'{name}: expected a number, got {value!r}') from None
-    value = float(value)
+    value = _number(name, value)
     if not math.isfinite(value):
         raise ParameterError(f'{name}: expected a finite number, got {value!r}')
     return value

@@ -138,3 +138,33 @@ def test_copy_of_fixture_dir_analyzes_identically(tmp_path):
     shutil.copytree(FIXTURE, dst)
     assert analysis.compute_metrics(analysis.load(str(dst))).to_dict() == \
         json.load(open(RECORDED))
+
+
+@pytest.mark.parametrize('target', ['dir', 'file'])
+def test_demo_bag_opens_with_rosbags_and_mcap_ros2_with_the_recorded_counts(target):
+    from pathlib import Path
+
+    import yaml
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+
+    meta = yaml.safe_load(open(os.path.join(FIXTURE, 'metadata.yaml')))
+    reported = {t['topic_metadata']['name']: (t['topic_metadata']['type'], t['message_count'])
+                for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
+    assert reported['/imu'][0] == 'sensor_msgs/msg/Imu'
+    assert reported['/torque_command'][0] == 'geometry_msgs/msg/WrenchStamped'
+    path = Path(FIXTURE) if target == 'dir' else Path(FIXTURE) / 'bag_0.mcap'
+    with AnyReader([path]) as reader:
+        counts = {}
+        for conn, _, raw in reader.messages():
+            counts[conn.topic] = counts.get(conn.topic, 0) + 1
+            if conn.topic == '/torque_command':
+                msg = reader.deserialize(raw, conn.msgtype)
+                assert msg.header.frame_id == 'base_link' and msg.wrench.force.x == 0.0
+        types = {c.topic: c.msgtype for c in reader.connections}
+    assert {t: (types[t], n) for t, n in counts.items()} == \
+        {t: v for t, v in reported.items() if v[1] > 0}
+    decoded = {}
+    for m in read_ros2_messages(os.path.join(FIXTURE, 'bag_0.mcap')):
+        decoded[m.channel.topic] = decoded.get(m.channel.topic, 0) + 1
+    assert decoded == counts
