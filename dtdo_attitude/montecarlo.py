@@ -53,9 +53,8 @@ def draw(runs, seed=0):
 def _batch(args):
     """Worker: simulate one batch; return (index, worst-axis RMS, diverged)."""
     index, name, gains, cond, duration, seed = args
-    res = evaluate(_kind(name), {k: np.full(cond.n, v) if np.ndim(v) == 0 else v
-                          for k, v in gains.items()}, cond, QuadModel(), duration,
-                   seed=seed)
+    per_run = {k: np.full(cond.n, v) if np.ndim(v) == 0 else v for k, v in gains.items()}
+    res = evaluate(_kind(name), per_run, cond, QuadModel(), duration, seed=seed)
     return index, res.rms_post.max(axis=1), res.diverged
 
 
