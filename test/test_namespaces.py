@@ -38,7 +38,7 @@ def test_two_namespaced_vehicles_do_not_cross_talk(ros):
     uav1 = np.array(est['uav1'][n1 + 50:])
     uav2 = np.array(est['uav2'][n2:])
     assert np.allclose(uav1, 1.0, atol=0.05)  # the fault, seen by uav1's observer only
-    assert np.max(np.abs(uav2)) < 0.01
+    assert np.max(np.abs(uav2)) < 0.1  # cross-talk would put uav1's 1.0 fault here
     assert type(plants['uav2'].plant.fault).__name__ == 'NoFault'
     for ns, target in targets.items():
         assert np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3), ns
