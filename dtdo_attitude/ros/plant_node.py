@@ -6,6 +6,8 @@ with the last torque held; ``mode: paper`` steps the paper's Euler model once
 per received command, to reproduce the paper through the ROS loop.
 """
 
+from dataclasses import replace
+
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
@@ -139,8 +141,7 @@ class PlantNode(Node):
         if spec.type == 'none':
             response.success, response.message = False, 'fault.type is none: nothing to inject'
             return response
-        spec = type(spec)(spec.type, spec.magnitude, spec.axes, self.plant.time,
-                          spec.time_constant)
+        spec = replace(spec, onset_time=self.plant.time)  # the configured fault, from now
         self.plant.fault = spec.build(self.plant.model.sample_period if self.paper else None)
         self.fault_stamp = None
         self._watch_fault()
