@@ -223,19 +223,10 @@ def figures(run, out_dir, fault_time=None):
     if torque is not None:
         paths.append(report.commands(os.path.join(out_dir, 'commands.png'),
                                      run.seconds(torque.stamp_ns), torque.values, ft))
-        period = np.diff(torque.stamp_ns) * 1e-6
+        period = np.diff(torque.stamp_ns) * 1e-6  # the controller's tick period, ms
         if len(period):
             paths.append(report.histogram(os.path.join(out_dir, 'tick_period.png'), period,
                                           'controller tick period (ms)',
                                           f'Tick period: p50 {np.percentile(period, 50):.3f} ms,'
                                           f' p99 {np.percentile(period, 99):.3f} ms'))
     return paths
-
-
-def tick_period_stats(run):
-    """Return (p50, p99, max) of the torque command period in ms, or Nones."""
-    torque = run.series('torque')
-    if torque is None or len(torque.stamp_ns) < 2:
-        return None, None, None
-    p = np.diff(torque.stamp_ns) * 1e-6
-    return float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max())

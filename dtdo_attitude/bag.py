@@ -18,7 +18,6 @@ import json
 import os
 import re
 import struct
-from collections import Counter
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -297,8 +296,7 @@ def _vector_from_cdr(data):
     return off
 
 
-_FAST = {'geometry_msgs/msg/Vector3Stamped': 0, 'geometry_msgs/msg/WrenchStamped': 24,
-         'std_msgs/msg/Int64MultiArray': None}
+_FAST = {'geometry_msgs/msg/Vector3Stamped': 0, 'geometry_msgs/msg/WrenchStamped': 24}
 
 
 @dataclass
@@ -327,7 +325,6 @@ def read_topics(path, topics=None):
 
     mcap_path = resolve_mcap(path)
     schemas, channels, rows = {}, {}, {}
-    counts = Counter()
     custom = {}
     try:
         with open(mcap_path, 'rb') as fh:
@@ -346,7 +343,6 @@ def read_topics(path, topics=None):
                         if topics is not None and ch.topic not in topics:
                             continue
                         rows.setdefault(ch.topic, []).append(rec)
-                        counts[ch.topic] += 1
             except (McapError, struct.error, EOFError, ValueError) as exc:
                 if not channels:
                     raise BagError(f'{mcap_path}: not a readable MCAP bag: {exc}') from None

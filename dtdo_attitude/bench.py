@@ -82,9 +82,9 @@ def synthetic_bag(directory, minutes=10.0, source=None):
     n = 0
     for k in range(int(minutes * 60_000)):
         t = t0 + k * 1_000_000
-        every = [t for t in ('/imu',) if t in samples]
+        every = ['/imu'] if '/imu' in samples else []
         if k % 10 == 0:
-            every += [t for t in samples if t not in ('/imu', '/diagnostics')]
+            every += [name for name in samples if name not in ('/imu', '/diagnostics')]
         if k % 1000 == 0 and '/diagnostics' in samples:
             every.append('/diagnostics')
         for topic in every:
