@@ -10,6 +10,7 @@ therefore depends only on the seed, not on the batch size or where the batches r
 """
 
 import math
+import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor
 
@@ -78,7 +79,10 @@ def run(name, runs=1000, seed=0, gains=None, duration=20.0, batch_size=500, sche
         if workers <= 1 or len(jobs) == 1:
             out = [_batch(j) for j in jobs]
         else:
-            with ProcessPoolExecutor(max_workers=workers) as pool:
+            # 'spawn', not Linux's default 'fork': a fork of a process that has run rclpy
+            # (DDS threads holding locks) can hang in the child.
+            ctx = multiprocessing.get_context('spawn')
+            with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
                 out = list(pool.map(_batch, jobs))
     else:
         from distributed import Client
