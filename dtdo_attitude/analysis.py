@@ -154,7 +154,7 @@ def load(path, namespace='', roles=ANALYSIS_ROLES):
 
 def compute_metrics(run, fault_time=None, scenario=None):
     """Return the contract :class:`~dtdo_attitude.metrics.Metrics` of a bag."""
-    from .runtime import build_core
+    from .scenario import build_core
     from .stability import analyze
 
     values = run.controller_values()
@@ -163,7 +163,7 @@ def compute_metrics(run, fault_time=None, scenario=None):
     err = run.series('error')
     t = run.seconds(err.stamp_ns)
     ft = run.fault_time() if fault_time is None else float(fault_time)
-    d2_true = d2_hat = None
+    d2_true = d2_hat = est_t = None
     est, truth = run.series('estimate'), run.series('truth')
     if est is not None and truth is not None and len(truth.values) > 1:
         te = run.seconds(est.stamp_ns)
@@ -187,13 +187,8 @@ def compute_metrics(run, fault_time=None, scenario=None):
         plant='euler' if mode == 'paper' else 'continuous',
         discretization=gains.discretization, observer=gains.use_observer,
         duration=float(t[-1]) if len(t) else 0.0, fault_time=ft, diverged=diverged,
-        spectral_radius=radius, t=t, tracking_error=err.values, command=command)
-    if d2_hat is not None and ft is not None and np.any(est_t >= ft):
-        post = est_t >= ft
-        est_rms = [float(v) for v in np.sqrt(np.mean((d2_true[post] - d2_hat[post]) ** 2,
-                                                     axis=0))]
-        from dataclasses import replace
-        m = replace(m, rms_estimation_error_post_fault=est_rms)
+        spectral_radius=radius, t=t, tracking_error=err.values, command=command,
+        d2_true=d2_true, d2_hat=d2_hat, estimate_t=est_t)
     return m
 
 

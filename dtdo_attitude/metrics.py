@@ -62,15 +62,17 @@ def _max_abs(x):
 
 
 def compute(*, scenario, plant, discretization, observer, duration, fault_time, diverged,
-            spectral_radius, t, tracking_error, command, d2_true=None, d2_hat=None):
+            spectral_radius, t, tracking_error, command, d2_true=None, d2_hat=None,
+            estimate_t=None):
     """Return :class:`Metrics` from time series (arrays of shape (n,) and (n, 3))."""
     t = np.asarray(t, dtype=float)
     err = np.asarray(tracking_error, dtype=float).reshape(-1, 3)
     cut = np.inf if fault_time is None else float(fault_time)
     pre, post = t < cut, t >= cut
     est = None
-    if d2_true is not None and d2_hat is not None and np.any(post):
-        est = _rms(np.asarray(d2_true)[post] - np.asarray(d2_hat)[post])
+    est_post = post if estimate_t is None else np.asarray(estimate_t, dtype=float) >= cut
+    if d2_true is not None and d2_hat is not None and np.any(est_post):
+        est = _rms(np.asarray(d2_true)[est_post] - np.asarray(d2_hat)[est_post])
     radius = None if spectral_radius is None or not math.isfinite(spectral_radius) \
         else float(spectral_radius)
     return Metrics(scenario=scenario, plant=plant, discretization=discretization,

@@ -19,7 +19,8 @@ from .analysis import ANALYSIS_ROLES, _name, load, node_parameters
 from .controller import DtdoController
 from .exceptions import BagError
 from .parameters import CONTROLLER_PARAMETERS
-from .runtime import ImuGate, ReferenceBuffer, build_core
+from .runtime import ImuGate, ReferenceBuffer
+from .scenario import build_core
 
 NEEDED = ('imu', 'reference', 'torque', 'inputs')
 

@@ -15,11 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .controller import DtdoGains
 from .euler import euler_nearest
 from .exceptions import DtdoError
-from .model import QuadModel
 from .parameters import CONTROLLER_PARAMETERS
+from .scenario import build_core
 from .stability import analyze
 from .types import ZERO3, AttitudeState, ReferencePreview
 
@@ -92,15 +91,6 @@ class ReferenceBuffer:
         self.max_angle = float(max_angle)
         self.samples = deque(maxlen=3)
         self.dropped = Counter()
-
-    def clear(self):
-        """Drop every sample."""
-        self.samples.clear()
-
-    @property
-    def last_stamp(self):
-        """Stamp of the newest sample (ns), or None."""
-        return self.samples[-1][0] if self.samples else None
 
     def add(self, stamp_ns, angles):
         """Add a sample stamped ``stamp_ns``; return False (and count why) if rejected."""
@@ -215,17 +205,7 @@ class LoopSupervisor:
 
 
 CONTROLLER_NAMES = tuple(p.name for p in CONTROLLER_PARAMETERS)
-
-
-def build_core(values):
-    """Return ``(QuadModel, DtdoGains)`` from flat controller parameter values."""
-    model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
-                      values['model.izz'], values['model.drag_coefficient'],
-                      values['sample_period'])
-    gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
-                      values['use_observer'], values['discretization'],
-                      values['command_limit'])
-    return model, gains
+_SPECS = {p.name: p for p in CONTROLLER_PARAMETERS}
 
 
 def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0):
@@ -239,8 +219,7 @@ def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0):
     values = dict(current)
     try:
         for name, value in changes.items():
-            spec = next(p for p in CONTROLLER_PARAMETERS if p.name == name)
-            values[name] = spec.coerce(value)
+            values[name] = _SPECS[name].coerce(value)
         model, gains = build_core(values)
     except DtdoError as exc:
         return False, str(exc), None, None

@@ -134,13 +134,21 @@ class Scenario:
                            np.random.default_rng(self.seed))
 
 
+def build_core(values):
+    """Return ``(QuadModel, DtdoGains)`` from flat controller parameter values."""
+    model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
+                      values['model.izz'], values['model.drag_coefficient'],
+                      values['sample_period'])
+    gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
+                      values['use_observer'], values['discretization'],
+                      values['command_limit'])
+    return model, gains
+
+
 def from_values(values, name='custom'):
     """Build a :class:`Scenario` from resolved flat parameter values."""
     v = resolve(values)
-    model = QuadModel(v['model.arm_length'], v['model.ixx'], v['model.iyy'], v['model.izz'],
-                      v['model.drag_coefficient'], v['sample_period'])
-    gains = DtdoGains(v['a1'], v['zeta'], v['rho'], v['rho2'], v['use_observer'],
-                      v['discretization'], v['command_limit'])
+    model, gains = build_core(v)
     if v['plant'] == 'euler' and v['input_delay'] > 0.0:
         raise ScenarioError(f'input_delay: the euler plant has no sub-sample time, got '
                             f'{v["input_delay"]!r} (use plant=continuous)')

@@ -20,10 +20,15 @@ import time
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
-def _spawn(module, domain, *ros_args, **popen):
+def _env(domain):
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     env['PYTHONPATH'] = ROOT + os.pathsep + env.get('PYTHONPATH', '')
-    return subprocess.Popen([sys.executable, '-m', module, '--ros-args', *ros_args], env=env,
+    return env
+
+
+def _spawn(module, domain, *ros_args, **popen):
+    return subprocess.Popen([sys.executable, '-m', module, '--ros-args', *ros_args],
+                            env=_env(domain),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
 
 
@@ -49,11 +54,9 @@ def _plant_and_reference(domain):
             '        ex.spin_once(timeout_sec=0.1)\n'
             'except KeyboardInterrupt:\n'
             '    pass\n')
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    env['PYTHONPATH'] = ROOT + os.pathsep + env.get('PYTHONPATH', '')
     return subprocess.Popen([sys.executable, '-c', code, '--ros-args', '-p',
-                             'fault.onset_time:=10.0'], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+                             'fault.onset_time:=10.0'], env=_env(domain),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def _last_status(seconds, domain, name):

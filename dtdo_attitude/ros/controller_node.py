@@ -20,8 +20,8 @@ from .params import changes_of, declare, read
 from ..controller import DtdoController
 from ..exceptions import StateError
 from ..parameters import CONTROLLER_PARAMETERS, ParamSpec
-from ..runtime import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, build_core, \
-    check_change
+from ..runtime import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, check_change
+from ..scenario import build_core
 
 NODE_PARAMETERS = (
     ParamSpec('autostart', 'bool', True, 'configure and activate at start (ros2 run flies)'),

@@ -60,7 +60,7 @@ def run_demo(context=None, overrides=None):
     steady = Clock(clock_type=ClockType.STEADY_TIME)
     end = steady.now().nanoseconds + int(opts['duration'] * 1e9)
     try:
-        while steady.now().nanoseconds < end and context_ok(context):
+        while steady.now().nanoseconds < end and rclpy.ok(context=context):
             executor.spin_once(timeout_sec=0.05)
     finally:
         if opts['record']:
@@ -81,11 +81,6 @@ def run_demo(context=None, overrides=None):
     if opts['figures']:
         analysis.figures(run, folder)
     return metrics, folder
-
-
-def context_ok(context):
-    """Tell whether the rclpy context is still up (no SIGINT)."""
-    return rclpy.ok(context=context)
 
 
 def main(args=None):
