@@ -11,7 +11,7 @@ import json
 import os
 import sys
 
-from .exceptions import DtdoError
+from .core.exceptions import DtdoError
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -27,8 +27,8 @@ def _write_json(text, target):
 
 
 def _scenario_from_args(args):
-    from . import scenario as sc
-    from .parameters import parse_overrides
+    from .params import scenario as sc
+    from .params.table import parse_overrides
 
     overrides = parse_overrides(args.set)
     if getattr(args, 'plant', None):
@@ -46,7 +46,7 @@ def cmd_sim(args):
     """Run one scenario offline; print/write the metrics JSON; plot with --out."""
     from dataclasses import replace
 
-    from .simulate import simulate
+    from .sim.simulate import simulate
 
     scen = _scenario_from_args(args)
     result = simulate(scen)
@@ -54,7 +54,7 @@ def cmd_sim(args):
     text = metrics.to_json()
     _write_json(text, args.json)
     if args.out:
-        from .report import simulation_figures
+        from .analysis.report import simulation_figures
 
         comparison = None
         if scen.gains.use_observer:
@@ -76,7 +76,7 @@ def cmd_stability(args):
     """Print spectral radii (both plant samplings) and the delay margin."""
     from dataclasses import replace
 
-    from .stability import analyze, delay_margin, noise_gain
+    from .analysis.stability import analyze, delay_margin, noise_gain
 
     scen = _scenario_from_args(args)
     rows = {}
@@ -107,7 +107,7 @@ def cmd_stability(args):
 
 def cmd_analyze(args):
     """Metrics JSON and figures from a recorded bag."""
-    from . import analysis
+    from .bags import analyze as analysis
 
     run = analysis.load(args.bag, args.namespace)
     if run.missing:
@@ -124,8 +124,8 @@ def cmd_analyze(args):
 
 def cmd_replay(args):
     """Recompute the recorded torques with the current (or --set) controller."""
-    from .parameters import parse_overrides
-    from .replay import replay
+    from .params.table import parse_overrides
+    from .bags.replay import replay
 
     result = replay(args.bag, parse_overrides(args.set), args.namespace)
     dev = result.max_deviation
@@ -141,10 +141,12 @@ def cmd_replay(args):
 
 def cmd_montecarlo(args):
     """Success rate and error percentiles per controller over random draws."""
-    from . import montecarlo as mc
+    from .bench import montecarlo as mc
 
     names = args.controller or list(mc.NAMES)
-    gains = _tuned_gains()
+    from .bench.benchmark import tuned_gains
+
+    gains = tuned_gains()
     out = []
     for name in names:
         res = mc.run(name, args.runs, args.seed, gains.get(name), args.duration,
@@ -156,7 +158,7 @@ def cmd_montecarlo(args):
 
 def cmd_tune(args):
     """Search one controller's gains over a Monte Carlo scenario distribution."""
-    from . import montecarlo as mc
+    from .bench import montecarlo as mc
 
     best, score = mc.tune(args.controller, args.runs, args.budget, args.seed, args.duration)
     _write_json(json.dumps({'controller': args.controller, 'gains': best,
@@ -164,39 +166,28 @@ def cmd_tune(args):
     return 0 if best is not None else 1
 
 
-def _tuned_gains():
-    """Gains tuned by the benchmark (benchmarks/results.json), else the built-in defaults."""
-    path = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                        'benchmarks', 'results.json')
-    try:
-        with open(path, encoding='utf-8') as fh:
-            return {k: v['gains'] for k, v in json.load(fh)['tuned'].items()}
-    except (OSError, KeyError, ValueError):
-        return {}
-
-
 def cmd_bench(args):
     """Run a benchmark and print its figures (percentiles, ratios) as JSON."""
     if args.what == 'core':
-        from .bench import run_core_bench
+        from .bench.perf import run_core_bench
         result = run_core_bench(repeats=args.repeats)
     elif args.what == 'analysis':
-        from .bench import run_analysis_bench
+        from .bench.perf import run_analysis_bench
         fixture = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                'test', 'fixtures', 'demo_bag')
         result = run_analysis_bench(args.minutes, args.source or fixture)
     elif args.what == 'controllers':
-        from .benchmark import regenerate
+        from .bench.benchmark import regenerate
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
         results = regenerate(args.root or root, seed=args.seed)
-        from .benchmark import goals
+        from .bench.benchmark import goals
         result = {'goals': [{'goal': g, 'met': ok} for g, ok in goals(results)],
                   'written': os.path.join(args.root or root, 'BENCHMARKS.md')}
     elif args.what == 'ros':
-        from .ros.bench import run_ros_bench
+        from .ros.ros_bench import run_ros_bench
         result = run_ros_bench(args.seconds)
     else:
-        from .ros.bench import run_recorder_bench
+        from .ros.ros_bench import run_recorder_bench
         result = run_recorder_bench(args.seconds)
     print(json.dumps(result, indent=2))
     return 0
@@ -204,7 +195,7 @@ def cmd_bench(args):
 
 def cmd_params(args):
     """List every parameter name with its default and description."""
-    from .parameters import ALL_PARAMETERS
+    from .params.table import ALL_PARAMETERS
 
     for spec in ALL_PARAMETERS.values():
         default = list(spec.default) if isinstance(spec.default, tuple) else spec.default

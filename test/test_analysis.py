@@ -6,10 +6,10 @@ import shutil
 
 import pytest
 
-from dtdo_attitude import analysis
-from dtdo_attitude.bag import BagWriter
+from dtdo_attitude.bags import analyze as analysis
+from dtdo_attitude.bags.mcap_io import BagWriter
 from dtdo_attitude.cli import main
-from dtdo_attitude.exceptions import BagError
+from dtdo_attitude.core.exceptions import BagError
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 FIXTURE = os.path.join(HERE, 'fixtures', 'demo_bag')

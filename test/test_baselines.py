@@ -3,12 +3,12 @@
 import numpy as np
 import pytest
 
-from dtdo_attitude import scenario as sc
-from dtdo_attitude.baselines import CONTROLLERS, BatchDtdo, ScalarAdapter, make
-from dtdo_attitude.batch import Conditions, simulate_batch
-from dtdo_attitude.exceptions import ParameterError
-from dtdo_attitude.model import QuadModel
-from dtdo_attitude.simulate import simulate
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.bench.baselines import CONTROLLERS, BatchDtdo, ScalarAdapter, make
+from dtdo_attitude.sim.batch import Conditions, simulate_batch
+from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.core.model import QuadModel
+from dtdo_attitude.sim.simulate import simulate
 
 
 def test_batched_dtdo_equals_the_core_controller_to_1e12():

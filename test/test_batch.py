@@ -2,11 +2,11 @@
 
 import numpy as np
 
-from dtdo_attitude import scenario as sc
-from dtdo_attitude.baselines import make
-from dtdo_attitude.batch import ADDITIVE, LOSS, STUCK, Conditions, simulate_batch
-from dtdo_attitude.model import QuadModel
-from dtdo_attitude.simulate import simulate
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.bench.baselines import make
+from dtdo_attitude.sim.batch import ADDITIVE, LOSS, STUCK, Conditions, simulate_batch
+from dtdo_attitude.core.model import QuadModel
+from dtdo_attitude.sim.simulate import simulate
 
 M = QuadModel()
 

@@ -6,8 +6,8 @@ import os
 import numpy as np
 import pytest
 
-from dtdo_attitude import benchmark as bm
-from dtdo_attitude.batch import Conditions
+from dtdo_attitude.bench import benchmark as bm
+from dtdo_attitude.sim.batch import Conditions
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

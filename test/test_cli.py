@@ -83,7 +83,7 @@ def test_installed_console_script_runs():
 
 
 def test_params_lists_every_name(capsys):
-    from dtdo_attitude.parameters import ALL_PARAMETERS
+    from dtdo_attitude.params.table import ALL_PARAMETERS
     assert main(['params']) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in ALL_PARAMETERS)

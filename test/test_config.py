@@ -5,8 +5,8 @@ import os
 import pytest
 import yaml
 
-from dtdo_attitude.parameters import flatten
-from dtdo_attitude.ros.config import node_defaults
+from dtdo_attitude.params.table import flatten
+from dtdo_attitude.params.nodes import node_defaults
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -5,22 +5,23 @@ import math
 import numpy as np
 import pytest
 
-from dtdo_attitude import scenario as sc
-from dtdo_attitude.controller import DtdoController, DtdoGains
-from dtdo_attitude.exceptions import ParameterError, ParameterTypeError, StateError
-from dtdo_attitude.model import QuadModel
-from dtdo_attitude.references import preview
-from dtdo_attitude.types import AttitudeState, ReferencePreview
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.sim import build
+from dtdo_attitude.core.controller import DtdoController, DtdoGains
+from dtdo_attitude.core.exceptions import ParameterError, ParameterTypeError, StateError
+from dtdo_attitude.core.model import QuadModel
+from dtdo_attitude.sim.references import preview
+from dtdo_attitude.core.types import AttitudeState, ReferencePreview
 
 T0 = 0.01
 
 
 def _run_paper(steps=3000, **overrides):
     scen = sc.load('paper', overrides)
-    plant, ctrl = scen.make_plant(), scen.make_controller()
+    plant, ctrl = build.plant(scen), DtdoController(scen.model, scen.gains)
     log = []
     for k in range(steps):
-        ref = preview(scen.reference, k * T0, T0)
+        ref = preview(build.reference(scen.reference), k * T0, T0)
         ctrl.update(plant.state, ref)
         st = ctrl.status
         plant.advance(st.command)
@@ -83,7 +84,7 @@ def test_use_observer_false_ignores_estimates_but_still_reports_them():
 
 
 def test_zoh_law_on_continuous_double_integrator_keeps_its_poles():
-    from dtdo_attitude.plant import ContinuousPlant
+    from dtdo_attitude.sim.plants import ContinuousPlant
     m = QuadModel(ixx=0.03, iyy=0.03, izz=0.03)  # alpha = 0: a pure double integrator
     plant = ContinuousPlant(m, max_step=1e-4)
     plant.reset(AttitudeState((0.05, 0.0, 0.0), (0.0, 0.0, 0.0)))

@@ -1,66 +1,50 @@
-"""Tests of disturbances, faults and sensor noise."""
-
-import math
+"""Tests of the external disturbances (paper sines, torque step), broadcast over runs."""
 
 import numpy as np
 import pytest
 
-from dtdo_attitude.disturbances import (AdditiveFault, LossOfEffectiveness, SensorNoise,
-                                        SinusoidalDisturbance, StuckActuator)
-from dtdo_attitude.exceptions import ParameterError
+from dtdo_attitude.core.exceptions import StateError
+from dtdo_attitude.sim.disturbances import (DisturbanceSum, SinusoidalDisturbance,
+                                            StepTorqueDisturbance)
 
 
 def test_paper_disturbance_values():
     d = SinusoidalDisturbance()
     t = np.array([0.05, 0.3])
     expect = 0.002 * np.sin(np.pi * t) + 0.002 * np.sin(10 * np.pi * t)
-    assert d.d1(t)[:, 1] == pytest.approx(expect)
-    assert d.d2(t)[:, 2] == pytest.approx(expect)
+    assert d.d1(t)[:, 1] == pytest.approx(expect, abs=1e-18)
+    assert d.d2(t)[:, 2] == pytest.approx(expect, abs=1e-18)
     assert not np.any(SinusoidalDisturbance(d2_enabled=False).d2(t))
+    d1, d2 = SinusoidalDisturbance(d1_enabled=False).both(t)
+    assert not np.any(d1) and d2[:, 0] == pytest.approx(expect, abs=1e-18)
 
 
-def test_additive_fault_discrete_form_equals_paper_recursion():
-    f = AdditiveFault((5.0, 5.0, 5.0), 10.0, 1.0, period=0.01)
-    mu, k0 = 0.0, 1000
-    for k in range(k0, k0 + 300):
-        assert f.bias(np.array([k * 0.01]))[0, 0] == pytest.approx(mu, abs=1e-12)
-        mu = mu + 0.01 * (-mu + 5.0)
+def test_per_run_amplitudes_broadcast_over_stage_times():
+    d = SinusoidalDisturbance(amplitudes=[[0.002, 0.002], [0.0, 0.0], [0.004, 0.0]])
+    t = np.full((5, 3), 0.05)                       # 5 stage times, 3 runs
+    v = d.d2(t)
+    assert v.shape == (5, 3, 3)
+    s1, s10 = np.sin(0.05 * np.pi), np.sin(0.5 * np.pi)
+    assert v[2, :, 0] == pytest.approx([0.002 * (s1 + s10), 0.0, 0.004 * s1], abs=1e-18)
 
 
-def test_additive_fault_continuous_form_is_first_order():
-    f = AdditiveFault((1.0, 2.0, 3.0), 1.0, 0.5)
-    b = f.bias(np.array([0.5, 1.0, 1.5]))
-    assert b[0] == pytest.approx((0, 0, 0))
-    assert b[2] == pytest.approx(np.array([1, 2, 3]) * (1 - math.exp(-1.0)))
+def test_torque_step_acts_through_the_true_inertia_from_its_onset():
+    beta = np.array([[10.0, 10.0, 25.0], [5.0, 5.0, 12.5]])   # two runs, the second 2x inertia
+    d = StepTorqueDisturbance([[1.0, 0.0, 2.0]] * 2, beta, onset=[1.0, 2.0])
+    v = d.d2(np.array([[0.5, 1.5], [1.5, 2.5]]))
+    assert v[0, 0] == pytest.approx([0, 0, 0]) and v[1, 0] == pytest.approx([10, 0, 50])
+    assert v[0, 1] == pytest.approx([0, 0, 0]) and v[1, 1] == pytest.approx([5, 0, 25])
+    assert not np.any(d.d1(np.array([3.0])))
 
 
-def test_loss_of_effectiveness_scales_the_input_after_onset():
-    f = LossOfEffectiveness((0.5, 0.0, 0.25), 1.0)
-    out = f.effective((2.0, 2.0, 2.0), np.array([0.5, 1.0]))
-    assert out[0] == pytest.approx((2, 2, 2))
-    assert out[1] == pytest.approx((1.0, 2.0, 1.5))
+def test_sum_adds_both_channels():
+    s = DisturbanceSum((SinusoidalDisturbance(), StepTorqueDisturbance((1, 1, 1), (2, 2, 2))))
+    t = np.array([0.05])
+    d1, d2 = s.both(t)
+    assert d1 == pytest.approx(SinusoidalDisturbance().d1(t))
+    assert d2 == pytest.approx(SinusoidalDisturbance().d2(t) + 2.0)
 
 
-def test_stuck_actuator_holds_its_value():
-    f = StuckActuator((0.7, 0, 0), (True, False, False), 1.0)
-    out = f.effective((2.0, 3.0, 4.0), np.array([0.0, 2.0]))
-    assert out[0] == pytest.approx((2, 3, 4))
-    assert out[1] == pytest.approx((0.7, 3, 4))
-
-
-def test_noise_is_seeded_by_the_caller():
-    a = SensorNoise(1e-3, 1e-2, np.random.default_rng(3))
-    b = SensorNoise(1e-3, 1e-2, np.random.default_rng(3))
-    assert a.sample() == b.sample()
-    assert SensorNoise().sample() == ((0, 0, 0), (0, 0, 0))
-
-
-@pytest.mark.parametrize('make,match', [
-    (lambda: LossOfEffectiveness((1.5, 0, 0)), r'fault.magnitude \(loss fraction\)'),
-    (lambda: AdditiveFault(time_constant=-1.0), 'fault.time_constant'),
-    (lambda: AdditiveFault(onset=math.nan), 'fault.onset_time'),
-    (lambda: SensorNoise(angle_std=-1.0), 'noise.angle_std'),
-])
-def test_bad_fault_and_noise_settings_are_named(make, match):
-    with pytest.raises(ParameterError, match=match):
-        make()
+def test_bad_amplitudes_are_named():
+    with pytest.raises(StateError, match='disturbance.amplitudes'):
+        SinusoidalDisturbance(amplitudes=(np.nan, 0.0))

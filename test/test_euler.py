@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from dtdo_attitude.euler import euler_nearest, quaternion_from_euler
+from dtdo_attitude.core.euler import euler_nearest, quaternion_from_euler
 
 
 def _sweep(path):

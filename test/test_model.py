@@ -2,8 +2,8 @@
 
 import pytest
 
-from dtdo_attitude.exceptions import ParameterError
-from dtdo_attitude.model import QuadModel
+from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.core.model import QuadModel
 
 
 def test_table1_defaults_give_paper_alpha_and_beta():

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from dtdo_attitude import montecarlo as mc
+from dtdo_attitude.bench import montecarlo as mc
 
 
 def test_draws_are_seeded_and_cover_the_fault_types():

@@ -3,12 +3,14 @@
 import numpy as np
 import pytest
 
-from dtdo_attitude import scenario as sc
-from dtdo_attitude.exceptions import ParameterError
-from dtdo_attitude.model import QuadModel
-from dtdo_attitude.observer import DisturbanceObserver
-from dtdo_attitude.references import preview
-from dtdo_attitude.types import AttitudeState
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.core.controller import DtdoController
+from dtdo_attitude.sim import build
+from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.core.model import QuadModel
+from dtdo_attitude.core.observer import DisturbanceObserver
+from dtdo_attitude.sim.references import preview
+from dtdo_attitude.core.types import AttitudeState
 
 
 def test_first_estimate_is_zero_not_a_state_sized_spike():
@@ -35,12 +37,12 @@ def test_rho_cancels_estimate_is_one_step_reconstruction(rho, rho2):
 
 def test_on_the_paper_plant_d_hat_equals_previous_true_d_to_1e12():
     scen = sc.load('paper', {'duration': 30.0})
-    plant = scen.make_plant()
-    ctrl = scen.make_controller()
+    plant = build.plant(scen)
+    ctrl = DtdoController(scen.model, scen.gains)
     prev_d1 = prev_d2 = None
     worst = 0.0
     for k in range(int(round(scen.duration / 0.01))):
-        ctrl.update(plant.state, preview(scen.reference, k * 0.01, 0.01))
+        ctrl.update(plant.state, preview(build.reference(scen.reference), k * 0.01, 0.01))
         st = ctrl.observer.status
         if prev_d2 is not None:
             worst = max(worst, np.max(np.abs(np.subtract(st.d2_hat, prev_d2))),
@@ -49,7 +51,7 @@ def test_on_the_paper_plant_d_hat_equals_previous_true_d_to_1e12():
         prev_d1, prev_d2 = plant.last_d1, plant.last_d2
     assert worst < 1e-12
     # The fault is in there: D2 reached T0*beta*mu ~ 0.33 rad/s per sample.
-    assert abs(prev_d2[0]) > 0.3
+    assert abs(prev_d2[0, 0]) > 0.3
 
 
 def test_memory_round_trip_and_reset():
@@ -70,6 +72,6 @@ def test_non_positive_gains_rejected(rho, rho2, match):
 
 
 def test_state_value_object_checks_finiteness():
-    from dtdo_attitude.exceptions import StateError
+    from dtdo_attitude.core.exceptions import StateError
     with pytest.raises(StateError, match='rates: expected 3 finite values'):
         AttitudeState.checked((0, 0, 0), (0, float('nan'), 0))

@@ -20,7 +20,7 @@ def test_core_imports_without_rclpy():
             '            raise ImportError("blocked " + name)\n'
             'sys.meta_path.insert(0, Block())\n'
             + ''.join(f'import dtdo_attitude.{m}\n' for m in CORE)
-            + 'from dtdo_attitude.simulate import simulate\n'
+            + 'from dtdo_attitude.sim.simulate import simulate\n'
               'from dtdo_attitude import scenario\n'
               'r = simulate(scenario.load("paper", {"duration": 1.0}))\n'
               'assert "rclpy" not in sys.modules\n'

@@ -16,7 +16,7 @@ from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Imu
 
-from dtdo_attitude.bag import read_topics
+from dtdo_attitude.bags.mcap_io import read_topics
 from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.recorder_node import RecorderNode
 

@@ -5,8 +5,8 @@ import os
 import pytest
 
 from dtdo_attitude.cli import main
-from dtdo_attitude.exceptions import BagError
-from dtdo_attitude.replay import replay
+from dtdo_attitude.core.exceptions import BagError
+from dtdo_attitude.bags.replay import replay
 
 FIXTURE = os.path.join(os.path.dirname(os.path.abspath(__file__)), 'fixtures', 'demo_bag')
 

@@ -2,9 +2,9 @@
 
 import pytest
 
-from dtdo_attitude import scenario as sc
-from dtdo_attitude.exceptions import ParameterError, ScenarioError
-from dtdo_attitude.parameters import ALL_PARAMETERS, parse_overrides
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.core.exceptions import ParameterError, ScenarioError
+from dtdo_attitude.params.table import ALL_PARAMETERS, parse_overrides
 
 
 def test_paper_scenario_is_table_4():
@@ -12,7 +12,8 @@ def test_paper_scenario_is_table_4():
     assert s.gains.a1 == (0.02,) * 3 and s.gains.zeta == (0.2,) * 3
     assert (s.gains.rho, s.gains.rho2) == (0.1, 0.1)
     assert s.fault.magnitude == (5.0,) * 3 and s.fault_time == 10.0
-    assert s.reference.sample(1.0)[0][1] == pytest.approx(2.0 * 0.328626759, rel=1e-6)
+    from dtdo_attitude.sim import build
+    assert build.reference(s.reference).sample(1.0)[0][1] == pytest.approx(2.0 * 0.328626759, rel=1e-6)
     assert s.plant == 'euler' and s.duration == 30.0
 
 

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from dtdo_attitude import scenario as sc
-from dtdo_attitude.simulate import simulate
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.sim.simulate import simulate
 
 
 @pytest.fixture(scope='module')
@@ -49,7 +49,7 @@ def test_zoh_discretization_is_paper_accurate_on_the_continuous_plant(runs):
 
 
 def test_metrics_json_has_the_contract_keys_in_order(runs):
-    from dtdo_attitude.metrics import KEYS
+    from dtdo_attitude.analysis.metrics import KEYS
     d = runs['euler'].to_dict()
     assert tuple(d) == KEYS
     assert all(len(d[k]) == 3 for k in KEYS if k.startswith(('rms', 'max')))

@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from dtdo_attitude import scenario as sc
-from dtdo_attitude.controller import DtdoGains
-from dtdo_attitude.exceptions import ParameterError
-from dtdo_attitude.model import QuadModel
-from dtdo_attitude.simulate import simulate
-from dtdo_attitude.stability import analyze, closed_loop_matrix, delay_margin, noise_gain
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.core.controller import DtdoGains
+from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.core.model import QuadModel
+from dtdo_attitude.sim.simulate import simulate
+from dtdo_attitude.analysis.stability import analyze, closed_loop_matrix, delay_margin, noise_gain
 
 M = QuadModel()
 PAPER = DtdoGains()
@@ -41,7 +41,9 @@ def test_paper_gains_tolerate_about_a_tenth_of_a_period_of_delay():
 
 
 def test_default_ros_gains_have_at_least_30_percent_delay_margin():
-    from dtdo_attitude.ros.defaults import DEFAULT_GAINS
+    from dtdo_attitude.core import defaults as D
+    from dtdo_attitude.core.controller import DtdoGains
+    DEFAULT_GAINS = DtdoGains(a1=D.NODE_A1, zeta=D.NODE_ZETA, discretization='zoh')
     margin = delay_margin(M, DEFAULT_GAINS, 'zoh')
     assert margin >= 0.3
     assert analyze(M, DEFAULT_GAINS, 'zoh', 0.3).spectral_radius < 0.9

@@ -15,26 +15,15 @@ from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
 from .spinning import run
-from .defaults import ROS_DEFAULTS
 from .params import changes_of, declare, read
-from ..controller import DtdoController
-from ..exceptions import StateError
-from ..parameters import CONTROLLER_PARAMETERS, ParamSpec
-from ..runtime import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, check_change
-from ..scenario import build_core
+from ..core.controller import DtdoController
+from ..core.exceptions import StateError
+from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
+from ..params.table import CONTROLLER_PARAMETERS
+from ..live.loop import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, check_change
+from ..params.scenario import build_core
 
-NODE_PARAMETERS = (
-    ParamSpec('autostart', 'bool', True, 'configure and activate at start (ros2 run flies)'),
-    ParamSpec('state_timeout', 'float', 0.05, 'imu older than this -> zero torque (s)', 1e-3, 10.),
-    ParamSpec('reference_timeout', 'float', 0.2, 'reference older than this -> zero torque (s)',
-              1e-3, 100.0),
-    ParamSpec('max_rate', 'float', 50.0, 'imu rates above this are dropped (rad/s)', 0.1, 1e4),
-    ParamSpec('stability_check.plant', 'str', 'zoh',
-              'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
-              choices=('zoh', 'euler')),
-    ParamSpec('stability_check.delay', 'float', 0.2,
-              'input delay assumed when validating gains (units of T0)', 0.0, 10.0),
-)
+NODE_PARAMETERS = CONTROLLER_NODE_PARAMETERS
 
 
 class ControllerNode(LifecycleNode):
@@ -42,7 +31,7 @@ class ControllerNode(LifecycleNode):
 
     def __init__(self, **kwargs):
         super().__init__('dtdo_controller', **kwargs)
-        self.values = declare(self, CONTROLLER_PARAMETERS, ROS_DEFAULTS)
+        self.values = declare(self, CONTROLLER_PARAMETERS, CONTROLLER_NODE_DEFAULTS)
         self.opts = declare(self, NODE_PARAMETERS, read_only=('autostart',))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)

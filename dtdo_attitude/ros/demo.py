@@ -23,16 +23,7 @@ from .params import declare
 from .plant_node import PlantNode
 from .recorder_node import RecorderNode
 from .reference_node import ReferenceNode
-from ..parameters import ParamSpec
-
-DEMO_PARAMETERS = (
-    ParamSpec('duration', 'float', 30.0, 'run length (s)', 0.5, 86400.0),
-    ParamSpec('fault_time', 'float', 10.0, 'additive fault onset (s); negative = none',
-              -1.0, 86400.0),
-    ParamSpec('output_dir', 'str', 'runs', 'folder that receives the run folder'),
-    ParamSpec('record', 'bool', True, 'record the topics and analyse the bag'),
-    ParamSpec('figures', 'bool', True, 'write PNG figures into the run folder'),
-)
+from ..params.nodes import DEMO_PARAMETERS
 
 
 def run_demo(context=None, overrides=None):
@@ -72,7 +63,7 @@ def run_demo(context=None, overrides=None):
         executor.shutdown()
     if not opts['record']:
         return None, folder
-    from .. import analysis
+    from ..bags import analyze as analysis
 
     run = analysis.load(os.path.join(folder, 'bag'))
     metrics = analysis.compute_metrics(run)

@@ -6,7 +6,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray, MultiArrayDimension
 
-from ..euler import quaternion_from_euler
+from ..core.euler import quaternion_from_euler
 
 SENSOR_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
                         history=HistoryPolicy.KEEP_LAST)

@@ -19,28 +19,15 @@ from std_srvs.srv import SetBool, Trigger
 from . import messages as m
 from .spinning import run
 from .params import changes_of, declare, read
-from ..disturbances import NoDisturbance, NoFault
-from ..exceptions import DtdoError
-from ..parameters import ALL_PARAMETERS, ParamSpec
-from ..plant import ContinuousPlant, EulerPlant
-from ..scenario import from_values
+from ..core.exceptions import DtdoError
+from ..params.nodes import PLANT_NODE_DEFAULTS, PLANT_PARAMETERS
+from ..params.scenario import from_values
+from ..params.table import ALL_PARAMETERS
+from ..sim import build
+from ..sim.disturbances import NoDisturbance
+from ..sim.faults import NoFault
+from ..sim.plants import ContinuousPlant, EulerPlant
 
-_SHARED = ('sample_period', 'model.arm_length', 'model.ixx', 'model.iyy', 'model.izz',
-           'model.drag_coefficient', 'integration_step', 'disturbance.enabled', 'disturbance.d1',
-           'disturbance.d2', 'disturbance.amplitudes', 'disturbance.omegas',
-           'disturbance.step', 'fault.type', 'fault.magnitude', 'fault.axes',
-           'fault.onset_time', 'fault.time_constant', 'noise.angle_std', 'noise.rate_std',
-           'seed', 'initial.attitude', 'initial.rates')
-PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _SHARED) + (
-    ParamSpec('mode', 'str', 'realtime', 'realtime (continuous RK4, 1 kHz) or paper (Euler model '
-              'stepped once per command)', choices=('realtime', 'paper')),
-    ParamSpec('physics_rate', 'float', 1000.0, 'physics timer rate (Hz)', 1.0, 10000.0),
-    ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), at most physics_rate',
-              1.0, 10000.0),
-    ParamSpec('truth_rate', 'float', 100.0, 'true attitude/disturbance publish rate (Hz)',
-              1.0, 10000.0),
-)
-PLANT_DEFAULTS = {'fault.onset_time': -1.0, 'disturbance.enabled': True}
 
 
 class PlantNode(Node):
@@ -48,15 +35,16 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('quad_plant_sim', **kwargs)
-        self.values = declare(self, PLANT_PARAMETERS, PLANT_DEFAULTS, read_only=('mode',))
+        self.values = declare(self, PLANT_PARAMETERS, PLANT_NODE_DEFAULTS, read_only=('mode',))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.scenario = self._scenario(self.values)
         self.paper = self.values['mode'] == 'paper'
-        model = self.scenario.plant_model()
+        model = self.scenario.model
         self.plant = EulerPlant(model) if self.paper else \
             ContinuousPlant(model, max_step=self.values['integration_step'])
-        self.noise = self.scenario.make_noise()
+        self.noise = build.noise(self.scenario)
+        self._samples = 0
         self.u, self.commands, self.dropped, self.fault_stamp = (0.0, 0.0, 0.0), 0, 0, None
         self.pub_imu = self.create_publisher(Imu, 'imu', m.SENSOR_QOS)
         self.pub_att = self.create_publisher(Vector3Stamped, 'quad_plant_sim/attitude',
@@ -83,23 +71,29 @@ class PlantNode(Node):
         known = {k: v for k, v in values.items() if k in ALL_PARAMETERS}
         return from_values({**known, 'plant': 'continuous', 'duration': 0.0})
 
+    def _disturbance(self):
+        return build.disturbance(self.scenario.disturbance, self.plant.beta,
+                                 self.scenario.fault.onset_time)
+
     def _now(self):
         return self._steady.now().nanoseconds * 1e-9
 
     def _publish(self, truth=True):
         stamp = self.get_clock().now().to_msg()
         st = self.plant.state
-        da, dr = self.noise.sample()
+        da, dr = self.noise.sample(self._samples)
+        self._samples += 1
         self.pub_imu.publish(m.imu_message(
-            stamp, [st.attitude[j] + da[j] for j in range(3)],
-            [st.rates[j] + dr[j] for j in range(3)]))
+            stamp, [st.attitude[j] + da[0, j] for j in range(3)],
+            [st.rates[j] + dr[0, j] for j in range(3)]))
         if truth:
             self.pub_att.publish(m.vector3_stamped(stamp, st.attitude))
-            self.pub_dist.publish(m.vector3_stamped(stamp, self.plant.last_disturbance))
+            self.pub_dist.publish(m.vector3_stamped(stamp,
+                                                    self.plant.last_disturbance[0].tolist()))
 
     def _watch_fault(self):
         onset = getattr(self.plant.fault, 'onset', None)
-        if self.fault_stamp is None and onset is not None and self.plant.time >= onset:
+        if self.fault_stamp is None and onset is not None and self.plant.time >= float(onset):
             self.fault_stamp = self.get_clock().now().nanoseconds * 1e-9
 
     def _on_physics(self):
@@ -142,7 +136,8 @@ class PlantNode(Node):
             response.success, response.message = False, 'fault.type is none: nothing to inject'
             return response
         spec = replace(spec, onset_time=self.plant.time)  # the configured fault, from now
-        self.plant.fault = spec.build(self.plant.model.sample_period if self.paper else None)
+        self.plant.fault = build.fault(spec, self.plant.model.sample_period if self.paper
+                                       else None)
         self.fault_stamp = None
         self._watch_fault()
         response.success = True
@@ -156,16 +151,16 @@ class PlantNode(Node):
         return response
 
     def _enable(self, request, response):
-        self.plant.disturbance = self.scenario.disturbance if request.data else NoDisturbance()
+        self.plant.disturbance = self._disturbance() if request.data else NoDisturbance()
         response.success = True
         response.message = 'disturbance ' + ('enabled' if request.data else 'disabled')
         return response
 
     def _reset(self, request, response):
         self.plant.reset(self.scenario.initial)
-        self.plant.disturbance = self.scenario.disturbance
-        self.plant.fault = self.scenario.fault.build(
-            self.plant.model.sample_period if self.paper else None)
+        self.plant.disturbance = self._disturbance()
+        self.plant.fault = build.fault(self.scenario.fault,
+                                       self.plant.model.sample_period if self.paper else None)
         self.u, self.fault_stamp, self._ticks, self._last_step = (0.0, 0.0, 0.0), None, 0, \
             self._now()
         response.success, response.message = True, 'plant reset to its initial state, t = 0'
@@ -178,9 +173,9 @@ class PlantNode(Node):
         except DtdoError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         self.values.update(changes)
-        if any(n.startswith('disturbance.') for n in changes):
-            self.plant.disturbance = scenario.disturbance
         self.scenario = scenario
+        if any(n.startswith('disturbance.') for n in changes):
+            self.plant.disturbance = self._disturbance()
         return SetParametersResult(successful=True)
 
     def _on_diagnostics(self):

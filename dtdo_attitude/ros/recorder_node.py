@@ -23,11 +23,11 @@ from rclpy.node import Node
 from . import messages as m
 from .spinning import run
 from .params import declare
-from ..bag import BagWriter, QosSpec
-from ..exceptions import BagError
-from ..parameters import ParamSpec
+from ..bags.mcap_io import BagWriter, QosSpec
+from ..core.exceptions import BagError
+from ..params.nodes import RECORDER_PARAMETERS
 
-CONTRACT_TOPICS = {  # relative name -> (type, QoS)
+TOPIC_TYPES = {  # relative name -> (type, QoS) of params.nodes.CONTRACT_TOPICS
     'imu': ('sensor_msgs/msg/Imu', m.SENSOR_QOS),
     'attitude_reference': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     'torque_command': ('geometry_msgs/msg/WrenchStamped', m.RELIABLE_QOS),
@@ -39,16 +39,6 @@ CONTRACT_TOPICS = {  # relative name -> (type, QoS)
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 10),
     '/parameter_events': ('rcl_interfaces/msg/ParameterEvent', 10),
 }
-RECORDER_PARAMETERS = (
-    ParamSpec('topics', 'str', ','.join(CONTRACT_TOPICS),
-              'comma-separated topics to record (relative names resolve in the namespace)'),
-    ParamSpec('output', 'str', '', 'bag directory to create (default bags/dtdo_<date>_<time>)'),
-    ParamSpec('chunk_size', 'int', 262144, 'bytes of messages per MCAP chunk', 1024, 1 << 30),
-    ParamSpec('flush_period', 'float', 1.0, 'close the open chunk at least this often (s)',
-              0.05, 3600.0),
-    ParamSpec('compression', 'str', 'zstd', 'chunk compression', choices=('zstd', 'lz4', 'none')),
-    ParamSpec('scenario', 'str', '', 'scenario name stored in the bag (rosbag2 custom_data)'),
-)
 
 
 def _qos_spec(qos):
@@ -81,7 +71,7 @@ class RecorderNode(Node):
             self.error = f'not recording: cannot create bag {os.path.abspath(out)}: {exc}'
             self.get_logger().error(self.error)
         for name in (t.strip() for t in self.opts['topics'].split(',') if t.strip()):
-            type_name, qos = CONTRACT_TOPICS.get(name, (None, None))
+            type_name, qos = TOPIC_TYPES.get(name, (None, None))
             if type_name is None:
                 self.get_logger().error(f'topic {name!r}: not a contract topic, type unknown; '
                                         f'skipped')

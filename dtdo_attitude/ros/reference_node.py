@@ -8,14 +8,9 @@ from rclpy.node import Node
 from . import messages as m
 from .spinning import run
 from .params import changes_of, declare
-from ..exceptions import DtdoError
-from ..parameters import ALL_PARAMETERS, ParamSpec
-from ..references import make_reference
-
-REFERENCE_PARAMETERS = tuple(ALL_PARAMETERS[f'reference.{n}'] for n in
-                             ('type', 'amplitude', 'rate', 'frequency', 'start')) + (
-    ParamSpec('publish_rate', 'float', 100.0, 'publish rate (Hz)', 0.1, 10000.0),)
-
+from ..core.exceptions import DtdoError
+from ..params.nodes import REFERENCE_PARAMETERS
+from ..sim.references import make_reference
 
 def _build(values):
     return make_reference(values['reference.type'], values['reference.amplitude'],

@@ -22,9 +22,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .baselines import CONTROLLERS, make
-from .batch import ADDITIVE, LOSS, STUCK, Conditions, simulate_batch
-from .model import QuadModel
+from ..bench.baselines import CONTROLLERS, make
+from ..sim.batch import ADDITIVE, LOSS, STUCK, Conditions, simulate_batch
+from ..core import defaults as D
+from ..core.model import QuadModel
 
 COMMAND_LIMIT = 30.0                       # control units, every axis, every controller
 TUNING_NOISE = 1e-4                        # rad (and 10x that in rad/s), during tuning
@@ -69,7 +70,7 @@ def scenarios():
     ]
 
 
-def _draw(space, n, rng, center=None, spread=0.3):
+def draw_candidates(space, n, rng, center=None, spread=0.3):
     out = {}
     for name, (lo, hi, kind) in space.items():
         if center is None:
@@ -83,13 +84,13 @@ def _draw(space, n, rng, center=None, spread=0.3):
     return out
 
 
-def _feasible(name, gains, model):
+def feasible(name, gains, model):
     """Reject DTDO candidates the linear analysis finds unstable (no simulation spent)."""
     n = len(next(iter(gains.values())))
     if not name.startswith('dtdo'):
         return np.ones(n, dtype=bool)
-    from .controller import DtdoGains
-    from .stability import analyze
+    from ..core.controller import DtdoGains
+    from ..analysis.stability import analyze
     ok = np.zeros(n, dtype=bool)
     for i in range(n):
         g = DtdoGains(a1=(gains['a1'][i],) * 3, zeta=(gains['zeta'][i],) * 3,
@@ -112,8 +113,8 @@ def tune(name, model=None, seed=1, budget=BUDGET, duration=TUNING_DURATION):
     rng = np.random.default_rng(seed)
     best, best_score, evals = None, math.inf, 0
     for stage, n in enumerate(budget):
-        gains = _draw(SEARCH[name], n, rng, None if stage == 0 or best is None else best)
-        ok = _feasible(name, gains, model)
+        gains = draw_candidates(SEARCH[name], n, rng, None if stage == 0 or best is None else best)
+        ok = feasible(name, gains, model)
         score = np.full(n, math.inf)
         if ok.any():
             sub = {k: v[ok] for k, v in gains.items()}
@@ -140,10 +141,11 @@ class Row:
     diverged: bool
 
 
-EXTRA = {'dtdo_default': ('dtdo', {'a1': -0.7, 'zeta': -0.7})}  # untuned: the ROS defaults
+# Untuned: the ROS node's defaults (core.defaults), shown beside the protocol's controllers.
+EXTRA = {'dtdo_default': ('dtdo', {'a1': D.NODE_A1[0], 'zeta': D.NODE_ZETA[0]})}
 
 
-def _kind(name):
+def controller_kind(name):
     return EXTRA[name][0] if name in EXTRA else name
 
 
@@ -169,7 +171,7 @@ def run(seed=1, budget=BUDGET):
     cond = Conditions.concat([c for _, _, c in scen])
     table = {}
     for name in tuned:
-        res = evaluate(_kind(name), {k: np.full(cond.n, v)
+        res = evaluate(controller_kind(name), {k: np.full(cond.n, v)
                                      for k, v in tuned[name]['gains'].items()},
                        cond, model, seed=seed)
         table[name] = {s[0]: {'rms': float(np.max(res.rms_post[i])),
@@ -239,7 +241,8 @@ def render_markdown(results, plots=()):
              f'command limit with a large error is bounded, not diverged: read the RMS. '
              f'Ratios are the controller\'s RMS over dtdo\'s.',
              '- `dtdo_default` is not part of the protocol: the ROS node\'s defaults '
-             '(a1 = zeta = -0.7, picked for a 0.47 T0 delay margin), shown for reference.', '',
+             f'(a1 = zeta = {D.NODE_A1[0]:g}, picked for a 0.47 T0 delay margin), shown for reference.',
+             '',
              '## Tuned gains', '', '| controller | gains | nominal RMS (rad) | evaluations |',
              '|---|---|---|---|']
     for n in names:
@@ -295,7 +298,7 @@ def plots(results, folder, seed=1):
     fig, ax = plt.subplots(figsize=(9, 4))
     for n in names:
         g = {k: np.array([v]) for k, v in results['tuned'][n]['gains'].items()}
-        res = evaluate(_kind(n), g, cond, seed=seed, history=True)
+        res = evaluate(controller_kind(n), g, cond, seed=seed, history=True)
         e = np.abs(res.history['error'][:, 0, :]).max(axis=1)
         ax.semilogy(res.history['t'], e + 1e-9, lw=0.9, label=n)
     ax.axvline(FAULT_TIME, color='0.5', ls=':')
@@ -321,4 +324,29 @@ def regenerate(root, seed=1, budget=BUDGET):
     paths = [os.path.relpath(p, root) for p in plots(results, folder, seed)]
     with open(os.path.join(root, 'BENCHMARKS.md'), 'w', encoding='utf-8') as fh:
         fh.write(render_markdown(results, paths))
+    package = os.path.join(root, 'dtdo_attitude', 'bench')
+    if os.path.isdir(package):  # the source tree: refresh the gains the CLI ships
+        write_tuned_gains(results, os.path.join(package, TUNED_GAINS_FILE))
     return results
+
+
+TUNED_GAINS_FILE = 'tuned_gains.json'
+
+
+def write_tuned_gains(results, path):
+    """Write ``{controller: gains}`` of a benchmark run (package data of the CLI)."""
+    gains = {k: v['gains'] for k, v in results['tuned'].items()}
+    with open(path, 'w', encoding='utf-8') as fh:
+        json.dump({'seed': results['protocol']['seed'], 'gains': gains}, fh, indent=1,
+                  sort_keys=True)
+        fh.write('\n')
+
+
+def tuned_gains():
+    """Return the benchmark-tuned gains installed with the package (``{}`` if absent)."""
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), TUNED_GAINS_FILE)
+    try:
+        with open(path, encoding='utf-8') as fh:
+            return json.load(fh)['gains']
+    except (OSError, KeyError, ValueError):
+        return {}

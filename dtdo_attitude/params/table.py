@@ -10,7 +10,9 @@ turn into parameter descriptors.
 import math
 from dataclasses import dataclass
 
-from .exceptions import ScenarioError
+from ..core import defaults as D
+from ..core.controller import DISCRETIZATIONS
+from ..core.exceptions import ScenarioError
 
 
 @dataclass(frozen=True)
@@ -110,62 +112,63 @@ class ParamSpec:
         return number
 
 
-_PI = math.pi
+PLANTS = ('euler', 'continuous')
+REFERENCE_TYPES = ('erf', 'step', 'sine', 'hold')
+FAULT_TYPES = ('none', 'additive', 'loss_of_effectiveness', 'stuck')
 CONTROLLER_PARAMETERS = (
-    ParamSpec('sample_period', 'float', 0.01, 'T0, control sampling period (s)', 1e-4, 1.0),
-    ParamSpec('model.arm_length', 'float', 0.2, 'l, arm length (m)', 1e-4, 10.0),
-    ParamSpec('model.ixx', 'float', 0.03, 'Ixx, roll inertia (kg m^2)', 1e-6, 100.0),
-    ParamSpec('model.iyy', 'float', 0.03, 'Iyy, pitch inertia (kg m^2)', 1e-6, 100.0),
-    ParamSpec('model.izz', 'float', 0.04, 'Izz, yaw inertia (kg m^2)', 1e-6, 100.0),
-    ParamSpec('model.drag_coefficient', 'float', 0.4, 'Kd, drag coefficient (N m)', 1e-6, 100.0),
-    ParamSpec('a1', 'float[3]', (0.02, 0.02, 0.02),
+    ParamSpec('sample_period', 'float', D.SAMPLE_PERIOD, 'T0, control sampling period (s)', 1e-4, 1.0),
+    ParamSpec('model.arm_length', 'float', D.ARM_LENGTH, 'l, arm length (m)', 1e-4, 10.0),
+    ParamSpec('model.ixx', 'float', D.IXX, 'Ixx, roll inertia (kg m^2)', 1e-6, 100.0),
+    ParamSpec('model.iyy', 'float', D.IYY, 'Iyy, pitch inertia (kg m^2)', 1e-6, 100.0),
+    ParamSpec('model.izz', 'float', D.IZZ, 'Izz, yaw inertia (kg m^2)', 1e-6, 100.0),
+    ParamSpec('model.drag_coefficient', 'float', D.DRAG_COEFFICIENT, 'Kd, drag coefficient (N m)', 1e-6, 100.0),
+    ParamSpec('a1', 'float[3]', D.A1,
               'A1 diagonal; e1 pole at -a1 per axis (roll, pitch, yaw)', -1.0, 1.0,
               open_range=True),
-    ParamSpec('zeta', 'float[3]', (0.2, 0.2, 0.2),
+    ParamSpec('zeta', 'float[3]', D.ZETA,
               'zeta diagonal; e2 pole at -zeta per axis', -1.0, 1.0, open_range=True),
-    ParamSpec('rho', 'float', 0.1, 'DTDO gain rho (> 0; cancels in the estimate)', 1e-9, 1e9),
-    ParamSpec('rho2', 'float', 0.1, 'DTDO gain rho2 (> 0; cancels in the estimate)', 1e-9, 1e9),
+    ParamSpec('rho', 'float', D.RHO, 'DTDO gain rho (> 0; cancels in the estimate)', 1e-9, 1e9),
+    ParamSpec('rho2', 'float', D.RHO2, 'DTDO gain rho2 (> 0; cancels in the estimate)', 1e-9, 1e9),
     ParamSpec('use_observer', 'bool', True, 'feed the DTDO estimates to the law'),
-    ParamSpec('discretization', 'str', 'euler', 'euler (paper) or zoh (exact for sampled plant)',
-              choices=('euler', 'zoh')),
+    ParamSpec('discretization', 'str', D.DISCRETIZATION,
+              'euler (paper) or zoh (exact for sampled plant)', choices=DISCRETIZATIONS),
     ParamSpec('command_limit', 'float[3]', (0.0, 0.0, 0.0),
               'per-axis |U| limit (control units: N roll/pitch, N m yaw); 0 = none', 0.0, 1e9),
 )
 
 SCENARIO_PARAMETERS = (
-    ParamSpec('duration', 'float', 30.0, 'simulated time (s)', 0.0, 1e6),
+    ParamSpec('duration', 'float', D.DURATION, 'simulated time (s)', 0.0, 1e6),
     ParamSpec('plant', 'str', 'euler', 'euler (the paper model) or continuous (RK4, ZOH input)',
-              choices=('euler', 'continuous')),
-    ParamSpec('integration_step', 'float', 1e-3, 'largest RK4 step of the continuous plant (s)',
+              choices=PLANTS),
+    ParamSpec('integration_step', 'float', D.INTEGRATION_STEP, 'largest RK4 step of the continuous plant (s)',
               1e-6, 1.0),
     ParamSpec('input_delay', 'float', 0.0, 'input delay in units of T0 (continuous plant)',
               0.0, 100.0),
     ParamSpec('plant.inertia_scale', 'float', 1.0, 'true inertia / controller model inertia',
               1e-3, 1e3),
     ParamSpec('reference.type', 'str', 'erf', 'erf | step | sine | hold',
-              choices=('erf', 'step', 'sine', 'hold')),
-    ParamSpec('reference.amplitude', 'float[3]', (1.5, 2.0, 0.0), 'per-axis amplitude (rad)',
+              choices=REFERENCE_TYPES),
+    ParamSpec('reference.amplitude', 'float[3]', D.REFERENCE_AMPLITUDE, 'per-axis amplitude (rad)',
               -10.0, 10.0),
-    ParamSpec('reference.rate', 'float', 0.3, 'erf time scale c in a*erf(c t) (1/s)', 1e-6, 1e3),
+    ParamSpec('reference.rate', 'float', D.REFERENCE_RATE, 'erf time scale c in a*erf(c t) (1/s)', 1e-6, 1e3),
     ParamSpec('reference.frequency', 'float', 0.5, 'sine frequency (Hz)', 1e-6, 1e3),
     ParamSpec('reference.start', 'float', 0.0, 'step time (s)', 0.0, 1e6),
     ParamSpec('disturbance.enabled', 'bool', True, 'apply the sinusoidal d1/d2'),
     ParamSpec('disturbance.d1', 'bool', True, 'apply d1 (on the angle rates)'),
     ParamSpec('disturbance.d2', 'bool', True, 'apply d2 (on the angular accelerations)'),
-    ParamSpec('disturbance.amplitudes', 'float[2]', (0.002, 0.002),
+    ParamSpec('disturbance.amplitudes', 'float[2]', D.DISTURBANCE_AMPLITUDES,
               'amplitudes of the two sines (rad/s for d1, rad/s^2 for d2)', -1e3, 1e3),
-    ParamSpec('disturbance.omegas', 'float[2]', (_PI, 10.0 * _PI),
+    ParamSpec('disturbance.omegas', 'float[2]', D.DISTURBANCE_OMEGAS,
               'angular frequencies of the two sines (rad/s)', 0.0, 1e5),
     ParamSpec('disturbance.step', 'float[3]', (0.0, 0.0, 0.0),
               'constant torque disturbance from fault.onset_time (control units)', -1e6, 1e6),
-    ParamSpec('fault.type', 'str', 'additive', 'none | additive | loss_of_effectiveness | stuck',
-              choices=('none', 'additive', 'loss_of_effectiveness', 'stuck')),
-    ParamSpec('fault.magnitude', 'float[3]', (5.0, 5.0, 5.0),
+    ParamSpec('fault.type', 'str', 'additive', ' | '.join(FAULT_TYPES), choices=FAULT_TYPES),
+    ParamSpec('fault.magnitude', 'float[3]', D.FAULT_MAGNITUDE,
               'additive: mu (control units); loss_of_effectiveness: lost fraction in [0, 1]; '
               'stuck: held input (control units)', -1e6, 1e6),
     ParamSpec('fault.axes', 'bool[3]', (True, True, True), 'axes the fault acts on'),
-    ParamSpec('fault.onset_time', 'float', 10.0, 'fault onset (s); negative = never', -1e6, 1e6),
-    ParamSpec('fault.time_constant', 'float', 1.0, 'first-order time constant (s); 0 = step',
+    ParamSpec('fault.onset_time', 'float', D.FAULT_ONSET, 'fault onset (s); negative = never', -1e6, 1e6),
+    ParamSpec('fault.time_constant', 'float', D.FAULT_TIME_CONSTANT, 'first-order time constant (s); 0 = step',
               0.0, 1e6),
     ParamSpec('noise.angle_std', 'float', 0.0, 'attitude measurement noise std (rad)', 0.0, 10.0),
     ParamSpec('noise.rate_std', 'float', 0.0, 'rate measurement noise std (rad/s)', 0.0, 100.0),

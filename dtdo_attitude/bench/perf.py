@@ -9,11 +9,11 @@ import time
 
 import numpy as np
 
-from . import scenario as sc
-from .controller import DtdoController, DtdoGains
-from .model import QuadModel
-from .simulate import simulate
-from .types import AttitudeState, ReferencePreview
+from ..params import scenario as sc
+from ..core.controller import DtdoController, DtdoGains
+from ..core.model import QuadModel
+from ..sim.simulate import simulate
+from ..core.types import AttitudeState, ReferencePreview
 
 
 def controller_step_times(repeats=20000, discretization='zoh'):
@@ -66,7 +66,7 @@ def synthetic_bag(directory, minutes=10.0, source=None):
 
     from mcap.reader import make_reader
 
-    from .bag import BagWriter, resolve_mcap
+    from ..bags.mcap_io import BagWriter, resolve_mcap
 
     src = resolve_mcap(source)
     samples, types = {}, {}
@@ -102,7 +102,7 @@ def run_analysis_bench(minutes=10.0, source=None, repeats=3):
     import shutil
     import tempfile
 
-    from . import analysis
+    from ..bags import analyze as analysis
 
     folder = tempfile.mkdtemp(prefix='dtdo_bench_')
     try:

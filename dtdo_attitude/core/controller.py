@@ -41,6 +41,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from . import defaults as D
 from .exceptions import StateError
 from .model import QuadModel
 from .observer import DisturbanceObserver
@@ -75,12 +76,12 @@ class DtdoGains:
 
     """
 
-    a1: tuple = (0.02, 0.02, 0.02)
-    zeta: tuple = (0.2, 0.2, 0.2)
-    rho: float = 0.1
-    rho2: float = 0.1
+    a1: tuple = D.A1
+    zeta: tuple = D.ZETA
+    rho: float = D.RHO
+    rho2: float = D.RHO2
     use_observer: bool = True
-    discretization: str = 'euler'
+    discretization: str = D.DISCRETIZATION
     command_limit: tuple = ZERO3
 
     def __post_init__(self):

@@ -14,11 +14,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import metrics as metrics_mod
-from .bag import read_topics
-from .exceptions import BagError
-from .parameters import CONTROLLER_PARAMETERS
-from .simulate import DIVERGENCE_BOUND
+from ..analysis import metrics as metrics_mod
+from ..bags.mcap_io import read_topics
+from ..core.exceptions import BagError
+from ..params.table import CONTROLLER_PARAMETERS
+from ..core.defaults import DIVERGENCE_BOUND
 
 TOPICS = {
     'reference': 'attitude_reference', 'error': 'dtdo_controller/tracking_error',
@@ -93,7 +93,7 @@ class BagRun:
 
     def controller_values(self):
         """Return the controller's initial parameters (defaults where not recorded)."""
-        from .ros.defaults import controller_defaults
+        from ..params.nodes import controller_defaults
 
         values = controller_defaults()
         events = node_parameters(self.series('parameters'),
@@ -154,8 +154,8 @@ def load(path, namespace='', roles=ANALYSIS_ROLES):
 
 def compute_metrics(run, fault_time=None, scenario=None):
     """Return the contract :class:`~dtdo_attitude.metrics.Metrics` of a bag."""
-    from .scenario import build_core
-    from .stability import analyze
+    from ..params.scenario import build_core
+    from ..analysis.stability import analyze
 
     values = run.controller_values()
     model, gains = build_core(values)
@@ -194,7 +194,7 @@ def compute_metrics(run, fault_time=None, scenario=None):
 
 def figures(run, out_dir, fault_time=None):
     """Write the bag's PNG figures; return their paths (skipping what is missing)."""
-    from . import report
+    from ..analysis import report
 
     os.makedirs(out_dir, exist_ok=True)
     ft = run.fault_time() if fault_time is None else fault_time

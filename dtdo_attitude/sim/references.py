@@ -9,10 +9,10 @@ import math
 from dataclasses import dataclass
 from typing import Protocol
 
-from .types import ZERO3, ReferencePreview
-from .validation import choice, finite, finite_vector, positive
-
-REFERENCE_TYPES = ('erf', 'step', 'sine', 'hold')
+from ..core import defaults as D
+from ..core.types import ZERO3, ReferencePreview
+from ..core.validation import choice, finite, finite_vector, positive
+from ..params.table import REFERENCE_TYPES
 
 
 class Reference(Protocol):
@@ -42,8 +42,8 @@ class ErfReference:
 
     """
 
-    amplitude: tuple = (1.5, 2.0, 0.0)
-    rate: float = 0.3
+    amplitude: tuple = D.REFERENCE_AMPLITUDE
+    rate: float = D.REFERENCE_RATE
 
     def sample(self, t):
         """Return ``(angles, rates)`` at ``t``."""
@@ -90,7 +90,8 @@ class HoldReference:
         return self.amplitude, ZERO3
 
 
-def make_reference(kind='erf', amplitude=(1.5, 2.0, 0.0), rate=0.3, frequency=0.5, start=0.0):
+def make_reference(kind='erf', amplitude=D.REFERENCE_AMPLITUDE, rate=D.REFERENCE_RATE,
+                   frequency=0.5, start=0.0):
     """Build a reference by name (``erf``, ``step``, ``sine``, ``hold``), checking values."""
     choice('reference.type', kind, REFERENCE_TYPES)
     amplitude = finite_vector('reference.amplitude', amplitude)

@@ -2,32 +2,26 @@
 Scenarios: typed bundles of model, gains, plant, reference, disturbance and fault.
 
 A scenario file in ``config/scenarios/<name>.yaml`` (nested or dotted keys of
-:mod:`dtdo_attitude.parameters`) plus ``--set`` overrides resolve to one
-:class:`Scenario`; its builders make the swappable parts.
+:mod:`dtdo_attitude.params.table`) plus ``--set`` overrides resolve to one
+:class:`Scenario`. It holds values only; :mod:`dtdo_attitude.sim.build` turns
+it into plants, faults, disturbances, noise and references.
 """
 
 import os
 import sys
 from dataclasses import dataclass
 
-import numpy as np
-
-from .controller import DtdoController, DtdoGains
-from .disturbances import (AdditiveFault, LossOfEffectiveness, NoDisturbance, NoFault,
-                           SensorNoise, SinusoidalDisturbance, StepTorqueDisturbance,
-                           StuckActuator)
-from .exceptions import ScenarioError
-from .model import QuadModel
-from .parameters import flatten, resolve
-from .plant import ContinuousPlant, EulerPlant
-from .references import make_reference
-from .types import AttitudeState
+from ..core.controller import DtdoGains
+from ..core.exceptions import ScenarioError
+from ..core.model import QuadModel
+from ..core.types import AttitudeState
+from .table import flatten, resolve
 
 
 def config_dir():
     """Return the ``config`` folder: the source tree's, else the installed share one."""
-    here = os.path.dirname(os.path.abspath(__file__))
-    candidates = [os.path.join(os.path.dirname(here), 'config'),
+    pkg = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    candidates = [os.path.join(os.path.dirname(pkg), 'config'),
                   os.path.join(sys.prefix, 'share', 'dtdo_attitude', 'config')]
     try:
         from ament_index_python.packages import get_package_share_directory
@@ -42,49 +36,98 @@ def config_dir():
 
 @dataclass(frozen=True)
 class FaultSpec:
-    """Fault of a scenario (see :mod:`dtdo_attitude.disturbances`)."""
+    """
+    Fault of a scenario (built by :func:`dtdo_attitude.sim.build.fault`).
 
-    type: str = 'additive'
-    magnitude: tuple = (5.0, 5.0, 5.0)
-    axes: tuple = (True, True, True)
-    onset_time: float = 10.0
-    time_constant: float = 1.0
+    Attributes
+    ----------
+    type : str
+        ``none``, ``additive``, ``loss_of_effectiveness`` or ``stuck``.
+    magnitude : tuple of float
+        mu (control units), lost fraction, or the stuck value, per axis.
+    axes : tuple of bool
+        Axes the fault acts on.
+    onset_time : float
+        Onset (s); negative means never.
+    time_constant : float
+        First-order time constant of the additive fault (s); 0 is a step.
+
+    """
+
+    type: str
+    magnitude: tuple
+    axes: tuple
+    onset_time: float
+    time_constant: float
 
     @property
     def active(self):
         """Tell whether the fault ever happens."""
         return self.type != 'none' and self.onset_time >= 0.0
 
-    def build(self, period=None):
-        """Return the fault object; ``period`` selects the paper's discrete recursion."""
-        if not self.active:
-            return NoFault()
-        mask = np.asarray(self.axes, dtype=float)
-        mag = tuple((np.asarray(self.magnitude) * mask).tolist())
-        if self.type == 'additive':
-            return AdditiveFault(mag, self.onset_time, self.time_constant, period)
-        if self.type == 'loss_of_effectiveness':
-            return LossOfEffectiveness(mag, self.onset_time)
-        return StuckActuator(self.magnitude, self.axes, self.onset_time)
+
+@dataclass(frozen=True)
+class DisturbanceSpec:
+    """
+    External disturbance of a scenario: the paper's sines or a torque step.
+
+    Attributes
+    ----------
+    enabled, d1, d2 : bool
+        Sines on, and on which channel (rates d1, accelerations d2).
+    amplitudes : tuple of float
+        Amplitudes of the two sines (rad/s for d1, rad/s² for d2).
+    omegas : tuple of float
+        Their angular frequencies (rad/s).
+    step : tuple of float
+        A constant torque from the fault onset (control units); replaces the sines.
+
+    """
+
+    enabled: bool
+    d1: bool
+    d2: bool
+    amplitudes: tuple
+    omegas: tuple
+    step: tuple
+
+
+@dataclass(frozen=True)
+class ReferenceSpec:
+    """Reference of a scenario (type, amplitude rad, erf rate 1/s, sine Hz, step time s)."""
+
+    type: str
+    amplitude: tuple
+    rate: float
+    frequency: float
+    start: float
 
 
 @dataclass(frozen=True)
 class Scenario:
     """
-    Everything one closed-loop simulation needs, typed.
+    Everything one closed-loop simulation needs, as values.
 
     Attributes
     ----------
     name : str
         Scenario name (file stem).
     model : QuadModel
-        The controller's model.
+        The controller's model; the plant's inertia is ``inertia_scale`` times it.
     gains : DtdoGains
         Controller gains and options.
     plant : str
         ``euler`` or ``continuous``.
-    duration : float
-        Simulated time (s).
+    duration, integration_step : float
+        Simulated time and largest RK4 step (s).
+    input_delay : float
+        Input delay in units of T0 (exact, sub-sample).
+    inertia_scale : float
+        True inertia / model inertia.
+    reference, disturbance, fault : ReferenceSpec, DisturbanceSpec, FaultSpec
+    noise_angle_std, noise_rate_std : float
+        Measurement noise (rad, rad/s), counter-based, keyed by ``seed``.
+    initial : AttitudeState
 
     """
 
@@ -96,8 +139,8 @@ class Scenario:
     integration_step: float
     input_delay: float
     inertia_scale: float
-    reference: object
-    disturbance: object
+    reference: ReferenceSpec
+    disturbance: DisturbanceSpec
     fault: FaultSpec
     noise_angle_std: float
     noise_rate_std: float
@@ -108,30 +151,6 @@ class Scenario:
     def fault_time(self):
         """Onset of the fault (s), or None without a fault."""
         return self.fault.onset_time if self.fault.active else None
-
-    def plant_model(self):
-        """Return the true plant constants (inertia mismatch applied)."""
-        return self.model if self.inertia_scale == 1.0 else self.model.scaled(self.inertia_scale)
-
-    def make_plant(self):
-        """Build the plant the scenario names, at its initial state."""
-        model = self.plant_model()
-        if self.plant == 'euler':
-            plant = EulerPlant(model, self.disturbance, self.fault.build(model.sample_period))
-        else:
-            plant = ContinuousPlant(model, self.disturbance, self.fault.build(),
-                                    self.integration_step)
-        plant.reset(self.initial)
-        return plant
-
-    def make_controller(self):
-        """Build the DTDO controller of the scenario."""
-        return DtdoController(self.model, self.gains)
-
-    def make_noise(self):
-        """Build the seeded sensor noise."""
-        return SensorNoise(self.noise_angle_std, self.noise_rate_std,
-                           np.random.default_rng(self.seed))
 
 
 def build_core(values):
@@ -146,7 +165,7 @@ def build_core(values):
 
 
 def from_values(values, name='custom'):
-    """Build a :class:`Scenario` from resolved flat parameter values."""
+    """Build a :class:`Scenario` from flat parameter values (checked and coerced)."""
     v = resolve(values)
     model, gains = build_core(v)
     if v['plant'] == 'euler' and v['input_delay'] > 0.0:
@@ -158,21 +177,16 @@ def from_values(values, name='custom'):
     if fault.type == 'loss_of_effectiveness' and not fractions:
         raise ScenarioError(f'fault.magnitude: loss_of_effectiveness expects fractions in '
                             f'[0, 1], got {list(fault.magnitude)}')
-    if any(v['disturbance.step']):
-        onset = max(v['fault.onset_time'], 0.0)
-        disturbance = StepTorqueDisturbance(v['disturbance.step'], model.beta, onset)
-    elif v['disturbance.enabled']:
-        disturbance = SinusoidalDisturbance(v['disturbance.amplitudes'], v['disturbance.omegas'],
-                                            v['disturbance.d1'], v['disturbance.d2'])
-    else:
-        disturbance = NoDisturbance()
-    reference = make_reference(v['reference.type'], v['reference.amplitude'],
-                               v['reference.rate'], v['reference.frequency'],
-                               v['reference.start'])
+    disturbance = DisturbanceSpec(v['disturbance.enabled'], v['disturbance.d1'],
+                                  v['disturbance.d2'], v['disturbance.amplitudes'],
+                                  v['disturbance.omegas'], v['disturbance.step'])
+    reference = ReferenceSpec(v['reference.type'], v['reference.amplitude'],
+                              v['reference.rate'], v['reference.frequency'],
+                              v['reference.start'])
     return Scenario(name, model, gains, v['plant'], v['duration'], v['integration_step'],
                     v['input_delay'], v['plant.inertia_scale'], reference, disturbance, fault,
                     v['noise.angle_std'], v['noise.rate_std'], v['seed'],
-                    AttitudeState(v['initial.attitude'], v['initial.rates']))
+                    AttitudeState.checked(v['initial.attitude'], v['initial.rates']))
 
 
 def scenario_names():

@@ -36,8 +36,9 @@ from typing import Protocol
 
 import numpy as np
 
-from .model import QuadModel
-from .types import AttitudeState, ReferencePreview
+from ..core import defaults as D
+from ..core.model import QuadModel, coupling_terms
+from ..core.types import AttitudeState, ReferencePreview
 
 CONTROLLERS = ('dtdo', 'dtdo_none', 'pid', 'indi', 'ladrc')
 
@@ -71,7 +72,7 @@ class BatchDtdo:
     test checks the two agree to 1e-12.
     """
 
-    def __init__(self, model: QuadModel, a1=-0.7, zeta=-0.7, use_observer=True,
+    def __init__(self, model: QuadModel, a1=D.NODE_A1[0], zeta=D.NODE_ZETA[0], use_observer=True,
                  discretization='zoh'):
         self.model, self.a1, self.zeta = model, a1, zeta
         self.use_observer = use_observer
@@ -86,8 +87,7 @@ class BatchDtdo:
         self.n, self.m1, self.m2 = n, None, None
 
     def _coupling(self, x2):
-        return self.alpha * np.stack([x2[:, 1] * x2[:, 2], x2[:, 0] * x2[:, 2],
-                                      x2[:, 0] * x2[:, 1]], axis=1)
+        return np.stack(coupling_terms(self.alpha, x2[:, 0], x2[:, 1], x2[:, 2]), axis=1)
 
     def update(self, x1, x2, ref, ref_rate):
         """Return U(k) (paper Table 3)."""
@@ -282,7 +282,7 @@ def make(name, model, gains=None, command_limit=math.inf):
         return BatchIndi(model, **gains)
     if name == 'ladrc':
         return BatchLadrc(model, **gains)
-    from .exceptions import ParameterError
+    from ..core.exceptions import ParameterError
     raise ParameterError(f'controller: expected one of {", ".join(CONTROLLERS)}, got {name!r}')
 
 

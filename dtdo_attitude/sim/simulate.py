@@ -1,23 +1,24 @@
 """
-Offline closed loop: plant, sensor noise, input delay, controller, reference.
+Offline closed loop of one vehicle: plant, sensor noise, input delay, controller, reference.
 
-:func:`simulate` runs one :class:`~dtdo_attitude.scenario.Scenario` and returns
-a :class:`SimulationResult` with named arrays; divergence stops the run and is
-reported, never raised as a NaN traceback.
+:func:`simulate` runs one :class:`~dtdo_attitude.params.scenario.Scenario`
+with the same plant classes, noise and delay line as the batch engine (n = 1)
+and returns a :class:`SimulationResult` with named arrays; divergence stops
+the run and is reported, never raised as a NaN traceback.
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from . import metrics as metrics_mod
-from .exceptions import StateError
+from . import build
+from ..analysis import metrics as metrics_mod
+from ..core.controller import DtdoController
+from ..core.defaults import DIVERGENCE_BOUND
+from ..core.exceptions import StateError
+from ..core.types import AttitudeState
+from .plants import InputDelay
 from .references import preview
-from .stability import analyze
-from .types import AttitudeState
-
-DIVERGENCE_BOUND = 1e3  # rad or rad/s; beyond this the run is declared diverged
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,8 @@ class SimulationResult:
         True if the state left the bound or stopped being finite.
     message : str
         One line on how the run ended.
+    spectral_radius : float
+        Of the linearised loop (:func:`dtdo_attitude.sim.build.spectral_radius`).
 
     """
 
@@ -62,7 +65,7 @@ class SimulationResult:
     spectral_radius: float
 
     def metrics(self):
-        """Return the contract's :class:`~dtdo_attitude.metrics.Metrics`."""
+        """Return the contract's :class:`~dtdo_attitude.analysis.metrics.Metrics`."""
         s = self.scenario
         return metrics_mod.compute(
             scenario=s.name, plant=s.plant, discretization=s.gains.discretization,
@@ -70,18 +73,6 @@ class SimulationResult:
             diverged=self.diverged, spectral_radius=self.spectral_radius, t=self.t,
             tracking_error=self.tracking_error, command=self.command,
             d2_true=self.d2_true, d2_hat=self.d2_hat)
-
-
-def scenario_spectral_radius(scenario):
-    """Linear spectral radius of the scenario's loop (plant sampling, delay, mismatch)."""
-    sampling = 'euler' if scenario.plant == 'euler' else 'zoh'
-    return analyze(scenario.model, scenario.gains, sampling, scenario.input_delay,
-                   scenario.inertia_scale).spectral_radius
-
-
-def _finite_bounded(state):
-    return all(math.isfinite(v) and abs(v) < DIVERGENCE_BOUND
-               for v in (*state.attitude, *state.rates))
 
 
 def simulate(scenario, controller=None):
@@ -94,53 +85,42 @@ def simulate(scenario, controller=None):
         What to run.
     controller : AttitudeController, optional
         Defaults to the scenario's DTDO controller; any object of the
-        controller protocol works (baselines).
+        controller protocol works (baselines through ``ScalarAdapter``).
 
     """
-    plant = scenario.make_plant()
-    ctrl = scenario.make_controller() if controller is None else controller
-    noise = scenario.make_noise()
+    plant = build.plant(scenario)
+    ctrl = DtdoController(scenario.model, scenario.gains) if controller is None else controller
+    noise = build.noise(scenario)
+    reference = build.reference(scenario.reference)
     t0 = scenario.model.sample_period
+    delay = InputDelay(scenario.input_delay, 1, t0)
     n = int(round(scenario.duration / t0))
-    delay_steps = int(math.floor(scenario.input_delay + 1e-12))
-    frac = scenario.input_delay - delay_steps
-    # Commands not yet applied, oldest first: the plant sees buffer[0] for frac*T0,
-    # then buffer[1]. Starts at zero input (the vehicle was at rest).
-    buffer = [(0.0, 0.0, 0.0)] * (delay_steps + 1)
     arrays = {k: np.full((n, 3), np.nan) for k in
               ('attitude', 'rates', 'reference', 'command', 'd2_hat', 'd2_true')}
     diverged, message, kept = False, f'completed {scenario.duration:g} s', n
     has_status = hasattr(ctrl, 'status') and hasattr(ctrl.status, 'd2_hat_command')
     for k in range(n):
         t = k * t0
-        state = plant.state
-        if not _finite_bounded(state):
+        x1, x2 = plant.attitude[0], plant.rates[0]
+        if plant.out_of_bounds()[0]:
             diverged, kept = True, k
             message = f'diverged at t = {t:.3f} s: |state| exceeded {DIVERGENCE_BOUND:g}'
             break
-        ref = preview(scenario.reference, t, t0)
-        da, dr = noise.sample()
-        meas = AttitudeState(tuple(state.attitude[j] + da[j] for j in range(3)),
-                             tuple(state.rates[j] + dr[j] for j in range(3)))
+        ref = preview(reference, t, t0)
+        na, nr = noise.sample(k)
+        meas = AttitudeState(tuple((x1 + na[0]).tolist()), tuple((x2 + nr[0]).tolist()))
         try:
             u = ctrl.update(meas, ref)
         except StateError as exc:
             diverged, kept, message = True, k, f'diverged at t = {t:.3f} s: {exc}'
             break
-        buffer.append(u)
-        old, new = buffer.pop(0), buffer[0]
-        if frac > 0.0:
-            plant.advance(old, frac * t0)
-            d_true = plant.last_disturbance
-            plant.advance(new, (1.0 - frac) * t0)
-            plant.last_disturbance = d_true
-        else:
-            plant.advance(new, t0)
-        arrays['attitude'][k] = state.attitude
-        arrays['rates'][k] = state.rates
+        previous, current = delay.push(np.array([u]))
+        plant.advance(current, t0, previous, delay.switch)
+        arrays['attitude'][k] = x1
+        arrays['rates'][k] = x2
         arrays['reference'][k] = ref.angles[0]
         arrays['command'][k] = u
-        arrays['d2_true'][k] = plant.last_disturbance
+        arrays['d2_true'][k] = plant.last_disturbance[0]
         if has_status:
             arrays['d2_hat'][k] = ctrl.status.d2_hat_command
     cut = {k: v[:kept] for k, v in arrays.items()}
@@ -148,4 +128,4 @@ def simulate(scenario, controller=None):
         scenario=scenario, t=np.arange(kept) * t0,
         tracking_error=cut['attitude'] - cut['reference'],
         diverged=diverged, message=message,
-        spectral_radius=scenario_spectral_radius(scenario), **cut)
+        spectral_radius=build.spectral_radius(scenario), **cut)

@@ -16,13 +16,15 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from .baselines import CONTROLLERS
-from .batch import ADDITIVE, LOSS, NONE, STUCK, Conditions
-from .benchmark import COMMAND_LIMIT, EXTRA, _feasible, _kind, evaluate
-from .model import QuadModel
+from ..bench.baselines import CONTROLLERS
+from ..sim.batch import ADDITIVE, LOSS, NONE, STUCK, Conditions
+from .benchmark import COMMAND_LIMIT, EXTRA, feasible, controller_kind, evaluate
+from ..core import defaults as D
+from ..core.model import QuadModel
 
 SUCCESS_RMS = 1e-2  # rad: a run succeeds if it stays bounded with post-fault RMS below this
-DEFAULT_GAINS = {'dtdo': {'a1': -0.7, 'zeta': -0.7}, 'dtdo_none': {'a1': -0.7, 'zeta': -0.7},
+_NODE = {'a1': D.NODE_A1[0], 'zeta': D.NODE_ZETA[0]}
+DEFAULT_GAINS = {'dtdo': _NODE, 'dtdo_none': _NODE,
                  'pid': {}, 'indi': {}, 'ladrc': {}, **{k: g for k, (_, g) in EXTRA.items()}}
 NAMES = (*CONTROLLERS, *EXTRA)
 
@@ -55,7 +57,7 @@ def _batch(args):
     """Worker: simulate one batch; return (index, worst-axis RMS, diverged)."""
     index, name, gains, cond, duration, seed = args
     per_run = {k: np.full(cond.n, v) if np.ndim(v) == 0 else v for k, v in gains.items()}
-    res = evaluate(_kind(name), per_run, cond, QuadModel(), duration, seed=seed)
+    res = evaluate(controller_kind(name), per_run, cond, QuadModel(), duration, seed=seed)
     return index, res.rms_post.max(axis=1), res.diverged
 
 
@@ -68,7 +70,7 @@ def run(name, runs=1000, seed=0, gains=None, duration=20.0, batch_size=500, sche
     scheduler address, or a ``distributed.Client``.
     """
     if name not in NAMES:
-        from .exceptions import ParameterError
+        from ..core.exceptions import ParameterError
         raise ParameterError(f'controller: expected one of {", ".join(NAMES)}, got {name!r}')
     cond = draw(runs, seed)
     gains = DEFAULT_GAINS[name] if gains is None else gains
@@ -121,11 +123,11 @@ def tune(name='dtdo', runs=64, budget=16, seed=0, duration=20.0):
     Every candidate runs on the same draws in one vectorized batch; DTDO
     candidates the linear analysis finds unstable are rejected before simulating.
     """
-    from .benchmark import SEARCH, _draw
+    from .benchmark import SEARCH, draw_candidates
 
     rng = np.random.default_rng(seed + 1)
-    cand = _draw(SEARCH[name], budget, rng)
-    ok = _feasible(name, cand, QuadModel())
+    cand = draw_candidates(SEARCH[name], budget, rng)
+    ok = feasible(name, cand, QuadModel())
     idx = np.flatnonzero(ok)
     if not len(idx):
         return None, math.inf

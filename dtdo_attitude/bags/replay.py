@@ -15,12 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .analysis import ANALYSIS_ROLES, _name, load, node_parameters
-from .controller import DtdoController
-from .exceptions import BagError
-from .parameters import CONTROLLER_PARAMETERS
-from .runtime import ImuGate, ReferenceBuffer
-from .scenario import build_core
+from ..bags.analyze import ANALYSIS_ROLES, _name, load, node_parameters
+from ..core.controller import DtdoController
+from ..core.exceptions import BagError
+from ..params.table import CONTROLLER_PARAMETERS
+from ..live.loop import ImuGate, ReferenceBuffer
+from ..params.scenario import build_core
 
 NEEDED = ('imu', 'reference', 'torque', 'inputs')
 

@@ -4,10 +4,10 @@ import math
 
 import pytest
 
-from dtdo_attitude.euler import quaternion_from_euler
-from dtdo_attitude.parameters import CONTROLLER_PARAMETERS
-from dtdo_attitude.references import ErfReference
-from dtdo_attitude.runtime import (ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor,
+from dtdo_attitude.core.euler import quaternion_from_euler
+from dtdo_attitude.params.table import CONTROLLER_PARAMETERS
+from dtdo_attitude.sim.references import ErfReference
+from dtdo_attitude.live.loop import (ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor,
                                    check_change)
 
 

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import yaml
 
-from .exceptions import BagError
+from ..core.exceptions import BagError
 
 _PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
                'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'}

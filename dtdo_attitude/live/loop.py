@@ -15,12 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .euler import euler_nearest
-from .exceptions import DtdoError
-from .parameters import CONTROLLER_PARAMETERS
-from .scenario import build_core
-from .stability import analyze
-from .types import ZERO3, AttitudeState, ReferencePreview
+from ..core.euler import euler_nearest
+from ..core.exceptions import DtdoError
+from ..params.table import CONTROLLER_PARAMETERS
+from ..params.scenario import build_core
+from ..analysis.stability import analyze
+from ..core.types import ZERO3, AttitudeState, ReferencePreview
 
 
 class ImuGate:

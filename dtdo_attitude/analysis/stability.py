@@ -24,10 +24,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import cont2discrete
 
-from .controller import DtdoController, DtdoGains
-from .model import QuadModel
-from .types import ZERO3, AttitudeState, ReferencePreview
-from .validation import choice, positive
+from ..core.controller import DtdoController, DtdoGains
+from ..core.model import QuadModel
+from ..core.types import ZERO3, AttitudeState, ReferencePreview
+from ..core.validation import choice, positive
 
 PLANT_SAMPLINGS = ('euler', 'zoh')
 _HOLD0 = ReferencePreview((ZERO3, ZERO3, ZERO3))

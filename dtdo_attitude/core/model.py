@@ -24,7 +24,19 @@ continuous model and the Euler discrete model
 
 from dataclasses import dataclass, field
 
+from . import defaults as D
 from .validation import positive
+
+
+def coupling_terms(alpha, p, q, r):
+    r"""
+    Return :math:`F = (\alpha_1 q r,\ \alpha_2 p r,\ \alpha_3 p q)`, the one place it is written.
+
+    ``p, q, r`` are the three rates :math:`x_2, x_4, x_6`: floats for one
+    vehicle, or arrays of runs (any shape, broadcast), so the scalar law, the
+    batched controllers and the vectorised plants share this line.
+    """
+    return (alpha[0] * q * r, alpha[1] * p * r, alpha[2] * p * q)
 
 
 @dataclass(frozen=True)
@@ -45,12 +57,12 @@ class QuadModel:
 
     """
 
-    arm_length: float = 0.2
-    ixx: float = 0.03
-    iyy: float = 0.03
-    izz: float = 0.04
-    drag_coefficient: float = 0.4
-    sample_period: float = 0.01
+    arm_length: float = D.ARM_LENGTH
+    ixx: float = D.IXX
+    iyy: float = D.IYY
+    izz: float = D.IZZ
+    drag_coefficient: float = D.DRAG_COEFFICIENT
+    sample_period: float = D.SAMPLE_PERIOD
     alpha: tuple = field(init=False, repr=False, compare=False)
     beta: tuple = field(init=False, repr=False, compare=False)
 
@@ -67,9 +79,7 @@ class QuadModel:
 
     def coupling(self, x2):
         r"""Return :math:`F(X_2) = (\alpha_1 x_4 x_6, \alpha_2 x_2 x_6, \alpha_3 x_2 x_4)`."""
-        p, q, r = x2
-        a1, a2, a3 = self.alpha
-        return (a1 * q * r, a2 * p * r, a3 * p * q)
+        return coupling_terms(self.alpha, *x2)
 
     def torque(self, u):
         """Return the body torque in N·m of a command in control units: l·U1, l·U2, U3."""

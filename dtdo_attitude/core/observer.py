@@ -22,6 +22,7 @@ Paper, "Design of the Discrete-Time Disturbance Observer", Table 2.
 
 from dataclasses import dataclass
 
+from . import defaults as D
 from .model import QuadModel
 from .validation import positive
 
@@ -59,7 +60,7 @@ class DisturbanceObserver:
     :math:`\hat D(0) = 0` instead of a spike of the size of the state.
     """
 
-    def __init__(self, model: QuadModel, rho: float = 0.1, rho2: float = 0.1):
+    def __init__(self, model: QuadModel, rho: float = D.RHO, rho2: float = D.RHO2):
         self.model = model
         self.rho = positive('rho', rho)
         self.rho2 = positive('rho2', rho2)

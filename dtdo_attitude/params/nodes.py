@@ -1,0 +1,101 @@
+"""
+Parameter tables of the ROS nodes, kept here (no ROS import) so that the CLI,
+the config generator and the bag analysis read the same table as the nodes.
+
+The controller node declares every core parameter of
+:data:`~dtdo_attitude.params.table.CONTROLLER_PARAMETERS`, with the defaults
+of :data:`CONTROLLER_NODE_DEFAULTS` where the node differs from the paper,
+plus its own :data:`CONTROLLER_NODE_PARAMETERS`.
+"""
+
+from ..core import defaults as D
+from .table import ALL_PARAMETERS, CONTROLLER_PARAMETERS, ParamSpec
+
+# Where the controller node's defaults differ from the paper's (see core.defaults).
+CONTROLLER_NODE_DEFAULTS = {'a1': D.NODE_A1, 'zeta': D.NODE_ZETA,
+                            'discretization': D.NODE_DISCRETIZATION}
+
+CONTROLLER_NODE_PARAMETERS = (
+    ParamSpec('autostart', 'bool', True, 'configure and activate at start (ros2 run flies)'),
+    ParamSpec('state_timeout', 'float', 0.05, 'imu older than this -> zero torque (s)', 1e-3, 10.),
+    ParamSpec('reference_timeout', 'float', 0.2, 'reference older than this -> zero torque (s)',
+              1e-3, 100.0),
+    ParamSpec('max_rate', 'float', 50.0, 'imu rates above this are dropped (rad/s)', 0.1, 1e4),
+    ParamSpec('stability_check.plant', 'str', 'zoh',
+              'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
+              choices=('zoh', 'euler')),
+    ParamSpec('stability_check.delay', 'float', 0.2,
+              'input delay assumed when validating gains (units of T0)', 0.0, 10.0),
+)
+
+_PLANT_SHARED = ('sample_period', 'model.arm_length', 'model.ixx', 'model.iyy', 'model.izz',
+                 'model.drag_coefficient', 'integration_step', 'disturbance.enabled',
+                 'disturbance.d1', 'disturbance.d2', 'disturbance.amplitudes',
+                 'disturbance.omegas', 'disturbance.step', 'fault.type', 'fault.magnitude',
+                 'fault.axes', 'fault.onset_time', 'fault.time_constant', 'noise.angle_std',
+                 'noise.rate_std', 'seed', 'initial.attitude', 'initial.rates')
+PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
+    ParamSpec('mode', 'str', 'realtime', 'realtime (continuous RK4, 1 kHz) or paper (Euler model '
+              'stepped once per command)', choices=('realtime', 'paper')),
+    ParamSpec('physics_rate', 'float', 1000.0, 'physics timer rate (Hz)', 1.0, 10000.0),
+    ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), at most physics_rate',
+              1.0, 10000.0),
+    ParamSpec('truth_rate', 'float', 100.0, 'true attitude/disturbance publish rate (Hz)',
+              1.0, 10000.0),
+)
+# The plant node starts without a scheduled fault: faults come from its inject_fault service.
+PLANT_NODE_DEFAULTS = {'fault.onset_time': -1.0}
+
+REFERENCE_PARAMETERS = tuple(ALL_PARAMETERS[f'reference.{n}'] for n in
+                             ('type', 'amplitude', 'rate', 'frequency', 'start')) + (
+    ParamSpec('publish_rate', 'float', 100.0, 'publish rate (Hz)', 0.1, 10000.0),)
+
+CONTRACT_TOPICS = ('imu', 'attitude_reference', 'torque_command',
+                   'dtdo_controller/disturbance_estimate', 'dtdo_controller/tracking_error',
+                   'dtdo_controller/loop_inputs', 'quad_plant_sim/true_disturbance',
+                   'quad_plant_sim/attitude', '/diagnostics', '/parameter_events')
+RECORDER_PARAMETERS = (
+    ParamSpec('topics', 'str', ','.join(CONTRACT_TOPICS),
+              'comma-separated topics to record (relative names resolve in the namespace)'),
+    ParamSpec('output', 'str', '', 'bag directory to create (default bags/dtdo_<date>_<time>)'),
+    ParamSpec('chunk_size', 'int', 262144, 'bytes of messages per MCAP chunk', 1024, 1 << 30),
+    ParamSpec('flush_period', 'float', 1.0, 'close the open chunk at least this often (s)',
+              0.05, 3600.0),
+    ParamSpec('compression', 'str', 'zstd', 'chunk compression', choices=('zstd', 'lz4', 'none')),
+    ParamSpec('scenario', 'str', '', 'scenario name stored in the bag (rosbag2 custom_data)'),
+)
+
+DEMO_PARAMETERS = (
+    ParamSpec('duration', 'float', D.DURATION, 'run length (s)', 0.5, 86400.0),
+    ParamSpec('fault_time', 'float', D.FAULT_ONSET, 'additive fault onset (s); negative = none',
+              -1.0, 86400.0),
+    ParamSpec('output_dir', 'str', 'runs', 'folder that receives the run folder'),
+    ParamSpec('record', 'bool', True, 'record the topics and analyse the bag'),
+    ParamSpec('figures', 'bool', True, 'write PNG figures into the run folder'),
+)
+
+# node executable -> (node name, table, defaults that differ from the table's)
+NODES = {
+    'controller': ('dtdo_controller', CONTROLLER_PARAMETERS + CONTROLLER_NODE_PARAMETERS,
+                   CONTROLLER_NODE_DEFAULTS),
+    'quad_plant_sim': ('quad_plant_sim', PLANT_PARAMETERS, PLANT_NODE_DEFAULTS),
+    'reference': ('attitude_reference', REFERENCE_PARAMETERS, {}),
+    'recorder': ('mcap_recorder', RECORDER_PARAMETERS, {}),
+    'demo': ('dtdo_demo', DEMO_PARAMETERS, {}),
+}
+CONFIG_FILES = ('controller', 'quad_plant_sim', 'reference', 'recorder')
+
+
+def node_defaults(names=CONFIG_FILES):
+    """Return ``{executable: {parameter: default}}`` as each node declares it."""
+    out = {}
+    for exe in names:
+        _, specs, overrides = NODES[exe]
+        out[exe] = {s.name: overrides.get(s.name, s.default) for s in specs}
+    return out
+
+
+def controller_defaults():
+    """Return ``{name: value}`` of every core parameter as the controller node declares it."""
+    return {p.name: CONTROLLER_NODE_DEFAULTS.get(p.name, p.default)
+            for p in CONTROLLER_PARAMETERS}
