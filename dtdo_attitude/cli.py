@@ -193,13 +193,36 @@ def cmd_bench(args):
     return 0
 
 
-def cmd_params(args):
-    """List every parameter name with its default and description."""
-    from .params.table import ALL_PARAMETERS
+def _show(value):
+    return str(list(value) if isinstance(value, tuple) else value)
 
+
+def cmd_params(args):
+    """List every parameter: the paper's default, the controller node's, and node-only ones."""
+    from .params.nodes import CONTROLLER_NODE_DEFAULTS, NODES
+    from .params.table import ALL_PARAMETERS, CONTROLLER_PARAMETERS
+
+    core = {p.name for p in CONTROLLER_PARAMETERS}
+    print('# Core and scenario parameters (config/scenarios/*.yaml, --set, ROS). '
+          '"node" is the controller node\'s default; * marks where it differs from the paper.')
+    print(f'{"name":26s} {"paper default":28s} {"node default":22s} description')
     for spec in ALL_PARAMETERS.values():
-        default = list(spec.default) if isinstance(spec.default, tuple) else spec.default
-        print(f'{spec.name:24s} {str(default):28s} {spec.description}')
+        node = ''
+        if spec.name in core:
+            value = CONTROLLER_NODE_DEFAULTS.get(spec.name, spec.default)
+            node = _show(value) + (' *' if value != spec.default else '')
+        print(f'{spec.name:26s} {_show(spec.default):28s} {node:22s} {spec.description}')
+    for exe, (node_name, specs, overrides) in NODES.items():
+        own = [s for s in specs if ALL_PARAMETERS.get(s.name) is not s]
+        shared = [s.name for s in specs if ALL_PARAMETERS.get(s.name) is s]
+        print(f'\n# {exe} (node {node_name}): its own parameters'
+              + (f'; it also declares {len(shared)} of the table above' if shared else ''))
+        for spec in own:
+            print(f'{spec.name:26s} {_show(overrides.get(spec.name, spec.default)):28s} '
+                  f'{"":22s} {spec.description}')
+        for name, value in overrides.items():
+            if name in ALL_PARAMETERS and exe != 'controller':
+                print(f'{name:26s} {_show(value):28s} {"":22s} (this node\'s default)')
     return 0
 
 

@@ -10,7 +10,7 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import Imu
 
 from dtdo_attitude.bags.mcap_io import (DELIMITER, BagWriter, QosSpec, header_stamp_ns,
-                               message_definition, read_topics, type_hash)
+                                        message_definition, read_topics, type_hash)
 from dtdo_attitude.core.exceptions import BagError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -1,7 +1,9 @@
 """Tests of the vectorized simulator (faults, delay, mismatch, figures)."""
 
 import numpy as np
+import pytest
 
+from dtdo_attitude.core.exceptions import ScenarioError
 from dtdo_attitude.params import scenario as sc
 from dtdo_attitude.bench.baselines import make
 from dtdo_attitude.sim.batch import ADDITIVE, LOSS, STUCK, Conditions, simulate_batch
@@ -61,3 +63,40 @@ def test_a_runs_noise_does_not_depend_on_its_batch():
     r1 = simulate_batch(make('dtdo', M), M, four.take([2]), 2.0, seed=3)
     assert np.array_equal(r4.rms_pre[2], r1.rms_pre[0])
     assert not np.array_equal(r4.rms_pre[1], r4.rms_pre[2])
+
+
+@pytest.mark.parametrize('overrides', [
+    {},                                                            # the paper's additive fault
+    {'fault.type': 'loss_of_effectiveness', 'fault.magnitude': [0.5, 0.0, 0.2]},
+    {'fault.type': 'stuck', 'fault.magnitude': [0.3, 0.0, 0.0],
+     'fault.axes': [True, False, False]},
+    {'fault.type': 'additive', 'fault.time_constant': 0.0, 'fault.onset_time': 2.0},
+    {'fault.type': 'none', 'disturbance.step': [3.0, -2.0, 1.0], 'fault.onset_time': 2.5},
+    {'disturbance.enabled': False},
+    {'noise.angle_std': 1e-3, 'noise.rate_std': 1e-2, 'seed': 7},
+    {'input_delay': 0.3},
+    {'input_delay': 1.45, 'a1': -0.9, 'zeta': -0.9, 'use_observer': False},
+    {'plant.inertia_scale': 1.2, 'noise.angle_std': 1e-4, 'input_delay': 0.25},
+])
+def test_dtdo_sim_and_a_one_run_batch_give_the_same_trajectory(overrides):
+    base = {'plant': 'continuous', 'discretization': 'zoh', 'a1': -0.7, 'zeta': -0.7,
+            'duration': 4.0, 'fault.onset_time': 1.5}
+    scen = sc.load('paper', {**base, **overrides})
+    single = simulate(scen)
+    g = scen.gains
+    ctrl = make('dtdo' if g.use_observer else 'dtdo_none', scen.model,
+                {'a1': g.a1[0], 'zeta': g.zeta[0]})
+    batch = simulate_batch(ctrl, scen.model, Conditions.from_scenario(scen), scen.duration,
+                           command_limit=np.inf, seed=scen.seed, history=True)
+    assert not single.diverged and not batch.diverged[0]
+    err = batch.history['error'][:, 0, :]
+    assert np.max(np.abs(err - single.tracking_error)) < 1e-12
+    assert np.max(np.abs(batch.history['command'][:, 0, :] - single.command)) < 1e-9
+
+
+def test_conditions_refuse_what_the_batch_engine_does_not_model():
+    with pytest.raises(ScenarioError, match='continuous plant'):
+        Conditions.from_scenario(sc.load('paper'))
+    with pytest.raises(ScenarioError, match='one amplitude'):
+        Conditions.from_scenario(sc.load('paper', {'plant': 'continuous',
+                                                   'disturbance.amplitudes': [0.1, 0.2]}))

@@ -17,11 +17,29 @@ def _file_values(stem):
     return flatten(tree['/**']['ros__parameters'])
 
 
-@pytest.mark.parametrize('stem', ['controller', 'quad_plant_sim', 'reference'])
+@pytest.mark.parametrize('stem', ['controller', 'quad_plant_sim', 'reference', 'recorder'])
 def test_config_file_equals_declared_defaults(stem):
     expected = {k: list(v) if isinstance(v, tuple) else v
                 for k, v in node_defaults()[stem].items()}
     assert _file_values(stem) == expected
+
+
+def test_paper_scenario_file_holds_exactly_the_table_defaults():
+    from dtdo_attitude.params.scenario import load_values
+    from dtdo_attitude.params.table import ALL_PARAMETERS
+
+    values = load_values('paper')
+    differ = {k: v for k, v in values.items()
+              if ALL_PARAMETERS[k].coerce(v) != ALL_PARAMETERS[k].default}
+    assert differ == {} and len(values) >= 20
+
+
+def test_the_readme_gain_table_names_the_node_defaults():
+    from dtdo_attitude.core import defaults as D
+
+    text = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
+    assert f'**a1 = zeta = {D.NODE_A1[0]:g}**' in text
+    assert D.NODE_A1 == D.NODE_ZETA and len(set(D.NODE_A1)) == 1
 
 
 def test_controller_yaml_loads_through_rclpy_params_file():

@@ -8,7 +8,7 @@ from dtdo_attitude.core.euler import quaternion_from_euler
 from dtdo_attitude.params.table import CONTROLLER_PARAMETERS
 from dtdo_attitude.sim.references import ErfReference
 from dtdo_attitude.live.loop import (ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor,
-                                   check_change)
+                                     check_change)
 
 
 def test_reference_buffer_previews_the_paper_profile_to_micro_radians():

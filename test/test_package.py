@@ -7,8 +7,11 @@ import sys
 import xml.etree.ElementTree as ET
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-CORE = ['model', 'observer', 'controller', 'plant', 'disturbances', 'references', 'stability',
-        'simulate', 'scenario', 'metrics', 'parameters', 'cli', 'report', 'ros.defaults']
+CORE = ['core.model', 'core.observer', 'core.controller', 'core.defaults', 'params.table',
+        'params.scenario', 'params.nodes', 'sim.plants', 'sim.faults', 'sim.disturbances',
+        'sim.noise', 'sim.references', 'sim.simulate', 'sim.batch', 'analysis.stability',
+        'analysis.metrics', 'analysis.report', 'live.loop', 'bags.analyze', 'bags.replay',
+        'bench.benchmark', 'bench.montecarlo', 'cli']
 EXECUTABLES = ['dtdo', 'controller', 'quad_plant_sim', 'reference', 'recorder', 'demo']
 
 
@@ -21,7 +24,7 @@ def test_core_imports_without_rclpy():
             'sys.meta_path.insert(0, Block())\n'
             + ''.join(f'import dtdo_attitude.{m}\n' for m in CORE)
             + 'from dtdo_attitude.sim.simulate import simulate\n'
-              'from dtdo_attitude import scenario\n'
+              'from dtdo_attitude.params import scenario\n'
               'r = simulate(scenario.load("paper", {"duration": 1.0}))\n'
               'assert "rclpy" not in sys.modules\n'
               'print("ok", len(r.t))\n')
@@ -64,3 +67,16 @@ def test_colcon_build_installs_executables_where_ros2_run_looks(tmp_path):
     assert (share / 'config' / 'scenarios' / 'paper.yaml').is_file()
     assert (tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'ament_index' / 'resource_index'
             / 'packages' / 'dtdo_attitude').is_file()
+
+
+def test_public_names_load_from_the_package_without_ros():
+    code = ('import sys, dtdo_attitude as d\n'
+            'assert "numpy" not in sys.modules\n'
+            'r = d.simulate(d.load_scenario("paper", {"duration": 0.5}))\n'
+            'assert isinstance(d.DtdoController(d.QuadModel(), d.DtdoGains()), object)\n'
+            'assert "rclpy" not in sys.modules and sorted(d.__all__) == d.__all__\n'
+            'print(len(r.t), r.metrics().diverged)\n')
+    r = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, cwd=ROOT,
+                       timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.split() == ['50', 'False']

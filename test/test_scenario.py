@@ -13,7 +13,8 @@ def test_paper_scenario_is_table_4():
     assert (s.gains.rho, s.gains.rho2) == (0.1, 0.1)
     assert s.fault.magnitude == (5.0,) * 3 and s.fault_time == 10.0
     from dtdo_attitude.sim import build
-    assert build.reference(s.reference).sample(1.0)[0][1] == pytest.approx(2.0 * 0.328626759, rel=1e-6)
+    angles = build.reference(s.reference).sample(1.0)[0]
+    assert angles[1] == pytest.approx(2.0 * 0.328626759, rel=1e-6)
     assert s.plant == 'euler' and s.duration == 30.0
 
 

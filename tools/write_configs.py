@@ -1,5 +1,5 @@
 """
-Write config/{controller,quad_plant_sim,reference}.yaml from the nodes' parameter tables.
+Write config/{controller,quad_plant_sim,reference,recorder}.yaml from the nodes' tables.
 
 The files are what the nodes declare by default, in ``/**: ros__parameters:``
 form; test_config.py fails if they drift from the code.
@@ -12,11 +12,11 @@ import yaml
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
-from dtdo_attitude.ros.config import node_defaults  # noqa: E402
+from dtdo_attitude.params.nodes import node_defaults  # noqa: E402
 
 
 def main():
-    """Write the three files."""
+    """Write the files."""
     root = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), 'config')
     for name, values in node_defaults().items():
         tree = {}

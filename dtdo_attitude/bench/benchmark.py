@@ -171,9 +171,8 @@ def run(seed=1, budget=BUDGET):
     cond = Conditions.concat([c for _, _, c in scen])
     table = {}
     for name in tuned:
-        res = evaluate(controller_kind(name), {k: np.full(cond.n, v)
-                                     for k, v in tuned[name]['gains'].items()},
-                       cond, model, seed=seed)
+        gains = {k: np.full(cond.n, v) for k, v in tuned[name]['gains'].items()}
+        res = evaluate(controller_kind(name), gains, cond, model, seed=seed)
         table[name] = {s[0]: {'rms': float(np.max(res.rms_post[i])),
                               'peak': float(np.max(res.peak_post[i])),
                               'recovery': float(res.recovery_time[i]),
@@ -241,7 +240,8 @@ def render_markdown(results, plots=()):
              f'command limit with a large error is bounded, not diverged: read the RMS. '
              f'Ratios are the controller\'s RMS over dtdo\'s.',
              '- `dtdo_default` is not part of the protocol: the ROS node\'s defaults '
-             f'(a1 = zeta = {D.NODE_A1[0]:g}, picked for a 0.47 T0 delay margin), shown for reference.',
+             f'(a1 = zeta = {D.NODE_A1[0]:g}, picked for a 0.47 T0 delay margin), shown for '
+             'reference.',
              '',
              '## Tuned gains', '', '| controller | gains | nominal RMS (rad) | evaluations |',
              '|---|---|---|---|']

@@ -60,3 +60,50 @@ def euler_nearest(q, prediction=(0.0, 0.0, 0.0)):
         if d < best_d:
             best, best_d = cand, d
     return best
+
+
+# Below this |cos(pitch)| the Euler rates are taken at this value: the ZYX rates are
+# singular at pitch = +-pi/2, where only roll -+ yaw rate is defined.
+COS_PITCH_FLOOR = 1e-6
+
+
+def body_to_euler_rates(attitude, body_rates):
+    r"""
+    Return the ZYX Euler-angle rates of body rates :math:`\omega` (FLU) at ``attitude``.
+
+    .. math::
+
+        \dot\phi = p + (q\sin\phi + r\cos\phi)\tan\theta, \quad
+        \dot\theta = q\cos\phi - r\sin\phi, \quad
+        \dot\psi = (q\sin\phi + r\cos\phi)/\cos\theta
+
+    Near pitch :math:`\pm\pi/2` the map is singular: :math:`\cos\theta` is
+    floored at :data:`COS_PITCH_FLOOR` (with its sign), so the rates stay
+    finite; a body-rate error e there becomes an Euler-rate error of about
+    :math:`e/|\cos\theta|`.
+    """
+    roll, pitch = attitude[0], attitude[1]
+    p, q, r = body_rates
+    sr, cr = math.sin(roll), math.cos(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    if abs(cp) < COS_PITCH_FLOOR:
+        cp = math.copysign(COS_PITCH_FLOOR, cp)
+    w = (q * sr + r * cr) / cp
+    return (p + w * sp, q * cr - r * sr, w)
+
+
+def euler_rates_to_body(attitude, euler_rates):
+    r"""
+    Return the body rates (FLU) of ZYX Euler-angle rates at ``attitude`` (the inverse map).
+
+    .. math::
+
+        p = \dot\phi - \dot\psi\sin\theta, \quad
+        q = \dot\theta\cos\phi + \dot\psi\sin\phi\cos\theta, \quad
+        r = -\dot\theta\sin\phi + \dot\psi\cos\phi\cos\theta
+    """
+    roll, pitch = attitude[0], attitude[1]
+    dr, dp, dy = euler_rates
+    sr, cr = math.sin(roll), math.cos(roll)
+    cp, sp = math.cos(pitch), math.sin(pitch)
+    return (dr - dy * sp, dp * cr + dy * sr * cp, -dp * sr + dy * cr * cp)

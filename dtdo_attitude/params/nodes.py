@@ -1,6 +1,7 @@
 """
-Parameter tables of the ROS nodes, kept here (no ROS import) so that the CLI,
-the config generator and the bag analysis read the same table as the nodes.
+Parameter tables of the ROS nodes, kept here without any ROS import.
+
+The CLI, the config generator and the bag analysis read the same table as the nodes.
 
 The controller node declares every core parameter of
 :data:`~dtdo_attitude.params.table.CONTROLLER_PARAMETERS`, with the defaults

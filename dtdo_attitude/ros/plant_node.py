@@ -29,7 +29,6 @@ from ..sim.faults import NoFault
 from ..sim.plants import ContinuousPlant, EulerPlant
 
 
-
 class PlantNode(Node):
     """Publish ``imu`` and the truth; take ``torque_command``; serve fault services."""
 

@@ -12,6 +12,7 @@ from ..core.exceptions import DtdoError
 from ..params.nodes import REFERENCE_PARAMETERS
 from ..sim.references import make_reference
 
+
 def _build(values):
     return make_reference(values['reference.type'], values['reference.amplitude'],
                           values['reference.rate'], values['reference.frequency'],

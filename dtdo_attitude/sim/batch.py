@@ -19,7 +19,7 @@ from ..core.exceptions import ScenarioError
 from ..core.model import QuadModel
 from ..params.table import FAULT_TYPES
 from .disturbances import DisturbanceSum, SinusoidalDisturbance, StepTorqueDisturbance
-from .faults import AdditiveFault, FaultChain, LossOfEffectiveness, StuckActuator
+from .faults import AdditiveFault, FaultChain, LossOfEffectiveness, NoFault, StuckActuator
 from .noise import SensorNoise
 from .plants import ContinuousPlant, InputDelay
 from .references import ErfReference
@@ -133,16 +133,25 @@ class Conditions:
             return np.where(self.fault_type == code, self.fault_onset, np.inf)
 
         mag = self.fault_magnitude * self.fault_axes
-        return FaultChain((AdditiveFault(mag, onset(ADDITIVE), self.fault_time_constant),
-                           LossOfEffectiveness(np.where((self.fault_type == LOSS)[:, None],
-                                                        mag, 0.0), onset(LOSS)),
-                           StuckActuator(self.fault_magnitude, self.fault_axes, onset(STUCK))))
+        kinds = set(self.fault_type.tolist())
+        chain = []  # only the fault types some run has: 10 000 runs pay for no others
+        if ADDITIVE in kinds:
+            chain.append(AdditiveFault(mag, onset(ADDITIVE), self.fault_time_constant))
+        if LOSS in kinds:
+            chain.append(LossOfEffectiveness(np.where((self.fault_type == LOSS)[:, None],
+                                                      mag, 0.0), onset(LOSS)))
+        if STUCK in kinds:
+            chain.append(StuckActuator(self.fault_magnitude, self.fault_axes, onset(STUCK)))
+        return FaultChain(tuple(chain)) if chain else NoFault()
 
     def disturbance(self, beta):
         """Return the per-run disturbance: the paper's sines plus the torque step."""
-        amp = np.stack([self.disturbance_amplitude] * 2, axis=1)
-        return DisturbanceSum((SinusoidalDisturbance(amp),
-                               StepTorqueDisturbance(self.step_torque, beta, self.fault_onset)))
+        parts = []
+        if np.any(self.disturbance_amplitude != 0.0):
+            parts.append(SinusoidalDisturbance(np.stack([self.disturbance_amplitude] * 2, 1)))
+        if np.any(self.step_torque != 0.0):
+            parts.append(StepTorqueDisturbance(self.step_torque, beta, self.fault_onset))
+        return DisturbanceSum(tuple(parts))
 
 
 @dataclass

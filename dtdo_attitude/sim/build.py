@@ -1,6 +1,8 @@
 """
-Turn a :class:`~dtdo_attitude.params.scenario.Scenario` (values) into the
-simulator's parts: plant, fault, disturbance, noise and reference.
+Scenario values to simulator parts.
+
+Turns a :class:`~dtdo_attitude.params.scenario.Scenario` into the plant,
+fault, disturbance, noise and reference that the simulator runs.
 """
 
 import numpy as np
@@ -55,7 +57,7 @@ def plant(scenario):
 
 
 def noise(scenario, run_id=0):
-    """Build the scenario's counter-based sensor noise (one run)."""
+    """Return the counter-based sensor noise of the scenario (one run)."""
     return SensorNoise(scenario.noise_angle_std, scenario.noise_rate_std, scenario.seed,
                        [run_id])
 

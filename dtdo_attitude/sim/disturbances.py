@@ -2,8 +2,10 @@ r"""
 External disturbances :math:`d_1(t), d_2(t)`, broadcast over runs and times.
 
 ``d1`` is in rad/s (added to :math:`\dot X_1`), ``d2`` in rad/s² (added to
-:math:`\dot X_2`). Both take times of shape (..., n) (or (m,)) and return
-``t.shape + (3,)``; parameters may be per run.
+:math:`\dot X_2`). Both take times of shape (..., n) (or (m,)) and return an
+array that broadcasts to ``t.shape + (3,)`` (a disturbance that is the same on
+every axis returns ``t.shape + (1,)``, and one that is zero returns a scalar
+zero array, so that 10 000 runs do not pay for it); parameters may be per run.
 
 References
 ----------
@@ -33,11 +35,11 @@ class Disturbance(Protocol):
         """Return ``(d1(t), d2(t))`` (one evaluation where they share terms)."""
 
 
-_ONES3 = np.ones(3)
+_ZERO = np.zeros(())
 
 
 def _zeros(t):
-    return np.zeros(np.shape(t) + (3,))
+    return _ZERO
 
 
 @dataclass(frozen=True)
@@ -92,7 +94,7 @@ class SinusoidalDisturbance:
         t = np.asarray(t, dtype=float)
         (w1, w2), a = self.omegas, self.amplitudes
         v = a[..., 0] * np.sin(w1 * t) + a[..., 1] * np.sin(w2 * t)
-        return v[..., None] * _ONES3
+        return v[..., None]
 
     def d1(self, t):
         """Return the rate disturbance at ``t``, rad/s."""
@@ -156,13 +158,17 @@ class DisturbanceSum:
 
     def d1(self, t):
         """Return the summed rate disturbance."""
-        return sum((p.d1(t) for p in self.parts), _zeros(t))
+        return self.both(t)[0]
 
     def d2(self, t):
         """Return the summed acceleration disturbance."""
-        return sum((p.d2(t) for p in self.parts), _zeros(t))
+        return self.both(t)[1]
 
     def both(self, t):
         """Return the summed ``(d1, d2)``."""
-        pairs = [p.both(t) for p in self.parts]
-        return sum((a for a, _ in pairs), _zeros(t)), sum((b for _, b in pairs), _zeros(t))
+        d1, d2 = _ZERO, _ZERO
+        for part in self.parts:
+            a, b = part.both(t)
+            d1 = d1 + a if a is not _ZERO else d1
+            d2 = d2 + b if b is not _ZERO else d2
+        return d1, d2

@@ -100,7 +100,8 @@ class AdditiveFault:
     def __post_init__(self):
         object.__setattr__(self, 'magnitude', _check('fault.magnitude',
                                                      _per_axis(self.magnitude)))
-        object.__setattr__(self, 'onset', _check('fault.onset_time', _per_run(self.onset), never=True))
+        object.__setattr__(self, 'onset', _check('fault.onset_time', _per_run(self.onset),
+                                                 never=True))
         object.__setattr__(self, 'time_constant', _check(
             'fault.time_constant', _per_run(self.time_constant), 0.0))
 
@@ -112,14 +113,22 @@ class AdditiveFault:
             return np.zeros(t.shape + (3,))
         s = np.maximum(t - self.onset, 0.0)
         tau = self.time_constant
+        if tau.ndim == 0:  # one time constant for every run (one vehicle): fewer array ops
+            if tau <= 0.0:
+                shape = on * 1.0
+            elif self.period is None:
+                shape = on * -np.expm1(-s / float(tau))
+            else:
+                shape = on * (1.0 - (1.0 - self.period / float(tau))
+                              ** np.floor(s / self.period + 1e-9))
+            return shape[..., None] * self.magnitude
         step = tau <= 0.0
-        safe = np.where(step, 1.0, tau) if tau.ndim else (1.0 if step else float(tau))
+        safe = np.where(step, 1.0, tau)
         if self.period is None:
             shape = -np.expm1(-s / safe)
         else:
             shape = 1.0 - (1.0 - self.period / safe) ** np.floor(s / self.period + 1e-9)
-        if np.any(step):
-            shape = np.where(step, 1.0, shape)
+        shape = np.where(step, 1.0, shape)
         return np.where(on, shape, 0.0)[..., None] * self.magnitude
 
     def effective(self, u, t):
@@ -147,7 +156,8 @@ class LossOfEffectiveness:
     def __post_init__(self):
         object.__setattr__(self, 'loss', _check('fault.magnitude (loss fraction)',
                                                 _per_axis(self.loss), 0.0, 1.0))
-        object.__setattr__(self, 'onset', _check('fault.onset_time', _per_run(self.onset), never=True))
+        object.__setattr__(self, 'onset', _check('fault.onset_time', _per_run(self.onset),
+                                                 never=True))
 
     def effective(self, u, t):
         """Return the scaled input."""
@@ -178,7 +188,8 @@ class StuckActuator:
         object.__setattr__(self, 'value', _check('fault.magnitude (stuck value)',
                                                  _per_axis(self.value)))
         object.__setattr__(self, 'axes', np.asarray(self.axes, dtype=bool))
-        object.__setattr__(self, 'onset', _check('fault.onset_time', _per_run(self.onset), never=True))
+        object.__setattr__(self, 'onset', _check('fault.onset_time', _per_run(self.onset),
+                                                 never=True))
 
     def effective(self, u, t):
         """Return ``u`` with the stuck axes replaced after the onset."""

@@ -11,7 +11,7 @@ input delay), and updates ``attitude`` and ``rates`` (n, 3). After each call
 that interval in control units, :math:`(U_{eff} - U) + d_2/\beta`, which is
 what the observer's :math:`\hat D_2/(T_0\beta)` estimates.
 
-The one integration kernel is :func:`rk4_step`; its arithmetic is written
+The one integration kernel is :func:`rk4_steps`; its arithmetic is written
 per component, so the same lines run on floats (one vehicle, fast scalar
 Python) and on arrays of runs.
 
@@ -36,7 +36,7 @@ from .disturbances import NoDisturbance
 from .faults import NoFault
 
 _TOL = 1e-12
-_ZERO3 = np.zeros(3)  # added to (..., 1)-shaped terms: full (..., 3) arrays
+_ZERO3 = np.zeros(3)
 
 
 class Plant(Protocol):
@@ -56,36 +56,40 @@ class Plant(Protocol):
         """Hold ``command`` (n, 3; control units) for ``duration`` seconds."""
 
 
-def rk4_step(x, alpha, h, w, g, j=0):
+def rk4_steps(x, alpha, hs, w, g):
     r"""
-    One RK4 step of :math:`\dot X_1 = X_2 + d_1,\ \dot X_2 = F(X_2) + g`.
+    RK4 steps of :math:`\dot X_1 = X_2 + d_1,\ \dot X_2 = F(X_2) + g`, one per entry of ``hs``.
 
-    ``x`` is ``(phi, theta, psi, p, q, r)``; ``w[j:j + 3]`` and ``g[j:j + 3]``
-    hold :math:`d_1` and :math:`g = \beta U_{eff} + d_2` at the stage times
-    t, t + h/2 and t + h, three components each. Components and ``h`` are
-    floats or arrays of runs alike.
+    ``x`` is ``(phi, theta, psi, p, q, r)``; for step i, ``w[3i:3i + 3]`` and
+    ``g[3i:3i + 3]`` hold :math:`d_1` and :math:`g = \beta U_{eff} + d_2` at
+    its stage times t, t + h/2 and t + h, three components each. Components
+    and steps are floats or arrays of runs alike: the one kernel serves one
+    vehicle (plain floats) and a batch of runs (arrays).
     """
     phi, theta, psi, p, q, r = x
-    w0, w1, w2, g0, g1, g2 = w[j], w[j + 1], w[j + 2], g[j], g[j + 1], g[j + 2]
-    hh = 0.5 * h
-    f = coupling_terms(alpha, p, q, r)
-    ap1, aq1, ar1 = f[0] + g0[0], f[1] + g0[1], f[2] + g0[2]
-    p2, q2, r2 = p + hh * ap1, q + hh * aq1, r + hh * ar1
-    f = coupling_terms(alpha, p2, q2, r2)
-    ap2, aq2, ar2 = f[0] + g1[0], f[1] + g1[1], f[2] + g1[2]
-    p3, q3, r3 = p + hh * ap2, q + hh * aq2, r + hh * ar2
-    f = coupling_terms(alpha, p3, q3, r3)
-    ap3, aq3, ar3 = f[0] + g1[0], f[1] + g1[1], f[2] + g1[2]
-    p4, q4, r4 = p + h * ap3, q + h * aq3, r + h * ar3
-    f = coupling_terms(alpha, p4, q4, r4)
-    ap4, aq4, ar4 = f[0] + g2[0], f[1] + g2[1], f[2] + g2[2]
-    h6 = h / 6.0
-    return (phi + h6 * ((p + w0[0]) + 2.0 * ((p2 + w1[0]) + (p3 + w1[0])) + (p4 + w2[0])),
-            theta + h6 * ((q + w0[1]) + 2.0 * ((q2 + w1[1]) + (q3 + w1[1])) + (q4 + w2[1])),
-            psi + h6 * ((r + w0[2]) + 2.0 * ((r2 + w1[2]) + (r3 + w1[2])) + (r4 + w2[2])),
-            p + h6 * (ap1 + 2.0 * (ap2 + ap3) + ap4),
-            q + h6 * (aq1 + 2.0 * (aq2 + aq3) + aq4),
-            r + h6 * (ar1 + 2.0 * (ar2 + ar3) + ar4))
+    for i, h in enumerate(hs):
+        j = 3 * i
+        w0, w1, w2, g0, g1, g2 = w[j], w[j + 1], w[j + 2], g[j], g[j + 1], g[j + 2]
+        hh = 0.5 * h
+        f = coupling_terms(alpha, p, q, r)
+        ap1, aq1, ar1 = f[0] + g0[0], f[1] + g0[1], f[2] + g0[2]
+        p2, q2, r2 = p + hh * ap1, q + hh * aq1, r + hh * ar1
+        f = coupling_terms(alpha, p2, q2, r2)
+        ap2, aq2, ar2 = f[0] + g1[0], f[1] + g1[1], f[2] + g1[2]
+        p3, q3, r3 = p + hh * ap2, q + hh * aq2, r + hh * ar2
+        f = coupling_terms(alpha, p3, q3, r3)
+        ap3, aq3, ar3 = f[0] + g1[0], f[1] + g1[1], f[2] + g1[2]
+        p4, q4, r4 = p + h * ap3, q + h * aq3, r + h * ar3
+        f = coupling_terms(alpha, p4, q4, r4)
+        ap4, aq4, ar4 = f[0] + g2[0], f[1] + g2[1], f[2] + g2[2]
+        h6 = h / 6.0
+        phi = phi + h6 * ((p + w0[0]) + 2.0 * ((p2 + w1[0]) + (p3 + w1[0])) + (p4 + w2[0]))
+        theta = theta + h6 * ((q + w0[1]) + 2.0 * ((q2 + w1[1]) + (q3 + w1[1])) + (q4 + w2[1]))
+        psi = psi + h6 * ((r + w0[2]) + 2.0 * ((r2 + w1[2]) + (r3 + w1[2])) + (r4 + w2[2]))
+        p = p + h6 * (ap1 + 2.0 * (ap2 + ap3) + ap4)
+        q = q + h6 * (aq1 + 2.0 * (aq2 + aq3) + aq4)
+        r = r + h6 * (ar1 + 2.0 * (ar2 + ar3) + ar4)
+    return phi, theta, psi, p, q, r
 
 
 def out_of_bounds(attitude, rates, bound=D.DIVERGENCE_BOUND):
@@ -132,6 +136,9 @@ class _PlantBase:
             if not np.isfinite(value).all():
                 raise error(f'{name}: expected finite values, got {value.tolist()}')
             return value
+        if self.n == 1 and type(value) is tuple and len(value) == 3:  # a controller's command
+            if all(math.isfinite(v) for v in value):
+                return np.array([value], dtype=float)
         a = np.asarray(value, dtype=float)
         try:
             a = np.broadcast_to(a, (self.n, 3)).copy()
@@ -152,7 +159,7 @@ class _PlantBase:
 
     @property
     def state(self):
-        """The state of a one-run plant as an :class:`AttitudeState`."""
+        """Return the state of a one-run plant as an :class:`AttitudeState`."""
         return AttitudeState(tuple(self.attitude[0].tolist()), tuple(self.rates[0].tolist()))
 
     def out_of_bounds(self):
@@ -198,7 +205,7 @@ class EulerPlant(_PlantBase):
         u = self._vector('command', command)
         t = np.full(self.n, self._k * t0)
         eff = self.fault.effective(u, t)
-        d1, d2 = self.disturbance.both(t)
+        d1, d2 = (np.broadcast_to(d, (self.n, 3)) for d in self.disturbance.both(t))
         big_d1 = t0 * d1
         big_d2 = t0 * self.beta * (eff - u) + t0 * d2
         x2 = self.rates
@@ -296,17 +303,15 @@ class ContinuousPlant(_PlantBase):
         inputs = u if old_mask is None else np.where(old_mask[:, None, None], old, u)
         eff = self.fault.effective(inputs, times)
         d1, d2 = self.disturbance.both(times)
-        g = self.beta * eff + d2
+        g = self.beta * eff + d2 + _ZERO3   # + zeros: every term broadcast to (3 S, n, 3)
+        w = d1 + np.zeros_like(g) if np.shape(d1) != g.shape else d1
         if n == 1:  # one vehicle: plain floats, several times faster than numpy on 3-vectors
-            g, w = g[:, 0, :].tolist(), (d1[:, 0, :] + _ZERO3).tolist()
+            g, w = g[:, 0, :].tolist(), w[:, 0, :].tolist()
             x = self.attitude[0].tolist() + self.rates[0].tolist()
         else:
-            g = g.transpose(0, 2, 1)
-            w = (d1 + _ZERO3).transpose(0, 2, 1)
+            g, w = g.transpose(0, 2, 1), w.transpose(0, 2, 1)
             x = list(self.attitude.T) + list(self.rates.T)
-        alpha = self.alpha
-        for i, h in enumerate(hs):
-            x = rk4_step(x, alpha, h, w, g, 3 * i)
+        x = rk4_steps(x, self.alpha, hs, w, g)
         if n == 1:
             self.attitude = np.array([x[:3]])
             self.rates = np.array([x[3:]])
@@ -314,7 +319,7 @@ class ContinuousPlant(_PlantBase):
             self.attitude = np.stack(x[:3], axis=1)
             self.rates = np.stack(x[3:], axis=1)
         first = old if old_mask is not None and old_mask[0] else u
-        self.last_disturbance = self._lumped(first, eff[0], d2[0] + _ZERO3)
+        self.last_disturbance = self._lumped(first, eff[0] + _ZERO3, (d2 + _ZERO3)[0])
         self.time += duration
 
 
@@ -337,6 +342,7 @@ class InputDelay:
         self.switch = self.fraction * period if np.any(self.fraction > 0.0) else 0.0
         self._history = [np.zeros((int(n), 3))] * (int(self.whole.max()) + 2)
         self._runs = np.arange(int(n))
+        self.active = bool(self.whole.any() or np.any(self.fraction > 0.0))
 
     def push(self, u):
         """Add U(k) (n, 3); return (U(k-d-1), U(k-d)) per run."""

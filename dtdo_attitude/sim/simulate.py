@@ -114,8 +114,11 @@ def simulate(scenario, controller=None):
         except StateError as exc:
             diverged, kept, message = True, k, f'diverged at t = {t:.3f} s: {exc}'
             break
-        previous, current = delay.push(np.array([u]))
-        plant.advance(current, t0, previous, delay.switch)
+        if delay.active:
+            previous, current = delay.push(np.array([u]))
+            plant.advance(current, t0, previous, delay.switch)
+        else:
+            plant.advance(u, t0)
         arrays['attitude'][k] = x1
         arrays['rates'][k] = x2
         arrays['reference'][k] = ref.angles[0]

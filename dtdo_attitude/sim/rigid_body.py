@@ -1,0 +1,392 @@
+r"""
+The rigid-body multirotor: quaternion attitude, body rates, lagging rotors, a mixer with limits.
+
+State per run: the attitude quaternion :math:`q` (x, y, z, w; world ENU ->
+body FLU), the body angular velocity :math:`\omega` (rad/s, FLU) and the speed
+:math:`\Omega_i` of each rotor (rad/s).
+
+.. math::
+
+    \dot q = \tfrac12\, q \otimes (0, \omega + d_1), \qquad
+    J\dot\omega = \tau(\Omega) + J d_2 - \omega \times J\omega, \qquad
+    \dot\Omega_i = (\Omega_{c,i} - \Omega_i)/\tau_m
+
+with thrust :math:`f_i = k_f \Omega_i^2` along body z and drag moment
+:math:`s_i k_m \Omega_i^2` about it, so :math:`\tau = (\sum y_i f_i,
+-\sum x_i f_i, \sum s_i k_m \Omega_i^2)` for rotor i at :math:`(x_i, y_i)`
+spinning in direction :math:`s_i`. Position is not simulated: attitude is the
+point. A collective thrust :math:`m g / (\cos\phi\cos\theta)` holds hover, so a
+moment command costs what the mixer makes it cost.
+
+Each period the commanded moment (the controller's U in control units, made
+a moment by :meth:`QuadModel.torque <dtdo_attitude.core.model.QuadModel.torque>`,
+after the actuator fault the scenario names) is allocated to rotor thrusts.
+When a rotor would leave :math:`[f_{min}, f_{max}]` the yaw moment is cut
+first, then roll and pitch together, then the collective thrust is clipped:
+roll and pitch keep priority (the saturation is counted per run). Rotor faults
+act on the rotors: a lost fraction of thrust and drag moment, or a rotor stuck
+at a speed.
+
+The plant reports ``attitude`` (ZYX Euler angles, continuous) and ``rates``
+(their time derivatives) like the paper's plants, plus ``quaternion`` and
+``body_rates`` for the Imu.
+
+References
+----------
+RotorPy's ``Multirotor`` (Folk et al., 2023) is the peer implementation this
+model is tested against; PX4 ``ControlAllocator`` for the desaturation order.
+
+"""
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..core import defaults as D
+from ..core.euler import (body_to_euler_rates, euler_nearest, euler_rates_to_body,
+                          quaternion_from_euler)
+from ..core.exceptions import ParameterError
+from ..core.validation import finite, positive
+from .plants import _PlantBase
+
+GRAVITY = 9.81  # m/s^2
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """
+    Physical constants of a quadrotor (SI units, body FLU).
+
+    Attributes
+    ----------
+    mass : float
+        kg.
+    inertia : tuple of 6 float
+        Ixx, Iyy, Izz, Ixy, Ixz, Iyz (kg m²); J must be positive definite.
+    arm_length : float
+        Centre to rotor (m).
+    geometry : str
+        ``x`` (rotors at 45°) or ``+`` (rotors on the body axes).
+    k_f : float
+        Thrust coefficient, N/(rad/s)².
+    k_m : float
+        Drag-moment coefficient, N m/(rad/s)².
+    w_min, w_max : float
+        Rotor speed limits (rad/s), 0 <= w_min < w_max.
+    motor_time_constant : float
+        First-order rotor-speed lag (s); 0 = instant.
+    directions : tuple of 4 int
+        Spin direction of each rotor (+1 or -1), the sign of its drag moment about +z.
+
+    """
+
+    mass: float
+    inertia: tuple
+    arm_length: float
+    geometry: str
+    k_f: float
+    k_m: float
+    w_min: float
+    w_max: float
+    motor_time_constant: float
+    directions: tuple = (1, -1, 1, -1)
+
+    def __post_init__(self):
+        positive('airframe.mass', self.mass)
+        inertia = tuple(finite('model.inertia', v) for v in self.inertia)
+        if len(inertia) != 6:
+            raise ParameterError(f'model.inertia: expected 6 values (Ixx, Iyy, Izz, Ixy, Ixz, '
+                                 f'Iyz), got {list(self.inertia)}')
+        for name, v in zip(('model.ixx', 'model.iyy', 'model.izz'), inertia[:3]):
+            positive(name, v)
+        if np.any(np.linalg.eigvalsh(self.inertia_matrix) <= 0.0):
+            raise ParameterError(f'model.inertia: the inertia matrix must be positive definite, '
+                                 f'got {list(inertia)}')
+        positive('model.arm_length', self.arm_length)
+        if self.geometry not in ('x', '+'):
+            raise ParameterError(f"airframe.geometry: expected one of x, +, got {self.geometry!r}")
+        positive('rotor.k_f', self.k_f)
+        positive('rotor.k_m', self.k_m)
+        positive('rotor.w_min', self.w_min, allow_zero=True)
+        positive('rotor.w_max', self.w_max)
+        if not self.w_max > self.w_min:
+            raise ParameterError(f'rotor.w_max: expected above rotor.w_min = {self.w_min!r}, '
+                                 f'got {self.w_max!r}')
+        positive('model.motor_time_constant', self.motor_time_constant, allow_zero=True)
+        if len(self.directions) != 4 or any(d not in (1, -1) for d in self.directions) \
+                or sum(self.directions) != 0:
+            raise ParameterError(f'rotor.directions: expected 4 signs +1/-1 summing to 0, '
+                                 f'got {list(self.directions)}')
+        if self.hover_speed >= self.w_max:
+            raise ParameterError(f'rotor.w_max: {self.w_max:g} rad/s cannot hold hover '
+                                 f'({self.hover_speed:.1f} rad/s needed for {self.mass:g} kg)')
+
+    @property
+    def inertia_matrix(self):
+        """Return J (3, 3)."""
+        ixx, iyy, izz, ixy, ixz, iyz = self.inertia
+        return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]])
+
+    @property
+    def rotor_positions(self):
+        """Return (4, 2): x, y of each rotor (m), FLU, in the order of ``directions``."""
+        d = self.arm_length
+        if self.geometry == '+':
+            return np.array([[d, 0.0], [0.0, -d], [-d, 0.0], [0.0, d]])
+        c = d / math.sqrt(2.0)
+        return np.array([[c, c], [c, -c], [-c, -c], [-c, c]])
+
+    @property
+    def allocation(self):
+        """Return A (4, 4): (collective thrust, moment x, y, z) = A f for rotor thrusts f."""
+        xy = self.rotor_positions
+        return np.vstack([np.ones(4), xy[:, 1], -xy[:, 0],
+                          np.asarray(self.directions) * (self.k_m / self.k_f)])
+
+    @property
+    def hover_speed(self):
+        """Rotor speed that holds hover (rad/s)."""
+        return math.sqrt(self.mass * GRAVITY / (4.0 * self.k_f))
+
+    def moment_limits(self):
+        """
+        Return the largest moment per axis (N m) available around hover, each axis alone.
+
+        This is what ``command_limit`` derives from: the moment the mixer can
+        add to the hover thrusts before a rotor reaches a limit.
+        """
+        f_hover = self.mass * GRAVITY / 4.0
+        f_lo, f_hi = self.k_f * self.w_min ** 2, self.k_f * self.w_max ** 2
+        room = min(f_hover - f_lo, f_hi - f_hover)
+        inv = np.linalg.inv(self.allocation)
+        out = []
+        for axis in range(3):
+            col = inv[:, axis + 1]  # thrust change per unit moment on this axis
+            out.append(room / np.max(np.abs(col)))
+        return tuple(float(v) for v in out)
+
+
+@dataclass(frozen=True, eq=False)
+class RotorFault:
+    """
+    Rotor faults from ``onset``: a lost fraction of thrust and drag, or a rotor stuck at a speed.
+
+    Attributes
+    ----------
+    loss : array_like
+        Lost fraction per rotor in [0, 1], (4,) or (n, 4).
+    stuck : array_like of bool
+        Rotors that hold ``stuck_speed`` instead of following the command, (4,) or (n, 4).
+    stuck_speed : float
+        rad/s.
+    onset : array_like
+        s, scalar or (n,).
+
+    """
+
+    loss: object = (0.0, 0.0, 0.0, 0.0)
+    stuck: object = (False, False, False, False)
+    stuck_speed: float = 0.0
+    onset: object = 0.0
+
+    def __post_init__(self):
+        loss = np.asarray(self.loss, dtype=float)
+        if np.any(~np.isfinite(loss)) or np.any((loss < 0) | (loss > 1)):
+            raise ParameterError(f'rotor_fault.loss: expected fractions in [0, 1], '
+                                 f'got {loss.tolist()}')
+        object.__setattr__(self, 'loss', loss)
+        object.__setattr__(self, 'stuck', np.asarray(self.stuck, dtype=bool))
+        object.__setattr__(self, 'onset', np.asarray(self.onset, dtype=float))
+
+    def active(self, t):
+        """Return (n, 1) booleans: the fault acts at ``t``."""
+        return (np.asarray(t) >= self.onset - 1e-12).reshape(-1, 1)
+
+
+def _rhs(s, cmd, c):
+    """Time derivative of the state ``s`` (11 components) under rotor commands ``cmd``."""
+    qx, qy, qz, qw, wx, wy, wz, r1, r2, r3, r4 = s
+    d1x, d1y, d1z = c['d1']
+    ox, oy, oz = wx + d1x, wy + d1y, wz + d1z
+    dq = (0.5 * (qw * ox - qz * oy + qy * oz), 0.5 * (qz * ox + qw * oy - qx * oz),
+          0.5 * (-qy * ox + qx * oy + qw * oz), -0.5 * (qx * ox + qy * oy + qz * oz))
+    g = c['gain']
+    f = (g[0] * r1 * r1, g[1] * r2 * r2, g[2] * r3 * r3, g[3] * r4 * r4)
+    a = c['alloc']
+    mx = a[1][0] * f[0] + a[1][1] * f[1] + a[1][2] * f[2] + a[1][3] * f[3] + c['m'][0]
+    my = a[2][0] * f[0] + a[2][1] * f[1] + a[2][2] * f[2] + a[2][3] * f[3] + c['m'][1]
+    mz = a[3][0] * f[0] + a[3][1] * f[1] + a[3][2] * f[2] + a[3][3] * f[3] + c['m'][2]
+    j, ji = c['J'], c['Jinv']
+    hx = j[0][0] * wx + j[0][1] * wy + j[0][2] * wz
+    hy = j[1][0] * wx + j[1][1] * wy + j[1][2] * wz
+    hz = j[2][0] * wx + j[2][1] * wy + j[2][2] * wz
+    tx, ty, tz = mx - (wy * hz - wz * hy), my - (wz * hx - wx * hz), mz - (wx * hy - wy * hx)
+    dw = (ji[0][0] * tx + ji[0][1] * ty + ji[0][2] * tz,
+          ji[1][0] * tx + ji[1][1] * ty + ji[1][2] * tz,
+          ji[2][0] * tx + ji[2][1] * ty + ji[2][2] * tz)
+    k = c['k_lag']
+    if k is None:  # instant rotors: speeds are algebraic, set outside
+        dr = (0.0, 0.0, 0.0, 0.0)
+    else:
+        dr = (k * (cmd[0] - r1), k * (cmd[1] - r2), k * (cmd[2] - r3), k * (cmd[3] - r4))
+    return (*dq, *dw, *dr)
+
+
+def _rk4(s, cmd, c, h):
+    k1 = _rhs(s, cmd, c)
+    k2 = _rhs([a + 0.5 * h * b for a, b in zip(s, k1)], cmd, c)
+    k3 = _rhs([a + 0.5 * h * b for a, b in zip(s, k2)], cmd, c)
+    k4 = _rhs([a + h * b for a, b in zip(s, k3)], cmd, c)
+    h6 = h / 6.0
+    return [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+
+
+class RigidBodyPlant(_PlantBase):
+    """
+    The rigid-body quadrotor of :mod:`dtdo_attitude.sim.rigid_body`, n runs at once.
+
+    Parameters
+    ----------
+    model : QuadModel
+        Turns the commanded U (control units) into a moment (``model.torque``).
+    airframe : Airframe
+        The true vehicle.
+    disturbance, fault
+        As for the paper's plants: the fault acts on U before the mixer, the
+        disturbance adds :math:`d_1` to the body rates in the kinematics and
+        :math:`J d_2` to the moment.
+    rotor_fault : RotorFault, optional
+    max_step : float
+        Largest RK4 step (s).
+    n : int
+        Runs.
+    motor_time_constant : float or None
+        Overrides the airframe's (a plant whose motors differ from the model's).
+
+    """
+
+    def __init__(self, model, airframe, disturbance=None, fault=None, rotor_fault=None,
+                 max_step=D.INTEGRATION_STEP, n=1, motor_time_constant=None):
+        self.airframe = airframe
+        self.max_step = positive('integration_step', max_step)
+        tau = airframe.motor_time_constant if motor_time_constant is None else \
+            positive('plant.motor_time_constant', motor_time_constant, allow_zero=True)
+        self.motor_time_constant = tau
+        self.rotor_fault = rotor_fault
+        self._J = airframe.inertia_matrix
+        self._Jinv = np.linalg.inv(self._J)
+        self._alloc = airframe.allocation
+        self._alloc_inv = np.linalg.inv(self._alloc)
+        self._f_min = airframe.k_f * airframe.w_min ** 2
+        self._f_max = airframe.k_f * airframe.w_max ** 2
+        l = model.arm_length
+        self._torque_per_unit = np.array([l, l, 1.0])  # QuadModel.torque: (l U1, l U2, U3)
+        super().__init__(model, disturbance, fault, n, 1.0)
+        # Euler-angle accelerations per unit of U, for last_disturbance (control units).
+        self.beta = np.asarray(model.beta, dtype=float)
+
+    def reset(self, attitude=None, rates=None, time=0.0):
+        """Set the attitude (Euler angles) and rates (Euler rates), rotors at hover."""
+        super().reset(attitude, rates, time)
+        self.quaternion = np.array([quaternion_from_euler(*a) for a in self.attitude])
+        self.body_rates = np.array([euler_rates_to_body(a, r)
+                                    for a, r in zip(self.attitude, self.rates)])
+        self.rotor_speeds = np.full((self.n, 4), self.airframe.hover_speed)
+        self.saturated = np.zeros(self.n, dtype=int)
+        self.applied_moment = np.zeros((self.n, 3))
+        self._t = self.time
+
+    def allocate(self, moment, attitude):
+        """
+        Return rotor thrusts (n, 4) for ``moment`` (n, 3) with hover thrust, and a saturation flag.
+
+        Yaw is cut first, then roll and pitch, then thrust is clipped (PX4's order).
+        """
+        af = self.airframe
+        tilt = np.maximum(np.cos(attitude[:, 0]) * np.cos(attitude[:, 1]), 0.3)
+        thrust = af.mass * GRAVITY / tilt
+        inv = self._alloc_inv
+        f_t = thrust[:, None] * inv[:, 0]
+        f_rp = moment[:, 0:1] * inv[:, 1] + moment[:, 1:2] * inv[:, 2]
+        f_y = moment[:, 2:3] * inv[:, 3]
+        lo, hi = self._f_min, self._f_max
+        f_t = np.clip(f_t, lo, hi)
+
+        def scale(base, extra):
+            # Largest s in [0, 1] with lo <= base + s extra <= hi on every rotor.
+            with np.errstate(divide='ignore', invalid='ignore'):
+                up = np.where(extra > 0, (hi - base) / extra,
+                              np.where(extra < 0, (lo - base) / extra, np.inf))
+            return np.clip(np.min(up, axis=1), 0.0, 1.0)[:, None]
+
+        s_rp = scale(f_t, f_rp)
+        base = f_t + s_rp * f_rp
+        s_y = scale(base, f_y)
+        f = np.clip(base + s_y * f_y, lo, hi)
+        return f, (s_rp[:, 0] < 1.0) | (s_y[:, 0] < 1.0)
+
+    def advance(self, command, duration=None, previous=None, switch=0.0):
+        """Hold U ``command`` (n, 3) for ``duration``; a delayed command switches at ``switch``."""
+        duration = self.model.sample_period if duration is None else float(duration)
+        u = self._vector('command', command)
+        old = u if previous is None else self._vector('previous command', previous)
+        if duration == 0.0:
+            return
+        if not duration > 0.0:
+            raise ParameterError(f'duration: expected a positive time, got {duration!r}')
+        sw = np.broadcast_to(np.asarray(switch, dtype=float), (self.n,))
+        if np.any((sw > 0.0) & (sw < duration)):
+            if not np.all(sw == sw[0]):
+                raise ParameterError('input_delay: the rigid-body plant takes one delay for '
+                                     'every run')
+            self._hold(old, float(sw[0]))
+            self._hold(u, duration - float(sw[0]))
+        else:
+            self._hold(u, duration)
+        self.time = self._t
+
+    def _hold(self, u, duration):
+        t = np.full(self.n, self._t)
+        eff = np.broadcast_to(self.fault.effective(u, t), (self.n, 3))
+        moment = eff * self._torque_per_unit
+        f, sat = self.allocate(moment, self.attitude)
+        self.saturated += sat
+        af = self.airframe
+        cmd = np.sqrt(f / af.k_f)
+        gain = np.full((self.n, 4), af.k_f)
+        if self.rotor_fault is not None:
+            on = self.rotor_fault.active(t)
+            gain = gain * np.where(on, 1.0 - self.rotor_fault.loss, 1.0)
+            cmd = np.where(on & self.rotor_fault.stuck, self.rotor_fault.stuck_speed, cmd)
+        d1, d2 = (np.broadcast_to(d, (self.n, 3)) for d in self.disturbance.both(t))
+        m_ext = (self._J @ d2.T).T
+        steps = max(1, math.ceil(duration / self.max_step - 1e-9))
+        h = duration / steps
+        lagging = self.motor_time_constant > 0.0
+        if not lagging:
+            self.rotor_speeds = cmd.copy()
+        one = self.n == 1
+        pick = (lambda a: a[0].tolist()) if one else (lambda a: list(a.T))
+        # The drag moment scales with the same lost fraction as the thrust (same k ratio).
+        alloc = self._alloc.tolist()
+        c = {'d1': pick(d1), 'm': pick(m_ext), 'gain': pick(gain), 'alloc': alloc,
+             'J': self._J.tolist(), 'Jinv': self._Jinv.tolist(),
+             'k_lag': 1.0 / self.motor_time_constant if lagging else None}
+        s = pick(self.quaternion) + pick(self.body_rates) + pick(self.rotor_speeds)
+        cmd_c = pick(cmd)
+        for _ in range(steps):
+            s = _rk4(s, cmd_c, c, h)
+        arr = np.array(s).reshape(11, -1).T if not one else np.array([s])
+        q = arr[:, 0:4]
+        self.quaternion = q / np.linalg.norm(q, axis=1, keepdims=True)
+        self.body_rates = arr[:, 4:7]
+        self.rotor_speeds = arr[:, 7:11] if lagging else cmd
+        self.applied_moment = (self._alloc[1:] @ (gain * self.rotor_speeds ** 2).T).T
+        self.attitude = np.array([euler_nearest(tuple(qq), tuple(a))
+                                  for qq, a in zip(self.quaternion, self.attitude)])
+        self.rates = np.array([body_to_euler_rates(a, w)
+                               for a, w in zip(self.attitude, self.body_rates)])
+        self.last_disturbance = self._lumped(u, eff, d2)
+        self._t = float(t[0]) + duration
+

@@ -1,0 +1,117 @@
+"""Tests of the rigid-body quadrotor: RotorPy as the peer oracle, mixer limits, rotor faults."""
+
+import math
+
+import numpy as np
+import pytest
+
+from dtdo_attitude.core.euler import body_to_euler_rates, euler_rates_to_body
+from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.core.model import QuadModel
+from dtdo_attitude.sim.rigid_body import GRAVITY, Airframe, RigidBodyPlant, RotorFault
+
+# RotorPy's hummingbird_params (mass, inertia, arm, k_eta, k_m, tau_m, speed limits).
+HUMMINGBIRD = dict(mass=0.5, inertia=(3.65e-3, 3.68e-3, 7.03e-3, 0.0, 0.0, 0.0),
+                   arm_length=0.17, geometry='x', k_f=5.57e-6, k_m=1.36e-7, w_min=0.0,
+                   w_max=1500.0, motor_time_constant=0.005)
+
+
+def _plant(**changes):
+    af = Airframe(**{**HUMMINGBIRD, **changes})
+    model = QuadModel(arm_length=af.arm_length, ixx=af.inertia[0], iyy=af.inertia[1],
+                      izz=af.inertia[2])
+    return RigidBodyPlant(model, af, max_step=2.5e-4), af
+
+
+def test_attitude_and_body_rates_agree_with_rotorpy_to_1e6_over_2s():
+    rotorpy = pytest.importorskip('rotorpy.vehicles.multirotor')  # pinned test dependency
+    from rotorpy.vehicles.hummingbird_params import quad_params
+
+    params = dict(quad_params)
+    params['Ixy'] = 2e-5  # a full inertia matrix: the gyroscopic term couples the axes
+    plant, af = _plant(inertia=(3.65e-3, 3.68e-3, 7.03e-3, 2e-5, 0.0, 0.0))
+    hover = af.hover_speed
+    state = {'x': np.zeros(3), 'v': np.zeros(3), 'q': np.array([0.0, 0.0, 0.0, 1.0]),
+             'w': np.zeros(3), 'wind': np.zeros(3), 'rotor_speeds': np.full(4, hover)}
+    peer = rotorpy.Multirotor(params, initial_state=state, control_abstraction='cmd_ctbm',
+                              aero=False, integrator_kwargs={'method': 'DOP853', 'rtol': 1e-12,
+                                                             'atol': 1e-12})
+    t0 = plant.model.sample_period
+    worst_q = worst_w = 0.0
+    for k in range(200):
+        t = k * t0
+        u = (2e-3 * math.sin(2.0 * t) / af.arm_length, -1.5e-3 * math.cos(3.0 * t) / af.arm_length,
+             4e-4 * math.sin(1.3 * t))
+        moment = np.array(plant.model.torque(u))
+        thrust = af.mass * GRAVITY / max(math.cos(plant.attitude[0, 0])
+                                         * math.cos(plant.attitude[0, 1]), 0.3)
+        plant.advance(u)
+        state = peer.step(state, {'cmd_thrust': thrust, 'cmd_moment': moment}, t0)
+        q = state['q'] * np.sign(state['q'][3] * plant.quaternion[0, 3])
+        worst_q = max(worst_q, np.max(np.abs(q - plant.quaternion[0])))
+        worst_w = max(worst_w, np.max(np.abs(state['w'] - plant.body_rates[0])))
+    assert np.max(np.abs(plant.body_rates)) > 0.3  # the run really moved
+    assert worst_q < 1e-6 and worst_w < 1e-6, (worst_q, worst_w)
+    assert plant.saturated[0] == 0
+
+
+def test_euler_rates_and_body_rates_are_inverse_maps():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        att = rng.uniform(-1.4, 1.4, 3)
+        rates = rng.normal(0, 1, 3)
+        back = body_to_euler_rates(att, euler_rates_to_body(att, rates))
+        assert back == pytest.approx(tuple(rates), abs=1e-12)
+
+
+def test_a_hover_holds_and_the_limits_are_around_hover():
+    plant, af = _plant()
+    for _ in range(100):
+        plant.advance((0.0, 0.0, 0.0))
+    assert np.max(np.abs(plant.attitude)) < 1e-12
+    assert plant.rotor_speeds[0] == pytest.approx([af.hover_speed] * 4, rel=1e-9)
+    lx, ly, lz = af.moment_limits()
+    # Roll moment alone: each rotor moves by M/(4 c) with c = d/sqrt(2).
+    room = min(af.mass * GRAVITY / 4, af.k_f * af.w_max ** 2 - af.mass * GRAVITY / 4)
+    assert lx == pytest.approx(room * 4 * af.arm_length / math.sqrt(2), rel=1e-12)
+    assert lz == pytest.approx(room * 4 * af.k_m / af.k_f, rel=1e-12)
+
+
+def test_saturation_keeps_roll_and_pitch_and_cuts_yaw_first():
+    plant, af = _plant()
+    lx, _, lz = af.moment_limits()
+    moment = np.array([[0.8 * lx, 0.0, 5.0 * lz]])
+    f, sat = plant.allocate(moment, np.zeros((1, 3)))
+    delivered = af.allocation @ f[0]
+    assert sat[0]
+    assert delivered[1] == pytest.approx(0.8 * lx, rel=1e-9)       # roll kept whole
+    assert 0.0 < delivered[3] < 5.0 * lz                           # yaw cut
+    assert delivered[0] == pytest.approx(af.mass * GRAVITY, rel=1e-9)
+    assert np.all(f[0] <= af.k_f * af.w_max ** 2 * (1 + 1e-12))
+
+
+def test_a_lost_rotor_fraction_costs_thrust_and_a_stuck_rotor_holds_its_speed():
+    plant, af = _plant()
+    plant.rotor_fault = RotorFault(loss=(0.3, 0, 0, 0), onset=0.0)
+    plant.advance((0.0, 0.0, 0.0))
+    assert plant.applied_moment[0, 0] < 0.0  # rotor 1 (front left) weaker: rolls right
+    stuck, _ = _plant()
+    stuck.rotor_fault = RotorFault(stuck=(False, True, False, False), stuck_speed=200.0,
+                                   onset=0.0)
+    for _ in range(20):
+        stuck.advance((0.0, 0.0, 0.0))
+    assert stuck.rotor_speeds[0, 1] == pytest.approx(200.0, rel=1e-3)
+
+
+@pytest.mark.parametrize('change,match', [
+    ({'inertia': (-1e-3, 3e-3, 7e-3, 0, 0, 0)}, 'model.ixx'),
+    ({'inertia': (1e-3, 1e-3, 7e-3, 5e-3, 0, 0)}, 'positive definite'),
+    ({'w_max': 0.0}, 'rotor.w_max'),
+    ({'w_min': 1600.0}, 'rotor.w_max: expected above rotor.w_min'),
+    ({'w_max': 400.0}, 'cannot hold hover'),
+    ({'motor_time_constant': -0.01}, 'model.motor_time_constant'),
+    ({'geometry': 'h'}, 'airframe.geometry'),
+])
+def test_non_physical_airframes_fail_with_the_field_named(change, match):
+    with pytest.raises(ParameterError, match=match):
+        Airframe(**{**HUMMINGBIRD, **change})
