@@ -3,13 +3,15 @@
 /**:
   ros__parameters:
     sample_period: 0.01
-    model: {arm_length: 0.2, ixx: 0.03, iyy: 0.03, izz: 0.04, drag_coefficient: 0.4}
+    model: {arm_length: 0.2, ixx: 0.03, iyy: 0.03, izz: 0.04, drag_coefficient: 0.4,
+      motor_time_constant: 0.0}
     a1: [-0.7, -0.7, -0.7]
     zeta: [-0.7, -0.7, -0.7]
     rho: 0.1
     rho2: 0.1
     use_observer: true
     discretization: zoh
+    lag_compensation: 1.0
     command_limit: [0.0, 0.0, 0.0]
     autostart: true
     state_timeout: 0.05

@@ -11,7 +11,9 @@ import json
 import os
 import sys
 
+from .core.controller import DISCRETIZATIONS
 from .core.exceptions import DtdoError
+from .params.table import PLANTS
 
 EXIT_USAGE = 2
 EXIT_DIVERGED = 3
@@ -39,7 +41,7 @@ def _scenario_from_args(args):
         overrides['use_observer'] = False
     if getattr(args, 'duration', None) is not None:
         overrides['duration'] = args.duration
-    return sc.load(args.scenario, overrides)
+    return sc.load(args.scenario, overrides, getattr(args, 'airframe', None))
 
 
 def cmd_sim(args):
@@ -234,8 +236,10 @@ def build_parser():
     def scenario_args(sp):
         sp.add_argument('--scenario', default='paper',
                         help='shipped scenario name or YAML path (default: paper)')
-        sp.add_argument('--plant', choices=('euler', 'continuous'))
-        sp.add_argument('--discretization', choices=('euler', 'zoh'))
+        sp.add_argument('--airframe', help='shipped airframe name (config/airframes) or YAML '
+                        'path: its values replace the scenario\'s')
+        sp.add_argument('--plant', choices=PLANTS)
+        sp.add_argument('--discretization', choices=DISCRETIZATIONS)
         sp.add_argument('--no-observer', action='store_true',
                         help="the paper's comparison run (D_hat = 0)")
         sp.add_argument('--set', action='append', metavar='NAME=VALUE', default=[],

@@ -8,7 +8,8 @@ import pytest
 from dtdo_attitude.core.euler import body_to_euler_rates, euler_rates_to_body
 from dtdo_attitude.core.exceptions import ParameterError
 from dtdo_attitude.core.model import QuadModel
-from dtdo_attitude.sim.rigid_body import GRAVITY, Airframe, RigidBodyPlant, RotorFault
+from dtdo_attitude.core.airframe import GRAVITY, Airframe
+from dtdo_attitude.sim.rigid_body import RigidBodyPlant, RotorFault
 
 # RotorPy's hummingbird_params (mass, inertia, arm, k_eta, k_m, tau_m, speed limits).
 HUMMINGBIRD = dict(mass=0.5, inertia=(3.65e-3, 3.68e-3, 7.03e-3, 0.0, 0.0, 0.0),

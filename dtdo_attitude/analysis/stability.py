@@ -19,7 +19,7 @@ of :math:`\ddot x = \beta U` (:func:`scipy.signal.cont2discrete`).
 """
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from scipy.signal import cont2discrete
@@ -63,40 +63,56 @@ def _controller_rows(model, gains, axis):
     """
     Read the linear law of one axis off the real controller.
 
-    Returns (row of U, rows of M1', M2') over (x1, x2, M1, M2).
+    Returns the rows of (U, M1', M2', x3_hat') over (x1, x2, M1, M2, x3_hat);
+    the actuator estimate x3_hat exists only with a model motor lag.
     """
-    ctrl = DtdoController(model, gains)
-    rows_u, rows_m1, rows_m2 = [], [], []
-    for i in range(4):
-        e = [0.0, 0.0, 0.0, 0.0]
+    # Linear: probe without the saturation (unit states would hit a small command limit).
+    ctrl = DtdoController(model, replace(gains, command_limit=ZERO3))
+    lag = model.motor_time_constant > 0.0
+    n_in = 5 if lag else 4
+    rows = [[], [], [], []]
+    for i in range(n_in):
+        e = [0.0] * n_in
         e[i] = 1.0
-        vec = [ZERO3] * 4
-        for n in range(4):
+        vec = []
+        for k in range(n_in):
             v = [0.0, 0.0, 0.0]
-            v[axis] = e[n]
-            vec[n] = tuple(v)
+            v[axis] = e[k]
+            vec.append(tuple(v))
+        ctrl.reset()
         ctrl.observer.memory = (vec[2], vec[3])
+        if lag:
+            ctrl.actuator_state = vec[4]
         u = ctrl.update(AttitudeState(vec[0], vec[1]), _HOLD0)
         m1, m2 = ctrl.observer.memory
-        rows_u.append(u[axis])
-        rows_m1.append(m1[axis])
-        rows_m2.append(m2[axis])
-    return np.array(rows_u), np.array(rows_m1), np.array(rows_m2)
+        for row, value in zip(rows, (u[axis], m1[axis], m2[axis], ctrl.actuator_state[axis])):
+            row.append(value)
+    return [np.array(r) for r in rows], lag
 
 
-def _plant_split(t0, beta, fraction, sampling):
-    """Return (Phi, G_new, G_old) for one period with the input switching at f*T0."""
-    if sampling == 'euler':
+def _plant_split(t0, beta, fraction, sampling, tau=0.0):
+    """
+    Return (Phi, G_new, G_old) for one period with the input switching at f*T0.
+
+    The plant is the double integrator x1' = x2, x2' = beta u, or with a
+    motor lag ``tau`` > 0 the chain x2' = beta x3, x3' = (u - x3)/tau.
+    """
+    if sampling == 'euler' and tau == 0.0:
         phi = np.array([[1.0, t0], [0.0, 1.0]])
         return (phi, np.array([0.0, t0 * beta * (1.0 - fraction)]),
                 np.array([0.0, t0 * beta * fraction]))
-    a = np.array([[0.0, 1.0], [0.0, 0.0]])
-    b = np.array([[0.0], [beta]])
-    c, d = np.eye(2), np.zeros((2, 1))
+    if tau == 0.0:
+        a = np.array([[0.0, 1.0], [0.0, 0.0]])
+        b = np.array([[0.0], [beta]])
+    else:
+        a = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, beta], [0.0, 0.0, -1.0 / tau]])
+        b = np.array([[0.0], [0.0], [1.0 / tau]])
+    size = a.shape[0]
+    c, d = np.eye(size), np.zeros((size, 1))
 
     def zoh(dt):
         if dt <= 0.0:
-            return np.eye(2), np.zeros(2)
+            return np.eye(size), np.zeros(size)
         phi, gam, *_ = cont2discrete((a, b, c, d), dt, method='zoh')
         return phi, gam.ravel()
 
@@ -105,9 +121,54 @@ def _plant_split(t0, beta, fraction, sampling):
     return phi_new @ phi_old, g_new, phi_new @ g_old
 
 
+def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_scale,
+              plant_motor_time_constant):
+    """Return the closed-loop matrix and the plant's own transition (for the noise input)."""
+    choice('plant_sampling', plant_sampling, PLANT_SAMPLINGS)
+    delay = positive('input_delay', delay_fraction, allow_zero=True)
+    scale = positive('plant_inertia_scale', plant_inertia_scale)
+    tau = model.motor_time_constant if plant_motor_time_constant is None else \
+        positive('plant_motor_time_constant', plant_motor_time_constant, allow_zero=True)
+    t0 = model.sample_period
+    d = int(math.floor(delay + 1e-12))
+    frac = max(0.0, delay - d)
+    (ku, km1, km2, kx3), lag = _controller_rows(model, gains, axis)
+    phi, g_new, g_old = _plant_split(t0, model.beta[axis] / scale, frac, plant_sampling, tau)
+    npl = phi.shape[0]                       # plant states: x1, x2 (and x3 with a lag)
+    i_m1, i_m2 = npl, npl + 1
+    i_x3 = npl + 2 if lag else None
+    i_buf = npl + 2 + (1 if lag else 0)
+    nb = d + 1
+    n = i_buf + nb
+
+    def row(k):
+        # A controller row over (x1, x2, M1, M2[, x3_hat]) as a row over the full state.
+        out = np.zeros(n)
+        out[0], out[1], out[i_m1], out[i_m2] = k[0], k[1], k[2], k[3]
+        if lag:
+            out[i_x3] = k[4]
+        return out
+
+    m = np.zeros((n, n))
+    u_row = row(ku)
+    # Input acting now: u(k-d) (new part) and u(k-d-1) (old part); the buffer holds u(k-1..).
+    new_row = u_row if d == 0 else np.eye(n)[i_buf + d - 1]
+    old_row = np.eye(n)[i_buf + d]
+    m[0:npl, 0:npl] = phi
+    m[0:npl, :] += np.outer(g_new, new_row) + np.outer(g_old, old_row)
+    m[i_m1] = row(km1)
+    m[i_m2] = row(km2)
+    if lag:
+        m[i_x3] = row(kx3)
+    m[i_buf] = u_row
+    for i in range(1, nb):
+        m[i_buf + i, i_buf + i - 1] = 1.0
+    return m, phi
+
+
 def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
                        plant_sampling: str = 'zoh', delay_fraction: float = 0.0,
-                       plant_inertia_scale: float = 1.0):
+                       plant_inertia_scale: float = 1.0, plant_motor_time_constant=None):
     """
     Return the per-axis closed-loop transition matrix.
 
@@ -123,33 +184,12 @@ def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
         Input delay in units of T0 (>= 0).
     plant_inertia_scale : float
         True inertia / model inertia (1 = no mismatch).
+    plant_motor_time_constant : float, optional
+        The true actuator lag (s); default the model's ``motor_time_constant``.
 
     """
-    choice('plant_sampling', plant_sampling, PLANT_SAMPLINGS)
-    delay = positive('input_delay', delay_fraction, allow_zero=True)
-    scale = positive('plant_inertia_scale', plant_inertia_scale)
-    t0 = model.sample_period
-    d = int(math.floor(delay + 1e-12))
-    frac = max(0.0, delay - d)
-    nb = d + 1
-    n = 4 + nb
-    ku, km1, km2 = _controller_rows(model, gains, axis)
-    phi, g_new, g_old = _plant_split(t0, model.beta[axis] / scale, frac, plant_sampling)
-    m = np.zeros((n, n))
-    # Command computed at k: u = ku . (x1, x2, M1, M2); buffer holds u(k-1..k-nb).
-    u_row = np.zeros(n)
-    u_row[:4] = ku
-    # Input acting now: u(k-d) (new part) and u(k-d-1) (old part).
-    new_row = u_row if d == 0 else np.eye(n)[4 + d - 1]
-    old_row = np.eye(n)[4 + d]
-    m[0:2, 0:2] = phi
-    m[0:2, :] += np.outer(g_new, new_row) + np.outer(g_old, old_row)
-    m[2, :4] = km1
-    m[3, :4] = km2
-    m[4, :] = u_row
-    for i in range(1, nb):
-        m[4 + i, 4 + i - 1] = 1.0
-    return m
+    return _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_scale,
+                     plant_motor_time_constant)[0]
 
 
 def _measurement_input(model, gains, axis, plant_sampling, delay_fraction, scale):
@@ -160,12 +200,9 @@ def _measurement_input(model, gains, axis, plant_sampling, delay_fraction, scale
     does with the measured x1, x2; noise on the measurement excites the second
     part only.
     """
-    m = closed_loop_matrix(model, gains, axis, plant_sampling, delay_fraction, scale)
-    frac = delay_fraction - math.floor(delay_fraction + 1e-12)
-    phi = _plant_split(model.sample_period, model.beta[axis] / scale, max(frac, 0.0),
-                       plant_sampling)[0]
+    m, phi = _assemble(model, gains, axis, plant_sampling, delay_fraction, scale, None)
     b = m[:, 0:2].copy()
-    b[0:2, :] -= phi
+    b[0:phi.shape[0], :] -= phi[:, 0:2]
     return m, b
 
 
@@ -195,11 +232,13 @@ def noise_gain(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
 
 
 def analyze(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
-            delay_fraction: float = 0.0, plant_inertia_scale: float = 1.0) -> StabilityReport:
+            delay_fraction: float = 0.0, plant_inertia_scale: float = 1.0,
+            plant_motor_time_constant=None) -> StabilityReport:
     """Return the spectral radius of the closed loop, per axis and overall."""
     radii = tuple(float(np.max(np.abs(np.linalg.eigvals(
         closed_loop_matrix(model, gains, j, plant_sampling, delay_fraction,
-                           plant_inertia_scale))))) for j in range(3))
+                           plant_inertia_scale, plant_motor_time_constant)))))
+                  for j in range(3))
     return StabilityReport(max(radii), radii, float(delay_fraction))
 
 
@@ -227,3 +266,42 @@ def delay_margin(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh'
             return 0.5 * (lo + hi)
         lo = float(f)
     return math.inf
+
+
+def lag_ratio_margin(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
+                     delay_fraction: float = 0.0, span: float = 20.0, resolution: float = 1e-3):
+    """
+    Return ``(low, high)``: the range of true/model motor time constant that stays stable.
+
+    The ratio is scanned from 1 down to ``1/span`` and up to ``span`` (log steps,
+    then bisection to ``resolution`` in log ratio). ``(nan, nan)`` without a
+    model lag or if the matched loop is unstable; a bound that is never
+    reached is returned as 0 or ``inf``.
+    """
+    tau = model.motor_time_constant
+    if tau == 0.0:
+        return math.nan, math.nan
+
+    def stable(r):
+        return analyze(model, gains, plant_sampling, delay_fraction,
+                       plant_motor_time_constant=tau * r).spectral_radius < 1.0
+
+    if not stable(1.0):
+        return math.nan, math.nan
+    out = []
+    for direction in (-1.0, 1.0):
+        lo, edge = 0.0, None
+        for x in np.linspace(0.05, math.log(span), 40):
+            if not stable(math.exp(direction * x)):
+                edge = x
+                break
+            lo = x
+        if edge is None:
+            out.append(0.0 if direction < 0 else math.inf)
+            continue
+        hi = edge
+        while hi - lo > resolution:
+            mid = 0.5 * (lo + hi)
+            lo, hi = (lo, mid) if not stable(math.exp(direction * mid)) else (mid, hi)
+        out.append(math.exp(direction * 0.5 * (lo + hi)))
+    return out[0], out[1]

@@ -18,6 +18,21 @@ paper's Euler model the closed-loop errors obey
 :math:`e_2(k+1) = -\zeta e_2 + \tilde D_2 - \tilde\chi`: poles at
 :math:`-a_{1j}` and :math:`-\zeta_j`.
 
+Actuator lag
+------------
+With ``model.motor_time_constant`` :math:`\tau_m > 0` the input the vehicle
+feels lags the command: :math:`x_3(k+1) = a x_3(k) + (1 - a) U_c(k)`, and over
+the period it averages :math:`\bar U(k) = (1 - \gamma) U_c(k) + \gamma
+x_3(k)` (:attr:`QuadModel.actuator_lag`). The law above computes the
+period-average input :math:`\bar U` it needs; a third step inverts the lag,
+
+.. math:: U_c(k) = \big(\bar U(k) - \gamma \hat x_3(k)\big) / (1 - \gamma),
+
+with :math:`\hat x_3` propagated from the commands actually applied (an Imu
+does not measure it), and the observer is fed the period-average input
+:math:`\bar U` that the applied command produces. At :math:`\tau_m = 0`,
+:math:`a = \gamma = 0` and this is the paper's law exactly.
+
 Discretizations
 ---------------
 ``euler``
@@ -42,7 +57,7 @@ from dataclasses import dataclass, field
 from typing import Protocol
 
 from . import defaults as D
-from .exceptions import StateError
+from .exceptions import ParameterError, StateError
 from .model import QuadModel
 from .observer import DisturbanceObserver
 from .types import ZERO3, AttitudeState, ReferencePreview
@@ -73,6 +88,11 @@ class DtdoGains:
         ``euler`` (paper) or ``zoh``.
     command_limit : tuple of float
         Per-axis saturation of U (control units); 0 means no limit.
+    lag_compensation : float
+        Fraction in (0, 1] of ``model.motor_time_constant`` the third step
+        inverts (1 = exact inversion). Less than 1 trades matched-model
+        tracking for robustness to an over-estimated lag: the stability
+        analysis picks it (README, "Flying real airframes").
 
     """
 
@@ -83,6 +103,7 @@ class DtdoGains:
     use_observer: bool = True
     discretization: str = D.DISCRETIZATION
     command_limit: tuple = ZERO3
+    lag_compensation: float = D.LAG_COMPENSATION
 
     def __post_init__(self):
         object.__setattr__(self, 'a1', vector_in('a1', self.a1, -1.0, 1.0))
@@ -93,6 +114,10 @@ class DtdoGains:
         choice('discretization', self.discretization, DISCRETIZATIONS)
         object.__setattr__(self, 'command_limit',
                            positive_vector('command_limit', self.command_limit, allow_zero=True))
+        kappa = positive('lag_compensation', self.lag_compensation)
+        if kappa > 1.0:
+            raise ParameterError(f'lag_compensation: expected a fraction in (0, 1], got {kappa!r}')
+        object.__setattr__(self, 'lag_compensation', kappa)
 
 
 @dataclass(frozen=True)
@@ -156,16 +181,19 @@ class DtdoController:
 
     def __post_init__(self):
         self.observer = DisturbanceObserver(self.model, self.gains.rho, self.gains.rho2)
-        self.status = ControllerStatus()
+        self._lag, self._gamma = self.model.actuator_lag(self.gains.lag_compensation)
+        self.reset()
 
     def reset(self):
-        """Reset the observer memory."""
+        """Reset the observer memory and the actuator-state estimate (zero input)."""
         self.observer.reset()
+        self.actuator_state = ZERO3
         self.status = ControllerStatus()
 
     def set_gains(self, gains: DtdoGains):
         """Swap gains on the fly; the observer memory is kept (rho cancels)."""
         self.gains = gains
+        self._lag, self._gamma = self.model.actuator_lag(gains.lag_compensation)
         self.observer.rho = gains.rho
         self.observer.rho2 = gains.rho2
 
@@ -187,6 +215,7 @@ class DtdoController:
                                  f'got attitude={list(x1)}, rates={list(x2)}, '
                                  f'reference={[list(r) for r in ref]}')
         g = self.gains
+        gamma, x3 = self._gamma, self.actuator_state
         t0 = self.model.sample_period
         beta = self.model.beta
         c = 0.5 * t0 if g.discretization == 'zoh' else 0.0
@@ -207,6 +236,8 @@ class DtdoController:
             chi = -(zp + d1[j] - zd2 + a * (zp - zd1)) / t0       # chi(k) = v1_hat(k+1)
             e2 = x2[j] - v1                                       # e2(k)
             u = -(t0 * f[j] + x2[j] + d2[j] - chi + zeta * e2) / (t0 * beta[j])  # U_j(k)
+            if gamma:  # invert the actuator lag: the period average becomes u
+                u = (u - gamma * x3[j]) / (1.0 - gamma)
             lim = g.command_limit[j]
             ua = min(max(u, -lim), lim) if lim > 0.0 else u
             e1s.append(e1)
@@ -217,8 +248,14 @@ class DtdoController:
             out.append(ua)
             sat.append(ua != u)
         command = tuple(out)
-        # eta_hat(k+1) from the command actually applied (after saturation).
-        self.observer.advance(z, x2, command, f)
+        if gamma:
+            felt = tuple((1.0 - gamma) * out[j] + gamma * x3[j] for j in range(3))
+            lag = self._lag
+            self.actuator_state = tuple(lag * x3[j] + (1.0 - lag) * out[j] for j in range(3))
+        else:
+            felt = command
+        # eta_hat(k+1) from the input the applied command produces (after saturation).
+        self.observer.advance(z, x2, felt, f)
         self.status = ControllerStatus(
             tracking_error=tuple(x1[j] - ref[0][j] for j in range(3)),
             e1=tuple(e1s), e2=tuple(e2s), v1=tuple(v1s), chi=tuple(chis),

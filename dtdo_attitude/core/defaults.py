@@ -21,6 +21,7 @@ IYY = 0.03
 IZZ = 0.04
 DRAG_COEFFICIENT = 0.4      # Kd (N m)
 SAMPLE_PERIOD = 0.01        # T0 (s)
+MOTOR_TIME_CONSTANT = 0.0   # s: the paper's actuators act instantly
 
 # Table 4: the law and the observer.
 A1 = (0.02, 0.02, 0.02)
@@ -28,6 +29,7 @@ ZETA = (0.2, 0.2, 0.2)
 RHO = 0.1
 RHO2 = 0.1
 DISCRETIZATION = 'euler'
+LAG_COMPENSATION = 1.0      # fraction of model.motor_time_constant the law inverts
 
 # Table 4: the scenario.
 DURATION = 30.0                                  # s

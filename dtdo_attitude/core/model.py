@@ -22,6 +22,7 @@ continuous model and the Euler discrete model
 
 """
 
+import math
 from dataclasses import dataclass, field
 
 from . import defaults as D
@@ -54,6 +55,8 @@ class QuadModel:
         K_d (N·m); maps PWM to yaw moment, not used by the attitude dynamics.
     sample_period : float
         T_0, the control sampling period (s).
+    motor_time_constant : float
+        First-order lag of the actuators (s), 0 for the paper's instant ones.
 
     """
 
@@ -63,6 +66,7 @@ class QuadModel:
     izz: float = D.IZZ
     drag_coefficient: float = D.DRAG_COEFFICIENT
     sample_period: float = D.SAMPLE_PERIOD
+    motor_time_constant: float = D.MOTOR_TIME_CONSTANT
     alpha: tuple = field(init=False, repr=False, compare=False)
     beta: tuple = field(init=False, repr=False, compare=False)
 
@@ -70,6 +74,8 @@ class QuadModel:
         for name in ('arm_length', 'ixx', 'iyy', 'izz', 'drag_coefficient', 'sample_period'):
             object.__setattr__(self, name, positive(f'model.{name}' if name != 'sample_period'
                                                     else 'sample_period', getattr(self, name)))
+        object.__setattr__(self, 'motor_time_constant', positive(
+            'model.motor_time_constant', self.motor_time_constant, allow_zero=True))
         ixx, iyy, izz = self.ixx, self.iyy, self.izz
         # alpha and beta, paper eq. after the continuous model.
         object.__setattr__(self, 'alpha', ((iyy - izz) / ixx, (izz - ixx) / iyy,
@@ -80,6 +86,22 @@ class QuadModel:
     def coupling(self, x2):
         r"""Return :math:`F(X_2) = (\alpha_1 x_4 x_6, \alpha_2 x_2 x_6, \alpha_3 x_2 x_4)`."""
         return coupling_terms(self.alpha, *x2)
+
+    def actuator_lag(self, fraction=1.0):
+        r"""
+        Return :math:`(a, \gamma)` of an actuator lag of ``fraction`` x the model's, over one period.
+
+        With the command U held over a period, the actuator state (the input
+        the vehicle feels, control units) moves as :math:`x_3(k+1) = a x_3(k)
+        + (1 - a) U(k)`, :math:`a = e^{-T_0/\tau_m}`, and its average over the
+        period is :math:`(1 - \gamma) U(k) + \gamma x_3(k)` with
+        :math:`\gamma = \tau_m (1 - a)/T_0`. Both are 0 for instant actuators.
+        """
+        tau = self.motor_time_constant * fraction
+        if tau == 0.0:
+            return 0.0, 0.0
+        a = math.exp(-self.sample_period / tau)
+        return a, tau * (1.0 - a) / self.sample_period
 
     def torque(self, u):
         """Return the body torque in N·m of a command in control units: l·U1, l·U2, U3."""
@@ -122,4 +144,4 @@ class QuadModel:
         """Return a copy whose three inertias are multiplied by ``inertia_scale``."""
         s = positive('inertia_scale', inertia_scale)
         return QuadModel(self.arm_length, self.ixx * s, self.iyy * s, self.izz * s,
-                         self.drag_coefficient, self.sample_period)
+                         self.drag_coefficient, self.sample_period, self.motor_time_constant)

@@ -11,11 +11,12 @@ import os
 import sys
 from dataclasses import dataclass
 
+from ..core.airframe import Airframe
 from ..core.controller import DtdoGains
-from ..core.exceptions import ScenarioError
+from ..core.exceptions import DtdoError, ScenarioError
 from ..core.model import QuadModel
 from ..core.types import AttitudeState
-from .table import flatten, resolve
+from .table import ALL_PARAMETERS, flatten, resolve
 
 
 def config_dir():
@@ -101,6 +102,7 @@ class ReferenceSpec:
     rate: float
     frequency: float
     start: float
+    frequencies: tuple
 
 
 @dataclass(frozen=True)
@@ -128,6 +130,13 @@ class Scenario:
     noise_angle_std, noise_rate_std : float
         Measurement noise (rad, rad/s), counter-based, keyed by ``seed``.
     initial : AttitudeState
+    airframe : Airframe or None
+        The rigid-body vehicle (``plant: rigid_body``): the model's inertia and
+        arm plus the ``airframe.*`` and ``rotor.*`` values.
+    rotor_loss : tuple of 4 float
+        Lost thrust fraction per rotor from the fault onset (rigid body).
+    motor_time_constant_scale : float
+        True motor time constant / the model's (rigid body).
 
     """
 
@@ -146,6 +155,9 @@ class Scenario:
     noise_rate_std: float
     seed: int
     initial: AttitudeState
+    airframe: object = None
+    rotor_loss: tuple = (0.0, 0.0, 0.0, 0.0)
+    motor_time_constant_scale: float = 1.0
 
     @property
     def fault_time(self):
@@ -157,10 +169,10 @@ def build_core(values):
     """Return ``(QuadModel, DtdoGains)`` from flat controller parameter values."""
     model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
                       values['model.izz'], values['model.drag_coefficient'],
-                      values['sample_period'])
+                      values['sample_period'], values['model.motor_time_constant'])
     gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
                       values['use_observer'], values['discretization'],
-                      values['command_limit'])
+                      values['command_limit'], values['lag_compensation'])
     return model, gains
 
 
@@ -171,7 +183,13 @@ def from_values(values, name='custom'):
     if v['plant'] == 'euler' and v['input_delay'] > 0.0:
         raise ScenarioError(f'input_delay: the euler plant has no sub-sample time, got '
                             f'{v["input_delay"]!r} (use plant=continuous)')
-    fault = FaultSpec(v['fault.type'], v['fault.magnitude'], v['fault.axes'],
+    magnitude = v['fault.magnitude']
+    if v['fault.relative']:
+        if not all(v['command_limit']):
+            raise ScenarioError('fault.relative: needs a command_limit on every axis, got '
+                                f'{list(v["command_limit"])}')
+        magnitude = tuple(m * c for m, c in zip(magnitude, v['command_limit']))
+    fault = FaultSpec(v['fault.type'], magnitude, v['fault.axes'],
                       v['fault.onset_time'], v['fault.time_constant'])
     fractions = all(0.0 <= m <= 1.0 for m in fault.magnitude)
     if fault.type == 'loss_of_effectiveness' and not fractions:
@@ -182,11 +200,25 @@ def from_values(values, name='custom'):
                                   v['disturbance.omegas'], v['disturbance.step'])
     reference = ReferenceSpec(v['reference.type'], v['reference.amplitude'],
                               v['reference.rate'], v['reference.frequency'],
-                              v['reference.start'])
+                              v['reference.start'], v['reference.frequencies'])
+    airframe = airframe_of(v, model) if v['plant'] == 'rigid_body' else None
     return Scenario(name, model, gains, v['plant'], v['duration'], v['integration_step'],
                     v['input_delay'], v['plant.inertia_scale'], reference, disturbance, fault,
                     v['noise.angle_std'], v['noise.rate_std'], v['seed'],
-                    AttitudeState.checked(v['initial.attitude'], v['initial.rates']))
+                    AttitudeState.checked(v['initial.attitude'], v['initial.rates']),
+                    airframe, v['rotor_fault.loss'], v['plant.motor_time_constant_scale'])
+
+
+def airframe_of(values, model):
+    """Return the rigid-body :class:`Airframe` of resolved values (the true vehicle)."""
+    s = values['plant.inertia_scale']
+    return Airframe(values['airframe.mass'],
+                    (s * model.ixx, s * model.iyy, s * model.izz, s * values['airframe.ixy'],
+                     s * values['airframe.ixz'], s * values['airframe.iyz']),
+                    model.arm_length, values['airframe.geometry'], values['rotor.k_f'],
+                    values['rotor.k_m'], values['rotor.w_min'], values['rotor.w_max'],
+                    model.motor_time_constant * values['plant.motor_time_constant_scale'],
+                    tuple(int(round(d)) for d in values['rotor.directions']))
 
 
 def scenario_names():
@@ -216,9 +248,68 @@ def load_values(name_or_path):
     return flatten(tree)
 
 
-def load(name_or_path, overrides=None):
-    """Return the scenario from a file (or shipped name) with overrides applied."""
+def load(name_or_path, overrides=None, airframe=None):
+    """
+    Return the scenario from a file (or shipped name), on ``airframe``, with overrides applied.
+
+    The airframe's values replace the scenario's; ``overrides`` (``--set``) come last.
+    """
     values = load_values(name_or_path)
+    if airframe is not None:
+        values.update(load_airframe(airframe))
     values.update(overrides or {})
     stem = os.path.splitext(os.path.basename(name_or_path))[0]
     return from_values(values, stem)
+
+
+AIRFRAME_REQUIRED = ('sample_period', 'model.arm_length', 'model.ixx', 'model.iyy', 'model.izz',
+                     'model.motor_time_constant')
+RIGID_BODY_REQUIRED = ('airframe.mass', 'rotor.k_f', 'rotor.k_m', 'rotor.w_min', 'rotor.w_max',
+                       'command_limit')
+
+
+def airframe_names():
+    """Names of the airframe files shipped with the package."""
+    folder = os.path.join(config_dir(), 'airframes')
+    return sorted(f[:-5] for f in os.listdir(folder) if f.endswith('.yaml'))
+
+
+def load_airframe(name_or_path):
+    """
+    Read ``config/airframes/<name>.yaml`` (``/**: ros__parameters:`` form) into flat values.
+
+    Raises ScenarioError naming the field for a missing or non-physical value
+    (a negative inertia, ``w_max <= w_min``, a negative time constant, ...).
+    """
+    import yaml
+
+    path = name_or_path
+    if not os.path.isfile(path):
+        path = os.path.join(config_dir(), 'airframes', f'{name_or_path}.yaml')
+    if not os.path.isfile(path):
+        raise ScenarioError(f'airframe: no file or shipped airframe named {name_or_path!r} '
+                            f'(shipped: {", ".join(airframe_names())})')
+    try:
+        with open(path, encoding='utf-8') as fh:
+            tree = yaml.safe_load(fh) or {}
+        params = tree['/**']['ros__parameters']
+    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+        raise ScenarioError(f'airframe {path}: expected a "/**: ros__parameters:" mapping '
+                            f'({exc})') from None
+    values = flatten(params)
+    unknown = sorted(set(values) - set(ALL_PARAMETERS))
+    if unknown:
+        raise ScenarioError(f'airframe {path}: unknown parameter {unknown[0]!r}')
+    required = AIRFRAME_REQUIRED + (RIGID_BODY_REQUIRED if values.get('plant') == 'rigid_body'
+                                    else ())
+    missing = [k for k in required if k not in values]
+    if missing:
+        raise ScenarioError(f'airframe {path}: missing {", ".join(missing)}')
+    resolved = resolve(values)
+    model, _ = build_core(resolved)
+    if resolved['plant'] == 'rigid_body':
+        try:
+            airframe_of(resolved, model)
+        except DtdoError as exc:
+            raise ScenarioError(f'airframe {path}: {exc}') from None
+    return values

@@ -112,8 +112,8 @@ class ParamSpec:
         return number
 
 
-PLANTS = ('euler', 'continuous')
-REFERENCE_TYPES = ('erf', 'step', 'sine', 'hold')
+PLANTS = ('euler', 'continuous', 'rigid_body')
+REFERENCE_TYPES = ('erf', 'step', 'sine', 'hold', 'wave')
 FAULT_TYPES = ('none', 'additive', 'loss_of_effectiveness', 'stuck')
 CONTROLLER_PARAMETERS = (
     ParamSpec('sample_period', 'float', D.SAMPLE_PERIOD, 'T0, control sampling period (s)',
@@ -124,6 +124,8 @@ CONTROLLER_PARAMETERS = (
     ParamSpec('model.izz', 'float', D.IZZ, 'Izz, yaw inertia (kg m^2)', 1e-6, 100.0),
     ParamSpec('model.drag_coefficient', 'float', D.DRAG_COEFFICIENT, 'Kd, drag coefficient (N m)',
               1e-6, 100.0),
+    ParamSpec('model.motor_time_constant', 'float', D.MOTOR_TIME_CONSTANT,
+              'first-order actuator lag the law and observer model (s); 0 = instant', 0.0, 1.0),
     ParamSpec('a1', 'float[3]', D.A1,
               'A1 diagonal; e1 pole at -a1 per axis (roll, pitch, yaw)', -1.0, 1.0,
               open_range=True),
@@ -134,14 +136,16 @@ CONTROLLER_PARAMETERS = (
     ParamSpec('use_observer', 'bool', True, 'feed the DTDO estimates to the law'),
     ParamSpec('discretization', 'str', D.DISCRETIZATION,
               'euler (paper) or zoh (exact for sampled plant)', choices=DISCRETIZATIONS),
+    ParamSpec('lag_compensation', 'float', D.LAG_COMPENSATION,
+              'fraction of model.motor_time_constant the law inverts (1 = exact)', 1e-3, 1.0),
     ParamSpec('command_limit', 'float[3]', (0.0, 0.0, 0.0),
               'per-axis |U| limit (control units: N roll/pitch, N m yaw); 0 = none', 0.0, 1e9),
 )
 
 SCENARIO_PARAMETERS = (
     ParamSpec('duration', 'float', D.DURATION, 'simulated time (s)', 0.0, 1e6),
-    ParamSpec('plant', 'str', 'euler', 'euler (the paper model) or continuous (RK4, ZOH input)',
-              choices=PLANTS),
+    ParamSpec('plant', 'str', 'euler', 'euler (the paper model), continuous (RK4, ZOH input) or '
+              'rigid_body (quaternion, body rates, lagging rotors, mixer)', choices=PLANTS),
     ParamSpec('integration_step', 'float', D.INTEGRATION_STEP,
               'largest RK4 step of the continuous plant (s)',
               1e-6, 1.0),
@@ -157,6 +161,8 @@ SCENARIO_PARAMETERS = (
               1e-6, 1e3),
     ParamSpec('reference.frequency', 'float', 0.5, 'sine frequency (Hz)', 1e-6, 1e3),
     ParamSpec('reference.start', 'float', 0.0, 'step time (s)', 0.0, 1e6),
+    ParamSpec('reference.frequencies', 'float[2]', (0.5, 0.35),
+              'wave: roll and pitch frequencies of the (1 - cos) waves (Hz)', 1e-6, 1e3),
     ParamSpec('disturbance.enabled', 'bool', True, 'apply the sinusoidal d1/d2'),
     ParamSpec('disturbance.d1', 'bool', True, 'apply d1 (on the angle rates)'),
     ParamSpec('disturbance.d2', 'bool', True, 'apply d2 (on the angular accelerations)'),
@@ -173,12 +179,33 @@ SCENARIO_PARAMETERS = (
     ParamSpec('fault.axes', 'bool[3]', (True, True, True), 'axes the fault acts on'),
     ParamSpec('fault.onset_time', 'float', D.FAULT_ONSET, 'fault onset (s); negative = never',
               -1e6, 1e6),
+    ParamSpec('fault.relative', 'bool', False,
+              'fault.magnitude is a fraction of command_limit (additive faults)'),
     ParamSpec('fault.time_constant', 'float', D.FAULT_TIME_CONSTANT,
               'first-order time constant (s); 0 = step',
               0.0, 1e6),
     ParamSpec('noise.angle_std', 'float', 0.0, 'attitude measurement noise std (rad)', 0.0, 10.0),
     ParamSpec('noise.rate_std', 'float', 0.0, 'rate measurement noise std (rad/s)', 0.0, 100.0),
     ParamSpec('seed', 'int', 0, 'random seed of the sensor noise', 0, 2 ** 32 - 1),
+    ParamSpec('airframe.mass', 'float', 1.0, 'rigid_body: vehicle mass (kg)', 1e-4, 1e4),
+    ParamSpec('airframe.geometry', 'str', 'x', 'rigid_body: rotor layout', choices=('x', '+')),
+    ParamSpec('airframe.ixy', 'float', 0.0, 'rigid_body: product of inertia (kg m^2)', -100., 100.),
+    ParamSpec('airframe.ixz', 'float', 0.0, 'rigid_body: product of inertia (kg m^2)', -100., 100.),
+    ParamSpec('airframe.iyz', 'float', 0.0, 'rigid_body: product of inertia (kg m^2)', -100., 100.),
+    ParamSpec('rotor.k_f', 'float', 5e-6, 'rigid_body: thrust coefficient (N/(rad/s)^2)',
+              1e-12, 1.0),
+    ParamSpec('rotor.k_m', 'float', 1e-7, 'rigid_body: drag-moment coefficient (N m/(rad/s)^2)',
+              1e-14, 1.0),
+    ParamSpec('rotor.w_min', 'float', 0.0, 'rigid_body: rotor speed floor (rad/s)', 0.0, 1e5),
+    ParamSpec('rotor.w_max', 'float', 1000.0, 'rigid_body: rotor speed ceiling (rad/s)',
+              0.0, 1e5),
+    ParamSpec('rotor.directions', 'float[4]', (1.0, -1.0, 1.0, -1.0),
+              'rigid_body: spin direction of each rotor (+1/-1, sign of its drag moment on +z)',
+              -1.0, 1.0),
+    ParamSpec('plant.motor_time_constant_scale', 'float', 1.0,
+              'rigid_body: true motor time constant / model.motor_time_constant', 0.0, 1e6),
+    ParamSpec('rotor_fault.loss', 'float[4]', (0.0, 0.0, 0.0, 0.0),
+              'rigid_body: lost thrust fraction per rotor from fault.onset_time', 0.0, 1.0),
     ParamSpec('initial.attitude', 'float[3]', (0.0, 0.0, 0.0), 'initial attitude (rad)',
               -100.0, 100.0),
     ParamSpec('initial.rates', 'float[3]', (0.0, 0.0, 0.0), 'initial rates (rad/s)',

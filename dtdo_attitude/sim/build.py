@@ -13,11 +13,13 @@ from .faults import AdditiveFault, LossOfEffectiveness, NoFault, StuckActuator
 from .noise import SensorNoise
 from .plants import ContinuousPlant, EulerPlant
 from .references import make_reference
+from .rigid_body import RigidBodyPlant, RotorFault
 
 
 def reference(spec):
     """Return the reference trajectory of a :class:`ReferenceSpec`."""
-    return make_reference(spec.type, spec.amplitude, spec.rate, spec.frequency, spec.start)
+    return make_reference(spec.type, spec.amplitude, spec.rate, spec.frequency, spec.start,
+                          spec.frequencies)
 
 
 def fault(spec, period=None):
@@ -45,6 +47,15 @@ def disturbance(spec, beta, onset=0.0):
 def plant(scenario):
     """Build the one-run plant the scenario names, at its initial state."""
     model, scale = scenario.model, scenario.inertia_scale
+    if scenario.plant == 'rigid_body':
+        loss = scenario.rotor_loss
+        rotor = RotorFault(loss, onset=scenario.fault.onset_time) \
+            if any(loss) and scenario.fault.onset_time >= 0.0 else None
+        out = RigidBodyPlant(model, scenario.airframe, None, fault(scenario.fault), rotor,
+                             scenario.integration_step)
+        out.disturbance = disturbance(scenario.disturbance, out.beta, scenario.fault.onset_time)
+        out.reset(scenario.initial)
+        return out
     if scenario.plant == 'euler':
         out = EulerPlant(model, None, fault(scenario.fault, model.sample_period),
                          inertia_scale=scale)

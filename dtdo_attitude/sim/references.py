@@ -80,6 +80,32 @@ class SineReference:
 
 
 @dataclass(frozen=True)
+class WaveReference:
+    r"""
+    Roll and pitch :math:`\tfrac{a_j}{2}(1 - \cos 2\pi f_j t)`, yaw :math:`a_3\,\mathrm{erf}(c t)`.
+
+    The airframe scenario: smooth waves that start at rest and peak at
+    :math:`a_1, a_2` (rad), and a yaw turn to :math:`a_3`.
+    """
+
+    amplitude: tuple = (0.2, 0.2, 0.5)
+    frequencies: tuple = (0.5, 0.35)
+    rate: float = D.REFERENCE_RATE
+
+    def sample(self, t):
+        """Return ``(angles, rates)`` at ``t``."""
+        out, rates = [], []
+        for a, f in zip(self.amplitude[:2], self.frequencies):
+            w = 2.0 * math.pi * f
+            out.append(0.5 * a * (1.0 - math.cos(w * t)))
+            rates.append(0.5 * a * w * math.sin(w * t))
+        c = self.rate
+        out.append(self.amplitude[2] * math.erf(c * t))
+        rates.append(self.amplitude[2] * 2.0 / math.sqrt(math.pi) * c * math.exp(-(c * t) ** 2))
+        return tuple(out), tuple(rates)
+
+
+@dataclass(frozen=True)
 class HoldReference:
     """A constant attitude."""
 
@@ -91,7 +117,7 @@ class HoldReference:
 
 
 def make_reference(kind='erf', amplitude=D.REFERENCE_AMPLITUDE, rate=D.REFERENCE_RATE,
-                   frequency=0.5, start=0.0):
+                   frequency=0.5, start=0.0, frequencies=(0.5, 0.35)):
     """Build a reference by name (``erf``, ``step``, ``sine``, ``hold``), checking values."""
     choice('reference.type', kind, REFERENCE_TYPES)
     amplitude = finite_vector('reference.amplitude', amplitude)
@@ -99,6 +125,9 @@ def make_reference(kind='erf', amplitude=D.REFERENCE_AMPLITUDE, rate=D.REFERENCE
         return ErfReference(amplitude, positive('reference.rate', rate))
     if kind == 'step':
         return StepReference(amplitude, finite('reference.start', start))
+    if kind == 'wave':
+        return WaveReference(amplitude, finite_vector('reference.frequencies', frequencies, 2),
+                             positive('reference.rate', rate))
     if kind == 'sine':
         return SineReference(amplitude, positive('reference.frequency', frequency))
     return HoldReference(amplitude)
