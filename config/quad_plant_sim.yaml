@@ -2,8 +2,28 @@
 # test/test_config.py checks it against the code). Units in `dtdo params`.
 /**:
   ros__parameters:
+    plant: continuous
     sample_period: 0.01
-    model: {arm_length: 0.2, ixx: 0.03, iyy: 0.03, izz: 0.04, drag_coefficient: 0.4}
+    model: {arm_length: 0.2, ixx: 0.03, iyy: 0.03, izz: 0.04, drag_coefficient: 0.4,
+      motor_time_constant: 0.0}
+    airframe: {mass: 1.0, geometry: x, ixy: 0.0, ixz: 0.0, iyz: 0.0}
+    rotor:
+      k_f: 5.0e-06
+      k_m: 1.0e-07
+      w_min: 0.0
+      w_max: 1000.0
+      directions: [1.0, -1.0, 1.0, -1.0]
+      time_constant_scale: 1.0
+    rotor_fault:
+      loss: [0.0, 0.0, 0.0, 0.0]
+    command_limit: [0.0, 0.0, 0.0]
+    fault:
+      relative: false
+      type: additive
+      magnitude: [5.0, 5.0, 5.0]
+      axes: [true, true, true]
+      onset_time: -1.0
+      time_constant: 1.0
     integration_step: 0.001
     disturbance:
       enabled: true
@@ -12,12 +32,6 @@
       amplitudes: [0.002, 0.002]
       omegas: [3.141592653589793, 31.41592653589793]
       step: [0.0, 0.0, 0.0]
-    fault:
-      type: additive
-      magnitude: [5.0, 5.0, 5.0]
-      axes: [true, true, true]
-      onset_time: -1.0
-      time_constant: 1.0
     noise: {angle_std: 0.0, rate_std: 0.0}
     seed: 0
     initial:

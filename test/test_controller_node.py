@@ -77,7 +77,7 @@ class _Feeder:
     def _imu(self):
         if not self.imu_on:
             return
-        msg = m.imu_message(self.node.get_clock().now().to_msg(), self.attitude, (0, 0, 0))
+        msg = m.euler_imu_message(self.node.get_clock().now().to_msg(), self.attitude, (0, 0, 0))
         if self.bad is not None:
             self.bad(msg)
             self.bad = None

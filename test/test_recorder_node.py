@@ -42,7 +42,7 @@ def test_recorded_topics_types_counts_and_fields_match_what_was_published(ros, t
         stamp = node.get_clock().now().to_msg()
         pubs['ref'].publish(m.vector3_stamped(stamp, (0.01 * k, -0.5, 1e-3 * k)))
         pubs['tq'].publish(m.wrench_stamped(stamp, (k, 2 * k, -k)))
-        pubs['imu'].publish(m.imu_message(stamp, (0.1, 0.2, 0.3), (k, 0, 0)))
+        pubs['imu'].publish(m.euler_imu_message(stamp, (0.1, 0.2, 0.3), (k, 0, 0)))
         sent.append((m.stamp_nanoseconds(stamp), (0.01 * k, -0.5, 1e-3 * k)))
         ros.spin(0.005)
     ros.spin(0.5)
@@ -163,7 +163,7 @@ def test_write_error_mid_run_is_reported_once_and_the_recorder_stays_up(ros, tmp
         k = 0
         while time.monotonic() < end:
             noise = [random.random() for _ in range(6)]  # incompressible payload
-            pubs['imu'].publish(m.imu_message(node.get_clock().now().to_msg(), noise[:3],
+            pubs['imu'].publish(m.euler_imu_message(node.get_clock().now().to_msg(), noise[:3],
                                               noise[3:]))
             k += 1
             ros.spin(0.002)

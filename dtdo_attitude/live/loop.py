@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.euler import euler_nearest
+from ..core.euler import body_to_euler_rates, euler_nearest
 from ..core.exceptions import DtdoError
 from ..params.table import CONTROLLER_PARAMETERS
 from ..params.scenario import build_core
@@ -70,7 +70,8 @@ class ImuGate:
             prediction = tuple(self.state.attitude[j] + dt * self.state.rates[j]
                                for j in range(3))
         attitude = euler_nearest(q, prediction)
-        self.state = AttitudeState(attitude, tuple(float(v) for v in rates))
+        # sensor_msgs/Imu carries body rates; the law needs the rates of its Euler angles.
+        self.state = AttitudeState(attitude, body_to_euler_rates(attitude, rates))
         self.stamp = int(stamp_ns)
         self.accepted += 1
         return self.state

@@ -29,15 +29,20 @@ CONTROLLER_NODE_PARAMETERS = (
               'input delay assumed when validating gains (units of T0)', 0.0, 10.0),
 )
 
-_PLANT_SHARED = ('sample_period', 'model.arm_length', 'model.ixx', 'model.iyy', 'model.izz',
-                 'model.drag_coefficient', 'integration_step', 'disturbance.enabled',
+_PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'model.iyy',
+                 'model.izz', 'model.drag_coefficient', 'model.motor_time_constant',
+                 'airframe.mass', 'airframe.geometry', 'airframe.ixy', 'airframe.ixz',
+                 'airframe.iyz', 'rotor.k_f', 'rotor.k_m', 'rotor.w_min', 'rotor.w_max',
+                 'rotor.directions', 'rotor.time_constant_scale', 'rotor_fault.loss',
+                 'command_limit', 'fault.relative', 'integration_step', 'disturbance.enabled',
                  'disturbance.d1', 'disturbance.d2', 'disturbance.amplitudes',
                  'disturbance.omegas', 'disturbance.step', 'fault.type', 'fault.magnitude',
                  'fault.axes', 'fault.onset_time', 'fault.time_constant', 'noise.angle_std',
                  'noise.rate_std', 'seed', 'initial.attitude', 'initial.rates')
 PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
-    ParamSpec('mode', 'str', 'realtime', 'realtime (continuous RK4, 1 kHz) or paper (Euler model '
-              'stepped once per command)', choices=('realtime', 'paper')),
+    ParamSpec('mode', 'str', 'realtime', 'realtime (the plant parameter: continuous or rigid_body, '
+              'at physics_rate) or paper (Euler model stepped once per command)',
+              choices=('realtime', 'paper')),
     ParamSpec('physics_rate', 'float', 1000.0, 'physics timer rate (Hz)', 1.0, 10000.0),
     ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), at most physics_rate',
               1.0, 10000.0),
@@ -45,7 +50,7 @@ PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
               1.0, 10000.0),
 )
 # The plant node starts without a scheduled fault: faults come from its inject_fault service.
-PLANT_NODE_DEFAULTS = {'fault.onset_time': -1.0}
+PLANT_NODE_DEFAULTS = {'fault.onset_time': -1.0, 'plant': 'continuous'}
 
 REFERENCE_PARAMETERS = tuple(ALL_PARAMETERS[f'reference.{n}'] for n in
                              ('type', 'amplitude', 'rate', 'frequency', 'start')) + (

@@ -206,7 +206,7 @@ def from_values(values, name='custom'):
                     v['input_delay'], v['plant.inertia_scale'], reference, disturbance, fault,
                     v['noise.angle_std'], v['noise.rate_std'], v['seed'],
                     AttitudeState.checked(v['initial.attitude'], v['initial.rates']),
-                    airframe, v['rotor_fault.loss'], v['plant.motor_time_constant_scale'])
+                    airframe, v['rotor_fault.loss'], v['rotor.time_constant_scale'])
 
 
 def airframe_of(values, model):
@@ -217,7 +217,7 @@ def airframe_of(values, model):
                      s * values['airframe.ixz'], s * values['airframe.iyz']),
                     model.arm_length, values['airframe.geometry'], values['rotor.k_f'],
                     values['rotor.k_m'], values['rotor.w_min'], values['rotor.w_max'],
-                    model.motor_time_constant * values['plant.motor_time_constant_scale'],
+                    model.motor_time_constant * values['rotor.time_constant_scale'],
                     tuple(int(round(d)) for d in values['rotor.directions']))
 
 

@@ -202,7 +202,7 @@ SCENARIO_PARAMETERS = (
     ParamSpec('rotor.directions', 'float[4]', (1.0, -1.0, 1.0, -1.0),
               'rigid_body: spin direction of each rotor (+1/-1, sign of its drag moment on +z)',
               -1.0, 1.0),
-    ParamSpec('plant.motor_time_constant_scale', 'float', 1.0,
+    ParamSpec('rotor.time_constant_scale', 'float', 1.0,
               'rigid_body: true motor time constant / model.motor_time_constant', 0.0, 1e6),
     ParamSpec('rotor_fault.loss', 'float[4]', (0.0, 0.0, 0.0, 0.0),
               'rigid_body: lost thrust fraction per rotor from fault.onset_time', 0.0, 1.0),

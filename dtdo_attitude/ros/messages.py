@@ -6,7 +6,7 @@ from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray, MultiArrayDimension
 
-from ..core.euler import quaternion_from_euler
+from ..core.euler import euler_rates_to_body, quaternion_from_euler
 
 SENSOR_QOS = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
                         history=HistoryPolicy.KEEP_LAST)
@@ -72,17 +72,33 @@ def wrench_torque(msg):
     return (t.x, t.y, t.z)
 
 
-def imu_message(stamp, attitude, rates):
-    """Return an Imu with the ZYX quaternion of ``attitude`` and body ``rates``."""
+def imu_message(stamp, quaternion, body_rates, angle_std=0.0, rate_std=0.0, frame=FRAME):
+    """
+    Return an Imu: orientation ``quaternion`` (x, y, z, w; world ENU -> body FLU), body rates.
+
+    Covariances come from the configured noise: ``angle_std``² and
+    ``rate_std``² on the diagonals (all zeros, "unknown", without noise); the
+    accelerometer is not simulated (element 0 = -1, per sensor_msgs/Imu).
+    """
     msg = Imu()
     msg.header.stamp = stamp
-    msg.header.frame_id = FRAME
-    q = quaternion_from_euler(*attitude)
-    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = q
+    msg.header.frame_id = frame
+    msg.orientation.x, msg.orientation.y, msg.orientation.z, msg.orientation.w = \
+        (float(v) for v in quaternion)
     msg.angular_velocity.x, msg.angular_velocity.y, msg.angular_velocity.z = \
-        (float(v) for v in rates)
+        (float(v) for v in body_rates)
+    for cov, std in ((msg.orientation_covariance, angle_std),
+                     (msg.angular_velocity_covariance, rate_std)):
+        if std > 0.0:
+            cov[0] = cov[4] = cov[8] = float(std) ** 2
     msg.linear_acceleration_covariance[0] = -1.0  # no accelerometer data
     return msg
+
+
+def euler_imu_message(stamp, attitude, euler_rates, **kwargs):
+    """Return the Imu of a state given as ZYX Euler angles and their rates (the paper's)."""
+    return imu_message(stamp, quaternion_from_euler(*attitude),
+                       euler_rates_to_body(attitude, euler_rates), **kwargs)
 
 
 def imu_fields(msg):

@@ -19,14 +19,15 @@ from std_srvs.srv import SetBool, Trigger
 from . import messages as m
 from .spinning import run
 from .params import changes_of, declare, read
-from ..core.exceptions import DtdoError
+from ..core.euler import euler_rates_to_body, quaternion_from_euler
+from ..core.exceptions import DtdoError, ScenarioError
 from ..params.nodes import PLANT_NODE_DEFAULTS, PLANT_PARAMETERS
 from ..params.scenario import from_values
 from ..params.table import ALL_PARAMETERS
 from ..sim import build
 from ..sim.disturbances import NoDisturbance
 from ..sim.faults import NoFault
-from ..sim.plants import ContinuousPlant, EulerPlant
+from ..sim.plants import EulerPlant
 
 
 class PlantNode(Node):
@@ -39,9 +40,8 @@ class PlantNode(Node):
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.scenario = self._scenario(self.values)
         self.paper = self.values['mode'] == 'paper'
-        model = self.scenario.model
-        self.plant = EulerPlant(model) if self.paper else \
-            ContinuousPlant(model, max_step=self.values['integration_step'])
+        self.plant = EulerPlant(self.scenario.model) if self.paper else \
+            build.plant(self.scenario)
         self.noise = build.noise(self.scenario)
         self._samples = 0
         self.u, self.commands, self.dropped, self.fault_stamp = (0.0, 0.0, 0.0), 0, 0, None
@@ -68,7 +68,11 @@ class PlantNode(Node):
     @staticmethod
     def _scenario(values):
         known = {k: v for k, v in values.items() if k in ALL_PARAMETERS}
-        return from_values({**known, 'plant': 'continuous', 'duration': 0.0})
+        if values['mode'] == 'paper':
+            known['plant'] = 'euler'
+        elif known['plant'] == 'euler':
+            raise ScenarioError("plant: euler is stepped per command: use mode: paper")
+        return from_values({**known, 'duration': 0.0})
 
     def _disturbance(self):
         return build.disturbance(self.scenario.disturbance, self.plant.beta,
@@ -82,9 +86,12 @@ class PlantNode(Node):
         st = self.plant.state
         da, dr = self.noise.sample(self._samples)
         self._samples += 1
+        body = self.plant.body_rates[0] if hasattr(self.plant, 'body_rates') else \
+            euler_rates_to_body(st.attitude, st.rates)
         self.pub_imu.publish(m.imu_message(
-            stamp, [st.attitude[j] + da[0, j] for j in range(3)],
-            [st.rates[j] + dr[0, j] for j in range(3)]))
+            stamp, quaternion_from_euler(*(st.attitude[j] + da[0, j] for j in range(3))),
+            [body[j] + dr[0, j] for j in range(3)], self.scenario.noise_angle_std,
+            self.scenario.noise_rate_std))
         if truth:
             self.pub_att.publish(m.vector3_stamped(stamp, st.attitude))
             self.pub_dist.publish(m.vector3_stamped(stamp,
@@ -182,7 +189,10 @@ class PlantNode(Node):
         values = {'mode': self.values['mode'], 'sim_time': f'{self.plant.time:.3f}',
                   'commands': self.commands, 'commands_dropped': self.dropped,
                   'fault': fault, 'fault.onset_stamp': self.fault_stamp or 'n/a',
-                  'disturbance': type(self.plant.disturbance).__name__}
+                  'disturbance': type(self.plant.disturbance).__name__,
+                  'plant': self.scenario.plant}
+        if hasattr(self.plant, 'saturated'):  # rigid body: periods a rotor limit cut the moment
+            values['rotor_saturations'] = int(self.plant.saturated[0])
         self.pub_diag.publish(m.diagnostics(self.get_clock().now().to_msg(),
                                             'quad_plant_sim: plant', 'OK',
                                             'fault active' if self.fault_stamp else 'nominal',
