@@ -14,7 +14,7 @@ _DOMAINS = itertools.count(100 + (os.getpid() % 50) * 2)
 class RosHarness:
     """A private rclpy context with an EventsExecutor; nodes added are spun by ``spin``."""
 
-    def __init__(self):
+    def __init__(self, args=None):
         import rclpy
         from rclpy.context import Context
         from rclpy.experimental import EventsExecutor
@@ -22,7 +22,7 @@ class RosHarness:
         self.rclpy = rclpy
         self.context = Context()
         self.domain = next(_DOMAINS) % 200 + 10
-        rclpy.init(context=self.context, domain_id=self.domain)
+        rclpy.init(context=self.context, domain_id=self.domain, args=args)
         self.executor = EventsExecutor(context=self.context)
         self.nodes = []
 

@@ -7,3 +7,6 @@
     sample_period: 0.01
     model: {arm_length: 0.2, ixx: 0.03, iyy: 0.03, izz: 0.04, drag_coefficient: 0.4,
             motor_time_constant: 0.0}
+    # The paper gives no actuator limit; 30 control units is the benchmark's (BENCHMARKS.md),
+    # far above what the paper scenario commands, so its results are unchanged.
+    command_limit: [30.0, 30.0, 30.0]
