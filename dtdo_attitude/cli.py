@@ -78,7 +78,7 @@ def cmd_stability(args):
     """Print spectral radii (both plant samplings) and the delay margin."""
     from dataclasses import replace
 
-    from .analysis.stability import analyze, delay_margin, noise_gain
+    from .analysis.stability import analyze, delay_margin, lag_ratio_margin, noise_gain
 
     scen = _scenario_from_args(args)
     rows = {}
@@ -90,20 +90,27 @@ def cmd_stability(args):
                                                  scen.inertia_scale).spectral_radius,
             'delay_margin_zoh_plant': delay_margin(scen.model, g, 'zoh'),
             'noise_gain_zoh_plant': noise_gain(scen.model, g, 'zoh', args.delay)[0],
+            'lag_ratio_margin_zoh_plant': lag_ratio_margin(scen.model, g, 'zoh', args.delay),
         }
     report = {'a1': scen.gains.a1, 'zeta': scen.gains.zeta,
-              'discretization': scen.gains.discretization, 'input_delay': args.delay, **rows}
+              'discretization': scen.gains.discretization, 'input_delay': args.delay,
+              'motor_time_constant': scen.model.motor_time_constant,
+              'lag_compensation': scen.gains.lag_compensation, **rows}
     if args.json:
         _write_json(json.dumps(report, indent=2, default=str), args.json)
         return 0
     print(f'a1 = {list(scen.gains.a1)}, zeta = {list(scen.gains.zeta)}, '
-          f'discretization = {scen.gains.discretization}, input delay = {args.delay:g} T0')
+          f'discretization = {scen.gains.discretization}, input delay = {args.delay:g} T0, '
+          f'motor time constant = {scen.model.motor_time_constant:g} s')
     print(f'{"":18s} {"rho(euler plant)":>17s} {"rho(zoh plant)":>15s} '
-          f'{"delay margin":>13s} {"noise gain":>11s}')
+          f'{"delay margin":>13s} {"noise gain":>11s} {"true/model lag ratio":>22s}')
     for name, r in rows.items():
+        lo, hi = r['lag_ratio_margin_zoh_plant']
+        lag = 'n/a (no lag)' if lo != lo else f'[{lo:.3g}, {hi:.3g}]'
         print(f'{name:18s} {r["spectral_radius_euler_plant"]:17.4f} '
               f'{r["spectral_radius_zoh_plant"]:15.4f} '
-              f'{r["delay_margin_zoh_plant"]:10.3f} T0 {r["noise_gain_zoh_plant"]:11.3f}')
+              f'{r["delay_margin_zoh_plant"]:10.3f} T0 {r["noise_gain_zoh_plant"]:11.3f} '
+              f'{lag:>22s}')
     return 0
 
 

@@ -76,3 +76,26 @@ def test_check_change_rejects_unstable_with_the_radius_and_accepts_stable():
     assert ok and gains.a1 == (-0.5,) * 3 and 'spectral radius 0.' in reason
     ok, reason, _, _ = check_change(values, {'model.izz': -1.0})
     assert not ok and 'model.izz' in reason
+
+
+def test_check_change_rejects_a_model_the_vehicle_in_use_does_not_match():
+    from dtdo_attitude.params.nodes import controller_defaults
+
+    values = controller_defaults()
+    ok, reason, _, _ = check_change(values, {'model.ixx': 0.09}, 'zoh', 0.2)  # 3x roll inertia
+    assert not ok and 'vehicle in use' in reason and 'inertia x0.333' in reason
+    assert check_change(values, {'model.ixx': 0.033}, 'zoh', 0.2)[0]       # +10%: still stable
+
+
+def test_check_change_covers_the_motor_time_constant():
+    from dtdo_attitude.params.scenario import load_airframe
+    from dtdo_attitude.params.table import ALL_PARAMETERS, CONTROLLER_PARAMETERS
+
+    names = {p.name for p in CONTROLLER_PARAMETERS}
+    flown = {**{p.name: p.default for p in CONTROLLER_PARAMETERS},
+             **{k: ALL_PARAMETERS[k].coerce(v) for k, v in load_airframe('crazyflie').items()
+                if k in names}}
+    ok, reason, _, _ = check_change(flown, {'model.motor_time_constant': 0.0}, 'zoh', 0.0)
+    assert not ok and 'motor time constant 0.072 s' in reason
+    ok, _, model, _ = check_change(flown, {'model.motor_time_constant': 0.08}, 'zoh', 0.0)
+    assert ok and model.motor_time_constant == 0.08

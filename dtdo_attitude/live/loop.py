@@ -214,20 +214,35 @@ def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0):
     Validate a parameter change; return ``(ok, reason, model, gains)``.
 
     ``current`` holds every controller parameter; ``changes`` the new values.
-    The candidate must build (ranges) and be stable by the analysis at the
-    configured discretization on ``plant_sampling`` with the given delay.
+    The candidate must build (ranges) and be stable by the analysis, at the
+    configured discretization on ``plant_sampling`` with the given delay, on
+    two plants: the one the candidate model describes, and the one the node
+    believes in now (the current model's inertia and motor time constant), so
+    that a model change the vehicle does not match is refused.
     """
     values = dict(current)
     try:
         for name, value in changes.items():
             values[name] = _SPECS[name].coerce(value)
         model, gains = build_core(values)
+        now, _ = build_core(current)
     except DtdoError as exc:
         return False, str(exc), None, None
     radius = analyze(model, gains, plant_sampling, delay_fraction).spectral_radius
-    if not radius < 1.0:
-        return (False, f'rejected: spectral radius {radius:.3f} >= 1 with discretization '
-                f'{gains.discretization} on the {plant_sampling} plant at delay '
-                f'{delay_fraction:g} T0 (a1={list(gains.a1)}, zeta={list(gains.zeta)})',
-                None, None)
-    return True, f'accepted: spectral radius {radius:.3f}', model, gains
+    worst = radius
+    where = 'its own model'
+    if now != model:
+        ratios = [getattr(now, k) / getattr(model, k) for k in ('ixx', 'iyy', 'izz')]
+        for scale in sorted({min(ratios), max(ratios)}):
+            r = analyze(model, gains, plant_sampling, delay_fraction, scale,
+                        plant_motor_time_constant=now.motor_time_constant).spectral_radius
+            if r > worst:
+                worst, where = r, (f'the vehicle in use (inertia x{scale:.3g} of the new model, '
+                                   f'motor time constant {now.motor_time_constant:g} s)')
+    if not worst < 1.0:
+        return (False, f'rejected: spectral radius {worst:.3f} >= 1 on {where}, discretization '
+                f'{gains.discretization}, {plant_sampling} plant, delay {delay_fraction:g} T0 '
+                f'(a1={list(gains.a1)}, zeta={list(gains.zeta)}, motor time constant '
+                f'{model.motor_time_constant:g} s)', None, None)
+    return True, f'accepted: spectral radius {worst:.3f} (worst of new and current plant)', \
+        model, gains

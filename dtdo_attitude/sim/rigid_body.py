@@ -88,40 +88,41 @@ class RotorFault:
         return (np.asarray(t) >= self.onset - 1e-12).reshape(-1, 1)
 
 
-def _rhs(s, cmd, c):
-    """Time derivative of the state ``s`` (11 components) under rotor commands ``cmd``."""
-    qx, qy, qz, qw, wx, wy, wz, r1, r2, r3, r4 = s
-    d1x, d1y, d1z = c['d1']
-    ox, oy, oz = wx + d1x, wy + d1y, wz + d1z
-    dq = (0.5 * (qw * ox - qz * oy + qy * oz), 0.5 * (qz * ox + qw * oy - qx * oz),
-          0.5 * (-qy * ox + qx * oy + qw * oz), -0.5 * (qx * ox + qy * oy + qz * oz))
-    g = c['gain']
-    f = (g[0] * r1 * r1, g[1] * r2 * r2, g[2] * r3 * r3, g[3] * r4 * r4)
+def _dynamics(c):
+    """Return ``rhs(s, cmd)``: the state derivative with the period's constants ``c`` bound."""
+    (d1x, d1y, d1z), (m0, m1, m2), (g0, g1, g2, g3) = c['d1'], c['m'], c['gain']
     a = c['alloc']
-    mx = a[1][0] * f[0] + a[1][1] * f[1] + a[1][2] * f[2] + a[1][3] * f[3] + c['m'][0]
-    my = a[2][0] * f[0] + a[2][1] * f[1] + a[2][2] * f[2] + a[2][3] * f[3] + c['m'][1]
-    mz = a[3][0] * f[0] + a[3][1] * f[1] + a[3][2] * f[2] + a[3][3] * f[3] + c['m'][2]
-    j, ji = c['J'], c['Jinv']
-    hx = j[0][0] * wx + j[0][1] * wy + j[0][2] * wz
-    hy = j[1][0] * wx + j[1][1] * wy + j[1][2] * wz
-    hz = j[2][0] * wx + j[2][1] * wy + j[2][2] * wz
-    tx, ty, tz = mx - (wy * hz - wz * hy), my - (wz * hx - wx * hz), mz - (wx * hy - wy * hx)
-    dw = (ji[0][0] * tx + ji[0][1] * ty + ji[0][2] * tz,
-          ji[1][0] * tx + ji[1][1] * ty + ji[1][2] * tz,
-          ji[2][0] * tx + ji[2][1] * ty + ji[2][2] * tz)
+    (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = a[1], a[2], a[3]
+    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = c['J']
+    (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = c['Jinv']
     k = c['k_lag']
-    if k is None:  # instant rotors: speeds are algebraic, set outside
-        dr = (0.0, 0.0, 0.0, 0.0)
-    else:
-        dr = (k * (cmd[0] - r1), k * (cmd[1] - r2), k * (cmd[2] - r3), k * (cmd[3] - r4))
-    return (*dq, *dw, *dr)
+
+    def rhs(s, cmd):
+        qx, qy, qz, qw, wx, wy, wz, r1, r2, r3, r4 = s
+        ox, oy, oz = wx + d1x, wy + d1y, wz + d1z
+        f0, f1, f2, f3 = g0 * r1 * r1, g1 * r2 * r2, g2 * r3 * r3, g3 * r4 * r4
+        hx = j00 * wx + j01 * wy + j02 * wz
+        hy = j10 * wx + j11 * wy + j12 * wz
+        hz = j20 * wx + j21 * wy + j22 * wz
+        tx = a10 * f0 + a11 * f1 + a12 * f2 + a13 * f3 + m0 - (wy * hz - wz * hy)
+        ty = a20 * f0 + a21 * f1 + a22 * f2 + a23 * f3 + m1 - (wz * hx - wx * hz)
+        tz = a30 * f0 + a31 * f1 + a32 * f2 + a33 * f3 + m2 - (wx * hy - wy * hx)
+        if k is None:  # instant rotors: speeds are algebraic, set outside
+            dr = (0.0, 0.0, 0.0, 0.0)
+        else:
+            dr = (k * (cmd[0] - r1), k * (cmd[1] - r2), k * (cmd[2] - r3), k * (cmd[3] - r4))
+        return (0.5 * (qw * ox - qz * oy + qy * oz), 0.5 * (qz * ox + qw * oy - qx * oz),
+                0.5 * (-qy * ox + qx * oy + qw * oz), -0.5 * (qx * ox + qy * oy + qz * oz),
+                i00 * tx + i01 * ty + i02 * tz, i10 * tx + i11 * ty + i12 * tz,
+                i20 * tx + i21 * ty + i22 * tz, *dr)
+    return rhs
 
 
-def _rk4(s, cmd, c, h):
-    k1 = _rhs(s, cmd, c)
-    k2 = _rhs([a + 0.5 * h * b for a, b in zip(s, k1)], cmd, c)
-    k3 = _rhs([a + 0.5 * h * b for a, b in zip(s, k2)], cmd, c)
-    k4 = _rhs([a + h * b for a, b in zip(s, k3)], cmd, c)
+def _rk4(s, cmd, rhs, h):
+    k1 = rhs(s, cmd)
+    k2 = rhs([a + 0.5 * h * b for a, b in zip(s, k1)], cmd)
+    k3 = rhs([a + 0.5 * h * b for a, b in zip(s, k2)], cmd)
+    k4 = rhs([a + h * b for a, b in zip(s, k3)], cmd)
     h6 = h / 6.0
     return [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
 
@@ -199,10 +200,9 @@ class RigidBodyPlant(_PlantBase):
 
         def scale(base, extra):
             # Largest s in [0, 1] with lo <= base + s extra <= hi on every rotor.
-            with np.errstate(divide='ignore', invalid='ignore'):
-                up = np.where(extra > 0, (hi - base) / extra,
-                              np.where(extra < 0, (lo - base) / extra, np.inf))
-            return np.clip(np.min(up, axis=1), 0.0, 1.0)[:, None]
+            room = np.where(extra > 0, hi - base, lo - base)
+            up = np.divide(room, extra, out=np.full(extra.shape, np.inf), where=extra != 0)
+            return np.clip(up.min(axis=1), 0.0, 1.0)[:, None]
 
         s_rp = scale(f_t, f_rp)
         base = f_t + s_rp * f_rp
@@ -259,8 +259,9 @@ class RigidBodyPlant(_PlantBase):
              'k_lag': 1.0 / self.motor_time_constant if lagging else None}
         s = pick(self.quaternion) + pick(self.body_rates) + pick(self.rotor_speeds)
         cmd_c = pick(cmd)
+        rhs = _dynamics(c)
         for _ in range(steps):
-            s = _rk4(s, cmd_c, c, h)
+            s = _rk4(s, cmd_c, rhs, h)
         arr = np.array(s).reshape(11, -1).T if not one else np.array([s])
         q = arr[:, 0:4]
         self.quaternion = q / np.linalg.norm(q, axis=1, keepdims=True)
