@@ -53,15 +53,18 @@ def test_the_paper_airframe_leaves_the_paper_reproduction_unchanged():
 @pytest.mark.parametrize('text,match', [
     ('/**:\n  ros__parameters:\n    plant: rigid_body\n    sample_period: 0.01\n'
      '    model: {arm_length: 0.1, ixx: -0.01, iyy: 0.01, izz: 0.02, motor_time_constant: 0.02}\n'
-     '    airframe: {mass: 0.5}\n    rotor: {k_f: 5.0e-6, k_m: 1.0e-7, w_min: 0.0, w_max: 1500.0}\n'
+     '    airframe: {mass: 0.5}\n'
+     '    rotor: {k_f: 5.0e-6, k_m: 1.0e-7, w_min: 0.0, w_max: 1500.0}\n'
      '    command_limit: [1.0, 1.0, 0.1]\n', 'model.ixx'),
     ('/**:\n  ros__parameters:\n    plant: rigid_body\n    sample_period: 0.01\n'
      '    model: {arm_length: 0.1, ixx: 0.01, iyy: 0.01, izz: 0.02, motor_time_constant: 0.02}\n'
-     '    airframe: {mass: 0.5}\n    rotor: {k_f: 5.0e-6, k_m: 1.0e-7, w_min: 900.0, w_max: 800.0}\n'
+     '    airframe: {mass: 0.5}\n'
+     '    rotor: {k_f: 5.0e-6, k_m: 1.0e-7, w_min: 900.0, w_max: 800.0}\n'
      '    command_limit: [1.0, 1.0, 0.1]\n', 'rotor.w_max'),
     ('/**:\n  ros__parameters:\n    plant: rigid_body\n    sample_period: 0.01\n'
      '    model: {arm_length: 0.1, ixx: 0.01, iyy: 0.01, izz: 0.02, motor_time_constant: -0.02}\n'
-     '    airframe: {mass: 0.5}\n    rotor: {k_f: 5.0e-6, k_m: 1.0e-7, w_min: 0.0, w_max: 1500.0}\n'
+     '    airframe: {mass: 0.5}\n'
+     '    rotor: {k_f: 5.0e-6, k_m: 1.0e-7, w_min: 0.0, w_max: 1500.0}\n'
      '    command_limit: [1.0, 1.0, 0.1]\n', 'model.motor_time_constant'),
     ('/**:\n  ros__parameters:\n    plant: rigid_body\n    sample_period: 0.01\n'
      '    model: {arm_length: 0.1, ixx: 0.01, iyy: 0.01, izz: 0.02, motor_time_constant: 0.02}\n'

@@ -8,7 +8,6 @@ node flies the airframe scenario's waves; the plant's additive moment fault of
 """
 
 import os
-import time
 
 import numpy as np
 import pytest

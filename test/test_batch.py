@@ -5,6 +5,7 @@ import pytest
 
 from dtdo_attitude.core.exceptions import ScenarioError
 from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.sim import build
 from dtdo_attitude.bench.baselines import make
 from dtdo_attitude.sim.batch import ADDITIVE, LOSS, STUCK, Conditions, simulate_batch
 from dtdo_attitude.core.model import QuadModel
@@ -95,8 +96,51 @@ def test_dtdo_sim_and_a_one_run_batch_give_the_same_trajectory(overrides):
 
 
 def test_conditions_refuse_what_the_batch_engine_does_not_model():
-    with pytest.raises(ScenarioError, match='continuous plant'):
+    with pytest.raises(ScenarioError, match='continuous or rigid_body plant'):
         Conditions.from_scenario(sc.load('paper'))
     with pytest.raises(ScenarioError, match='one amplitude'):
         Conditions.from_scenario(sc.load('paper', {'plant': 'continuous',
                                                    'disturbance.amplitudes': [0.1, 0.2]}))
+
+
+@pytest.mark.parametrize('overrides', [
+    {},
+    {'noise.angle_std': 1e-4, 'noise.rate_std': 1e-3, 'input_delay': 0.3},
+    {'rotor_fault.loss': [0.3, 0.0, 0.0, 0.0], 'fault.type': 'none', 'plant.inertia_scale': 1.1},
+])
+def test_a_one_run_rigid_body_batch_is_dtdo_sim_on_the_rigid_body(overrides):
+    scen = sc.load('airframe', {'duration': 3.0, 'fault.onset_time': 1.0, **overrides},
+                   'hummingbird')
+    single = simulate(scen)
+    g = scen.gains
+    ctrl = make('dtdo', scen.model, {'a1': g.a1[0], 'zeta': g.zeta[0],
+                                     'lag_compensation': g.lag_compensation})
+    # The batch scales the nominal airframe per run, as the scenario scaled its own.
+    nominal = sc.load('airframe', {'duration': 3.0}, 'hummingbird').airframe
+    batch = simulate_batch(ctrl, scen.model, Conditions.from_scenario(scen), scen.duration,
+                           build.reference(scen.reference), np.asarray(g.command_limit),
+                           seed=scen.seed, history=True, airframe=nominal)
+    err = batch.history['error'][:, 0, :]
+    assert not batch.diverged[0]
+    assert np.max(np.abs(err - single.tracking_error)) < 1e-12
+
+
+def test_rigid_body_runs_in_one_batch_equal_the_runs_alone():
+    scen = sc.load('airframe', {'duration': 2.0, 'fault.onset_time': 1.0}, 'crazyflie')
+    cond = Conditions.nominal(3, delay=[0.0, 0.2, 0.35], inertia_scale=[1.0, 0.9, 1.15],
+                              noise_angle=[0.0, 1e-4, 0.0], fault_onset=1.0,
+                              disturbance_amplitude=0.0, run_id=[0, 1, 2],
+                              rotor_loss=[[0, 0, 0, 0], [0.2, 0, 0, 0], [0, 0, 0.1, 0]])
+    lim = np.asarray(scen.gains.command_limit)
+
+    def run(c):
+        ctrl = make('dtdo', scen.model, {'a1': -0.85, 'zeta': -0.85, 'lag_compensation': 0.6})
+        return simulate_batch(ctrl, scen.model, c, 2.0, build.reference(scen.reference),
+                              lim, history=True, airframe=scen.airframe)
+
+    both = run(cond)
+    for i in range(3):
+        alone = run(cond.take([i]))
+        # One run takes the plain-float path, three runs the array path: the same equations,
+        # different rounding (1e-10 rad after 2 s of a 1e-4 rad error).
+        assert np.max(np.abs(both.history['error'][:, i] - alone.history['error'][:, 0])) < 1e-9

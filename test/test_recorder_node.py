@@ -163,8 +163,8 @@ def test_write_error_mid_run_is_reported_once_and_the_recorder_stays_up(ros, tmp
         k = 0
         while time.monotonic() < end:
             noise = [random.random() for _ in range(6)]  # incompressible payload
-            pubs['imu'].publish(m.euler_imu_message(node.get_clock().now().to_msg(), noise[:3],
-                                              noise[3:]))
+            pubs['imu'].publish(m.euler_imu_message(node.get_clock().now().to_msg(),
+                                                    noise[:3], noise[3:]))
             k += 1
             ros.spin(0.002)
         assert proc.poll() is None  # still up

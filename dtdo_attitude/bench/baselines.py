@@ -73,18 +73,20 @@ class BatchDtdo:
     """
 
     def __init__(self, model: QuadModel, a1=D.NODE_A1[0], zeta=D.NODE_ZETA[0], use_observer=True,
-                 discretization='zoh'):
+                 discretization='zoh', lag_compensation=D.LAG_COMPENSATION):
         self.model, self.a1, self.zeta = model, a1, zeta
         self.use_observer = use_observer
         self.c = 0.5 * model.sample_period if discretization == 'zoh' else 0.0
         self.t0 = model.sample_period
         self.beta = np.asarray(model.beta)
         self.alpha = np.asarray(model.alpha)
+        self.lag, self.gamma = model.actuator_lag(lag_compensation)
         self.n = None
 
     def reset(self, n):
-        """Empty the observer memory."""
+        """Empty the observer memory and the actuator-state estimate."""
         self.n, self.m1, self.m2 = n, None, None
+        self.x3 = np.zeros((n, 3))
 
     def _coupling(self, x2):
         return np.stack(coupling_terms(self.alpha, x2[:, 0], x2[:, 1], x2[:, 2]), axis=1)
@@ -108,14 +110,21 @@ class BatchDtdo:
         chi = -(zp + d1 - zd[2] + a * (zp - zd[1])) / t0
         e2 = x2 - v1
         u = -(t0 * f + x2 + d2 - chi + zeta * e2) / (t0 * self.beta)
+        if self.gamma:  # the third step: invert the modelled actuator lag
+            u = (u - self.gamma * self.x3) / (1.0 - self.gamma)
         self._z, self._x2, self._f = z, x2, f
         return u
 
     def applied(self, u):
-        """Form the observer memory from the applied command."""
+        """Form the observer memory from the input the applied command produces."""
         t0 = self.t0
+        if self.gamma:
+            felt = (1.0 - self.gamma) * u + self.gamma * self.x3
+            self.x3 = self.lag * self.x3 + (1.0 - self.lag) * u
+        else:
+            felt = u
         self.m1 = self._z + t0 * self._x2
-        self.m2 = t0 * self._f + self._x2 + t0 * self.beta * u
+        self.m2 = t0 * self._f + self._x2 + t0 * self.beta * felt
 
 
 class BatchPid:

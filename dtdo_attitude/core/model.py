@@ -89,7 +89,7 @@ class QuadModel:
 
     def actuator_lag(self, fraction=1.0):
         r"""
-        Return :math:`(a, \gamma)` of an actuator lag of ``fraction`` x the model's, over one period.
+        Return :math:`(a, \gamma)` of ``fraction`` x the model's actuator lag, over one period.
 
         With the command U held over a period, the actuator state (the input
         the vehicle feels, control units) moves as :math:`x_3(k+1) = a x_3(k)

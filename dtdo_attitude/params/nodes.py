@@ -40,8 +40,8 @@ _PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'mod
                  'fault.axes', 'fault.onset_time', 'fault.time_constant', 'noise.angle_std',
                  'noise.rate_std', 'seed', 'initial.attitude', 'initial.rates')
 PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
-    ParamSpec('mode', 'str', 'realtime', 'realtime (the plant parameter: continuous or rigid_body, '
-              'at physics_rate) or paper (Euler model stepped once per command)',
+    ParamSpec('mode', 'str', 'realtime', 'realtime (the plant parameter: continuous or '
+              'rigid_body, at physics_rate) or paper (Euler model stepped once per command)',
               choices=('realtime', 'paper')),
     ParamSpec('physics_rate', 'float', 1000.0, 'physics timer rate (Hz)', 1.0, 10000.0),
     ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), at most physics_rate',

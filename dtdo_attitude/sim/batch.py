@@ -22,6 +22,7 @@ from .disturbances import DisturbanceSum, SinusoidalDisturbance, StepTorqueDistu
 from .faults import AdditiveFault, FaultChain, LossOfEffectiveness, NoFault, StuckActuator
 from .noise import SensorNoise
 from .plants import ContinuousPlant, InputDelay
+from .rigid_body import RigidBodyPlant, RotorFault
 from .references import ErfReference
 
 NONE, ADDITIVE, LOSS, STUCK = range(4)
@@ -66,10 +67,13 @@ class Conditions:
     delay: np.ndarray
     inertia_scale: np.ndarray
     run_id: np.ndarray = None
+    rotor_loss: np.ndarray = None
 
     def __post_init__(self):
         if self.run_id is None:
             self.run_id = np.zeros(len(self.fault_type), dtype=np.int64)
+        if self.rotor_loss is None:
+            self.rotor_loss = np.zeros((len(self.fault_type), 4))
 
     @property
     def n(self):
@@ -84,7 +88,7 @@ class Conditions:
                     fault_time_constant=np.ones(n), step_torque=np.zeros((n, 3)),
                     disturbance_amplitude=np.full(n, 0.002), noise_angle=np.zeros(n),
                     noise_rate=np.zeros(n), delay=np.zeros(n), inertia_scale=np.ones(n),
-                    run_id=np.zeros(n, dtype=np.int64))
+                    run_id=np.zeros(n, dtype=np.int64), rotor_loss=np.zeros((n, 4)))
         for k, v in changes.items():
             base[k] = np.broadcast_to(np.asarray(v), np.shape(base[k])).copy()
         return cls(**base)
@@ -101,9 +105,9 @@ class Conditions:
         from ..core import defaults as D
 
         s, d, f = scenario, scenario.disturbance, scenario.fault
-        if s.plant != 'continuous':
-            raise ScenarioError(f'plant: the batch engine runs the continuous plant, '
-                                f'got {s.plant!r}')
+        if s.plant not in ('continuous', 'rigid_body'):
+            raise ScenarioError(f'plant: the batch engine runs the continuous or rigid_body '
+                                f'plant, got {s.plant!r}')
         if (d.amplitudes[0] != d.amplitudes[1] or tuple(d.omegas) != D.DISTURBANCE_OMEGAS
                 or d.d1 != d.d2 or any(s.initial.attitude) or any(s.initial.rates)):
             raise ScenarioError('disturbance/initial state: the batch engine models the '
@@ -115,7 +119,7 @@ class Conditions:
                            fault_time_constant=f.time_constant, step_torque=[d.step],
                            disturbance_amplitude=amp, noise_angle=s.noise_angle_std,
                            noise_rate=s.noise_rate_std, delay=s.input_delay,
-                           inertia_scale=s.inertia_scale)
+                           inertia_scale=s.inertia_scale, rotor_loss=[s.rotor_loss])
 
     def take(self, idx):
         """Return the conditions of runs ``idx``."""
@@ -143,6 +147,12 @@ class Conditions:
         if STUCK in kinds:
             chain.append(StuckActuator(self.fault_magnitude, self.fault_axes, onset(STUCK)))
         return FaultChain(tuple(chain)) if chain else NoFault()
+
+    def rotor_fault(self):
+        """Return the per-run rotor loss from the fault onset, or None without one."""
+        if not np.any(self.rotor_loss):
+            return None
+        return RotorFault(self.rotor_loss, onset=self.fault_onset)
 
     def disturbance(self, beta):
         """Return the per-run disturbance: the paper's sines plus the torque step."""
@@ -181,7 +191,7 @@ def _reference_table(reference, k_total, t0):
 
 def simulate_batch(controller, model: QuadModel, cond: Conditions, duration=30.0,
                    reference=None, command_limit=30.0, integration_step=1e-3, seed=0,
-                   history=False):
+                   history=False, airframe=None):
     """
     Run ``controller`` (a :class:`~dtdo_attitude.bench.baselines.BatchController`) on n runs.
 
@@ -205,19 +215,27 @@ def simulate_batch(controller, model: QuadModel, cond: Conditions, duration=30.0
         Seed of the sensor noise (combined with each run's ``run_id``).
     history : bool
         Keep the (k, n, 3) attitude error and command series (small n only).
+    airframe : Airframe, optional
+        Fly the rigid-body plant of this vehicle (its inertia scaled per run)
+        instead of the continuous model.
 
     """
     with np.errstate(over='ignore', invalid='ignore'):  # diverging runs are caught below
         return _simulate(controller, model, cond, duration, reference, command_limit,
-                         integration_step, seed, history)
+                         integration_step, seed, history, airframe)
 
 
 def _simulate(controller, model, cond, duration, reference, command_limit, integration_step,
-              seed, history):
+              seed, history, airframe):
     n, t0 = cond.n, model.sample_period
     k_total = int(round(duration / t0))
     ref_a, ref_r = _reference_table(reference or ErfReference(), k_total, t0)
-    plant = ContinuousPlant(model, None, cond.fault(), integration_step, n, cond.inertia_scale)
+    if airframe is None:
+        plant = ContinuousPlant(model, None, cond.fault(), integration_step, n,
+                                cond.inertia_scale)
+    else:
+        plant = RigidBodyPlant(model, airframe, None, cond.fault(), cond.rotor_fault(),
+                               integration_step, n, inertia_scale=cond.inertia_scale)
     plant.disturbance = cond.disturbance(plant.beta)
     noise = SensorNoise(cond.noise_angle, cond.noise_rate, seed, cond.run_id)
     delay = InputDelay(cond.delay, n, t0)
@@ -255,7 +273,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         bad = plant.out_of_bounds()
         if bad.any():
             dead |= bad
-            plant.attitude[bad], plant.rates[bad] = 0.0, 0.0  # frozen: keeps arithmetic finite
+            plant.freeze(bad)  # keeps the arithmetic of the dead runs finite
     end = k_total * t0
     with np.errstate(invalid='ignore', divide='ignore'):
         rms_pre = np.sqrt(sq_pre / n_pre)
@@ -266,7 +284,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
     for arr in (rms_pre, rms_post, peak_post):
         arr[dead] = np.inf
     rec[dead] = np.inf
-    steps = len(plant._plan(t0, delay.switch)) * k_total * n  # RK4 steps of one run, all runs
+    steps = int(round(duration / integration_step)) * n  # 1 ms integration steps, all runs
     out = BatchResult(rms_pre, rms_post, peak_post, rec, peak_u, dead, steps)
     if history:
         out.history = {'t': np.arange(k_total) * t0, 'error': np.array(hist_e),

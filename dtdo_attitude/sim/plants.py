@@ -169,6 +169,10 @@ class _PlantBase:
             return np.array([not all(abs(v) < D.DIVERGENCE_BOUND for v in values)])  # NaN fails
         return out_of_bounds(self.attitude, self.rates)
 
+    def freeze(self, runs):
+        """Park diverged ``runs`` at rest (their figures are already marked diverged)."""
+        self.attitude[runs], self.rates[runs] = 0.0, 0.0
+
     def _lumped(self, u, eff, d2):
         return (eff - u) + d2 / self.beta
 

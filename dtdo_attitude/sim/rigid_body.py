@@ -51,6 +51,7 @@ from ..core.exceptions import ParameterError
 from ..core.validation import positive
 from .plants import _PlantBase
 
+
 @dataclass(frozen=True, eq=False)
 class RotorFault:
     """
@@ -93,7 +94,7 @@ def _dynamics(c):
     (d1x, d1y, d1z), (m0, m1, m2), (g0, g1, g2, g3) = c['d1'], c['m'], c['gain']
     a = c['alloc']
     (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = a[1], a[2], a[3]
-    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = c['J']
+    (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = c['J']     # floats or (n,) arrays
     (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = c['Jinv']
     k = c['k_lag']
 
@@ -127,6 +128,43 @@ def _rk4(s, cmd, rhs, h):
     return [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
 
 
+def euler_nearest_array(q, prediction):
+    """
+    Vectorised :func:`~dtdo_attitude.core.euler.euler_nearest` for n runs, q (n, 4) x, y, z, w.
+
+    Of the two ZYX solutions and their 2 pi wraps, the one nearest ``prediction``
+    (n, 3); exactly at pitch +-pi/2 it keeps the principal split (the scalar
+    version keeps the prediction's).
+    """
+    x, y, z, w = q.T
+    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
+    yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+    two_pi = 2.0 * np.pi
+
+    def near(angle, target):
+        return angle + two_pi * np.round((target - angle) / two_pi)
+
+    a = np.stack([near(roll, prediction[:, 0]), near(pitch, prediction[:, 1]),
+                  near(yaw, prediction[:, 2])], axis=1)
+    b = np.stack([near(roll + np.pi, prediction[:, 0]), near(np.pi - pitch, prediction[:, 1]),
+                  near(yaw + np.pi, prediction[:, 2])], axis=1)
+    pick_b = np.sum((b - prediction) ** 2, 1) < np.sum((a - prediction) ** 2, 1)
+    return np.where(pick_b[:, None], b, a)
+
+
+def body_to_euler_rates_array(attitude, body_rates):
+    """Vectorised :func:`~dtdo_attitude.core.euler.body_to_euler_rates` (n, 3)."""
+    from ..core.euler import COS_PITCH_FLOOR
+
+    sr, cr = np.sin(attitude[:, 0]), np.cos(attitude[:, 0])
+    cp, sp = np.cos(attitude[:, 1]), np.sin(attitude[:, 1])
+    cp = np.where(np.abs(cp) < COS_PITCH_FLOOR, np.copysign(COS_PITCH_FLOOR, cp), cp)
+    p, q, r = body_rates.T
+    wv = (q * sr + r * cr) / cp
+    return np.stack([p + wv * sp, q * cr - r * sr, wv], axis=1)
+
+
 class RigidBodyPlant(_PlantBase):
     """
     The rigid-body quadrotor of :mod:`dtdo_attitude.sim.rigid_body`, n runs at once.
@@ -148,25 +186,31 @@ class RigidBodyPlant(_PlantBase):
         Runs.
     motor_time_constant : float or None
         Overrides the airframe's (a plant whose motors differ from the model's).
+    inertia_scale : float or array (n,)
+        True inertia / the airframe's, per run.
 
     """
 
     def __init__(self, model, airframe, disturbance=None, fault=None, rotor_fault=None,
-                 max_step=D.INTEGRATION_STEP, n=1, motor_time_constant=None):
+                 max_step=D.INTEGRATION_STEP, n=1, motor_time_constant=None, inertia_scale=1.0):
         self.airframe = airframe
         self.max_step = positive('integration_step', max_step)
         tau = airframe.motor_time_constant if motor_time_constant is None else \
             positive('plant.motor_time_constant', motor_time_constant, allow_zero=True)
         self.motor_time_constant = tau
         self.rotor_fault = rotor_fault
-        self._J = airframe.inertia_matrix
+        scale = np.broadcast_to(np.asarray(inertia_scale, dtype=float), (int(n),))
+        if np.any(~np.isfinite(scale)) or np.any(scale <= 0):
+            raise ParameterError(f'plant.inertia_scale: expected positive values, '
+                                 f'got {scale.tolist()}')
+        self._J = scale[:, None, None] * airframe.inertia_matrix          # (n, 3, 3)
         self._Jinv = np.linalg.inv(self._J)
         self._alloc = airframe.allocation
         self._alloc_inv = np.linalg.inv(self._alloc)
         self._f_min = airframe.k_f * airframe.w_min ** 2
         self._f_max = airframe.k_f * airframe.w_max ** 2
-        l = model.arm_length
-        self._torque_per_unit = np.array([l, l, 1.0])  # QuadModel.torque: (l U1, l U2, U3)
+        arm = model.arm_length
+        self._torque_per_unit = np.array([arm, arm, 1.0])  # QuadModel.torque: (l U1, l U2, U3)
         super().__init__(model, disturbance, fault, n, 1.0)
         # Euler-angle accelerations per unit of U, for last_disturbance (control units).
         self.beta = np.asarray(model.beta, dtype=float)
@@ -181,6 +225,13 @@ class RigidBodyPlant(_PlantBase):
         self.saturated = np.zeros(self.n, dtype=int)
         self.applied_moment = np.zeros((self.n, 3))
         self._t = self.time
+
+    def freeze(self, runs):
+        """Park diverged ``runs`` level, at rest, rotors at hover."""
+        super().freeze(runs)
+        self.quaternion[runs] = (0.0, 0.0, 0.0, 1.0)
+        self.body_rates[runs] = 0.0
+        self.rotor_speeds[runs] = self.airframe.hover_speed
 
     def allocate(self, moment, attitude):
         """
@@ -219,16 +270,14 @@ class RigidBodyPlant(_PlantBase):
             return
         if not duration > 0.0:
             raise ParameterError(f'duration: expected a positive time, got {duration!r}')
-        sw = np.broadcast_to(np.asarray(switch, dtype=float), (self.n,))
-        if np.any((sw > 0.0) & (sw < duration)):
-            if not np.all(sw == sw[0]):
-                raise ParameterError('input_delay: the rigid-body plant takes one delay for '
-                                     'every run')
-            self._hold(old, float(sw[0]))
-            self._hold(u, duration - float(sw[0]))
+        sw = np.clip(np.broadcast_to(np.asarray(switch, dtype=float), (self.n,)), 0.0, duration)
+        if np.any(sw > 0.0):  # the delayed command first, for each run's own switch time
+            self._hold(old, sw if self.n > 1 else float(sw[0]))
+            self._hold(u, duration - sw if self.n > 1 else duration - float(sw[0]))
         else:
             self._hold(u, duration)
-        self.time = self._t
+        self.time += duration
+        self._t = self.time
 
     def _hold(self, u, duration):
         t = np.full(self.n, self._t)
@@ -244,9 +293,9 @@ class RigidBodyPlant(_PlantBase):
             gain = gain * np.where(on, 1.0 - self.rotor_fault.loss, 1.0)
             cmd = np.where(on & self.rotor_fault.stuck, self.rotor_fault.stuck_speed, cmd)
         d1, d2 = (np.broadcast_to(d, (self.n, 3)) for d in self.disturbance.both(t))
-        m_ext = (self._J @ d2.T).T
-        steps = max(1, math.ceil(duration / self.max_step - 1e-9))
-        h = duration / steps
+        m_ext = np.einsum('nij,nj->ni', self._J, d2)
+        steps = max(1, math.ceil(np.max(duration) / self.max_step - 1e-9))
+        h = duration / steps                                  # float, or (n,) per-run segments
         lagging = self.motor_time_constant > 0.0
         if not lagging:
             self.rotor_speeds = cmd.copy()
@@ -255,23 +304,26 @@ class RigidBodyPlant(_PlantBase):
         # The drag moment scales with the same lost fraction as the thrust (same k ratio).
         alloc = self._alloc.tolist()
         c = {'d1': pick(d1), 'm': pick(m_ext), 'gain': pick(gain), 'alloc': alloc,
-             'J': self._J.tolist(), 'Jinv': self._Jinv.tolist(),
+             'J': self._J[0].tolist() if one else self._J.transpose(1, 2, 0),
+             'Jinv': self._Jinv[0].tolist() if one else self._Jinv.transpose(1, 2, 0),
              'k_lag': 1.0 / self.motor_time_constant if lagging else None}
         s = pick(self.quaternion) + pick(self.body_rates) + pick(self.rotor_speeds)
         cmd_c = pick(cmd)
         rhs = _dynamics(c)
         for _ in range(steps):
             s = _rk4(s, cmd_c, rhs, h)
-        arr = np.array(s).reshape(11, -1).T if not one else np.array([s])
+        arr = np.array([s]) if one else np.stack(s, axis=1)
         q = arr[:, 0:4]
         self.quaternion = q / np.linalg.norm(q, axis=1, keepdims=True)
         self.body_rates = arr[:, 4:7]
         self.rotor_speeds = arr[:, 7:11] if lagging else cmd
         self.applied_moment = (self._alloc[1:] @ (gain * self.rotor_speeds ** 2).T).T
-        self.attitude = np.array([euler_nearest(tuple(qq), tuple(a))
-                                  for qq, a in zip(self.quaternion, self.attitude)])
-        self.rates = np.array([body_to_euler_rates(a, w)
-                               for a, w in zip(self.attitude, self.body_rates)])
+        if one:
+            a = euler_nearest(tuple(self.quaternion[0].tolist()), tuple(self.attitude[0]))
+            self.attitude = np.array([a])
+            self.rates = np.array([body_to_euler_rates(a, self.body_rates[0])])
+        else:
+            self.attitude = euler_nearest_array(self.quaternion, self.attitude)
+            self.rates = body_to_euler_rates_array(self.attitude, self.body_rates)
         self.last_disturbance = self._lumped(u, eff, d2)
-        self._t = float(t[0]) + duration
-
+        self._t = self._t + np.max(duration)
