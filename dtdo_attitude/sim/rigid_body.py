@@ -51,6 +51,9 @@ from ..core.exceptions import ParameterError
 from ..core.validation import positive
 from .plants import _PlantBase
 
+_ZERO3 = np.zeros(3)
+_ZERO_N3 = np.zeros((1, 3))
+
 
 @dataclass(frozen=True, eq=False)
 class RotorFault:
@@ -205,6 +208,8 @@ class RigidBodyPlant(_PlantBase):
                                  f'got {scale.tolist()}')
         self._J = scale[:, None, None] * airframe.inertia_matrix          # (n, 3, 3)
         self._Jinv = np.linalg.inv(self._J)
+        self._J_list, self._Jinv_list = self._J[0].tolist(), self._Jinv[0].tolist()
+        self._alloc_list = airframe.allocation.tolist()
         self._alloc = airframe.allocation
         self._alloc_inv = np.linalg.inv(self._alloc)
         self._f_min = airframe.k_f * airframe.w_min ** 2
@@ -225,6 +230,7 @@ class RigidBodyPlant(_PlantBase):
         self.saturated = np.zeros(self.n, dtype=int)
         self.applied_moment = np.zeros((self.n, 3))
         self._t = self.time
+        self._mixed = (None, None)
 
     def freeze(self, runs):
         """Park diverged ``runs`` level, at rest, rotors at hover."""
@@ -281,10 +287,16 @@ class RigidBodyPlant(_PlantBase):
 
     def _hold(self, u, duration):
         t = np.full(self.n, self._t)
-        eff = np.broadcast_to(self.fault.effective(u, t), (self.n, 3))
-        moment = eff * self._torque_per_unit
-        f, sat = self.allocate(moment, self.attitude)
-        self.saturated += sat
+        eff = self.fault.effective(u, t) + _ZERO3
+        key = eff.tobytes()
+        if key != self._mixed[0]:
+            # A new moment to mix. A real-time plant steps 10 physics steps per command: the
+            # mixer (and its hover-thrust tilt term) updates with the command, as an ESC
+            # chain that takes a new set point per command would.
+            f, sat = self.allocate(eff * self._torque_per_unit, self.attitude)
+            self.saturated += sat
+            self._mixed = (key, f)
+        f = self._mixed[1]
         af = self.airframe
         cmd = np.sqrt(f / af.k_f)
         gain = np.full((self.n, 4), af.k_f)
@@ -292,8 +304,8 @@ class RigidBodyPlant(_PlantBase):
             on = self.rotor_fault.active(t)
             gain = gain * np.where(on, 1.0 - self.rotor_fault.loss, 1.0)
             cmd = np.where(on & self.rotor_fault.stuck, self.rotor_fault.stuck_speed, cmd)
-        d1, d2 = (np.broadcast_to(d, (self.n, 3)) for d in self.disturbance.both(t))
-        m_ext = np.einsum('nij,nj->ni', self._J, d2)
+        d1, d2 = (d + _ZERO_N3[:self.n] for d in self.disturbance.both(t))   # full (n, 3)
+        m_ext = np.einsum('nij,nj->ni', self._J, d2) if d2.any() else d2
         steps = max(1, math.ceil(np.max(duration) / self.max_step - 1e-9))
         h = duration / steps                                  # float, or (n,) per-run segments
         lagging = self.motor_time_constant > 0.0
@@ -302,10 +314,9 @@ class RigidBodyPlant(_PlantBase):
         one = self.n == 1
         pick = (lambda a: a[0].tolist()) if one else (lambda a: list(a.T))
         # The drag moment scales with the same lost fraction as the thrust (same k ratio).
-        alloc = self._alloc.tolist()
-        c = {'d1': pick(d1), 'm': pick(m_ext), 'gain': pick(gain), 'alloc': alloc,
-             'J': self._J[0].tolist() if one else self._J.transpose(1, 2, 0),
-             'Jinv': self._Jinv[0].tolist() if one else self._Jinv.transpose(1, 2, 0),
+        c = {'d1': pick(d1), 'm': pick(m_ext), 'gain': pick(gain), 'alloc': self._alloc_list,
+             'J': self._J_list if one else self._J.transpose(1, 2, 0),
+             'Jinv': self._Jinv_list if one else self._Jinv.transpose(1, 2, 0),
              'k_lag': 1.0 / self.motor_time_constant if lagging else None}
         s = pick(self.quaternion) + pick(self.body_rates) + pick(self.rotor_speeds)
         cmd_c = pick(cmd)
