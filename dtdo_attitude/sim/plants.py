@@ -279,11 +279,29 @@ class ContinuousPlant(_PlantBase):
                 offsets[3 * i:3 * i + 3] = (np.asarray(offset) + np.multiply.outer(
                     (0.0, 0.5, 1.0), np.broadcast_to(np.asarray(h, dtype=float), (self.n,))))
             old = np.repeat([is_old for _, _, is_old in plan], 3)
-            hit = ([h for _, h, _ in plan], offsets, old if old.any() else None)
+            uniform = np.all(offsets == offsets[:, :1], axis=1)
+            hit = ([h for _, h, _ in plan], offsets, old if old.any() else None, uniform)
             if len(self._plans) > 64:  # the real-time loop's durations vary: keep it bounded
                 self._plans.clear()
             self._plans[key] = hit
         return hit
+
+    def _disturbance_at(self, times, uniform):
+        """(d1, d2) at the stage times; rows common to every run are evaluated once."""
+        if self.n == 1 or uniform.all():
+            return self.disturbance.both(times[:, :1])
+        compact = self.disturbance.both(times[:, :1])
+        split = self.disturbance.both(times[~uniform])
+        out = []
+        for c, p in zip(compact, split):
+            if not np.ndim(c) and not np.ndim(p):
+                out.append(c)
+                continue
+            width = max(np.shape(c)[-1:] + np.shape(p)[-1:])
+            full = np.broadcast_to(c, times.shape + (width,)).copy()
+            full[~uniform] = np.broadcast_to(p, full[~uniform].shape)
+            out.append(full)
+        return out
 
     def reset(self, attitude=None, rates=None, time=0.0):
         """Set the state (default at rest, level) and the clock (s)."""
@@ -299,21 +317,26 @@ class ContinuousPlant(_PlantBase):
             return
         if not duration > 0.0:
             raise ParameterError(f'duration: expected a positive time, got {duration!r}')
-        hs, offsets, old_mask = self._compiled(duration, switch)
+        hs, offsets, old_mask, uniform = self._compiled(duration, switch)
         n = self.n
         # Stage times and inputs of the whole period, (3 S, n) and (3 S, n, 3): one call of
         # the fault and the disturbance per period serves every RK4 stage of every run.
         times = self.time + offsets
         inputs = u if old_mask is None else np.where(old_mask[:, None, None], old, u)
         eff = self.fault.effective(inputs, times)
-        d1, d2 = self.disturbance.both(times)
-        g = self.beta * eff + d2 + _ZERO3   # + zeros: every term broadcast to (3 S, n, 3)
-        w = d1 + np.zeros_like(g) if np.shape(d1) != g.shape else d1
+        # Stage times are common to every run but in the steps a delayed command splits: the
+        # disturbance (a function of time alone) is evaluated once per common stage.
+        d1, d2 = self._disturbance_at(times, uniform)
+        full = times.shape + (3,)
+        g = self.beta * eff + d2               # the faults return (3 S, n, 3): full already
+        first_eff = eff[0]
+        first_d2 = d2[0] + _ZERO3 if np.ndim(d2) else np.zeros((n, 3))
         if n == 1:  # one vehicle: plain floats, several times faster than numpy on 3-vectors
-            g, w = g[:, 0, :].tolist(), w[:, 0, :].tolist()
+            w = (d1 + np.zeros(full))[:, 0, :].tolist()
+            g = g[:, 0, :].tolist()
             x = self.attitude[0].tolist() + self.rates[0].tolist()
         else:
-            g, w = g.transpose(0, 2, 1), w.transpose(0, 2, 1)
+            g, w = g.transpose(0, 2, 1), np.broadcast_to(d1, full).transpose(0, 2, 1)
             x = list(self.attitude.T) + list(self.rates.T)
         x = rk4_steps(x, self.alpha, hs, w, g)
         if n == 1:
@@ -323,7 +346,7 @@ class ContinuousPlant(_PlantBase):
             self.attitude = np.stack(x[:3], axis=1)
             self.rates = np.stack(x[3:], axis=1)
         first = old if old_mask is not None and old_mask[0] else u
-        self.last_disturbance = self._lumped(first, eff[0] + _ZERO3, (d2 + _ZERO3)[0])
+        self.last_disturbance = self._lumped(first, first_eff, first_d2)
         self.time += duration
 
 
