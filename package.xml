@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>dtdo_attitude</name>
-  <version>0.1.0</version>
+  <version>0.2.0</version>
   <description>
     Quadrotor attitude control with a discrete-time disturbance observer (DTDO) and a discrete
     backstepping law, tolerant of actuator faults: ROS-free core, ROS 2 nodes (controller,
@@ -25,11 +25,18 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- The installed launch files (launch/*.launch.py). -->
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- pip only, no rosdep key: mcap, mcap-ros2-support (recorder, bag analysis); pinned in
+       requirements.txt. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
+  <!-- pip only, no rosdep key: rosbags (independent bag reader), rotorpy (the rigid-body
+       plant's peer implementation); pinned in requirements.txt. -->
 
   <export>
     <build_type>ament_python</build_type>

@@ -8,7 +8,7 @@ package_name = 'dtdo_attitude'
 
 setup(
     name=package_name,
-    version='0.1.0',
+    version='0.2.0',
     packages=find_packages(exclude=['test']),
     package_data={'dtdo_attitude.bench': ['tuned_gains.json']},
     data_files=[
@@ -16,6 +16,8 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
+        ('share/' + package_name + '/config/airframes', glob('config/airframes/*.yaml')),
+        ('share/' + package_name, ['LICENSE', 'CHANGELOG.rst']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],
     install_requires=['setuptools'],

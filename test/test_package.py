@@ -1,6 +1,7 @@
 """Package-level checks: the core needs no ROS, colcon builds the package."""
 
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -65,6 +66,17 @@ def test_colcon_build_installs_executables_where_ros2_run_looks(tmp_path):
     share = tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'dtdo_attitude'
     assert (share / 'package.xml').is_file()
     assert (share / 'config' / 'scenarios' / 'paper.yaml').is_file()
+    for f in ('LICENSE', 'CHANGELOG.rst', 'launch/sim.launch.py'):
+        assert (share / f).is_file(), f
+    # Every file the launch file names is installed where it looks for it.
+    text = (share / 'launch' / 'sim.launch.py').read_text()
+    named = set(re.findall(r"'([a-z_]+\.yaml)'", text))
+    assert named >= {'quad_plant_sim.yaml', 'controller.yaml', 'reference.yaml', 'recorder.yaml'}
+    for name in named:
+        assert (share / 'config' / name).is_file(), name
+    default = re.search(r"'airframe', default_value='([a-z0-9_]+)'", text).group(1)
+    for airframe in {default, 'crazyflie', 'px4_sih', 'hummingbird'}:
+        assert (share / 'config' / 'airframes' / f'{airframe}.yaml').is_file(), airframe
     assert (tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'ament_index' / 'resource_index'
             / 'packages' / 'dtdo_attitude').is_file()
 
