@@ -17,4 +17,6 @@
     state_timeout: 0.05
     reference_timeout: 0.2
     max_rate: 50.0
+    stamp_tolerance: 0.5
+    max_held_ticks: 2
     stability_check: {plant: zoh, delay: 0.2}

@@ -41,3 +41,5 @@
     physics_rate: 1000.0
     imu_rate: 1000.0
     truth_rate: 100.0
+    command_timeout: 0.05
+    frame_id: ''

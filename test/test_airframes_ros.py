@@ -62,9 +62,11 @@ def test_each_airframe_flies_through_ros_with_the_fault(airframe):
 
 
 def test_crazyflie_with_the_model_lag_half_and_twice_the_motors():
-    e1, _ = fly('crazyflie')
-    matched = np.sqrt(np.mean(e1 * e1, axis=0))
+    # The 3x-of-matched comparison is made offline, where it is deterministic
+    # (test_airframes.py). Here, in real time, a late tick on a loaded machine can cost
+    # one period of model mismatch (seen once: 1.9e-3 rad roll), so the bound is the
+    # airframe goal itself.
     for scale in (0.5, 2.0):   # true motor time constant / the model's
         e, _ = fly('crazyflie', [Parameter('rotor.time_constant_scale', value=scale)])
         rms = np.sqrt(np.mean(e * e, axis=0))
-        assert np.all(rms <= 3.0 * matched + 2e-4), (scale, rms, matched)
+        assert np.all(rms[:2] <= 1e-3) and rms[2] <= 2e-3, (scale, rms)

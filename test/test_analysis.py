@@ -4,6 +4,7 @@ import json
 import os
 import shutil
 
+import numpy as np
 import pytest
 
 from dtdo_attitude.bags import analyze as analysis
@@ -168,3 +169,35 @@ def test_demo_bag_opens_with_rosbags_and_mcap_ros2_with_the_recorded_counts(targ
     for m in read_ros2_messages(os.path.join(FIXTURE, 'bag_0.mcap')):
         decoded[m.channel.topic] = decoded.get(m.channel.topic, 0) + 1
     assert decoded == counts
+
+
+def test_demo_bag_imu_angular_velocity_is_the_body_rate_of_its_orientation():
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    path = os.path.join(FIXTURE, 'bag_0.mcap')
+    quats, rates, stamps = [], [], []
+    with open(path, 'rb') as fh:
+        reader = make_reader(fh, decoder_factories=[DecoderFactory()])
+        for _, _, _, msg in reader.iter_decoded_messages(topics=['/imu']):
+            o, w = msg.orientation, msg.angular_velocity
+            quats.append((o.w, o.x, o.y, o.z))
+            rates.append((w.x, w.y, w.z))
+            stamps.append(msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec)
+    q, w, t = np.array(quats), np.array(rates), np.array(stamps)
+    assert len(t) > 1000 and np.max(np.abs(w)) > 0.3  # the erf makes the vehicle move
+    # Body rate from orientations 20 samples (about 20 ms) apart: 2 vec(conj(q_k) q_k+20) / dt
+    # (FLU, world -> body); the stamps are publish times, so single-sample differences are
+    # dominated by timer jitter.
+    lag = 20
+    a, b = q[:-lag], q[lag:]
+    rel = np.stack([a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0] - a[:, 2] * b[:, 3] + a[:, 3] * b[:, 2],
+                    a[:, 0] * b[:, 2] + a[:, 1] * b[:, 3] - a[:, 2] * b[:, 0] - a[:, 3] * b[:, 1],
+                    a[:, 0] * b[:, 3] - a[:, 1] * b[:, 2] + a[:, 2] * b[:, 1] - a[:, 3] * b[:, 0]],
+                   axis=1)
+    sign = np.sign(np.sum(a * b, axis=1))[:, None]
+    dt = (t[lag:] - t[:-lag])[:, None]
+    derived = 2.0 * sign * rel / dt
+    mean = np.array([w[k:k + lag + 1].mean(axis=0) for k in range(len(a))])
+    err = np.max(np.abs(derived - mean), axis=1)
+    assert np.median(err) < 0.02 and np.percentile(err, 90) < 0.02, np.percentile(err, [50, 90])

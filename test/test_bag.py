@@ -17,9 +17,13 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def test_message_definition_is_rosbag2_ros2msg():
+    from ament_index_python.packages import get_package_share_directory
+
     text = message_definition('sensor_msgs/msg/Imu')
-    with open(os.path.join(os.environ['AMENT_PREFIX_PATH'].split(os.pathsep)[0], 'share',
-                           'sensor_msgs', 'msg', 'Imu.msg'), encoding='utf-8') as fh:
+    # Wherever the overlay put sensor_msgs (the first AMENT_PREFIX_PATH entry is the
+    # workspace under colcon test, not the venv).
+    with open(os.path.join(get_package_share_directory('sensor_msgs'), 'msg', 'Imu.msg'),
+              encoding='utf-8') as fh:
         top = fh.read().rstrip('\n')
     assert text.startswith(top + '\n' + DELIMITER + '\n')
     blocks = text.split(DELIMITER + '\n')[1:]
@@ -109,7 +113,8 @@ def test_rosbags_and_mcap_ros2_decode_fields_equal_to_what_was_written(tmp_path,
     with AnyReader([Path(path)]) as reader:
         conns = {c.topic: c for c in reader.connections}
         assert conns['/vec'].msgtype == 'geometry_msgs/msg/Vector3Stamped'
-        assert conns['/imu'].msgcount == 200 if target == 'dir' else True
+        if target == 'dir':  # metadata.yaml carries the counts; a bare .mcap has no summary
+            assert conns['/imu'].msgcount == 200
         got = [reader.deserialize(raw, c.msgtype) for c, _, raw in
                reader.messages(connections=[conns['/vec']])]
     for a, b in zip(got, sent):

@@ -111,7 +111,7 @@ def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
     (lambda msg: setattr(msg.angular_velocity, 'y', math.nan), 'non_finite'),
     (lambda msg: setattr(msg.orientation, 'w', math.inf), 'non_finite'),
     (lambda msg: [setattr(msg.orientation, a, 0.0) for a in 'xyzw'], 'bad_quaternion_norm'),
-    (lambda msg: setattr(msg.angular_velocity, 'x', 1e3), 'rate_out_of_range'),
+    (lambda msg: setattr(msg.angular_velocity, 'x', 1e3), 'rate_implausible'),
 ])
 def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, reason):
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[

@@ -4,7 +4,7 @@ import math
 
 import pytest
 
-from dtdo_attitude.core.euler import quaternion_from_euler
+from dtdo_attitude.core.euler import body_to_euler_rates, quaternion_from_euler
 from dtdo_attitude.params.table import CONTROLLER_PARAMETERS
 from dtdo_attitude.sim.references import ErfReference
 from dtdo_attitude.live.loop import (ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor,
@@ -42,8 +42,50 @@ def test_imu_gate_normalizes_and_counts():
     s = gate.accept(q, (0.0, 0.0, 0.0), 0)
     assert s.attitude == pytest.approx((0.1, 0.2, 0.3))
     assert gate.accept((0, 0, 0, 0), (0, 0, 0), 1_000_000) is None
-    assert gate.accept(q, (11.0, 0, 0), 2_000_000) is None
-    assert gate.dropped == {'bad_quaternion_norm': 1, 'rate_out_of_range': 1}
+    assert gate.accept(q, (101.0, 0, 0), 2_000_000) is None         # 10x max_rate: broken
+    assert gate.dropped == {'bad_quaternion_norm': 1, 'rate_implausible': 1}
+    s = gate.accept(q, (11.0, 0, 0), 3_000_000)                      # fast: clipped, kept
+    assert s is not None and gate.clipped == 1
+    assert s.rates == pytest.approx(body_to_euler_rates(s.attitude, (10.0, 0, 0)))
+    assert gate.accept(q, (0, 0, 0), 3_000_000) is None              # same stamp again
+    assert gate.dropped['stamp_not_newer'] == 1
+
+
+def test_imu_and_reference_stamps_far_from_the_clock_are_refused():
+    now = 1_800_000_000 * 10 ** 9
+    gate = ImuGate(stamp_tolerance=0.5)
+    q = quaternion_from_euler(0, 0, 0)
+    assert gate.accept(q, (0, 0, 0), now - 2 * 10 ** 9, now) is None
+    assert gate.accept(q, (0, 0, 0), now + 3600 * 10 ** 9, now) is None
+    assert gate.accept(q, (0, 0, 0), now - 10 ** 8, now) is not None
+    assert gate.dropped == {'stamp_out_of_tolerance': 2}
+    buf = ReferenceBuffer(stamp_tolerance=0.5)
+    assert not buf.add(0, (0.1, 0, 0), now)                           # a zero-based sim clock
+    assert not buf.add(now - 10 * 10 ** 9, (0.1, 0, 0), now)          # 10 s old
+    assert buf.add(now, (0.1, 0, 0), now) and buf.dropped['stamp_out_of_tolerance'] == 2
+
+
+def test_the_reference_preview_never_extrapolates_past_its_horizon():
+    buf = ReferenceBuffer(max_angle=3.0, horizon=3)
+    for k in range(3):  # a ramp of 1 rad/s, sampled at 100 Hz
+        buf.add(k * 10 ** 7, (0.01 * k, 0.0, 0.0))
+    late = buf.preview(10 * 10 ** 9, 0.01)                           # 10 s after the last
+    assert late.angles[2][0] == pytest.approx(0.02 + 0.03, abs=1e-12)  # 3 periods, no more
+    early = buf.preview(-3600 * 10 ** 9, 0.01)                       # an hour before
+    assert early.angles[0][0] == pytest.approx(0.0, abs=1e-12)
+    steep = ReferenceBuffer(max_angle=3.0, horizon=1000)
+    for k in range(3):
+        steep.add(k * 10 ** 7, (1.0 * k, 0.0, 0.0))
+    assert max(abs(a[0]) for a in steep.preview(10 ** 9, 0.01).angles) == 3.0
+
+
+def test_supervisor_holds_a_frozen_sample_briefly_then_stops_and_resets_after():
+    sup = LoopSupervisor(max_held_ticks=2)
+    assert sup.sample(1) == ('fly', False)
+    assert [sup.sample(1)[0] for _ in range(4)] == ['hold', 'hold', 'stop', 'stop']
+    assert sup.frozen_events == 1 and sup.held_ticks == 4
+    assert sup.sample(2) == ('fly', True)                            # observer memory is old
+    assert sup.sample(3) == ('fly', False)
 
 
 def test_supervisor_faults_on_staleness_and_asks_for_reset_on_recovery():

@@ -92,7 +92,7 @@ def replay(path, overrides=None, namespace=''):
     i_imu = i_ref = 0
     worst = np.zeros(3)
     ticks = flying_ticks = 0
-    was_flying = False
+    ran_last, out = False, (0.0, 0.0, 0.0)
     for tick_ns, imu_ns, ref_ns, flying in inputs.tolist():
         while changes and changes[0][0] <= tick_ns:
             values.update(changes.pop(0)[1])
@@ -108,14 +108,16 @@ def replay(path, overrides=None, namespace=''):
         while i_ref < len(ref_rows) and ref_rows[i_ref][0] <= ref_ns:
             refs.add(ref_rows[i_ref][0], ref_rows[i_ref][1])
             i_ref += 1
-        out = (0.0, 0.0, 0.0)
-        if flying:
-            if not was_flying:
+        # loop_inputs flag: 1 the law ran, 2 the last command held (no new imu), 0 zero torque.
+        if flying == 1:
+            if not ran_last:
                 ctrl.reset()
             u = ctrl.update(gate.state, refs.preview(tick_ns, ctrl.model.sample_period))
             out = ctrl.model.torque(u)
             flying_ticks += 1
-        was_flying = bool(flying)
+        elif flying != 2:
+            out = (0.0, 0.0, 0.0)
+        ran_last = flying == 1
         if tick_ns in recorded:
             worst = np.maximum(worst, np.abs(np.subtract(out, recorded[tick_ns])))
             ticks += 1

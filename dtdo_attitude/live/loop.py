@@ -30,13 +30,24 @@ class ImuGate:
     Parameters
     ----------
     max_rate : float
-        Rates above this (rad/s) are rejected as out of range.
+        Body rates beyond this (rad/s) are clipped to it and counted
+        (``rate_clipped``): a vehicle that spins faster than the limit keeps
+        being flown, and recovers, instead of being dropped for good.
+    implausible_factor : float
+        Rates beyond ``implausible_factor * max_rate`` mean a broken sensor:
+        the sample is dropped (``rate_implausible``).
+    stamp_tolerance : float
+        Samples stamped further than this (s) from the controller's clock are
+        dropped (``stamp_out_of_tolerance``); 0 disables the check.
 
     """
 
-    def __init__(self, max_rate=50.0):
+    def __init__(self, max_rate=50.0, implausible_factor=10.0, stamp_tolerance=0.0):
         self.max_rate = float(max_rate)
+        self.implausible = float(implausible_factor) * self.max_rate
+        self.stamp_tolerance_ns = int(float(stamp_tolerance) * 1e9)
         self.dropped = Counter()
+        self.clipped = 0
         self.accepted = 0
         self.reset()
 
@@ -45,11 +56,12 @@ class ImuGate:
         self.state = None
         self.stamp = None
 
-    def accept(self, quaternion, rates, stamp_ns):
+    def accept(self, quaternion, rates, stamp_ns, now_ns=None):
         """
         Return the new :class:`AttitudeState`, or None (and count why) if rejected.
 
-        ``quaternion`` is (x, y, z, w); ``rates`` rad/s; ``stamp_ns`` integer ns.
+        ``quaternion`` is (x, y, z, w); ``rates`` body rates (rad/s); ``stamp_ns``
+        the header stamp and ``now_ns`` the controller's clock, integer ns.
         """
         values = (*quaternion, *rates)
         if not all(math.isfinite(v) for v in values):
@@ -59,9 +71,21 @@ class ImuGate:
         if not 0.9 < norm < 1.1:
             self.dropped['bad_quaternion_norm'] += 1
             return None
-        if max(abs(v) for v in rates) > self.max_rate:
-            self.dropped['rate_out_of_range'] += 1
+        peak = max(abs(v) for v in rates)
+        if peak > self.implausible:
+            self.dropped['rate_implausible'] += 1
             return None
+        if self.stamp_tolerance_ns and now_ns is not None \
+                and abs(int(stamp_ns) - int(now_ns)) > self.stamp_tolerance_ns:
+            self.dropped['stamp_out_of_tolerance'] += 1
+            return None
+        if self.stamp is not None and int(stamp_ns) <= self.stamp:
+            self.dropped['stamp_not_newer'] += 1
+            return None
+        if peak > self.max_rate:
+            self.clipped += 1
+            lim = self.max_rate
+            rates = tuple(min(max(v, -lim), lim) for v in rates)
         q = tuple(v / norm for v in quaternion)
         if self.state is None:
             prediction = ZERO3
@@ -88,18 +112,30 @@ class ReferenceBuffer:
     integers before it becomes a float.
     """
 
-    def __init__(self, max_angle=10.0):
+    def __init__(self, max_angle=10.0, stamp_tolerance=0.0, horizon=3):
         self.max_angle = float(max_angle)
+        self.stamp_tolerance_ns = int(float(stamp_tolerance) * 1e9)
+        self.horizon = int(horizon)
         self.samples = deque(maxlen=3)
         self.dropped = Counter()
 
-    def add(self, stamp_ns, angles):
-        """Add a sample stamped ``stamp_ns``; return False (and count why) if rejected."""
+    def add(self, stamp_ns, angles, now_ns=None):
+        """
+        Add a sample stamped ``stamp_ns``; return False (and count why) if rejected.
+
+        With a stamp tolerance, a sample stamped further than it from the
+        controller's clock ``now_ns`` (a publisher on another clock, a stale or a
+        future stamp) is refused: ``stamp_out_of_tolerance``.
+        """
         if not all(math.isfinite(v) for v in angles):
             self.dropped['non_finite'] += 1
             return False
         if max(abs(v) for v in angles) > self.max_angle:
             self.dropped['angle_out_of_range'] += 1
+            return False
+        if self.stamp_tolerance_ns and now_ns is not None \
+                and abs(int(stamp_ns) - int(now_ns)) > self.stamp_tolerance_ns:
+            self.dropped['stamp_out_of_tolerance'] += 1
             return False
         stamp_ns = int(stamp_ns)
         if self.samples and stamp_ns <= self.samples[-1][0]:
@@ -111,7 +147,14 @@ class ReferenceBuffer:
         return True
 
     def preview(self, t_ns, period):
-        """Return the :class:`ReferencePreview` at ``t_ns`` for period ``period`` (s)."""
+        """
+        Return the :class:`ReferencePreview` at ``t_ns`` for period ``period`` (s).
+
+        The quadratic is never extrapolated further than ``horizon`` periods
+        past the newest sample (nor before the oldest): a reference that stops
+        or is stamped oddly holds its last trend briefly, then its last value.
+        Angles are clipped to ``max_angle``.
+        """
         n = len(self.samples)
         if n == 0:
             return None
@@ -119,23 +162,28 @@ class ReferenceBuffer:
             a = self.samples[0][1]
             return ReferencePreview((a, a, a))
         newest = self.samples[-1][0]
+        oldest = (self.samples[0][0] - newest) * 1e-9
+        lead = self.horizon * period
         # Plain floats: this runs every tick, and numpy is slower on 3-vectors.
-        taus = [(int(t_ns) - newest) * 1e-9 + period * i for i in range(3)]
+        taus = [min(max((int(t_ns) - newest) * 1e-9 + period * i, oldest), lead)
+                for i in range(3)]
         y2 = self.samples[-1][1]
         t1 = (self.samples[-2][0] - newest) * 1e-9
         y1 = self.samples[-2][1]
         d1 = [(y2[j] - y1[j]) / -t1 for j in range(3)]  # slope of the newest interval
+        m = self.max_angle
         if n == 2:
             return ReferencePreview(
-                tuple(tuple(y2[j] + tau * d1[j] for j in range(3)) for tau in taus),
+                tuple(tuple(min(max(y2[j] + tau * d1[j], -m), m) for j in range(3))
+                      for tau in taus),
                 (tuple(d1),) * 3)
         # Newton form around the newest sample (at 0), quadratic through three samples.
         t0 = (self.samples[0][0] - newest) * 1e-9
         y0 = self.samples[0][1]
         c2 = [(d1[j] - (y1[j] - y0[j]) / (t1 - t0)) / -t0 for j in range(3)]
         return ReferencePreview(
-            tuple(tuple(y2[j] + tau * d1[j] + tau * (tau - t1) * c2[j] for j in range(3))
-                  for tau in taus),
+            tuple(tuple(min(max(y2[j] + tau * d1[j] + tau * (tau - t1) * c2[j], -m), m)
+                        for j in range(3)) for tau in taus),
             tuple(tuple(d1[j] + (2.0 * tau - t1) * c2[j] for j in range(3)) for tau in taus))
 
 
@@ -179,8 +227,36 @@ class LoopSupervisor:
 
     state_timeout: float = 0.05
     reference_timeout: float = 0.2
+    max_held_ticks: int = 2
     faulted: bool = False
     faults: int = 0
+    held: int = 0
+    held_ticks: int = 0
+    frozen_events: int = 0
+    _last_sample: int = None
+
+    def sample(self, stamp_ns):
+        """
+        Say what a tick may do with the Imu sample stamped ``stamp_ns``.
+
+        Returns ``(mode, reset)``: mode ``'fly'`` (a sample newer than the last
+        one the law used), ``'hold'`` (no new sample: repeat the last command,
+        the observer frozen; at most ``max_held_ticks`` in a row) or ``'stop'``
+        (the input is frozen: zero torque until a new sample comes); ``reset``
+        is True on the first flying tick after a hold or a stop, whose
+        observer memory is from before the gap.
+        """
+        if stamp_ns != self._last_sample:
+            self._last_sample = stamp_ns
+            reset, self.held = self.held > 0, 0
+            return 'fly', reset
+        self.held += 1
+        self.held_ticks += 1
+        if self.held <= self.max_held_ticks:
+            return 'hold', False
+        if self.held == self.max_held_ticks + 1:
+            self.frozen_events += 1
+        return 'stop', False
 
     def decide(self, now, state_rx, reference_rx):
         """Decide for the tick at steady time ``now`` given the last receive times."""

@@ -21,7 +21,12 @@ CONTROLLER_NODE_PARAMETERS = (
     ParamSpec('state_timeout', 'float', 0.05, 'imu older than this -> zero torque (s)', 1e-3, 10.),
     ParamSpec('reference_timeout', 'float', 0.2, 'reference older than this -> zero torque (s)',
               1e-3, 100.0),
-    ParamSpec('max_rate', 'float', 50.0, 'imu rates above this are dropped (rad/s)', 0.1, 1e4),
+    ParamSpec('max_rate', 'float', 50.0, 'imu body rates beyond this are clipped to it; beyond '
+              '10x it the sample is dropped as a broken sensor (rad/s)', 0.1, 1e4),
+    ParamSpec('stamp_tolerance', 'float', 0.5, 'imu and reference stamps further than this from '
+              "the controller's clock are dropped (s); 0 = no check", 0.0, 1e6),
+    ParamSpec('max_held_ticks', 'int', 2, 'ticks without a new imu sample that repeat the last '
+              'command (observer frozen) before zero torque', 0, 100),
     ParamSpec('stability_check.plant', 'str', 'zoh',
               'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
               choices=('zoh', 'euler')),
@@ -48,6 +53,10 @@ PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
               1.0, 10000.0),
     ParamSpec('truth_rate', 'float', 100.0, 'true attitude/disturbance publish rate (Hz)',
               1.0, 10000.0),
+    ParamSpec('command_timeout', 'float', 0.05, 'without a torque_command for this long the '
+              'input is zero (s): the dead-man against a controller that died', 1e-3, 10.0),
+    ParamSpec('frame_id', 'str', '', 'frame of the imu and truth topics; empty = '
+              '<namespace>/base_link (REP-103 FLU body frame)'),
 )
 # The plant node starts without a scheduled fault: faults come from its inject_fault service.
 PLANT_NODE_DEFAULTS = {'fault.onset_time': -1.0, 'plant': 'continuous'}

@@ -17,7 +17,7 @@ from . import messages as m
 from .spinning import run
 from .params import changes_of, declare, read
 from ..core.controller import DtdoController
-from ..core.exceptions import StateError
+from ..core.exceptions import DtdoError, StateError
 from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
 from ..params.table import CONTROLLER_PARAMETERS
 from ..live.loop import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, check_change
@@ -33,6 +33,7 @@ class ControllerNode(LifecycleNode):
         super().__init__('dtdo_controller', **kwargs)
         self.values = declare(self, CONTROLLER_PARAMETERS, CONTROLLER_NODE_DEFAULTS)
         self.opts = declare(self, NODE_PARAMETERS, read_only=('autostart',))
+        self._specs = {p.name: p for p in NODE_PARAMETERS}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._timer = self._pending = None
@@ -50,9 +51,13 @@ class ControllerNode(LifecycleNode):
         """Build the core and the ROS entities."""
         model, gains = build_core(self.values)
         self.controller = DtdoController(model, gains)
-        self.gate, self.refs = ImuGate(self.opts['max_rate']), ReferenceBuffer()
+        tol = self.opts['stamp_tolerance']
+        self.gate = ImuGate(self.opts['max_rate'], stamp_tolerance=tol)
+        self.refs = ReferenceBuffer(stamp_tolerance=tol)
         self.supervisor = LoopSupervisor(self.opts['state_timeout'],
-                                         self.opts['reference_timeout'])
+                                         self.opts['reference_timeout'],
+                                         self.opts['max_held_ticks'])
+        self._torque, self._ran_last = (0.0, 0.0, 0.0), False
         self.monitor = TickMonitor(model.sample_period)
         self.state = self.state_rx = self.ref_rx = None
         self.imu_ns = self.ref_ns = 0
@@ -83,9 +88,18 @@ class ControllerNode(LifecycleNode):
         self.active = True
         return super().on_activate(state)
 
+    def publish_zero_torque(self):
+        """Publish one zero torque now (deactivate, shutdown, exit), whatever the loop does."""
+        pub = getattr(self, 'pub_torque', None)
+        if pub is not None and self.active:
+            try:
+                pub.publish(m.wrench_stamped(self.get_clock().now().to_msg(), (0, 0, 0)))
+            except Exception:  # noqa: B902 - the context may already be going down
+                pass
+
     def on_deactivate(self, state):
-        """Stop publishing; a managed stack takes over."""
-        self.pub_torque.publish(m.wrench_stamped(self.get_clock().now().to_msg(), (0, 0, 0)))
+        """Publish zero torque and stop publishing; a managed stack takes over."""
+        self.publish_zero_torque()
         self.active = False
         return super().on_deactivate(state)
 
@@ -101,6 +115,7 @@ class ControllerNode(LifecycleNode):
 
     def on_shutdown(self, state):
         """Leave with zero torque."""
+        self.publish_zero_torque()
         self.active = False
         return TransitionCallbackReturn.SUCCESS
 
@@ -108,16 +123,21 @@ class ControllerNode(LifecycleNode):
     def _on_imu(self, msg):
         quat, rates = m.imu_fields(msg)
         stamp = m.stamp_nanoseconds(msg.header.stamp)
-        state = self.gate.accept(quat, rates, stamp)
+        state = self.gate.accept(quat, rates, stamp, self.get_clock().now().nanoseconds)
         if state is not None:
             self.state, self.state_rx, self.imu_ns = state, self._now(), stamp
 
     def _on_reference(self, msg):
         stamp = m.stamp_nanoseconds(msg.header.stamp)
-        if self.refs.add(stamp, m.vector3_values(msg)):
+        if self.refs.add(stamp, m.vector3_values(msg), self.get_clock().now().nanoseconds):
             self.ref_rx, self.ref_ns = self._now(), stamp
 
     def _on_set_parameters(self, params):
+        try:
+            options = {k: self._specs[k].coerce(v)
+                       for k, v in changes_of(params, NODE_PARAMETERS).items()}
+        except DtdoError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         changes = changes_of(params, CONTROLLER_PARAMETERS)
         if changes:
             ok, reason, model, gains = check_change(
@@ -126,13 +146,27 @@ class ControllerNode(LifecycleNode):
             if not ok:
                 return SetParametersResult(successful=False, reason=reason)
             self._pending = (model, gains)
+        if options:
+            self._apply_options(options)
         return SetParametersResult(successful=True)
+
+    def _apply_options(self, options):
+        """Apply node options live (every one but autostart, which is read-only)."""
+        self.opts.update(options)
+        if not hasattr(self, 'gate'):
+            return  # not configured yet: on_configure reads self.opts
+        tol_ns = int(self.opts['stamp_tolerance'] * 1e9)
+        self.gate.max_rate = self.opts['max_rate']
+        self.gate.implausible = 10.0 * self.opts['max_rate']
+        self.gate.stamp_tolerance_ns = self.refs.stamp_tolerance_ns = tol_ns
+        self.supervisor.state_timeout = self.opts['state_timeout']
+        self.supervisor.reference_timeout = self.opts['reference_timeout']
+        self.supervisor.max_held_ticks = self.opts['max_held_ticks']
 
     def _apply_pending(self):
         model, gains = self._pending
         self._pending = None
         self.values = read(self, CONTROLLER_PARAMETERS)
-        self.opts = read(self, NODE_PARAMETERS)
         if model != self.controller.model:
             self.controller = DtdoController(model, gains)  # new model: observer restarts
             if model.sample_period != self.monitor.period:
@@ -153,29 +187,39 @@ class ControllerNode(LifecycleNode):
         ros_now = self.get_clock().now()
         stamp = ros_now.to_msg()
         fly, reason, reset = self.supervisor.decide(now, self.state_rx, self.ref_rx)
-        torque = (0.0, 0.0, 0.0)
+        torque, ran, flag = (0.0, 0.0, 0.0), False, 0
         if fly:
             if reset:
-                self.controller.reset()
                 self.get_logger().info('inputs fresh: observer reset, flying')
                 if not self._flown:  # loop statistics count from the first flying tick
                     self._flown = True
                     self.monitor = TickMonitor(self.monitor.period)
                     self.monitor.tick(now)
-            t0 = self.controller.model.sample_period
-            try:
-                u = self.controller.update(self.state, self.refs.preview(ros_now.nanoseconds, t0))
-                torque = self.controller.model.torque(u)
-            except StateError as exc:  # cannot happen after the gates; never crash the loop
-                reason = str(exc)
+            mode, _ = self.supervisor.sample(self.imu_ns)
+            if mode == 'fly':
+                if not self._ran_last:  # memory from before a gap, a fault or activation
+                    self.controller.reset()
+                t0 = self.controller.model.sample_period
+                try:
+                    u = self.controller.update(self.state,
+                                               self.refs.preview(ros_now.nanoseconds, t0))
+                    torque, ran, flag = self.controller.model.torque(u), True, 1
+                except StateError as exc:  # cannot happen after the gates; never crash
+                    reason = str(exc)
+            elif mode == 'hold':  # no new imu sample: the last command, observer frozen
+                torque, flag = self._torque, 2
+            else:
+                reason = (f'imu frozen: no new sample for {self.supervisor.held} ticks '
+                          f'(max_held_ticks {self.supervisor.max_held_ticks})')
+        self._torque, self._ran_last = torque, ran
         out = self._out
         self.pub_torque.publish(m.wrench_stamped(stamp, torque, out['torque']))
         self.pub_inputs.publish(m.loop_inputs(ros_now.nanoseconds, self.imu_ns, self.ref_ns,
-                                              fly and reason is None, out['inputs']))
+                                              flag, out['inputs']))
         if reason is not None and now - self._last_log > 1.0:
             self._last_log = now
             self.get_logger().error(f'zero torque: {reason}')
-        if fly and reason is None:
+        if ran:
             st = self.controller.status
             self.pub_est.publish(m.vector3_stamped(stamp, st.d2_hat_command, msg=out['est']))
             self.pub_err.publish(m.vector3_stamped(stamp, st.tracking_error, msg=out['err']))
@@ -194,14 +238,18 @@ class ControllerNode(LifecycleNode):
                   'imu_dropped': sum(self.gate.dropped.values()),
                   'reference_dropped': sum(self.refs.dropped.values()),
                   'stale_events': self.supervisor.faults,
+                  'imu_rate_clipped': self.gate.clipped,
+                  'imu_held_ticks': self.supervisor.held_ticks,
+                  'imu_frozen_events': self.supervisor.frozen_events,
                   'latency_p50_ms': _ms(_pct(self.latencies, 50)),
                   'latency_p99_ms': _ms(_pct(self.latencies, 99)),
                   'cpu_per_tick_p50_us': _us(_pct(self.cpu, 50)),
                   'cpu_per_tick_p99_us': _us(_pct(self.cpu, 99)),
                   'discretization': self.controller.gains.discretization,
-                  **{f'imu_dropped.{k}': v for k, v in self.gate.dropped.items()}}
-        self.pub_diag.publish(m.diagnostics(stamp, 'dtdo_controller: control loop', level,
-                                            reason or 'flying', values))
+                  **{f'imu_dropped.{k}': v for k, v in self.gate.dropped.items()},
+                  **{f'reference_dropped.{k}': v for k, v in self.refs.dropped.items()}}
+        self.pub_diag.publish(m.diagnostics(stamp, f'{self.get_fully_qualified_name()}: control '
+                                            'loop', level, reason or 'flying', values))
 
 
 def _ms(value):
@@ -216,9 +264,14 @@ def _pct(values, q):
     return float(np.percentile(values, q)) if values else None
 
 
+def _stop(node):
+    """Leave the vehicle with zero torque on SIGINT, SIGTERM and shutdown (the dead-man)."""
+    node.publish_zero_torque()
+
+
 def main(args=None):
-    """Run ``dtdo_controller`` until shut down."""
-    run(ControllerNode, args)
+    """Run ``dtdo_controller`` until shut down; publish zero torque on the way out."""
+    run(ControllerNode, args, on_exit=_stop)
 
 
 if __name__ == '__main__':

@@ -33,13 +33,14 @@ def loop_inputs(tick_ns, imu_ns, reference_ns, flying, msg=None):
     Return the record of what one controller tick consumed (for exact bag replay).
 
     ``data`` = (tick time, header stamp of the imu sample used, header stamp of
-    the newest reference sample used, 1 if the law ran), nanoseconds.
+    the newest reference sample used, and a flag: 1 the law ran, 2 the last command was
+    held for want of a new imu sample, 0 zero torque), nanoseconds.
     """
     if msg is None:
         msg = Int64MultiArray()
         msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),
                                               size=len(LOOP_INPUT_FIELDS), stride=1)]
-    msg.data = [int(tick_ns), int(imu_ns), int(reference_ns), int(bool(flying))]
+    msg.data = [int(tick_ns), int(imu_ns), int(reference_ns), int(flying)]
     return msg
 
 

@@ -35,7 +35,8 @@ class PlantNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('quad_plant_sim', **kwargs)
-        self.values = declare(self, PLANT_PARAMETERS, PLANT_NODE_DEFAULTS, read_only=('mode',))
+        self.values = declare(self, PLANT_PARAMETERS, PLANT_NODE_DEFAULTS,
+                              read_only=('mode', 'plant', 'frame_id'))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.scenario = self._scenario(self.values)
@@ -44,6 +45,9 @@ class PlantNode(Node):
             build.plant(self.scenario)
         self.noise = build.noise(self.scenario)
         self._samples = 0
+        ns = self.get_namespace().strip('/')
+        self.frame = self.values['frame_id'] or (f'{ns}/base_link' if ns else 'base_link')
+        self._command_rx, self.command_timeouts, self._timed_out = None, 0, False
         self.u, self.commands, self.dropped, self.fault_stamp = (0.0, 0.0, 0.0), 0, 0, None
         self.pub_imu = self.create_publisher(Imu, 'imu', m.SENSOR_QOS)
         self.pub_att = self.create_publisher(Vector3Stamped, 'quad_plant_sim/attitude',
@@ -91,11 +95,11 @@ class PlantNode(Node):
         self.pub_imu.publish(m.imu_message(
             stamp, quaternion_from_euler(*(st.attitude[j] + da[0, j] for j in range(3))),
             [body[j] + dr[0, j] for j in range(3)], self.scenario.noise_angle_std,
-            self.scenario.noise_rate_std))
+            self.scenario.noise_rate_std, self.frame))
         if truth:
-            self.pub_att.publish(m.vector3_stamped(stamp, st.attitude))
-            self.pub_dist.publish(m.vector3_stamped(stamp,
-                                                    self.plant.last_disturbance[0].tolist()))
+            self.pub_att.publish(m.vector3_stamped(stamp, st.attitude, self.frame))
+            self.pub_dist.publish(m.vector3_stamped(
+                stamp, self.plant.last_disturbance[0].tolist(), self.frame))
 
     def _watch_fault(self):
         onset = getattr(self.plant.fault, 'onset', None)
@@ -109,6 +113,13 @@ class PlantNode(Node):
             return
         now = self._now()
         dt, self._last_step = min(now - self._last_step, 0.05), now
+        if self._command_rx is not None and now - self._command_rx > \
+                self.values['command_timeout']:
+            if not self._timed_out:  # the controller went quiet: the dead-man's second half
+                self._timed_out, self.command_timeouts = True, self.command_timeouts + 1
+                self.get_logger().warn(f'no torque_command for {self.values["command_timeout"]:g}'
+                                       ' s: input zeroed')
+            self.u = (0.0, 0.0, 0.0)
         if dt > 0.0:
             self.plant.advance(self.u, dt)
         self._watch_fault()
@@ -126,6 +137,7 @@ class PlantNode(Node):
             self.dropped += 1
             return
         self.u, self.commands = u, self.commands + 1
+        self._command_rx, self._timed_out = self._now(), False
         if self.paper:
             self.plant.advance(u)
             self._last_step = self._now()
@@ -188,13 +200,15 @@ class PlantNode(Node):
         fault = type(self.plant.fault).__name__
         values = {'mode': self.values['mode'], 'sim_time': f'{self.plant.time:.3f}',
                   'commands': self.commands, 'commands_dropped': self.dropped,
+                  'command_timeouts': self.command_timeouts,
                   'fault': fault, 'fault.onset_stamp': self.fault_stamp or 'n/a',
                   'disturbance': type(self.plant.disturbance).__name__,
                   'plant': self.scenario.plant}
         if hasattr(self.plant, 'saturated'):  # rigid body: periods a rotor limit cut the moment
             values['rotor_saturations'] = int(self.plant.saturated[0])
         self.pub_diag.publish(m.diagnostics(self.get_clock().now().to_msg(),
-                                            'quad_plant_sim: plant', 'OK',
+                                            f'{self.get_fully_qualified_name()}: plant',
+                                            'WARN' if self._timed_out else 'OK',
                                             'fault active' if self.fault_stamp else 'nominal',
                                             values))
 

@@ -1,0 +1,142 @@
+"""
+Failsafes over real DDS: frozen inputs, bad stamps, the dead-man on both sides, live options.
+
+Each test reproduces a way the vehicle used to be lost (see the failsafes issue) and
+checks the bound that now holds.
+"""
+
+import time
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import Imu
+
+from dtdo_attitude.ros import messages as m
+from dtdo_attitude.ros.controller_node import ControllerNode, _stop
+from dtdo_attitude.ros.plant_node import PlantNode
+from dtdo_attitude.ros.reference_node import ReferenceNode
+
+HOLD = [Parameter('reference.type', value='hold'),
+        Parameter('reference.amplitude', value=[0.1, -0.1, 0.05])]
+
+
+class _Feeder:
+    """A fixed Imu at 500 Hz (optionally the same stamp, frozen) and a reference at 100 Hz."""
+
+    def __init__(self, ros, ref_offset_ns=0):
+        self.node = ros.node('feeder')
+        self.pub_imu = self.node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
+        self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
+                                                  m.RELIABLE_QOS)
+        self.frozen, self.ref_offset_ns, self.msg = False, ref_offset_ns, None
+        self.torques = []
+        self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
+                                      self.torques.append((time.monotonic(),
+                                                           m.wrench_torque(msg))), 100)
+        self.node.create_timer(0.002, self._imu)
+        self.node.create_timer(0.01, self._ref)
+
+    def _imu(self):
+        if not self.frozen or self.msg is None:
+            self.msg = m.euler_imu_message(self.node.get_clock().now().to_msg(),
+                                           (0.05, -0.02, 0.01), (0.0, 0.0, 0.0))
+        self.pub_imu.publish(self.msg)  # frozen: the same sample, stamp and all, again
+
+    def _ref(self):
+        now = self.node.get_clock().now().nanoseconds + self.ref_offset_ns
+        msg = m.vector3_stamped(self.node.get_clock().now().to_msg(), (0.0, 0.0, 0.0))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(max(now, 0), 10 ** 9)
+        self.pub_ref.publish(msg)
+
+
+def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros):
+    # No plant: the feeder's attitude is fixed, so without the observer the command is too.
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('use_observer', value=False)]))
+    feed = _Feeder(ros)
+    ros.spin(1.0)
+    flying = feed.torques[-1][1]
+    assert np.max(np.abs(flying)) > 1e-6
+    feed.frozen = True
+    start = time.monotonic()
+    ros.spin(0.3)
+    during = np.array([tq for t, tq in feed.torques if t > start])
+    # Before: the law kept running on the frozen sample and the command ramped 0.009 -> 3.49
+    # N m in 5 ticks. Now: at most the last command, then zero.
+    assert np.max(np.abs(during)) <= np.max(np.abs(flying)) + 1e-12
+    assert np.all(during[-5:] == 0.0)
+    assert ctrl.supervisor.frozen_events == 1
+    feed.frozen = False
+    ros.spin(0.5)
+    after = np.array([tq for t, tq in feed.torques[-20:]])
+    assert np.allclose(after[-1], flying, atol=1e-6)   # back to the same steady command
+
+
+def test_a_reference_stamped_10_s_in_the_past_is_refused_not_extrapolated(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = _Feeder(ros, ref_offset_ns=-10 * 10 ** 9)
+    ros.spin(1.0)
+    # Before: 85 -> 3242 N m. Now: every sample refused with its cause, zero torque.
+    assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
+    assert all(tq == (0.0, 0.0, 0.0) for _, tq in feed.torques)
+
+
+def test_a_reference_on_a_zero_based_clock_is_refused(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = _Feeder(ros, ref_offset_ns=0)
+    feed.ref_offset_ns = -feed.node.get_clock().now().nanoseconds  # stamps near t = 0
+    ros.spin(1.0)
+    assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
+    assert all(tq == (0.0, 0.0, 0.0) for _, tq in feed.torques)
+
+
+def test_the_controller_leaves_zero_torque_when_it_stops(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('use_observer', value=False)]))
+    feed = _Feeder(ros)
+    ros.spin(1.0)
+    assert np.max(np.abs(feed.torques[-1][1])) > 1e-6
+    before = len(feed.torques)
+    _stop(ctrl)                     # what main() runs on SIGINT / SIGTERM / shutdown
+    ros.spin(0.05)
+    stop_index = len(feed.torques)
+    assert (0.0, 0.0, 0.0) in [tq for _, tq in feed.torques[before:]]
+    ctrl.trigger_deactivate()
+    ros.spin(0.2)
+    assert feed.torques[-1][1] == (0.0, 0.0, 0.0) and len(feed.torques) >= stop_index
+
+
+def test_the_plant_zeroes_its_input_when_commands_stop(ros):
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('disturbance.enabled', value=False)]))
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    ros.add(ReferenceNode(context=ros.context, parameter_overrides=HOLD))
+    ros.spin(1.5)
+    assert np.max(np.abs(plant.u)) > 0.0 or plant.commands > 50
+    ros.executor.remove_node(ctrl)  # the controller dies without a word (SIGKILL)
+    start = time.monotonic()
+    ros.spin(0.2)
+    assert plant.u == (0.0, 0.0, 0.0) and plant.command_timeouts == 1
+    assert time.monotonic() - start < 0.5
+    ros.executor.add_node(ctrl)
+
+
+def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context, namespace='uav7'))
+    names = []
+    ros.node('diag').create_subscription(
+        DiagnosticArray, '/diagnostics', lambda msg: names.extend(s.name for s in msg.status), 10)
+    for name, value, check in [
+            ('state_timeout', 2.0, lambda: ctrl.supervisor.state_timeout == 2.0),
+            ('reference_timeout', 0.5, lambda: ctrl.supervisor.reference_timeout == 0.5),
+            ('max_rate', 20.0, lambda: ctrl.gate.max_rate == 20.0),
+            ('stamp_tolerance', 0.25, lambda: ctrl.gate.stamp_tolerance_ns == 250_000_000),
+            ('max_held_ticks', 4, lambda: ctrl.supervisor.max_held_ticks == 4),
+            ('stability_check.delay', 0.0, lambda: ctrl.opts['stability_check.delay'] == 0.0)]:
+        result = ctrl.set_parameters([Parameter(name, value=value)])[0]
+        assert result.successful and check(), name
+    assert not ctrl.set_parameters([Parameter('autostart', value=False)])[0].successful
+    ros.spin(1.5, until=lambda: names)
+    assert '/uav7/dtdo_controller: control loop' in names
