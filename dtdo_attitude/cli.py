@@ -195,6 +195,9 @@ def cmd_bench(args):
     elif args.what == 'ros':
         from .ros.ros_bench import run_ros_bench
         result = run_ros_bench(args.seconds)
+    elif args.what == 'airframes':
+        from .ros.ros_bench import run_airframes_bench
+        result = run_airframes_bench(seconds=min(args.seconds, 12.0))
     else:
         from .ros.ros_bench import run_recorder_bench
         result = run_recorder_bench(args.seconds)
@@ -307,9 +310,10 @@ def build_parser():
     s = sub.add_parser('params', help='list parameter names, defaults and descriptions')
     s.set_defaults(func=cmd_params)
 
-    s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis')
+    s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
+                       '| airframes')
     s.add_argument('what', nargs='?', default='core',
-                   choices=('core', 'controllers', 'ros', 'recorder', 'analysis'))
+                   choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes'))
     s.add_argument('--root', help='controllers: where BENCHMARKS.md and benchmarks/ go')
     s.add_argument('--seed', type=int, default=1, help='controllers: tuning and noise seed')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')

@@ -5,9 +5,14 @@ Each test reproduces a way the vehicle used to be lost (see the failsafes issue)
 checks the bound that now holds.
 """
 
+import os
+import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
+import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.parameter import Parameter
@@ -140,3 +145,24 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
     assert not ctrl.set_parameters([Parameter('autostart', value=False)])[0].successful
     ros.spin(1.5, until=lambda: names)
     assert '/uav7/dtdo_controller: control loop' in names
+
+
+@pytest.mark.parametrize('module,sig', [
+    ('dtdo_attitude.ros.controller_node', signal.SIGINT),
+    ('dtdo_attitude.ros.controller_node', signal.SIGTERM),
+    ('dtdo_attitude.ros.plant_node', signal.SIGINT),
+    ('dtdo_attitude.ros.plant_node', signal.SIGTERM),
+])
+def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
+    # Before: a KeyboardInterrupt inside a timer callback logged "[FATAL] Exception in
+    # 'timers' callback" and the process sometimes exited 1.
+    env = dict(os.environ, ROS_DOMAIN_ID=str(180 + os.getpid() % 20),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    for _ in range(3):
+        proc = subprocess.Popen([sys.executable, '-m', module], env=env, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        time.sleep(1.5)  # running: timers firing at 100 Hz / 1 kHz
+        proc.send_signal(sig)
+        out, _ = proc.communicate(timeout=20)
+        assert proc.returncode == 0, out
+        assert 'FATAL' not in out and 'Traceback' not in out, out

@@ -144,3 +144,80 @@ def run_recorder_bench(seconds=60.0):
                for f in os.listdir(os.path.join(folder, 'bag')))
     return {'recorder_cpu_share': round(cpu / wall, 4), 'seconds': seconds,
             'summary': line.split(']: ', 1)[-1], 'bag_bytes': size, 'bag': folder}
+
+
+AIRFRAME_FAULT = ('-p', 'fault.type:=additive', '-p', 'fault.relative:=true',
+                  '-p', 'fault.magnitude:=[0.1,0.1,0.1]', '-p', 'fault.onset_time:=5.0',
+                  '-p', 'fault.time_constant:=0.2', '-p', 'disturbance.enabled:=false')
+AIRFRAME_WAVE = ('-p', 'reference.type:=wave', '-p', 'reference.amplitude:=[0.2,0.2,0.5]',
+                 '-p', 'reference.frequencies:=[0.5,0.35]')
+
+
+def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie'),
+                        seconds=12.0):
+    """
+    Fly each airframe with controller, ``quad_plant_sim`` and reference in separate processes.
+
+    Both vehicle nodes read ``config/airframes/<name>.yaml`` through ``--params-file``;
+    the plant's additive moment fault of 10% of each axis' authority rises from 5 s.
+    Returns the post-fault RMS tracking error (plant time >= 6 s, from the plant's
+    diagnostics clock) per airframe, the rotor saturations and the exit codes on SIGINT.
+    """
+    import numpy as np
+    import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import Vector3Stamped
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+
+    out = {}
+    for k, name in enumerate(airframes):
+        domain = 140 + random.randrange(40) + k
+        path = os.path.join(ROOT, 'config', 'airframes', f'{name}.yaml')
+        procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args],
+                                  env=_env(domain), stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+                 for module, args in (
+                     ('dtdo_attitude.ros.plant_node', ('--params-file', path, *AIRFRAME_FAULT)),
+                     ('dtdo_attitude.ros.controller_node', ('--params-file', path)),
+                     ('dtdo_attitude.ros.reference_node', AIRFRAME_WAVE))]
+        ctx = Context()
+        rclpy.init(context=ctx, domain_id=domain)
+        node = rclpy.create_node('airframe_probe', context=ctx)
+        errors, plant = [], {'t': 0.0, 'saturations': 0}
+
+        def on_diag(msg):
+            for st in msg.status:
+                if st.name.endswith('quad_plant_sim: plant'):
+                    values = {kv.key: kv.value for kv in st.values}
+                    plant['t'] = float(values.get('sim_time', 0.0))
+                    plant['saturations'] = int(values.get('rotor_saturations', 0))
+
+        node.create_subscription(Vector3Stamped, 'dtdo_controller/tracking_error',
+                                 lambda m: errors.append((plant['t'], m.vector.x, m.vector.y,
+                                                          m.vector.z)), 100)
+        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+        executor = EventsExecutor(context=ctx)
+        executor.add_node(node)
+        end = time.monotonic() + seconds
+        try:
+            while time.monotonic() < end:
+                executor.spin_once(timeout_sec=0.01)
+        finally:
+            for p in procs:
+                p.send_signal(signal.SIGINT)
+            codes = []
+            for p in procs:
+                try:
+                    codes.append(p.wait(10))
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    codes.append('killed')
+            executor.shutdown()
+            node.destroy_node()
+            rclpy.try_shutdown(context=ctx)
+        e = np.array([r[1:] for r in errors if r[0] >= 6.0])
+        out[name] = {'post_fault_rms': np.sqrt(np.mean(e * e, axis=0)).tolist() if len(e)
+                     else None, 'samples': int(len(e)),
+                     'rotor_saturations': plant['saturations'], 'exit_codes': codes}
+    return out

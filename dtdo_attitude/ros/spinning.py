@@ -1,8 +1,13 @@
 """One ``main()`` for every node: init, spin with the EventsExecutor, clean shutdown."""
 
+import signal
+
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
+from rclpy.signals import SignalHandlerOptions
+
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
 
 def run(node_factory, args=None, on_exit=None):
@@ -10,24 +15,37 @@ def run(node_factory, args=None, on_exit=None):
     Create the node, spin it until SIGINT/SIGTERM, then tidy up (jazzy demo_nodes_py style).
 
     The EventsExecutor is several times cheaper per callback than the
-    SingleThreadedExecutor (measured in the README); ``spin_once`` with a
-    timeout returns to Python regularly so the shutdown that rclpy's signal
-    handler triggers is seen at once. ``on_exit(node)`` runs before the node
-    is destroyed (the recorder closes its bag there).
+    SingleThreadedExecutor (measured in the README). SIGINT and SIGTERM only
+    set a flag: a KeyboardInterrupt raised inside a timer callback made the
+    executor log ``[FATAL] Exception in 'timers' callback`` and sometimes the
+    process exit 1. ``spin_once`` with a timeout returns to the loop at least
+    every 0.1 s to see the flag. ``on_exit(node)`` runs before the node is
+    destroyed (the controller publishes zero torque there, the recorder closes
+    its bag); the exit code is 0.
     """
-    rclpy.init(args=args)
+    stop = []
+
+    def request_stop(signum, frame):
+        stop.append(signum)
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    previous = {s: signal.signal(s, request_stop) for s in _STOP_SIGNALS}
     node = None
     try:
         node = node_factory()
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok():
+        while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            if on_exit is not None:
-                on_exit(node)
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            if node is not None:
+                if on_exit is not None:
+                    on_exit(node)
+                node.destroy_node()
+        finally:
+            rclpy.try_shutdown()
+            for s, handler in previous.items():
+                signal.signal(s, handler)
