@@ -119,6 +119,10 @@ def cmd_analyze(args):
     from .bags import analyze as analysis
 
     run = analysis.load(args.bag, args.namespace)
+    if run.truncated:
+        print(f'dtdo analyze: {args.bag} is truncated (analysed every complete chunk); '
+              f'`dtdo bag recover {args.bag}` rewrites it as a complete MCAP that rosbags and '
+              f'mcap open', file=sys.stderr)
     if run.missing:
         print(f'dtdo analyze: not in the bag (skipped): {", ".join(run.missing)}',
               file=sys.stderr)
@@ -145,6 +149,17 @@ def cmd_replay(args):
         print('dtdo replay: FAILED: the controller no longer reproduces this recording',
               file=sys.stderr)
         return 1
+    return 0
+
+
+def cmd_bag(args):
+    """Bag tools: ``recover`` rewrites a truncated bag into a complete one."""
+    from .bags.recover import recover
+
+    result = recover(args.bag, args.out)
+    total = sum(result.messages.values())
+    print(f'recovered {total} messages on {len(result.messages)} topics into {result.output}'
+          + ('' if result.truncated else ' (the input was complete)'))
     return 0
 
 
@@ -283,6 +298,12 @@ def build_parser():
                    help='controller parameter to change for the re-run')
     s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
     s.set_defaults(func=cmd_replay)
+
+    s = sub.add_parser('bag', help='bag tools: recover a truncated bag')
+    s.add_argument('action', choices=('recover',))
+    s.add_argument('bag', help='bag directory or .mcap file')
+    s.add_argument('--out', help='bag directory to write (default <bag>_recovered)')
+    s.set_defaults(func=cmd_bag)
 
     s = sub.add_parser('montecarlo', help='random fault/noise/delay/inertia draws per controller')
     s.add_argument('--runs', type=int, default=1000)

@@ -201,3 +201,39 @@ def test_demo_bag_imu_angular_velocity_is_the_body_rate_of_its_orientation():
     mean = np.array([w[k:k + lag + 1].mean(axis=0) for k in range(len(a))])
     err = np.max(np.abs(derived - mean), axis=1)
     assert np.median(err) < 0.02 and np.percentile(err, 90) < 0.02, np.percentile(err, [50, 90])
+
+
+def test_a_truncated_bag_is_recovered_into_one_that_rosbags_and_mcap_open(tmp_path, capsys):
+    from mcap.reader import make_reader
+    from rosbags.highlevel import AnyReader
+
+    data = open(os.path.join(FIXTURE, 'bag_0.mcap'), 'rb').read()
+    cut = tmp_path / 'cut'
+    cut.mkdir()
+    (cut / 'cut_0.mcap').write_bytes(data[:len(data) * 2 // 3])   # SIGKILL mid-chunk
+    assert main(['analyze', str(cut / 'cut_0.mcap'), '--json', str(tmp_path / 'm.json')]) == 0
+    assert 'dtdo bag recover' in capsys.readouterr().err
+    with pytest.raises(Exception):                                  # the default reader fails
+        with open(cut / 'cut_0.mcap', 'rb') as fh:
+            list(make_reader(fh).iter_messages())
+    assert main(['bag', 'recover', str(cut / 'cut_0.mcap'), '--out', str(tmp_path / 'fixed')]) == 0
+    fixed = tmp_path / 'fixed'
+    with open(fixed / 'fixed_0.mcap', 'rb') as fh:
+        reader = make_reader(fh)
+        summary = reader.get_summary()
+        n_mcap = sum(1 for _ in reader.iter_messages())
+    assert summary is not None and n_mcap == summary.statistics.message_count > 1000
+    with AnyReader([fixed]) as reader:
+        assert sum(c.msgcount for c in reader.connections) == n_mcap
+        assert {c.topic for c in reader.connections} >= {'/imu', '/torque_command'}
+    partial = analysis.compute_metrics(analysis.load(str(cut / 'cut_0.mcap')))
+    whole = analysis.compute_metrics(analysis.load(str(fixed)))
+    assert whole.rms_error_post_fault == partial.rms_error_post_fault
+
+
+def test_recovering_a_non_bag_is_one_error_line(tmp_path, capsys):
+    p = tmp_path / 'x.mcap'
+    p.write_bytes(b'not an mcap file at all')
+    assert main(['bag', 'recover', str(p)]) == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'not an MCAP file' in err

@@ -74,6 +74,7 @@ class BagRun:
     namespace: str = ''
     missing: list = field(default_factory=list)
     custom_data: dict = field(default_factory=dict)
+    truncated: bool = False
 
     @property
     def scenario(self):
@@ -140,7 +141,8 @@ def load(path, namespace='', roles=ANALYSIS_ROLES):
         if data.type != TYPES[wanted[name]]:
             raise BagError(f'{path}: topic {name} has type {data.type or "(no schema)"}, '
                            f'expected {TYPES[wanted[name]]}')
-    run = BagRun(bag.path, topics, 0, namespace, custom_data=bag.custom_data)
+    run = BagRun(bag.path, topics, 0, namespace, custom_data=bag.custom_data,
+                 truncated=bag.truncated)
     run.missing = [TOPICS[k] for k in roles if run.series(k) is None]
     for key in REQUIRED:
         if run.series(key) is None:

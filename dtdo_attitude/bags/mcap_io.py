@@ -193,6 +193,18 @@ class BagWriter:
             {'offered_qos_profiles': qos.to_yaml(), 'topic_type_hash': digest})
         self.topics[topic] = _Topic(channel, type_name, qos, digest, yaml.safe_load(qos.to_yaml()))
 
+    def add_recorded_topic(self, topic, schema, message_encoding, metadata):
+        """Register a topic exactly as another bag recorded it (``schema`` an mcap Schema)."""
+        if schema.name not in self._schemas:
+            self._schemas[schema.name] = self._writer.register_schema(
+                schema.name, schema.encoding, schema.data)
+        channel = self._writer.register_channel(topic, message_encoding,
+                                                self._schemas[schema.name], dict(metadata))
+        qos_text = metadata.get('offered_qos_profiles', '')
+        self.topics[topic] = _Topic(channel, schema.name, QosSpec(),
+                                    metadata.get('topic_type_hash', ''),
+                                    yaml.safe_load(qos_text) if qos_text else [])
+
     def write(self, topic, data, log_time_ns, publish_time_ns=None):
         """Write one CDR payload; ``publish_time_ns`` defaults to the header stamp."""
         t = self.topics[topic]
@@ -307,6 +319,7 @@ class Bag:
     custom_data: dict
     path: str
     available: tuple = ()
+    truncated: bool = False
 
 
 def read_topics(path, topics=None):
@@ -325,7 +338,7 @@ def read_topics(path, topics=None):
 
     mcap_path = resolve_mcap(path)
     schemas, channels, rows = {}, {}, {}
-    custom = {}
+    custom, truncated = {}, False
     try:
         with open(mcap_path, 'rb') as fh:
             reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
@@ -346,7 +359,7 @@ def read_topics(path, topics=None):
             except (McapError, struct.error, EOFError, ValueError) as exc:
                 if not channels:
                     raise BagError(f'{mcap_path}: not a readable MCAP bag: {exc}') from None
-                # A truncated file (recorder killed): keep every complete chunk.
+                truncated = True  # recorder killed, disk full: keep every complete chunk
     except (McapError, struct.error, EOFError) as exc:
         raise BagError(f'{mcap_path}: not a readable MCAP bag: {exc}') from None
     out = {}
@@ -368,7 +381,8 @@ def read_topics(path, topics=None):
             custom = info.get('custom_data') or {}
         except (OSError, KeyError, TypeError, yaml.YAMLError):
             custom = {}
-    return Bag(out, custom, mcap_path, tuple(sorted({c.topic for c in channels.values()})))
+    return Bag(out, custom, mcap_path, tuple(sorted({c.topic for c in channels.values()})),
+               truncated)
 
 
 def _decode(type_name, recs, schema):
