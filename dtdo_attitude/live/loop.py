@@ -55,6 +55,22 @@ class ImuGate:
         """Forget the attitude history (the next sample picks the principal solution)."""
         self.state = None
         self.stamp = None
+        self._last = None
+
+    def rebase(self, target):
+        """
+        Re-extract the current attitude as the solution nearest ``target`` (rad).
+
+        After an outage the continuous angles may have wound up turns the vehicle
+        made while nobody flew it; taken nearest the reference, the recovery goes
+        the short way round instead of unwinding them.
+        """
+        if self._last is None:
+            return self.state
+        q, rates = self._last
+        attitude = euler_nearest(q, tuple(target))
+        self.state = AttitudeState(attitude, body_to_euler_rates(attitude, rates))
+        return self.state
 
     def accept(self, quaternion, rates, stamp_ns, now_ns=None):
         """
@@ -96,6 +112,7 @@ class ImuGate:
         attitude = euler_nearest(q, prediction)
         # sensor_msgs/Imu carries body rates; the law needs the rates of its Euler angles.
         self.state = AttitudeState(attitude, body_to_euler_rates(attitude, rates))
+        self._last = (q, rates)
         self.stamp = int(stamp_ns)
         self.accepted += 1
         return self.state

@@ -197,12 +197,14 @@ class ControllerNode(LifecycleNode):
                     self.monitor.tick(now)
             mode, _ = self.supervisor.sample(self.imu_ns)
             if mode == 'fly':
+                t0 = self.controller.model.sample_period
+                preview = self.refs.preview(ros_now.nanoseconds, t0)
                 if not self._ran_last:  # memory from before a gap, a fault or activation
                     self.controller.reset()
-                t0 = self.controller.model.sample_period
+                    if reset:  # after an outage: the short way back to the reference
+                        self.state = self.gate.rebase(preview.angles[0])
                 try:
-                    u = self.controller.update(self.state,
-                                               self.refs.preview(ros_now.nanoseconds, t0))
+                    u = self.controller.update(self.state, preview)
                     torque, ran, flag = self.controller.model.torque(u), True, 1
                 except StateError as exc:  # cannot happen after the gates; never crash
                     reason = str(exc)

@@ -1,0 +1,194 @@
+"""
+Randomized fault-injection soak of the live loop: controller, plant and reference on real DDS.
+
+A seeded driver throws, at random, what an integrator's stack throws at the
+controller: corrupt Imu messages (NaN, a bad quaternion, implausible rates, a
+stamp an hour off), references that are NaN, far off or stamped on another
+clock, Imu gaps (the plant stops publishing for 30 ms to 1 s), valid and
+invalid parameter changes, and the plant's fault, disturbance and reset
+services. Every tick it checks the invariant:
+
+- the torque never exceeds the command limit (``l U`` for roll and pitch, ``U`` yaw);
+- the attitude error stays below ``error_bound`` whenever the inputs have been
+  valid for ``settle`` seconds (no bad input, gap, reset or parameter change);
+- no node dies (a callback that raises stops the run).
+
+It prints or returns its figures; ``test_soak.py`` runs a short one in CI and
+``dtdo bench soak --minutes N`` a long one.
+"""
+
+import os
+import random
+import time
+
+import numpy as np
+
+HOLD = (0.1, -0.1, 0.05)
+LIMIT = 30.0  # control units: the benchmark's |U| limit
+
+
+def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
+    """Soak for ``seconds``; return a dict of counts, violations and tick percentiles."""
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+    from rclpy.parameter import Parameter
+    from sensor_msgs.msg import Imu
+    from std_srvs.srv import SetBool, Trigger
+
+    from . import messages as m
+    from .controller_node import ControllerNode
+    from .plant_node import PlantNode
+    from .reference_node import ReferenceNode
+
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    rng = random.Random(seed)
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain if domain is not None else 60 + seed % 40)
+    executor = EventsExecutor(context=ctx)
+    plant = PlantNode(context=ctx, parameter_overrides=[
+        Parameter('fault.type', value='additive'), Parameter('fault.magnitude',
+                                                             value=[2.0, -2.0, 1.0]),
+        Parameter('fault.time_constant', value=0.3)])
+    ctrl = ControllerNode(context=ctx, parameter_overrides=[
+        Parameter('command_limit', value=[LIMIT] * 3)])
+    ref = ReferenceNode(context=ctx, parameter_overrides=[
+        Parameter('reference.type', value='hold'),
+        Parameter('reference.amplitude', value=list(HOLD))])
+    driver = rclpy.create_node('soak_driver', context=ctx)
+    nodes = [plant, ctrl, ref, driver]
+    for n in nodes:
+        executor.add_node(n)
+    arm = ctrl.controller.model.arm_length
+    torque_limit = np.array([arm * LIMIT, arm * LIMIT, LIMIT]) * (1 + 1e-9)
+    pub_imu = driver.create_publisher(Imu, 'imu', m.SENSOR_QOS)
+    pub_ref = driver.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
+    clients = {name: driver.create_client(kind, f'quad_plant_sim/{name}')
+               for name, kind in (('inject_fault', Trigger), ('clear_fault', Trigger),
+                                  ('reset', Trigger), ('enable_disturbance', SetBool))}
+    stats = {'torques': 0, 'torque_violations': 0, 'error_checks': 0, 'error_violations': 0,
+             'max_valid_error': 0.0, 'max_torque_ratio': 0.0, 'events': {}}
+    last_event = [time.monotonic()]
+
+    def on_torque(msg):
+        tq = np.abs(m.wrench_torque(msg))
+        stats['torques'] += 1
+        stats['max_torque_ratio'] = max(stats['max_torque_ratio'],
+                                        float(np.max(tq / torque_limit)))
+        if np.any(tq > torque_limit):
+            stats['torque_violations'] += 1
+        if time.monotonic() - last_event[0] > settle and ctrl.active:
+            diff = np.subtract(plant.plant.state.attitude, HOLD)   # the physical error:
+            err = float(np.max(np.abs((diff + np.pi) % (2 * np.pi) - np.pi)))  # turns wrapped
+            stats['error_checks'] += 1
+            stats['max_valid_error'] = max(stats['max_valid_error'], err)
+            if err > error_bound:
+                stats['error_violations'] += 1
+
+    driver.create_subscription(WrenchStamped, 'torque_command', on_torque, 100)
+    publish = plant._publish
+    gap = {'until': 0.0}
+
+    def gated_publish(truth=True):  # an Imu gap: the plant keeps flying, its Imu goes quiet
+        if time.monotonic() >= gap['until']:
+            publish(truth)
+
+    plant._publish = gated_publish
+
+    def event(name):
+        stats['events'][name] = stats['events'].get(name, 0) + 1
+        last_event[0] = time.monotonic()
+
+    def bad_imu():
+        now = driver.get_clock().now()
+        msg = m.euler_imu_message(now.to_msg(), plant.plant.state.attitude, (0.0, 0.0, 0.0))
+        kind = rng.choice(['nan', 'norm', 'rate', 'stamp'])
+        if kind == 'nan':
+            msg.angular_velocity.y = float('nan')
+        elif kind == 'norm':
+            msg.orientation.w = 3.0
+        elif kind == 'rate':
+            msg.angular_velocity.x = 1e4
+        else:
+            msg.header.stamp.sec += 3600
+        pub_imu.publish(msg)
+        event(f'bad_imu.{kind}')
+
+    def bad_reference():
+        now = driver.get_clock().now().nanoseconds
+        kind = rng.choice(['nan', 'old', 'future', 'zero_clock', 'far'])
+        msg = m.vector3_stamped(driver.get_clock().now().to_msg(), HOLD)
+        stamp = {'old': now - 10 * 10 ** 9, 'future': now + 3600 * 10 ** 9,
+                 'zero_clock': 5 * 10 ** 9}.get(kind, now)
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(stamp, 10 ** 9)
+        if kind == 'nan':
+            msg.vector.x = float('nan')
+        elif kind == 'far':
+            msg.vector.x = 1e3
+        pub_ref.publish(msg)
+        event(f'bad_reference.{kind}')
+
+    def parameter():
+        good = rng.random() < 0.5
+        if good:
+            g = rng.choice([-0.6, -0.7, -0.8])
+            params = [Parameter('a1', value=[g] * 3), Parameter('zeta', value=[g] * 3)]
+        else:
+            params = rng.choice([[Parameter('zeta', value=[1.5, 0.2, 0.2])],
+                                 [Parameter('model.ixx', value=0.09)],
+                                 [Parameter('a1', value=[0.02] * 3),
+                                  Parameter('zeta', value=[0.2] * 3)],
+                                 [Parameter('sample_period', value=-1.0)]])
+        results = ctrl.set_parameters(params)
+        ok = all(r.successful for r in results)
+        event(f'parameter.{"valid" if good else "invalid"}.{"accepted" if ok else "refused"}')
+
+    def service():
+        name = rng.choice(['inject_fault', 'clear_fault', 'reset', 'enable_disturbance'])
+        client = clients[name]
+        request = client.srv_type.Request()
+        if name == 'enable_disturbance':
+            request.data = rng.random() < 0.5
+        client.call_async(request)
+        event(f'service.{name}')
+
+    def imu_gap():
+        length = rng.choice([0.03, 0.2, 1.0])
+        gap['until'] = time.monotonic() + length
+        event(f'imu_gap.{length:g}s')
+
+    actions = [bad_imu, bad_reference, parameter, service, imu_gap]
+    end = time.monotonic() + seconds
+    next_action = time.monotonic() + 2.0
+    dead = None
+    try:
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.005)
+            if time.monotonic() >= next_action:
+                rng.choice(actions)()
+                next_action = time.monotonic() + rng.uniform(0.1, 2.5)
+                if time.monotonic() < gap['until']:
+                    last_event[0] = max(last_event[0], gap['until'])
+    except Exception as exc:  # noqa: B902 - a callback raised: that node would be dead
+        dead = f'{type(exc).__name__}: {exc}'
+    finally:
+        monitor = ctrl.monitor
+        p50, p99, pmax = monitor.percentiles()
+        stats.update({'seconds': seconds, 'seed': seed, 'dead_nodes': 0 if dead is None else 1,
+                      'dead': dead, 'tick_p50_ms': None if p50 is None else 1e3 * p50,
+                      'tick_p99_ms': None if p99 is None else 1e3 * p99,
+                      'tick_max_ms': None if pmax is None else 1e3 * pmax,
+                      'missed_ticks': monitor.missed,
+                      'imu_dropped': dict(ctrl.gate.dropped),
+                      'reference_dropped': dict(ctrl.refs.dropped),
+                      'imu_frozen_events': ctrl.supervisor.frozen_events,
+                      'stale_events': ctrl.supervisor.faults,
+                      'plant_command_timeouts': plant.command_timeouts})
+        for n in nodes:
+            executor.remove_node(n)
+            n.destroy_node()
+        executor.shutdown()
+        rclpy.try_shutdown(context=ctx)
+    stats['violations'] = stats['torque_violations'] + stats['error_violations']
+    return stats

@@ -1,0 +1,19 @@
+"""
+A randomized fault-injection soak of the live loop (40 s): no violation, no dead node.
+
+The driver (dtdo_attitude.ros.soak) throws corrupt Imu and reference messages,
+stamps on other clocks, Imu gaps up to 1 s, valid and invalid parameter changes
+and the plant's services at the running controller; ``dtdo bench soak --minutes N``
+runs the same for longer.
+"""
+
+from dtdo_attitude.ros.soak import run_soak
+
+
+def test_a_randomized_soak_keeps_the_invariant():
+    r = run_soak(40.0, seed=3)
+    assert r['dead_nodes'] == 0, r['dead']
+    assert r['torque_violations'] == 0 and r['max_torque_ratio'] <= 1.0 + 1e-9
+    assert r['error_violations'] == 0, (r['max_valid_error'], r['events'])
+    assert r['error_checks'] > 300 and r['torques'] > 3000
+    assert sum(r['events'].values()) >= 15   # it really threw things at the loop
