@@ -43,3 +43,5 @@
     truth_rate: 100.0
     command_timeout: 0.05
     frame_id: ''
+    publish_clock: false
+    lockstep_timeout: 0.5

@@ -339,3 +339,45 @@ def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0):
                 f'{model.motor_time_constant:g} s)', None, None)
     return True, f'accepted: spectral radius {worst:.3f} (worst of new and current plant)', \
         model, gains
+
+
+@dataclass
+class Lockstep:
+    """
+    A simulator's clock that waits for the controller: the plant side of ``use_sim_time``.
+
+    The plant advances simulated time by ``step_ns`` per physics step as fast as it can;
+    at each control-period boundary it waits until a command stamped at (or after) that
+    boundary arrives, so the controller, ticking on the published /clock, sees every
+    period, however slow or loaded the machine. After ``timeout`` seconds (steady) of
+    waiting it goes on without one and counts it: a controller that died does not stop
+    the simulation, and the plant's command timeout applies in simulated time.
+    """
+
+    period_ns: int
+    step_ns: int
+    timeout: float = 0.5
+    sim_ns: int = 1_000_000_000
+    awaiting: int = None
+    since: float = 0.0
+    timeouts: int = 0
+
+    def may_step(self, now, last_command_ns):
+        """Tell whether the next physics step may run (``now``: steady seconds)."""
+        if self.awaiting is None:
+            return True
+        if last_command_ns is not None and last_command_ns >= self.awaiting:
+            self.awaiting = None
+            return True
+        if now - self.since > self.timeout:
+            self.timeouts += 1
+            self.awaiting = None
+            return True
+        return False
+
+    def step(self, now):
+        """Advance simulated time by one physics step; at a boundary, start waiting."""
+        self.sim_ns += self.step_ns
+        if self.sim_ns % self.period_ns == 0:
+            self.awaiting, self.since = self.sim_ns, now
+        return self.sim_ns

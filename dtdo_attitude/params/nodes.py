@@ -57,6 +57,10 @@ PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
               'input is zero (s): the dead-man against a controller that died', 1e-3, 10.0),
     ParamSpec('frame_id', 'str', '', 'frame of the imu and truth topics; empty = '
               '<namespace>/base_link (REP-103 FLU body frame)'),
+    ParamSpec('publish_clock', 'bool', False, 'be the time source: publish /clock and step in '
+              'lockstep with the controller (run it and the reference with use_sim_time)'),
+    ParamSpec('lockstep_timeout', 'float', 0.5, 'publish_clock: wait this long (steady s) for '
+              "a period's command before going on without it", 1e-3, 60.0),
 )
 # The plant node starts without a scheduled fault: faults come from its inject_fault service.
 PLANT_NODE_DEFAULTS = {'fault.onset_time': -1.0, 'plant': 'continuous'}
@@ -87,6 +91,8 @@ DEMO_PARAMETERS = (
     ParamSpec('output_dir', 'str', 'runs', 'folder that receives the run folder'),
     ParamSpec('record', 'bool', True, 'record the topics and analyse the bag'),
     ParamSpec('figures', 'bool', True, 'write PNG figures into the run folder'),
+    ParamSpec('lockstep', 'bool', False, 'run on simulated time: the plant publishes /clock and '
+              'waits for each command (faster than real time, independent of the load)'),
 )
 
 # node executable -> (node name, table, defaults that differ from the table's)

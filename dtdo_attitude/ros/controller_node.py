@@ -8,13 +8,12 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
-from .spinning import run
+from .spinning import loop_clock, run
 from .params import changes_of, declare, read
 from ..core.controller import DtdoController
 from ..core.exceptions import DtdoError, StateError
@@ -35,7 +34,7 @@ class ControllerNode(LifecycleNode):
         self.opts = declare(self, NODE_PARAMETERS, read_only=('autostart',))
         self._specs = {p.name: p for p in NODE_PARAMETERS}
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
         self._timer = self._pending = None
         self.active = False
         self.latencies, self.cpu = deque(maxlen=6000), deque(maxlen=6000)

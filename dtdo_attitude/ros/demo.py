@@ -43,15 +43,24 @@ def run_demo(context=None, overrides=None):
         nodes.append(RecorderNode(context=context, parameter_overrides=[
             Parameter('output', value=os.path.join(folder, 'bag')),
             Parameter('scenario', value='paper')]))
-    nodes += [PlantNode(context=context, parameter_overrides=[
-                  Parameter('fault.onset_time', value=opts['fault_time'])]),
-              ControllerNode(context=context), ReferenceNode(context=context)]
+    sim = [Parameter('use_sim_time', value=True)] if opts['lockstep'] else []
+    plant = PlantNode(context=context, parameter_overrides=[
+        Parameter('fault.onset_time', value=opts['fault_time']),
+        Parameter('publish_clock', value=opts['lockstep'])])
+    nodes += [plant, ControllerNode(context=context, parameter_overrides=sim),
+              ReferenceNode(context=context, parameter_overrides=sim)]
     for n in nodes:
         executor.add_node(n)
     steady = Clock(clock_type=ClockType.STEADY_TIME)
     end = steady.now().nanoseconds + int(opts['duration'] * 1e9)
+
+    def running():
+        if plant.lockstep is not None:  # sim time: the run lasts `duration` of the plant's clock
+            return plant.lockstep.sim_ns - 1_000_000_000 < int(opts['duration'] * 1e9)
+        return steady.now().nanoseconds < end
+
     try:
-        while steady.now().nanoseconds < end and rclpy.ok(context=context):
+        while running() and rclpy.ok(context=context):
             executor.spin_once(timeout_sec=0.05)
     finally:
         if opts['record']:

@@ -11,13 +11,13 @@ from dataclasses import replace
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
 from . import messages as m
-from .spinning import run
+from .spinning import loop_clock, run
 from .params import changes_of, declare, read
 from ..core.euler import euler_rates_to_body, quaternion_from_euler
 from ..core.exceptions import DtdoError, ScenarioError
@@ -27,6 +27,7 @@ from ..params.table import ALL_PARAMETERS
 from ..sim import build
 from ..sim.disturbances import NoDisturbance
 from ..sim.faults import NoFault
+from ..live.loop import Lockstep
 from ..sim.plants import EulerPlant
 
 
@@ -36,9 +37,9 @@ class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__('quad_plant_sim', **kwargs)
         self.values = declare(self, PLANT_PARAMETERS, PLANT_NODE_DEFAULTS,
-                              read_only=('mode', 'plant', 'frame_id'))
+                              read_only=('mode', 'plant', 'frame_id', 'publish_clock'))
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
         self.scenario = self._scenario(self.values)
         self.paper = self.values['mode'] == 'paper'
         self.plant = EulerPlant(self.scenario.model) if self.paper else \
@@ -48,6 +49,7 @@ class PlantNode(Node):
         ns = self.get_namespace().strip('/')
         self.frame = self.values['frame_id'] or (f'{ns}/base_link' if ns else 'base_link')
         self._command_rx, self.command_timeouts, self._timed_out = None, 0, False
+        self._command_ns = None
         self.u, self.commands, self.dropped, self.fault_stamp = (0.0, 0.0, 0.0), 0, 0, None
         self.pub_imu = self.create_publisher(Imu, 'imu', m.SENSOR_QOS)
         self.pub_att = self.create_publisher(Vector3Stamped, 'quad_plant_sim/attitude',
@@ -66,6 +68,13 @@ class PlantNode(Node):
         self._imu_every = max(1, round(rate / self.values['imu_rate']))
         self._truth_every = max(1, round(rate / self.values['truth_rate']))
         period = self.scenario.model.sample_period if self.paper else 1.0 / rate
+        self.lockstep = None
+        if self.values['publish_clock'] and not self.paper:
+            # The plant is the time source: /clock advances as fast as the controller answers.
+            self.lockstep = Lockstep(round(self.scenario.model.sample_period * 1e9),
+                                     round(1e9 / rate), self.values['lockstep_timeout'])
+            self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
+            period = 5e-5
         self.create_timer(period, self._on_physics, clock=self._steady)
         self.create_timer(1.0, self._on_diagnostics, clock=self._steady)
 
@@ -85,8 +94,15 @@ class PlantNode(Node):
     def _now(self):
         return self._steady.now().nanoseconds * 1e-9
 
+    def _stamp(self):
+        if self.lockstep is None:
+            return self.get_clock().now().to_msg()
+        msg = ClockMsg().clock
+        msg.sec, msg.nanosec = divmod(self.lockstep.sim_ns, 10 ** 9)
+        return msg
+
     def _publish(self, truth=True):
-        stamp = self.get_clock().now().to_msg()
+        stamp = self._stamp()
         st = self.plant.state
         da, dr = self.noise.sample(self._samples)
         self._samples += 1
@@ -104,7 +120,8 @@ class PlantNode(Node):
     def _watch_fault(self):
         onset = getattr(self.plant.fault, 'onset', None)
         if self.fault_stamp is None and onset is not None and self.plant.time >= float(onset):
-            self.fault_stamp = self.get_clock().now().nanoseconds * 1e-9
+            stamp = self._stamp()
+            self.fault_stamp = stamp.sec + 1e-9 * stamp.nanosec
 
     def _on_physics(self):
         if self.paper:  # heartbeat until commands flow; each command publishes its own state
@@ -112,7 +129,16 @@ class PlantNode(Node):
                 self._publish()
             return
         now = self._now()
-        dt, self._last_step = min(now - self._last_step, 0.05), now
+        if self.lockstep is not None:
+            if not self.lockstep.may_step(now, self._command_ns):
+                return
+            dt = self.lockstep.step_ns * 1e-9
+            self.lockstep.step(now)
+            clock = ClockMsg()
+            clock.clock = self._stamp()
+            self.pub_clock.publish(clock)
+        else:
+            dt, self._last_step = min(now - self._last_step, 0.05), now
         if self._command_rx is not None and now - self._command_rx > \
                 self.values['command_timeout']:
             if not self._timed_out:  # the controller went quiet: the dead-man's second half
@@ -138,6 +164,7 @@ class PlantNode(Node):
             return
         self.u, self.commands = u, self.commands + 1
         self._command_rx, self._timed_out = self._now(), False
+        self._command_ns = m.stamp_nanoseconds(msg.header.stamp)
         if self.paper:
             self.plant.advance(u)
             self._last_step = self._now()

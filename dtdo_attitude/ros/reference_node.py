@@ -2,11 +2,10 @@
 
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
 from . import messages as m
-from .spinning import run
+from .spinning import loop_clock, run
 from .params import changes_of, declare
 from ..core.exceptions import DtdoError
 from ..params.nodes import REFERENCE_PARAMETERS
@@ -27,13 +26,18 @@ class ReferenceNode(Node):
         self.values = declare(self, REFERENCE_PARAMETERS, read_only=('publish_rate',))
         self.reference = _build(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._t0 = self._steady.now().nanoseconds
+        self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
+        self._t0 = None  # t = 0 at the first tick: on sim time, the first /clock
         self.pub = self.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
         self.create_timer(1.0 / self.values['publish_rate'], self._on_timer, clock=self._steady)
 
     def _on_timer(self):
-        t = (self._steady.now().nanoseconds - self._t0) * 1e-9
+        now = self._steady.now().nanoseconds
+        if self._t0 is None:
+            if now == 0:  # use_sim_time and no /clock yet
+                return
+            self._t0 = now
+        t = (now - self._t0) * 1e-9
         angles, _ = self.reference.sample(t)
         self.pub.publish(m.vector3_stamped(self.get_clock().now().to_msg(), angles))
 

@@ -49,3 +49,18 @@ def run(node_factory, args=None, on_exit=None):
             rclpy.try_shutdown()
             for s, handler in previous.items():
                 signal.signal(s, handler)
+
+
+def loop_clock(node):
+    """
+    Return the clock a node's loop runs on: the ROS clock with ``use_sim_time``, else steady.
+
+    One clock per node, used for its timers, its timeouts and its stamps' checks:
+    with ``use_sim_time`` (Gazebo, SITL, a bag played with ``--clock``) the loop follows
+    ``/clock``; without it a steady clock keeps a wall-clock step from shifting the loop.
+    """
+    from rclpy.clock import Clock, ClockType
+
+    if node.get_parameter('use_sim_time').value:
+        return node.get_clock()
+    return Clock(clock_type=ClockType.STEADY_TIME)
