@@ -14,7 +14,7 @@ from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
 from .spinning import loop_clock, run
-from .params import changes_of, declare, read
+from .params import changes_of, declare
 from ..core.controller import DtdoController
 from ..core.exceptions import DtdoError, StateError
 from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
@@ -33,6 +33,7 @@ class ControllerNode(LifecycleNode):
         self.values = declare(self, CONTROLLER_PARAMETERS, CONTROLLER_NODE_DEFAULTS)
         self.opts = declare(self, NODE_PARAMETERS, read_only=('autostart',))
         self._specs = {p.name: p for p in NODE_PARAMETERS}
+        self._core_specs = {p.name: p for p in CONTROLLER_PARAMETERS}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
         self._timer = self._pending = None
@@ -139,12 +140,20 @@ class ControllerNode(LifecycleNode):
             return SetParametersResult(successful=False, reason=str(exc))
         changes = changes_of(params, CONTROLLER_PARAMETERS)
         if changes:
+            # rclpy calls this once per parameter of a set_parameters call, and a tick may not
+            # have applied the last accepted change yet: check against what will be flown, the
+            # applied values plus every accepted change, never against the applied ones alone
+            # (that let two changes, each fine with the old value of the other, fly together
+            # unchecked: the soak lost the vehicle that way).
+            base = self._pending[2] if self._pending is not None else self.values
             ok, reason, model, gains = check_change(
-                self.values, changes, self.opts['stability_check.plant'],
+                base, changes, self.opts['stability_check.plant'],
                 self.opts['stability_check.delay'])
             if not ok:
                 return SetParametersResult(successful=False, reason=reason)
-            self._pending = (model, gains)
+            merged = dict(base)
+            merged.update({k: self._core_specs[k].coerce(v) for k, v in changes.items()})
+            self._pending = (model, gains, merged)
         if options:
             self._apply_options(options)
         return SetParametersResult(successful=True)
@@ -163,9 +172,8 @@ class ControllerNode(LifecycleNode):
         self.supervisor.max_held_ticks = self.opts['max_held_ticks']
 
     def _apply_pending(self):
-        model, gains = self._pending
+        model, gains, self.values = self._pending
         self._pending = None
-        self.values = read(self, CONTROLLER_PARAMETERS)
         if model != self.controller.model:
             self.controller = DtdoController(model, gains)  # new model: observer restarts
             if model.sample_period != self.monitor.period:
