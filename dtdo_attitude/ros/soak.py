@@ -9,8 +9,9 @@ invalid parameter changes, and the plant's fault, disturbance and reset
 services. Every tick it checks the invariant:
 
 - the torque never exceeds the command limit (``l U`` for roll and pitch, ``U`` yaw);
-- the attitude error stays below ``error_bound`` whenever the inputs have been
-  valid for ``settle`` seconds (no bad input, gap, reset or parameter change);
+- the attitude error (the angle from the reference attitude to the vehicle's) stays
+  below ``error_bound`` whenever the inputs have been valid for ``settle`` seconds (no
+  bad input, gap, reset or parameter change);
 - no node dies (a callback that raises stops the run).
 
 It prints or returns its figures; ``test_soak.py`` runs a short one in CI and
@@ -38,6 +39,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
     from std_srvs.srv import SetBool, Trigger
 
     from . import messages as m
+    from ..core.euler import quaternion_from_euler
     from .controller_node import ControllerNode
     from .plant_node import PlantNode
     from .reference_node import ReferenceNode
@@ -61,6 +63,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
     for n in nodes:
         executor.add_node(n)
     arm = ctrl.controller.model.arm_length
+    q_ref = np.array(quaternion_from_euler(*HOLD))
     torque_limit = np.array([arm * LIMIT, arm * LIMIT, LIMIT]) * (1 + 1e-9)
     pub_imu = driver.create_publisher(Imu, 'imu', m.SENSOR_QOS)
     pub_ref = driver.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
@@ -79,8 +82,11 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
         if np.any(tq > torque_limit):
             stats['torque_violations'] += 1
         if time.monotonic() - last_event[0] > settle and ctrl.active:
-            diff = np.subtract(plant.plant.state.attitude, HOLD)   # the physical error:
-            err = float(np.max(np.abs((diff + np.pi) % (2 * np.pi) - np.pi)))  # turns wrapped
+            # The physical error: the angle of the rotation from the reference attitude to the
+            # vehicle's (an Euler difference would count the second ZYX solution of the same
+            # attitude, or a whole turn, as an error).
+            q = quaternion_from_euler(*plant.plant.state.attitude)
+            err = 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(q, q_ref))))))
             stats['error_checks'] += 1
             stats['max_valid_error'] = max(stats['max_valid_error'], err)
             if err > error_bound:
