@@ -91,6 +91,12 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
             stats['max_valid_error'] = max(stats['max_valid_error'], err)
             if err > error_bound:
                 stats['error_violations'] += 1
+                if stats['error_violations'] == 1:
+                    stats['first_violation'] = {
+                        't': round(time.monotonic() - start, 3), 'error': err,
+                        'plant_attitude': list(plant.plant.state.attitude),
+                        'controller_attitude': list(ctrl.state.attitude) if ctrl.state else None,
+                        'recent_events': list(recent)}
 
     driver.create_subscription(WrenchStamped, 'torque_command', on_torque, 100)
     publish = plant._publish
@@ -102,9 +108,13 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
 
     plant._publish = gated_publish
 
+    recent = []
+
     def event(name):
         stats['events'][name] = stats['events'].get(name, 0) + 1
         last_event[0] = time.monotonic()
+        recent.append((round(last_event[0] - start, 3), name))
+        del recent[:-6]
 
     def bad_imu():
         now = driver.get_clock().now()
@@ -148,7 +158,9 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
                                  [Parameter('sample_period', value=-1.0)]])
         results = ctrl.set_parameters(params)
         ok = all(r.successful for r in results)
-        event(f'parameter.{"valid" if good else "invalid"}.{"accepted" if ok else "refused"}')
+        names = '+'.join(p.name for p in params)
+        event(f'parameter.{"valid" if good else "invalid"}.{"accepted" if ok else "refused"}.'
+              f'{names}')
 
     def service():
         name = rng.choice(['inject_fault', 'clear_fault', 'reset', 'enable_disturbance'])
@@ -165,7 +177,8 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
         event(f'imu_gap.{length:g}s')
 
     actions = [bad_imu, bad_reference, parameter, service, imu_gap]
-    end = time.monotonic() + seconds
+    start = time.monotonic()
+    end = start + seconds
     next_action = time.monotonic() + 2.0
     dead = None
     try:
