@@ -156,16 +156,31 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
 def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
     # Before: a KeyboardInterrupt inside a timer callback logged "[FATAL] Exception in
     # 'timers' callback" and the process sometimes exited 1.
-    env = dict(os.environ, ROS_DOMAIN_ID=str(180 + os.getpid() % 20),
-               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    for _ in range(3):
-        proc = subprocess.Popen([sys.executable, '-m', module], env=env, text=True,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        time.sleep(1.5)  # running: timers firing at 100 Hz / 1 kHz
-        proc.send_signal(sig)
-        out, _ = proc.communicate(timeout=20)
-        assert proc.returncode == 0, out
-        assert 'FATAL' not in out and 'Traceback' not in out, out
+    import rclpy
+    from rclpy.context import Context
+
+    domain = 180 + os.getpid() % 20
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    name = 'dtdo_controller' if 'controller' in module else 'quad_plant_sim'
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    probe = rclpy.create_node('shutdown_probe', context=ctx)
+    try:
+        for _ in range(3):
+            proc = subprocess.Popen([sys.executable, '-m', module], env=env, text=True,
+                                    stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+            end = time.monotonic() + 60.0  # a fresh venv compiles its imports first
+            while name not in probe.get_node_names() and time.monotonic() < end:
+                time.sleep(0.1)
+            assert name in probe.get_node_names(), f'{name} did not come up'
+            time.sleep(1.0)  # running: timers firing at 100 Hz / 1 kHz
+            proc.send_signal(sig)
+            out, _ = proc.communicate(timeout=20)
+            assert proc.returncode == 0, out
+            assert 'FATAL' not in out and 'Traceback' not in out, out
+    finally:
+        probe.destroy_node()
+        rclpy.try_shutdown(context=ctx)
 
 
 def test_parameters_set_one_by_one_are_checked_together_before_a_tick_applies_them(ros):

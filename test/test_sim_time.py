@@ -42,7 +42,8 @@ def test_the_controller_ticks_on_the_ros_clock_with_use_sim_time(ros):
     # Stamped on the simulator's clock, one per 10 ms of it, though the wall ran faster or slower.
     assert torques and max(torques) <= 3_000_000_000 and min(torques) >= 1_000_000_000
     assert 130 <= len(flying) <= 151, (len(flying), elapsed)
-    assert ctrl.supervisor.faults <= 1 and ctrl.gate.dropped.get('stamp_out_of_tolerance', 0) == 0
+    # Only the first samples, before the controller's clock has heard /clock, can be refused.
+    assert ctrl.supervisor.faults <= 1 and ctrl.gate.dropped.get('stamp_out_of_tolerance', 0) <= 3
 
 
 def test_plant_and_controller_in_lockstep_on_sim_time(ros):
