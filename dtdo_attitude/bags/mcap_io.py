@@ -322,6 +322,47 @@ class Bag:
     truncated: bool = False
 
 
+class RecordStream:
+    """
+    The messages of an MCAP file, streamed up to its first damaged record.
+
+    After (or during) :meth:`messages`, ``schemas`` and ``channels`` hold what
+    came before, ``custom_data`` the rosbag2 metadata record's, and
+    ``truncated`` tells whether the file ended early (recorder killed, disk full).
+    """
+
+    def __init__(self, mcap_path):
+        self.path = mcap_path
+        self.schemas, self.channels, self.custom_data, self.truncated = {}, {}, {}, False
+
+    def messages(self):
+        """Yield ``(channel, message)`` records; raise BagError if nothing is readable."""
+        from mcap.exceptions import McapError
+        from mcap.records import Channel, Message, Metadata, Schema
+        from mcap.stream_reader import StreamReader
+
+        try:
+            with open(self.path, 'rb') as fh:
+                reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
+                try:
+                    for rec in reader.records:
+                        if isinstance(rec, Schema):
+                            self.schemas[rec.id] = rec
+                        elif isinstance(rec, Channel):
+                            self.channels[rec.id] = rec
+                        elif isinstance(rec, Metadata) and rec.name == 'rosbag2':
+                            info = yaml.safe_load(rec.metadata.get('serialized_metadata', ''))
+                            self.custom_data = (info or {}).get('custom_data') or {}
+                        elif isinstance(rec, Message):
+                            yield self.channels[rec.channel_id], rec
+                except (McapError, struct.error, EOFError, ValueError) as exc:
+                    if not self.channels:
+                        raise BagError(f'{self.path}: not a readable MCAP bag: {exc}') from None
+                    self.truncated = True  # keep every complete chunk
+        except (McapError, struct.error, EOFError, OSError) as exc:
+            raise BagError(f'{self.path}: not a readable MCAP bag: {exc}') from None
+
+
 def read_topics(path, topics=None):
     """
     Read a bag into a :class:`Bag` of ``{topic: TopicData}``, robust to a truncated tail.
@@ -332,36 +373,14 @@ def read_topics(path, topics=None):
         If the file is not a readable MCAP bag.
 
     """
-    from mcap.exceptions import McapError
-    from mcap.stream_reader import StreamReader
-    from mcap.records import Channel, Message, Metadata, Schema
-
     mcap_path = resolve_mcap(path)
-    schemas, channels, rows = {}, {}, {}
-    custom, truncated = {}, False
-    try:
-        with open(mcap_path, 'rb') as fh:
-            reader = StreamReader(fh, skip_magic=False, emit_chunks=False)
-            try:
-                for rec in reader.records:
-                    if isinstance(rec, Schema):
-                        schemas[rec.id] = rec
-                    elif isinstance(rec, Channel):
-                        channels[rec.id] = rec
-                    elif isinstance(rec, Metadata) and rec.name == 'rosbag2':
-                        info = yaml.safe_load(rec.metadata.get('serialized_metadata', '')) or {}
-                        custom = info.get('custom_data') or {}
-                    elif isinstance(rec, Message):
-                        ch = channels[rec.channel_id]
-                        if topics is not None and ch.topic not in topics:
-                            continue
-                        rows.setdefault(ch.topic, []).append(rec)
-            except (McapError, struct.error, EOFError, ValueError) as exc:
-                if not channels:
-                    raise BagError(f'{mcap_path}: not a readable MCAP bag: {exc}') from None
-                truncated = True  # recorder killed, disk full: keep every complete chunk
-    except (McapError, struct.error, EOFError) as exc:
-        raise BagError(f'{mcap_path}: not a readable MCAP bag: {exc}') from None
+    stream = RecordStream(mcap_path)
+    rows = {}
+    for ch, rec in stream.messages():
+        if topics is None or ch.topic in topics:
+            rows.setdefault(ch.topic, []).append(rec)
+    schemas, channels = stream.schemas, stream.channels
+    custom, truncated = stream.custom_data, stream.truncated
     out = {}
     for topic, recs in rows.items():
         ch = channels[recs[0].channel_id]

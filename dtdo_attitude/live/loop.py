@@ -23,6 +23,12 @@ from ..analysis.stability import analyze
 from ..core.types import ZERO3, AttitudeState, ReferencePreview
 
 
+def off_clock(stamp_ns, now_ns, tolerance_ns):
+    """Tell whether ``stamp_ns`` is further than ``tolerance_ns`` from ``now_ns`` (0: no check)."""
+    return bool(tolerance_ns) and now_ns is not None \
+        and abs(int(stamp_ns) - int(now_ns)) > tolerance_ns
+
+
 class ImuGate:
     """
     Validate Imu samples and track a continuous ZYX attitude.
@@ -91,8 +97,7 @@ class ImuGate:
         if peak > self.implausible:
             self.dropped['rate_implausible'] += 1
             return None
-        if self.stamp_tolerance_ns and now_ns is not None \
-                and abs(int(stamp_ns) - int(now_ns)) > self.stamp_tolerance_ns:
+        if off_clock(stamp_ns, now_ns, self.stamp_tolerance_ns):
             self.dropped['stamp_out_of_tolerance'] += 1
             return None
         if self.stamp is not None and int(stamp_ns) <= self.stamp:
@@ -150,8 +155,7 @@ class ReferenceBuffer:
         if max(abs(v) for v in angles) > self.max_angle:
             self.dropped['angle_out_of_range'] += 1
             return False
-        if self.stamp_tolerance_ns and now_ns is not None \
-                and abs(int(stamp_ns) - int(now_ns)) > self.stamp_tolerance_ns:
+        if off_clock(stamp_ns, now_ns, self.stamp_tolerance_ns):
             self.dropped['stamp_out_of_tolerance'] += 1
             return False
         stamp_ns = int(stamp_ns)

@@ -227,21 +227,26 @@ def scenario_names():
     return sorted(f[:-5] for f in os.listdir(folder) if f.endswith('.yaml'))
 
 
-def load_values(name_or_path):
-    """Read a scenario file (shipped name or path) into flat values."""
+def _read_config(what, folder, name_or_path, names):
+    """Return ``(path, parsed YAML)`` of a file given by path or shipped name (config/folder)."""
     import yaml
 
     path = name_or_path
     if not os.path.isfile(path):
-        path = os.path.join(config_dir(), 'scenarios', f'{name_or_path}.yaml')
+        path = os.path.join(config_dir(), folder, f'{name_or_path}.yaml')
     if not os.path.isfile(path):
-        raise ScenarioError(f'scenario: no file or shipped scenario named {name_or_path!r} '
-                            f'(shipped: {", ".join(scenario_names())})')
+        raise ScenarioError(f'{what}: no file or shipped {what} named {name_or_path!r} '
+                            f'(shipped: {", ".join(names())})')
     try:
         with open(path, encoding='utf-8') as fh:
-            tree = yaml.safe_load(fh) or {}
+            return path, yaml.safe_load(fh) or {}
     except (OSError, yaml.YAMLError) as exc:
-        raise ScenarioError(f'scenario {path}: cannot read: {exc}') from None
+        raise ScenarioError(f'{what} {path}: cannot read: {exc}') from None
+
+
+def load_values(name_or_path):
+    """Read a scenario file (shipped name or path) into flat values."""
+    path, tree = _read_config('scenario', 'scenarios', name_or_path, scenario_names)
     if not isinstance(tree, dict):
         raise ScenarioError(f'scenario {path}: expected a mapping of parameters')
     tree.pop('description', None)
@@ -281,19 +286,10 @@ def load_airframe(name_or_path):
     Raises ScenarioError naming the field for a missing or non-physical value
     (a negative inertia, ``w_max <= w_min``, a negative time constant, ...).
     """
-    import yaml
-
-    path = name_or_path
-    if not os.path.isfile(path):
-        path = os.path.join(config_dir(), 'airframes', f'{name_or_path}.yaml')
-    if not os.path.isfile(path):
-        raise ScenarioError(f'airframe: no file or shipped airframe named {name_or_path!r} '
-                            f'(shipped: {", ".join(airframe_names())})')
+    path, tree = _read_config('airframe', 'airframes', name_or_path, airframe_names)
     try:
-        with open(path, encoding='utf-8') as fh:
-            tree = yaml.safe_load(fh) or {}
         params = tree['/**']['ros__parameters']
-    except (OSError, yaml.YAMLError, KeyError, TypeError) as exc:
+    except (KeyError, TypeError) as exc:
         raise ScenarioError(f'airframe {path}: expected a "/**: ros__parameters:" mapping '
                             f'({exc})') from None
     values = flatten(params)

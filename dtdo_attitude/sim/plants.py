@@ -169,6 +169,15 @@ class _PlantBase:
             return np.array([not all(abs(v) < D.DIVERGENCE_BOUND for v in values)])  # NaN fails
         return out_of_bounds(self.attitude, self.rates)
 
+    def _period(self, command, duration, previous):
+        """Return ``(duration, command, previous)`` checked: T0 by default, finite (n, 3)."""
+        duration = self.model.sample_period if duration is None else float(duration)
+        u = self._vector('command', command)
+        old = u if previous is None else self._vector('previous command', previous)
+        if duration < 0.0 or duration != duration:
+            raise ParameterError(f'duration: expected a positive time, got {duration!r}')
+        return duration, u, old
+
     def freeze(self, runs):
         """Park diverged ``runs`` at rest (their figures are already marked diverged)."""
         self.attitude[runs], self.rates[runs] = 0.0, 0.0
@@ -310,13 +319,9 @@ class ContinuousPlant(_PlantBase):
 
     def advance(self, command, duration=None, previous=None, switch=0.0):
         """Integrate over ``duration`` (default T0) holding ``command``."""
-        duration = self.model.sample_period if duration is None else float(duration)
-        u = self._vector('command', command)
-        old = u if previous is None else self._vector('previous command', previous)
+        duration, u, old = self._period(command, duration, previous)
         if duration == 0.0:
             return
-        if not duration > 0.0:
-            raise ParameterError(f'duration: expected a positive time, got {duration!r}')
         hs, offsets, old_mask, uniform = self._compiled(duration, switch)
         n = self.n
         # Stage times and inputs of the whole period, (3 S, n) and (3 S, n, 3): one call of

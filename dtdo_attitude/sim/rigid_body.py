@@ -269,13 +269,9 @@ class RigidBodyPlant(_PlantBase):
 
     def advance(self, command, duration=None, previous=None, switch=0.0):
         """Hold U ``command`` (n, 3) for ``duration``; a delayed command switches at ``switch``."""
-        duration = self.model.sample_period if duration is None else float(duration)
-        u = self._vector('command', command)
-        old = u if previous is None else self._vector('previous command', previous)
+        duration, u, old = self._period(command, duration, previous)
         if duration == 0.0:
             return
-        if not duration > 0.0:
-            raise ParameterError(f'duration: expected a positive time, got {duration!r}')
         sw = np.clip(np.broadcast_to(np.asarray(switch, dtype=float), (self.n,)), 0.0, duration)
         if np.any(sw > 0.0):  # the delayed command first, for each run's own switch time
             self._hold(old, sw if self.n > 1 else float(sw[0]))
