@@ -5,6 +5,7 @@ import time
 
 import numpy as np
 import pytest
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -66,7 +67,7 @@ class _Feeder:
         self.pub_imu = self.node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
         self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
                                                   m.RELIABLE_QOS)
-        self.attitude, self.imu_on, self.bad = attitude, True, None
+        self.attitude, self.imu_on, self.bad, self.pause_until = attitude, True, None, 0.0
         self.torques = []
         self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
                                       self.torques.append((time.monotonic(),
@@ -75,12 +76,14 @@ class _Feeder:
         self.node.create_timer(0.01, self._ref)
 
     def _imu(self):
-        if not self.imu_on:
+        if not self.imu_on or time.monotonic() < self.pause_until:
             return
         msg = m.euler_imu_message(self.node.get_clock().now().to_msg(), self.attitude, (0, 0, 0))
         if self.bad is not None:
             self.bad(msg)
             self.bad = None
+            # The tick gates the newest sample only: leave the bad one newest for a tick.
+            self.pause_until = time.monotonic() + 0.015
         self.pub_imu.publish(msg)
         self.last_imu = time.monotonic()
 
@@ -127,6 +130,25 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
     after = np.array([tq for t, tq in feed.torques[-20:]])
     assert np.all(np.isfinite(after))
     assert np.max(np.abs(after - np.array(steady))) < 1e-9
+
+
+def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = _Feeder(ros)
+    ros.spin(0.5)
+    feed.imu_on = False
+    accepted, received = ctrl.gate.accepted, ctrl.imu_received
+    now = feed.node.get_clock().now().nanoseconds
+    stamps = [now + 1000 * k for k in range(50)]  # 50 samples well inside one tick
+    for ns in stamps:
+        stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
+        msg = m.euler_imu_message(stamp, (0.05, -0.02, 0.01), (0, 0, 0))
+        feed.pub_imu.publish(msg)
+    ros.spin(0.1)
+    taken = ctrl.imu_received - received
+    assert taken >= 1 and ctrl.imu_ns == stamps[-1]
+    assert ctrl.gate.accepted - accepted == 1  # one decoded and flown, not 50
+    assert ctrl.imu_superseded >= taken - 1
 
 
 def _set(ros, name, values, kind=ParameterType.PARAMETER_DOUBLE_ARRAY):

@@ -9,6 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray
 
@@ -61,6 +62,7 @@ class ControllerNode(LifecycleNode):
         self.monitor = TickMonitor(model.sample_period)
         self.state = self.state_rx = self.ref_rx = None
         self.imu_ns = self.ref_ns = 0
+        self._imu_raw, self.imu_received, self.imu_superseded = None, 0, 0
         self._flown = False
         # Messages reused every tick (filled, not rebuilt: allocation is most of a tick).
         self._out = {'torque': WrenchStamped(), 'inputs': None, 'est': Vector3Stamped(),
@@ -76,7 +78,10 @@ class ControllerNode(LifecycleNode):
         self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_inputs = self.create_lifecycle_publisher(
             Int64MultiArray, 'dtdo_controller/loop_inputs', m.RELIABLE_QOS)
-        self.sub_imu = self.create_subscription(Imu, 'imu', self._on_imu, m.SENSOR_QOS)
+        # Serialized: the callback only keeps the newest sample, the tick decodes it, so
+        # that an Imu flood costs a few µs per message and cannot starve the timer.
+        self.sub_imu = self.create_subscription(Imu, 'imu', self._on_imu, m.SENSOR_QOS,
+                                                raw=True)
         self.sub_ref = self.create_subscription(Vector3Stamped, 'attitude_reference',
                                                 self._on_reference, m.RELIABLE_QOS)
         self._timer = self.create_timer(model.sample_period, self._on_tick, clock=self._steady)
@@ -120,12 +125,24 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     # Callbacks: conversions only -------------------------------------------------------
-    def _on_imu(self, msg):
+    def _on_imu(self, data):
+        """Keep the newest serialized Imu and when it came (PX4's copy-latest, uORB style)."""
+        if self._imu_raw is not None:
+            self.imu_superseded += 1  # a newer sample replaced it before a tick used it
+        self._imu_raw = (data, self._now())
+        self.imu_received += 1
+
+    def _take_imu(self):
+        """Decode and gate the newest Imu received since the last tick, if any."""
+        raw, self._imu_raw = self._imu_raw, None
+        if raw is None:
+            return
+        msg = deserialize_message(raw[0], Imu)
         quat, rates = m.imu_fields(msg)
         stamp = m.stamp_nanoseconds(msg.header.stamp)
         state = self.gate.accept(quat, rates, stamp, self.get_clock().now().nanoseconds)
         if state is not None:
-            self.state, self.state_rx, self.imu_ns = state, self._now(), stamp
+            self.state, self.state_rx, self.imu_ns = state, raw[1], stamp
 
     def _on_reference(self, msg):
         stamp = m.stamp_nanoseconds(msg.header.stamp)
@@ -187,6 +204,7 @@ class ControllerNode(LifecycleNode):
     def _on_tick(self):
         cpu0, now = time.thread_time(), self._now()
         self.monitor.tick(now)
+        self._take_imu()
         if not self.active:
             return
         if self._pending is not None:
@@ -243,7 +261,8 @@ class ControllerNode(LifecycleNode):
         level = 'ERROR' if reason else ('WARN' if self.monitor.missed else 'OK')
         values = {'ticks': self.monitor.ticks, 'missed_ticks': self.monitor.missed,
                   'period_p50_ms': _ms(p50), 'period_p99_ms': _ms(p99),
-                  'period_max_ms': _ms(pmax), 'imu_accepted': self.gate.accepted,
+                  'period_max_ms': _ms(pmax), 'imu_received': self.imu_received,
+                  'imu_superseded': self.imu_superseded, 'imu_accepted': self.gate.accepted,
                   'imu_dropped': sum(self.gate.dropped.values()),
                   'reference_dropped': sum(self.refs.dropped.values()),
                   'stale_events': self.supervisor.faults,

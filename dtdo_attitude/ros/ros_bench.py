@@ -72,7 +72,7 @@ def _last_status(seconds, domain, name):
 
     def on_diag(msg):
         for st in msg.status:
-            if st.name.startswith(name):
+            if st.name.split(": ")[0].lstrip("/").endswith(name):
                 latest.update({kv.key: kv.value for kv in st.values})
 
     node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
@@ -220,4 +220,71 @@ def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie
         out[name] = {'post_fault_rms': np.sqrt(np.mean(e * e, axis=0)).tolist() if len(e)
                      else None, 'samples': int(len(e)),
                      'rotor_saturations': plant['saturations'], 'exit_codes': codes}
+    return out
+
+
+_FLOOD = '''
+import sys, time
+import rclpy
+from geometry_msgs.msg import Vector3Stamped
+from sensor_msgs.msg import Imu
+from dtdo_attitude.ros import messages as m
+rate, seconds = float(sys.argv[1]), float(sys.argv[2])
+rclpy.init()
+node = rclpy.create_node('imu_flood')
+pub_imu = node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
+pub_ref = node.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
+clock, msg = node.get_clock(), m.euler_imu_message(node.get_clock().now().to_msg(),
+                                                   (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+sent, start = 0, time.monotonic()
+next_ref = start
+try:
+    while time.monotonic() - start < seconds:
+        now = time.monotonic()
+        if now >= next_ref:
+            pub_ref.publish(m.vector3_stamped(clock.now().to_msg(), (0.0, 0.0, 0.0)))
+            next_ref += 0.01
+        due = start + sent / rate
+        if now < due:
+            time.sleep(max(due - now - 1e-4, 0.0))  # sleep, not spin: leave the core
+            continue
+        msg.header.stamp = clock.now().to_msg()
+        pub_imu.publish(msg)
+        sent += 1
+except KeyboardInterrupt:
+    pass
+print(f'sent {sent} in {time.monotonic() - start:.3f} s')
+'''
+
+
+def run_flood_bench(rate_hz=10000.0, seconds=60.0):
+    """
+    Flood the controller's ``imu`` at ``rate_hz`` from another process; return its tick figures.
+
+    A publisher process sends level Imu samples at ``rate_hz`` (busy-waiting on
+    its own core) and a zero reference at 100 Hz; the controller runs as
+    ``ros2 run`` would run it. The figures are the controller's own
+    ``/diagnostics`` after ``seconds`` (counted from its first flying tick) and
+    the two processes' CPU shares.
+    """
+    domain = random.randint(150, 220)
+    ctrl = _spawn('dtdo_attitude.ros.controller_node', domain)
+    time.sleep(3.0)  # imports and discovery
+    flood = subprocess.Popen([sys.executable, '-c', _FLOOD, str(rate_hz), str(seconds + 4.0)],
+                             env=_env(domain), stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT, text=True)
+    try:
+        time.sleep(2.0)
+        cpu0 = _cpu_seconds(ctrl.pid), _cpu_seconds(flood.pid)
+        status = _last_status(seconds, domain, 'dtdo_controller')
+        cpu = _cpu_seconds(ctrl.pid) - cpu0[0], _cpu_seconds(flood.pid) - cpu0[1]
+    finally:
+        _, sent = _stop(ctrl, flood)
+    keys = ('ticks', 'missed_ticks', 'period_p50_ms', 'period_p99_ms', 'period_max_ms',
+            'imu_received', 'imu_superseded', 'imu_accepted', 'imu_dropped',
+            'cpu_per_tick_p50_us', 'cpu_per_tick_p99_us', 'latency_p99_ms')
+    out = {k: status.get(k) for k in keys}
+    out.update(rate_hz=rate_hz, seconds=seconds, publisher=sent.strip().splitlines()[-1:],
+               controller_process_cpu_share=round(cpu[0] / seconds, 4),
+               publisher_process_cpu_share=round(cpu[1] / seconds, 4))
     return out
