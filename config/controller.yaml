@@ -19,4 +19,7 @@
     max_rate: 50.0
     stamp_tolerance: 0.5
     max_held_ticks: 2
-    stability_check: {plant: zoh, delay: 0.2}
+    stability_check:
+      plant: zoh
+      delay: 0.2
+      inertia_ratio: [0.67, 1.5]

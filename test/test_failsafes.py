@@ -186,14 +186,16 @@ def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
 def test_parameters_set_one_by_one_are_checked_together_before_a_tick_applies_them(ros):
     # Found by the soak: a1 = 0.02 then zeta = 0.2 in one set_parameters call were each checked
     # against the other's old value, both accepted, and a later change flew the pair (spectral
-    # radius 1.36 with the 0.2 T0 check delay) unchecked: the vehicle was lost.
+    # radius 1.36 with the 0.2 T0 check delay) unchecked: the vehicle was lost. Today's pair:
+    # a1 = -0.4 and zeta = -0.4 are each stable with the other at -0.7, together they are not
+    # (radius 1.072 at 0.67 x the model's inertia, the end of stability_check.inertia_ratio).
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('autostart', value=True)]))
     ros.spin(0.05)
-    results = ctrl.set_parameters([Parameter('a1', value=[0.02] * 3),
-                                   Parameter('zeta', value=[0.2] * 3)])
+    results = ctrl.set_parameters([Parameter('a1', value=[-0.4] * 3),
+                                   Parameter('zeta', value=[-0.4] * 3)])
     assert results[0].successful and not results[1].successful
-    assert 'spectral radius' in results[1].reason
+    assert 'spectral radius 1.072 >= 1' in results[1].reason
     ros.spin(0.05)                               # a tick applies what was accepted
-    assert ctrl.controller.gains.a1 == (0.02,) * 3 and ctrl.controller.gains.zeta == (-0.7,) * 3
+    assert ctrl.controller.gains.a1 == (-0.4,) * 3 and ctrl.controller.gains.zeta == (-0.7,) * 3
     assert tuple(ctrl.get_parameter('zeta').value) == (-0.7,) * 3

@@ -111,9 +111,10 @@ def test_check_change_rejects_unstable_with_the_radius_and_accepts_stable():
     values = {p.name: p.default for p in CONTROLLER_PARAMETERS}
     values.update(a1=(-0.7,) * 3, zeta=(-0.7,) * 3, discretization='zoh')
     paper = {'a1': (0.02,) * 3, 'zeta': (0.2,) * 3, 'discretization': 'euler'}
-    ok, reason, _, _ = check_change(values, paper)
+    exact = (1.0, 1.0)  # no inertia uncertainty: the model alone
+    ok, reason, _, _ = check_change(values, paper, inertia_ratio=exact)
     assert not ok and 'spectral radius 3.006 >= 1' in reason and 'discretization euler' in reason
-    assert check_change(values, paper, 'euler')[0]  # fine on the paper's own model
+    assert check_change(values, paper, 'euler', inertia_ratio=exact)[0]  # the paper's own model
     ok, reason, model, gains = check_change(values, {'a1': (-0.5, -0.5, -0.5)}, 'zoh', 0.2)
     assert ok and gains.a1 == (-0.5,) * 3 and 'spectral radius 0.' in reason
     ok, reason, _, _ = check_change(values, {'model.izz': -1.0})
@@ -125,8 +126,24 @@ def test_check_change_rejects_a_model_the_vehicle_in_use_does_not_match():
 
     values = controller_defaults()
     ok, reason, _, _ = check_change(values, {'model.ixx': 0.09}, 'zoh', 0.2)  # 3x roll inertia
-    assert not ok and 'vehicle in use' in reason and 'inertia x0.333' in reason
-    assert check_change(values, {'model.ixx': 0.033}, 'zoh', 0.2)[0]       # +10%: still stable
+    assert not ok and 'vehicle in use (0.03) at x0.333' in reason
+    assert 'outside stability_check.inertia_ratio [0.67, 1.5]' in reason
+    ok, reason, _, _ = check_change(values, {'model.ixx': 0.033}, 'zoh', 0.2)  # +10%: stable
+    assert ok and 'spectral radius 0.' in reason
+
+
+@pytest.mark.parametrize('ratio,accepted', [((1.0, 1.0), True), ((0.67, 1.5), True),
+                                             ((0.5, 2.0), False)])
+def test_check_change_requires_stability_over_the_inertia_uncertainty_range(ratio, accepted):
+    from dtdo_attitude.params.nodes import controller_defaults
+
+    # a1 = zeta = -0.6 at 0.2 T0 delay: stable on the model and within +-50%, not at half
+    ok, reason, _, _ = check_change(controller_defaults(), {'a1': (-0.6,) * 3,
+                                                            'zeta': (-0.6,) * 3}, 'zoh', 0.2,
+                                    inertia_ratio=ratio)
+    assert ok == accepted, reason
+    if not accepted:
+        assert 'spectral radius 1.013 >= 1 on inertia x0.5 of the model' in reason
 
 
 def test_check_change_covers_the_motor_time_constant():

@@ -133,17 +133,27 @@ class BatchPid:
 
     Parameters (broadcast over runs): ``kp_att`` (1/s), ``kp_rate``, ``ki_rate``
     (1/s² and 1/s³ after the inertia scaling), ``kd_rate``, ``kff_rate``,
-    ``rate_limit`` (rad/s), ``integrator_limit`` (rad/s²), ``d_cutoff`` (Hz),
-    ``command_limit`` (control units, for the anti-windup).
+    ``rate_limit`` (rad/s), ``d_cutoff`` (Hz), ``command_limit`` (control units,
+    for the anti-windup) and the integrator limit, per axis, as PX4 sets it
+    (``MC_ROLLRATE_INT_LIM`` and its siblings, default 0.3): ``integrator_fraction``
+    of that axis' authority :math:`\beta_i U_{max}` (rad/s²). ``integrator_limit``
+    (rad/s², every axis) overrides it; without a finite command limit it is the
+    only limit.
     """
 
     def __init__(self, model: QuadModel, kp_att=6.0, kp_rate=25.0, ki_rate=20.0, kd_rate=0.3,
-                 kff_rate=0.0, rate_limit=10.0, integrator_limit=50.0, d_cutoff=30.0,
-                 command_limit=math.inf):
+                 kff_rate=0.0, rate_limit=10.0, integrator_fraction=0.3, d_cutoff=30.0,
+                 command_limit=math.inf, integrator_limit=None):
         self.model, self.t0 = model, model.sample_period
         self.beta = np.asarray(model.beta)
         self.kp_att, self.kp_rate, self.ki_rate, self.kd_rate = kp_att, kp_rate, ki_rate, kd_rate
-        self.kff_rate, self.rate_limit, self.i_limit = kff_rate, rate_limit, integrator_limit
+        self.kff_rate, self.rate_limit = kff_rate, rate_limit
+        if integrator_limit is None:  # a fraction of each axis' authority (rad/s²)
+            frac = np.asarray(integrator_fraction, dtype=float)
+            authority = self.beta * np.asarray(command_limit, dtype=float)
+            integrator_limit = (frac[..., None] if frac.ndim == 1 and frac.shape[0] != 3
+                                else frac) * authority
+        self.i_limit = integrator_limit
         self.alpha_d = 1.0 - math.exp(-2.0 * math.pi * d_cutoff * self.t0)
         self.limit = command_limit
         self.n = None
@@ -202,13 +212,17 @@ class BatchIndi:
 
     ``kp_att`` (1/s), ``kp_rate`` (1/s), ``cutoff`` (rad/s) of the 2nd-order
     filter applied to the rates (giving the angular-acceleration estimate) and,
-    identically, to the applied input (Smeur et al.).
+    identically, to the input the actuators deliver (Smeur et al.): the applied
+    command passes first through the actuator model, the first-order lag of the
+    model's ``motor_time_constant`` (none for instant actuators), so that the
+    increment is taken against the torque the rotors produce at that moment.
     """
 
     def __init__(self, model: QuadModel, kp_att=8.0, kp_rate=30.0, cutoff=60.0):
         self.model, self.t0 = model, model.sample_period
         self.beta = np.asarray(model.beta)
         self.kp_att, self.kp_rate, self.cutoff = kp_att, kp_rate, cutoff
+        self.lag = model.actuator_lag(1.0)[0]  # exp(-T0/tau_m), 0 for instant actuators
         self.n = None
 
     def reset(self, n):
@@ -218,6 +232,7 @@ class BatchIndi:
         self.f_rate = _SecondOrderFilter(cut, self.t0)
         self.f_input = _SecondOrderFilter(cut, self.t0)
         self.f_input.reset(np.zeros((n, 3)))
+        self.actuator = np.zeros((n, 3))
         self.started = False
 
     def update(self, x1, x2, ref, ref_rate):
@@ -233,23 +248,29 @@ class BatchIndi:
         return self.f_input.y + (nu - omega_dot) / self.beta
 
     def applied(self, u):
-        """Filter the applied command like the rates (synchronised increment)."""
-        self.f_input.step(u)
+        """Pass the applied command through the actuator model, then the rates' filter."""
+        self.actuator = self.lag * self.actuator + (1.0 - self.lag) * u
+        self.f_input.step(self.actuator)
 
 
 class BatchLadrc:
     r"""
-    Linear ADRC per axis: ESO bandwidth ``omega_o``, controller bandwidth ``omega_c`` (rad/s).
+    Linear ADRC per axis: controller bandwidth ``omega_c`` (rad/s), ESO bandwidth k·omega_c.
 
     ESO (Euler at T0) on :math:`\ddot y = f + b_0 u` with :math:`b_0 = \beta`:
     :math:`L = (3\omega_o, 3\omega_o^2, \omega_o^3)`; law
     :math:`u = (\omega_c^2 (r - z_1) + 2\omega_c(\dot r - z_2) - z_3 + \ddot r)/b_0`.
+    Gao's bandwidth parametrisation puts the observer 3-10x faster than the
+    controller: :math:`\omega_o = k\,\omega_c`, ``observer_ratio`` k (default 5).
+    ``omega_o`` (rad/s) given explicitly overrides the ratio.
     """
 
-    def __init__(self, model: QuadModel, omega_c=12.0, omega_o=40.0):
+    def __init__(self, model: QuadModel, omega_c=12.0, observer_ratio=5.0, omega_o=None):
         self.model, self.t0 = model, model.sample_period
         self.b0 = np.asarray(model.beta)
-        self.omega_c, self.omega_o = omega_c, omega_o
+        self.omega_c = omega_c
+        self.omega_o = (np.asarray(observer_ratio) * np.asarray(omega_c) if omega_o is None
+                        else omega_o)
         self.n = None
 
     def reset(self, n):

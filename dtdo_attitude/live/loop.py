@@ -306,18 +306,24 @@ CONTROLLER_NAMES = tuple(p.name for p in CONTROLLER_PARAMETERS)
 _SPECS = {p.name: p for p in CONTROLLER_PARAMETERS}
 
 
-def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0):
+def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0,
+                 inertia_ratio=(0.67, 1.5)):
     """
     Validate a parameter change; return ``(ok, reason, model, gains)``.
 
     ``current`` holds every controller parameter; ``changes`` the new values.
     The candidate must build (ranges) and be stable by the analysis, at the
     configured discretization on ``plant_sampling`` with the given delay, on
-    two plants: the one the candidate model describes, and the one the node
-    believes in now (the current model's inertia and motor time constant), so
-    that a model change the vehicle does not match is refused.
+    the plant the candidate model describes, on the one the node believes in
+    now (the current model's inertia and motor time constant), and on the
+    ends of ``inertia_ratio`` (true / model inertia, the uncertainty the user
+    allows). A model change that puts the vehicle in use outside that range
+    (a 3x inertia "correction" in flight) is refused without analysis: linear
+    stability there would rest on an unverified model, and the soak lost the
+    vehicle in exactly that case (spectral radius 0.97, saturating commands).
     """
     values = dict(current)
+    lo, hi = sorted(float(r) for r in inertia_ratio)
     try:
         for name, value in changes.items():
             values[name] = _SPECS[name].coerce(value)
@@ -325,24 +331,34 @@ def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0):
         now, _ = build_core(current)
     except DtdoError as exc:
         return False, str(exc), None, None
-    radius = analyze(model, gains, plant_sampling, delay_fraction).spectral_radius
-    worst = radius
-    where = 'its own model'
+    ratios = [getattr(now, k) / getattr(model, k) for k in ('ixx', 'iyy', 'izz')]
+    outside = [(k, r) for k, r in zip(('ixx', 'iyy', 'izz'), ratios)
+               if not lo * (1 - 1e-9) <= r <= hi * (1 + 1e-9)]
+    if outside:
+        k, r = outside[0]
+        return (False, f'rejected: model.{k} {getattr(model, k):g} puts the vehicle in use '
+                f'({getattr(now, k):g}) at x{r:.3g} of the new model, outside '
+                f'stability_check.inertia_ratio [{lo:g}, {hi:g}]', None, None)
+    plants = [(1.0, model.motor_time_constant, 'its own model')]
     if now != model:
-        ratios = [getattr(now, k) / getattr(model, k) for k in ('ixx', 'iyy', 'izz')]
         for scale in sorted({min(ratios), max(ratios)}):
-            r = analyze(model, gains, plant_sampling, delay_fraction, scale,
-                        plant_motor_time_constant=now.motor_time_constant).spectral_radius
-            if r > worst:
-                worst, where = r, (f'the vehicle in use (inertia x{scale:.3g} of the new model, '
-                                   f'motor time constant {now.motor_time_constant:g} s)')
+            plants.append((scale, now.motor_time_constant,
+                           f'the vehicle in use (inertia x{scale:.3g} of the new model, '
+                           f'motor time constant {now.motor_time_constant:g} s)'))
+    plants += [(r, model.motor_time_constant, f'inertia x{r:g} of the model '
+                '(stability_check.inertia_ratio)') for r in (lo, hi) if r != 1.0]
+    worst, where = -1.0, ''
+    for scale, tau, label in plants:
+        r = analyze(model, gains, plant_sampling, delay_fraction, scale,
+                    plant_motor_time_constant=tau).spectral_radius
+        if r > worst:
+            worst, where = r, label
     if not worst < 1.0:
         return (False, f'rejected: spectral radius {worst:.3f} >= 1 on {where}, discretization '
                 f'{gains.discretization}, {plant_sampling} plant, delay {delay_fraction:g} T0 '
                 f'(a1={list(gains.a1)}, zeta={list(gains.zeta)}, motor time constant '
                 f'{model.motor_time_constant:g} s)', None, None)
-    return True, f'accepted: spectral radius {worst:.3f} (worst of new and current plant)', \
-        model, gains
+    return True, f'accepted: spectral radius {worst:.3f} (worst on {where})', model, gains
 
 
 @dataclass

@@ -32,6 +32,10 @@ CONTROLLER_NODE_PARAMETERS = (
               choices=('zoh', 'euler')),
     ParamSpec('stability_check.delay', 'float', 0.2,
               'input delay assumed when validating gains (units of T0)', 0.0, 10.0),
+    ParamSpec('stability_check.inertia_ratio', 'float[2]', (0.67, 1.5),
+              'uncertainty range of (true inertia / model inertia): a live change must be stable '
+              'on every plant in it, and a model change must keep the vehicle in use inside it',
+              0.01, 100.0),
 )
 
 _PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'model.iyy',

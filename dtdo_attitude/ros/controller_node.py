@@ -165,7 +165,7 @@ class ControllerNode(LifecycleNode):
             base = self._pending[2] if self._pending is not None else self.values
             ok, reason, model, gains = check_change(
                 base, changes, self.opts['stability_check.plant'],
-                self.opts['stability_check.delay'])
+                self.opts['stability_check.delay'], self.opts['stability_check.inertia_ratio'])
             if not ok:
                 return SetParametersResult(successful=False, reason=reason)
             merged = dict(base)
