@@ -13,6 +13,7 @@
     discretization: zoh
     lag_compensation: 1.0
     command_limit: [0.0, 0.0, 0.0]
+    observer: {bandwidth: 0.0}
     autostart: true
     state_timeout: 0.05
     reference_timeout: 0.2

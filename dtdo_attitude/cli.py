@@ -174,7 +174,7 @@ def cmd_montecarlo(args):
     out = []
     for name in names:
         res = mc.run(name, args.runs, args.seed, gains.get(name), args.duration,
-                     args.batch_size, args.scheduler, args.workers)
+                     args.batch_size, args.scheduler, args.workers, args.airframe)
         out.append(mc.summary(res))
     _write_json(json.dumps(out, indent=2), args.json)
     return 0
@@ -213,6 +213,9 @@ def cmd_bench(args):
     elif args.what == 'soak':
         from .ros.soak import run_soak
         result = run_soak(60.0 * args.minutes, seed=args.seed)
+    elif args.what == 'observer':
+        from .bench.benchmark import observer_tradeoff
+        result = observer_tradeoff()
     elif args.what == 'flood':
         from .ros.ros_bench import run_flood_bench
         result = run_flood_bench(args.rate, args.seconds)
@@ -315,9 +318,12 @@ def build_parser():
     s.add_argument('--runs', type=int, default=1000)
     s.add_argument('--seed', type=int, default=0)
     s.add_argument('--duration', type=float, default=20.0)
-    s.add_argument('--controller', action='append', choices=('dtdo', 'dtdo_none', 'pid',
-                                                             'indi', 'ladrc', 'dtdo_default'),
+    s.add_argument('--controller', action='append',
+                   choices=('dtdo', 'dtdo_q', 'dtdo_none', 'pid', 'indi', 'ladrc',
+                            'dtdo_default'),
                    help='repeatable; default: all (benchmark-tuned gains, dtdo_default = ROS)')
+    s.add_argument('--airframe', help='fly a shipped airframe (config/airframes) instead of '
+                   "the paper's model; fault sizes scale to its command limit")
     s.add_argument('--batch-size', type=int, default=500)
     s.add_argument('--workers', type=int, default=2, help='local processes')
     s.add_argument('--scheduler', help='Dask scheduler address (tcp://host:8786)')
@@ -325,8 +331,8 @@ def build_parser():
     s.set_defaults(func=cmd_montecarlo)
 
     s = sub.add_parser('tune', help='search gains over a Monte Carlo scenario distribution')
-    s.add_argument('--controller', default='dtdo', choices=('dtdo', 'dtdo_none', 'pid',
-                                                            'indi', 'ladrc'))
+    s.add_argument('--controller', default='dtdo', choices=('dtdo', 'dtdo_q', 'dtdo_none',
+                                                            'pid', 'indi', 'ladrc'))
     s.add_argument('--runs', type=int, default=64, help='draws every candidate flies')
     s.add_argument('--budget', type=int, default=16, help='candidate gain sets')
     s.add_argument('--seed', type=int, default=0)
@@ -338,10 +344,10 @@ def build_parser():
     s.set_defaults(func=cmd_params)
 
     s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
-                       '| airframes | soak | flood')
+                       '| airframes | soak | flood | observer')
     s.add_argument('what', nargs='?', default='core',
                    choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes',
-                            'soak', 'flood'))
+                            'soak', 'flood', 'observer'))
     s.add_argument('--root', help='controllers: where BENCHMARKS.md and benchmarks/ go')
     s.add_argument('--seed', type=int, default=1, help='controllers: tuning and noise seed')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')

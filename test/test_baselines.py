@@ -11,11 +11,49 @@ from dtdo_attitude.core.model import QuadModel
 from dtdo_attitude.sim.simulate import simulate
 
 
-def test_batched_dtdo_equals_the_core_controller_to_1e12():
+def test_q_filter_is_the_stated_first_order_low_pass_of_the_estimate():
+    from dtdo_attitude.core.controller import DtdoController, DtdoGains
+    from dtdo_attitude.core.types import AttitudeState, ReferencePreview
+
+    m, rng = QuadModel(), np.random.default_rng(4)
+    # Without feeding the estimate to the law the commands, hence the raw estimates, agree.
+    raw = DtdoController(m, DtdoGains(use_observer=False, discretization='zoh'))
+    low = DtdoController(m, DtdoGains(use_observer=False, discretization='zoh',
+                                      observer_bandwidth=5.0))
+    q = np.exp(-2 * np.pi * 5.0 * m.sample_period)
+    f = np.zeros(3)
+    for _ in range(50):
+        s = AttitudeState(tuple(rng.normal(0, 1e-3, 3)), tuple(rng.normal(0, 1e-2, 3)))
+        ref = ReferencePreview.hold((0.0, 0.0, 0.0))
+        assert raw.update(s, ref) == pytest.approx(low.update(s, ref), abs=1e-12)
+        f = q * f + (1 - q) * np.array(raw.status.d2_hat)
+        assert np.allclose(low.status.d2_hat, f, atol=1e-15)
+
+
+def test_q_filter_trades_noise_for_fault_tracking():
+    from dtdo_attitude.sim.batch import ADDITIVE
+
+    m = QuadModel()
+    cond = Conditions.concat([
+        Conditions.nominal(1, fault_onset=10.0, noise_angle=1e-3, noise_rate=1e-2),
+        Conditions.nominal(1, fault_onset=10.0, fault_type=ADDITIVE,
+                           fault_magnitude=[[5.0, 5.0, 5.0]])])
+    out = {bw: simulate_batch(BatchDtdo(m, observer_bandwidth=bw), m, cond, 20.0, seed=1)
+           for bw in (0.0, 5.0)}
+    noise = {bw: r.rms_post[0].max() for bw, r in out.items()}
+    fault = {bw: r.rms_post[1].max() for bw, r in out.items()}
+    assert noise[5.0] < 0.85 * noise[0.0]   # measured 5.9e-4 against 7.3e-4 rad
+    assert fault[5.0] > 2.0 * fault[0.0]    # measured 8.0e-4 against 2.2e-4 rad
+
+
+@pytest.mark.parametrize('bandwidth', [0.0, 8.0])
+def test_batched_dtdo_equals_the_core_controller_to_1e12(bandwidth):
     scen = sc.load('paper', {'plant': 'continuous', 'discretization': 'zoh', 'a1': -0.6,
-                             'zeta': -0.4, 'duration': 12.0})
+                             'zeta': -0.4, 'duration': 12.0, 'observer.bandwidth': bandwidth,
+                             'noise.angle_std': 1e-4})
     core = simulate(scen)
-    adapter = ScalarAdapter(BatchDtdo(scen.model, a1=-0.6, zeta=-0.4), scen.model)
+    adapter = ScalarAdapter(BatchDtdo(scen.model, a1=-0.6, zeta=-0.4,
+                                      observer_bandwidth=bandwidth), scen.model)
     batched = simulate(scen, controller=adapter)
     assert np.max(np.abs(core.command - batched.command)) < 1e-9
     assert np.max(np.abs(core.tracking_error - batched.tracking_error)) < 1e-12
@@ -56,3 +94,45 @@ def test_gains_can_differ_per_run_in_one_batch():
     ctrl = make('ladrc', m, {'omega_c': np.array([5.0, 20.0]), 'omega_o': np.array([30., 30.])})
     res = simulate_batch(ctrl, m, Conditions.nominal(2, fault_onset=np.inf), 8.0)
     assert res.rms_pre[1].max() < res.rms_pre[0].max()  # faster controller tracks better
+
+
+REJECTORS = ('dtdo', 'dtdo_q', 'pid', 'indi', 'ladrc', 'dtdo_default')
+
+
+def _constant_fault(name, gains):
+    from dtdo_attitude.bench import benchmark as bm
+    from dtdo_attitude.sim.batch import ADDITIVE
+    from dtdo_attitude.sim.references import HoldReference
+
+    m = QuadModel()
+    cond = Conditions.nominal(1, fault_onset=1.0, fault_type=ADDITIVE,
+                              fault_magnitude=[bm.CONSTANT_FAULT], fault_time_constant=0.0,
+                              disturbance_amplitude=0.0)
+    ctrl = make(bm.controller_kind(name), m, {k: np.array([v]) for k, v in gains.items()},
+                bm.COMMAND_LIMIT)
+    return simulate_batch(ctrl, m, cond, 5.0, reference=HoldReference(bm.FAULT_HOLD),
+                          command_limit=bm.COMMAND_LIMIT, history=True)
+
+
+@pytest.mark.parametrize('name', REJECTORS)
+def test_every_controller_rejects_a_constant_fault_within_its_authority(name):
+    from dtdo_attitude.bench.benchmark import rejects_constant_fault, tuned_gains
+
+    gains = tuned_gains()[name]  # the gains BENCHMARKS.md reports
+    res = _constant_fault(name, gains)  # 20% of the authority, a step at 1 s
+    t, e = res.history['t'], np.abs(res.history['error'][:, 0, :])
+    assert not res.diverged[0] and np.max(res.peak_command) < 30.0
+    assert np.max(e[t >= 1.0 + 3.0]) < 1e-4, np.max(e[t >= 4.0], axis=0)  # within 3 s
+    assert np.max(e[(t >= 1.0) & (t < 1.5)]) > 1e-4  # the fault did push it off first
+    assert rejects_constant_fault(name, {k: np.array([v]) for k, v in gains.items()})[0]
+
+
+def test_without_its_observer_the_law_keeps_a_steady_error_under_a_constant_fault():
+    from dtdo_attitude.bench.benchmark import rejects_constant_fault, tuned_gains
+
+    gains = tuned_gains()['dtdo_none']  # the ablation: no integral action
+    res = _constant_fault('dtdo_none', gains)
+    e = np.abs(res.history['error'][-50:, 0, :])
+    assert np.min(e) > 1e-3 and np.ptp(e, axis=0).max() < 0.1 * np.min(e)
+    assert not rejects_constant_fault('dtdo_none',
+                                      {k: np.array([v]) for k, v in gains.items()})[0]

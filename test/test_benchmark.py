@@ -1,6 +1,8 @@
-"""BENCHMARKS.md is generated from the code: re-render and re-simulate checks."""
+"""BENCHMARKS.md is generated from the code: re-render and re-simulate checks, protocol rules."""
 
+import dataclasses
 import json
+import math
 import os
 
 import numpy as np
@@ -25,38 +27,84 @@ def test_benchmarks_md_is_exactly_the_rendering_of_the_results(results):
     assert all(os.path.getsize(os.path.join(ROOT, p)) > 10_000 for p in plots)
 
 
-@pytest.mark.parametrize('name', ['dtdo', 'pid', 'indi'])
-def test_recorded_figures_are_what_the_code_computes(results, name):
-    scen = bm.scenarios()
-    pick = [0, 6]  # paper fault and 10 % delay
-    cond = Conditions.concat([scen[i][2] for i in pick])
-    gains = {k: np.full(cond.n, v) for k, v in results['tuned'][name]['gains'].items()}
-    res = bm.evaluate(name, gains, cond, seed=results['protocol']['seed'])
-    for j, i in enumerate(pick):
-        row = results['table'][name][scen[i][0]]
-        assert np.max(res.rms_post[j]) == pytest.approx(row['rms'], rel=1e-9)
-        assert np.max(res.peak_command[j]) == pytest.approx(row['peak_command'], rel=1e-9)
+def test_shipped_tuned_gains_are_the_benchmark_results(results):
+    assert bm.tuned_gains() == {k: v['gains'] for k, v in results['tuned'].items()}
 
 
-@pytest.mark.parametrize('name', ['dtdo', 'dtdo_none', 'pid', 'indi', 'ladrc'])
-def test_each_controller_on_its_own_tuning_is_stable_and_tracks_nominal(results, name):
-    gains = {k: np.array([v]) for k, v in results['tuned'][name]['gains'].items()}
-    cond = Conditions.nominal(1, fault_onset=np.inf, noise_angle=bm.TUNING_NOISE,
-                              noise_rate=10 * bm.TUNING_NOISE)
-    res = bm.evaluate(name, gains, cond, duration=bm.TUNING_DURATION,
-                      seed=results['protocol']['seed'])
-    assert not res.diverged[0]
-    assert res.rms_pre.mean() == pytest.approx(results['tuned'][name]['nominal_rms'], rel=1e-9)
-    assert res.rms_pre.max() < 1e-3
+@pytest.mark.parametrize('name', ['dtdo_q', 'pid', 'indi'])
+def test_recorded_test_figures_are_what_the_code_computes(results, name):
+    cases = [c for c in bm.test_set() if c.name in ('paper_fault', 'delay_50pct',
+                                                    'airframe_px4_sih')]
+    rows = bm._rows(name, results['tuned'][name]['gains'], cases, results['protocol']['seed'])
+    for case in cases:
+        recorded = results['table'][name][case.name]
+        assert rows[case.name]['rms'] == pytest.approx(recorded['rms'], rel=1e-9)
+        assert rows[case.name]['peak_command'] == pytest.approx(recorded['peak_command'],
+                                                                rel=1e-9)
+
+
+@pytest.mark.parametrize('name', ['dtdo_q', 'indi'])
+def test_recorded_training_objective_is_the_worst_case_over_the_training_set(results, name):
+    # Admissible ones only: a run that sits on the command limit is chaotic in the last bits,
+    # so a candidate's figure there moves (1.5% measured) with the size of its tuning batch.
+    tu = results['tuned'][name]
+    assert tu['admissible']
+    one = {k: np.array([v]) for k, v in tu['gains'].items()}
+    score = bm.score_candidates(name, one, bm.training_set(), results['protocol']['seed'])[0]
+    assert score == pytest.approx(tu['objective'], rel=1e-9)
+    worst = max(r['rms'] for r in results['training'][name].values())
+    assert worst >= tu['objective']  # worst axis >= mean over axes, in the worst scenario
 
 
 def test_every_controller_gets_the_same_budget(results):
-    names = ('dtdo', 'dtdo_none', 'pid', 'indi', 'ladrc')
-    budgets = {results['tuned'][n]['evaluations'] for n in names}
+    budgets = {results['tuned'][n]['evaluations'] for n in bm.CONTROLLERS}
     assert budgets == {sum(results['protocol']['budget'])}
 
 
+def test_the_test_set_is_held_out_from_tuning():
+    train, test = bm.training_set(), bm.test_set()
+    assert not {c.name for c in train} & {c.name for c in test}
+    assert all(math.isinf(c.cond.fault_onset[0]) for c in train)  # tuning sees no fault
+    assert max(c.cond.delay[0] for c in train) < min(
+        c.cond.delay[0] for c in test if c.cond.delay[0] > 0)
+    names = {c.name for c in test}
+    assert {f'airframe_{a}' for a in bm.airframe_names()} <= names
+    assert {'paper_fault', 'torque_step', 'loss_50_roll', 'noise_1mrad', 'delay_50pct',
+            'inertia_+30pct', 'rotor_loss_30'} <= names
+
+
+def test_a_candidate_flying_on_the_command_limit_is_rejected():
+    nominal = dataclasses.replace(bm.training_set()[0], duration=3.0)
+    # PID with a huge rate gain chatters on the limit; the default one does not.
+    gains = {'kp_att': np.array([6.0, 6.0]), 'kp_rate': np.array([25.0, 5000.0])}
+    strict = bm.score_candidates('pid', gains, [nominal])
+    loose = bm.score_candidates('pid', gains, [nominal], allow_saturation=True)
+    assert np.isfinite(strict[0]) and math.isinf(strict[1])
+    assert np.isfinite(loose).all()
+
+
 def test_tuning_is_deterministic_for_a_seed():
-    a = bm.tune('ladrc', budget=(6, 3), duration=4.0)
-    b = bm.tune('ladrc', budget=(6, 3), duration=4.0)
-    assert a == b
+    cases = [dataclasses.replace(bm.training_set()[0], duration=3.0)]
+    a = bm.tune('ladrc', budget=(6, 3), cases=cases)
+    b = bm.tune('ladrc', budget=(6, 3), cases=cases)
+    assert a == b and a[3] and a[2] == 9
+
+
+def test_dtdo_candidates_are_screened_by_the_analysis_before_simulating():
+    gains = {'a1': np.array([-0.85, 0.5]), 'zeta': np.array([-0.85, 0.5])}
+    assert bm.feasible('dtdo', gains, bm.training_set()).tolist() == [True, False]
+    assert bm.feasible('pid', {'kp_att': np.ones(2)}).all()
+
+
+def test_goals_name_the_best_variant_and_every_fault_scenario(results):
+    texts = [t for t, _ in bm.goals(results)]
+    best = bm.best_variant(results)
+    assert best in bm.DTDO_VARIANTS
+    for s in ('paper_fault', 'torque_step', 'rotor_loss_30', 'airframe_crazyflie'):
+        assert any(t.startswith(f'{s}: {best}') for t in texts)
+
+
+def test_monte_carlo_conditions_run_on_the_paper_model():
+    cond = Conditions.nominal(2, fault_onset=np.inf)
+    res = bm.evaluate('pid', {'kp_att': np.array([6.0, 8.0])}, cond)
+    assert res.rms_pre.shape == (2, 3) and not res.diverged.any()

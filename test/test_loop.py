@@ -132,8 +132,8 @@ def test_check_change_rejects_a_model_the_vehicle_in_use_does_not_match():
     assert ok and 'spectral radius 0.' in reason
 
 
-@pytest.mark.parametrize('ratio,accepted', [((1.0, 1.0), True), ((0.67, 1.5), True),
-                                             ((0.5, 2.0), False)])
+@pytest.mark.parametrize('ratio,accepted', [
+    ((1.0, 1.0), True), ((0.67, 1.5), True), ((0.5, 2.0), False)])
 def test_check_change_requires_stability_over_the_inertia_uncertainty_range(ratio, accepted):
     from dtdo_attitude.params.nodes import controller_defaults
 
@@ -158,3 +158,19 @@ def test_check_change_covers_the_motor_time_constant():
     assert not ok and 'motor time constant 0.072 s' in reason
     ok, _, model, _ = check_change(flown, {'model.motor_time_constant': 0.08}, 'zoh', 0.0)
     assert ok and model.motor_time_constant == 0.08
+
+
+@pytest.mark.parametrize('bandwidth,accepted', [(0.0, False), (1.0, True)])
+def test_check_change_covers_the_observer_bandwidth(bandwidth, accepted):
+    from dtdo_attitude.params.nodes import controller_defaults
+
+    # a1 = zeta = -0.3 has a delay margin of 0.18 T0 with the exact estimate, below the
+    # check's 0.2 T0; a 1 Hz Q-filter raises it to 0.52 T0 (stability.delay_margin).
+    values = dict(controller_defaults(), a1=(-0.3,) * 3, zeta=(-0.3,) * 3)
+    ok, reason, _, gains = check_change(values, {'observer.bandwidth': bandwidth}, 'zoh', 0.2,
+                                        inertia_ratio=(1.0, 1.0))
+    assert ok == accepted, reason
+    if accepted:
+        assert gains.observer_bandwidth == 1.0
+    else:
+        assert 'spectral radius 1.0' in reason

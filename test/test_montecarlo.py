@@ -1,6 +1,7 @@
 """Monte Carlo engine: seeded draws, local pool and a Dask LocalCluster give identical results."""
 
 import numpy as np
+import pytest
 
 from dtdo_attitude.bench import montecarlo as mc
 
@@ -44,3 +45,37 @@ def test_summary_reports_success_and_percentiles():
 def test_tune_rejects_unstable_candidates_and_returns_gains():
     best, score = mc.tune('dtdo', runs=4, budget=6, seed=0, duration=12.0)
     assert best is not None and -1 < best['a1'] < 1 and np.isfinite(score)
+
+
+@pytest.mark.parametrize('wins,trials', [(0, 10), (3, 10), (10, 10), (957, 1000), (1, 1)])
+def test_wilson_interval_matches_scipy(wins, trials):
+    from scipy.stats import binomtest
+
+    ci = binomtest(wins, trials).proportion_ci(confidence_level=0.95, method='wilson')
+    low, high = mc.wilson(wins, trials)
+    assert low == pytest.approx(ci.low, abs=1e-9) and high == pytest.approx(ci.high, abs=1e-9)
+
+
+def test_draws_without_authority_are_counted_apart_from_the_success_rate():
+    cond = mc.draw(400, 5)
+    alive = mc.survivable(cond)
+    assert np.array_equal(~alive, cond.fault_type == mc.STUCK)  # stuck axis: no authority
+    res = {'controller': 'x', 'rms_post': np.where(alive, 1e-4, np.inf), 'diverged': ~alive,
+           'conditions': cond, 'wall_s': 1.0, 'integration_steps': 1}
+    s = mc.summary(res)
+    assert s['success_rate'] == 1.0 and s['survivable_runs'] == alive.sum()
+    assert s['unsurvivable_runs'] == (~alive).sum() > 0 and s['unsurvivable_bounded'] == 0
+    assert s['success_rate_all_draws'] == pytest.approx(alive.mean())
+    assert s['success_interval_95'] == list(mc.wilson(int(alive.sum()), int(alive.sum())))
+    assert 0.98 < s['success_interval_95'][0] < 1.0 == s['success_interval_95'][1]
+
+
+def test_airframe_draws_scale_to_its_authority_and_fly_the_rigid_body():
+    from dtdo_attitude.bench.benchmark import _scenario
+
+    limit = np.asarray(_scenario('crazyflie').gains.command_limit)
+    paper, cf = mc.draw(50, 3), mc.draw(50, 3, limit)
+    add = paper.fault_type == mc.ADDITIVE
+    assert np.allclose(cf.fault_magnitude[add], paper.fault_magnitude[add] * limit / 30.0)
+    out = mc.run('dtdo_default', 4, seed=3, duration=6.0, workers=1, airframe='crazyflie')
+    assert out['airframe'] == 'crazyflie' and not out['diverged'].all()

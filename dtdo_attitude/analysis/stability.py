@@ -7,7 +7,9 @@ zero reference, the closed loop is linear in
 .. math:: s(k) = (x_1, x_2, M_1, M_2, U(k-1), \dots, U(k-d-1))
 
 where :math:`M_1, M_2` are the observer memory (see
-:attr:`DisturbanceObserver.memory`) and the :math:`U` buffer models an input
+:attr:`DisturbanceObserver.memory`), joined with a model motor lag by the
+actuator estimate :math:`\hat x_3` and with an observer bandwidth by the
+Q-filter states :math:`\bar D_1, \bar D_2`, and the :math:`U` buffer models an input
 delay :math:`\tau = (d + f) T_0`, :math:`0 \le f < 1`: over each period the
 plant sees :math:`U(k-d-1)` for :math:`f T_0`, then :math:`U(k-d)`.
 
@@ -59,35 +61,48 @@ class StabilityReport:
         return self.spectral_radius < 1.0
 
 
+def _controller_slots(model, gains):
+    """Name the controller's linear state: measurement, observer, actuator, Q-filter."""
+    slots = ['x1', 'x2', 'm1', 'm2']
+    if model.motor_time_constant > 0.0:
+        slots.append('x3')
+    if gains.q_filter(model.sample_period):
+        slots += ['f1', 'f2']
+    return slots
+
+
 def _controller_rows(model, gains, axis):
     """
     Read the linear law of one axis off the real controller.
 
-    Returns the rows of (U, M1', M2', x3_hat') over (x1, x2, M1, M2, x3_hat);
-    the actuator estimate x3_hat exists only with a model motor lag.
+    Returns ``(slots, rows)``: ``rows['u']`` and one row per memory slot (the
+    next value of M1, M2, the actuator estimate x3_hat, the Q-filter states
+    f1, f2), each over ``slots``; x3_hat exists only with a model motor lag
+    and f1, f2 only with an observer bandwidth.
     """
     # Linear: probe without the saturation (unit states would hit a small command limit).
     ctrl = DtdoController(model, replace(gains, command_limit=ZERO3))
-    lag = model.motor_time_constant > 0.0
-    n_in = 5 if lag else 4
-    rows = [[], [], [], []]
-    for i in range(n_in):
-        e = [0.0] * n_in
-        e[i] = 1.0
-        vec = []
-        for k in range(n_in):
+    slots = _controller_slots(model, gains)
+    rows = {name: [] for name in ['u', *slots[2:]]}
+    for i in range(len(slots)):
+        vec = {}
+        for k, name in enumerate(slots):
             v = [0.0, 0.0, 0.0]
-            v[axis] = e[k]
-            vec.append(tuple(v))
+            v[axis] = 1.0 if k == i else 0.0
+            vec[name] = tuple(v)
         ctrl.reset()
-        ctrl.observer.memory = (vec[2], vec[3])
-        if lag:
-            ctrl.actuator_state = vec[4]
-        u = ctrl.update(AttitudeState(vec[0], vec[1]), _HOLD0)
+        ctrl.observer.memory = (vec['m1'], vec['m2'])
+        if 'x3' in vec:
+            ctrl.actuator_state = vec['x3']
+        if 'f1' in vec:
+            ctrl.filtered_estimate = (vec['f1'], vec['f2'])
+        u = ctrl.update(AttitudeState(vec['x1'], vec['x2']), _HOLD0)
         m1, m2 = ctrl.observer.memory
-        for row, value in zip(rows, (u[axis], m1[axis], m2[axis], ctrl.actuator_state[axis])):
-            row.append(value)
-    return [np.array(r) for r in rows], lag
+        f1, f2 = ctrl.filtered_estimate
+        after = {'u': u, 'm1': m1, 'm2': m2, 'x3': ctrl.actuator_state, 'f1': f1, 'f2': f2}
+        for name, row in rows.items():
+            row.append(after[name][axis])
+    return slots, {k: np.array(v) for k, v in rows.items()}
 
 
 def _plant_split(t0, beta, fraction, sampling, tau=0.0):
@@ -132,34 +147,32 @@ def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_
     t0 = model.sample_period
     d = int(math.floor(delay + 1e-12))
     frac = max(0.0, delay - d)
-    (ku, km1, km2, kx3), lag = _controller_rows(model, gains, axis)
+    slots, rows = _controller_rows(model, gains, axis)
     phi, g_new, g_old = _plant_split(t0, model.beta[axis] / scale, frac, plant_sampling, tau)
     npl = phi.shape[0]                       # plant states: x1, x2 (and x3 with a lag)
-    i_m1, i_m2 = npl, npl + 1
-    i_x3 = npl + 2 if lag else None
-    i_buf = npl + 2 + (1 if lag else 0)
+    # Full state: the plant's, then the controller's memory slots, then the input buffer.
+    index = {'x1': 0, 'x2': 1}
+    index.update({name: npl + i for i, name in enumerate(slots[2:])})
+    i_buf = npl + len(slots) - 2
     nb = d + 1
     n = i_buf + nb
 
     def row(k):
-        # A controller row over (x1, x2, M1, M2[, x3_hat]) as a row over the full state.
+        # A controller row over its slots as a row over the full state.
         out = np.zeros(n)
-        out[0], out[1], out[i_m1], out[i_m2] = k[0], k[1], k[2], k[3]
-        if lag:
-            out[i_x3] = k[4]
+        for name, value in zip(slots, k):
+            out[index[name]] = value
         return out
 
     m = np.zeros((n, n))
-    u_row = row(ku)
+    u_row = row(rows['u'])
     # Input acting now: u(k-d) (new part) and u(k-d-1) (old part); the buffer holds u(k-1..).
     new_row = u_row if d == 0 else np.eye(n)[i_buf + d - 1]
     old_row = np.eye(n)[i_buf + d]
     m[0:npl, 0:npl] = phi
     m[0:npl, :] += np.outer(g_new, new_row) + np.outer(g_old, old_row)
-    m[i_m1] = row(km1)
-    m[i_m2] = row(km2)
-    if lag:
-        m[i_x3] = row(kx3)
+    for name in slots[2:]:
+        m[index[name]] = row(rows[name])
     m[i_buf] = u_row
     for i in range(1, nb):
         m[i_buf + i, i_buf + i - 1] = 1.0

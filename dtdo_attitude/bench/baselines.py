@@ -73,8 +73,12 @@ class BatchDtdo:
     """
 
     def __init__(self, model: QuadModel, a1=D.NODE_A1[0], zeta=D.NODE_ZETA[0], use_observer=True,
-                 discretization='zoh', lag_compensation=D.LAG_COMPENSATION):
+                 discretization='zoh', lag_compensation=D.LAG_COMPENSATION,
+                 observer_bandwidth=D.OBSERVER_BANDWIDTH):
         self.model, self.a1, self.zeta = model, a1, zeta
+        # The Q-filter pole per run: exp(-2 pi f T0), 0 (no filter) where f = 0.
+        f = np.asarray(observer_bandwidth, dtype=float)
+        self.q = np.where(f > 0, np.exp(-2.0 * np.pi * f * model.sample_period), 0.0)
         self.use_observer = use_observer
         self.c = 0.5 * model.sample_period if discretization == 'zoh' else 0.0
         self.t0 = model.sample_period
@@ -87,6 +91,7 @@ class BatchDtdo:
         """Empty the observer memory and the actuator-state estimate."""
         self.n, self.m1, self.m2 = n, None, None
         self.x3 = np.zeros((n, 3))
+        self.f1 = self.f2 = np.zeros((n, 3))
 
     def _coupling(self, x2):
         return np.stack(coupling_terms(self.alpha, x2[:, 0], x2[:, 1], x2[:, 2]), axis=1)
@@ -101,6 +106,10 @@ class BatchDtdo:
             d1 = d2 = np.zeros_like(x1)
         else:
             d1, d2 = z - self.m1, x2 - self.m2       # D_hat = X - M (one-step reconstruction)
+        if np.any(self.q):                            # the Q-filter (observer.bandwidth)
+            q = _g(self.q, self.n)
+            self.f1 = d1 = q * self.f1 + (1.0 - q) * d1
+            self.f2 = d2 = q * self.f2 + (1.0 - q) * d2
         if not self.use_observer:
             d1 = d2 = np.zeros_like(x1)
         zd = ref - c * ref_rate                       # (3, n, 3)
@@ -128,7 +137,7 @@ class BatchDtdo:
 
 
 class BatchPid:
-    """
+    r"""
     PX4-structured cascaded P / PID attitude controller, vectorized.
 
     Parameters (broadcast over runs): ``kp_att`` (1/s), ``kp_rate``, ``ki_rate``

@@ -33,6 +33,20 @@ does not measure it), and the observer is fed the period-average input
 :math:`\bar U` that the applied command produces. At :math:`\tau_m = 0`,
 :math:`a = \gamma = 0` and this is the paper's law exactly.
 
+Observer bandwidth (Q-filter)
+-----------------------------
+The exact one-step estimate differentiates the measurement, so sensor noise
+reaches the command amplified by about :math:`1/T_0`. With
+``observer_bandwidth`` :math:`f_q > 0` (Hz) the law uses, in the sense of the
+classical disturbance observer's Q-filter, the first-order low-pass
+
+.. math:: \bar D(k) = q \bar D(k-1) + (1 - q) \hat D(k), \qquad
+          q = e^{-2\pi f_q T_0},
+
+of both estimates: less noise, a slower answer to a fault. :math:`f_q = 0`
+is the paper's estimate exactly. The stability analysis carries the filter
+states.
+
 Discretizations
 ---------------
 ``euler``
@@ -93,6 +107,9 @@ class DtdoGains:
         inverts (1 = exact inversion). Less than 1 trades matched-model
         tracking for robustness to an over-estimated lag: the stability
         analysis picks it (README, "Flying real airframes").
+    observer_bandwidth : float
+        Cut-off (Hz, >= 0) of the low-pass Q-filter on the DTDO estimates;
+        0 = the paper's exact one-step estimate (no filter).
 
     """
 
@@ -104,6 +121,7 @@ class DtdoGains:
     discretization: str = D.DISCRETIZATION
     command_limit: tuple = ZERO3
     lag_compensation: float = D.LAG_COMPENSATION
+    observer_bandwidth: float = D.OBSERVER_BANDWIDTH
 
     def __post_init__(self):
         object.__setattr__(self, 'a1', vector_in('a1', self.a1, -1.0, 1.0))
@@ -118,6 +136,15 @@ class DtdoGains:
         if kappa > 1.0:
             raise ParameterError(f'lag_compensation: expected a fraction in (0, 1], got {kappa!r}')
         object.__setattr__(self, 'lag_compensation', kappa)
+        object.__setattr__(self, 'observer_bandwidth',
+                           positive('observer.bandwidth', self.observer_bandwidth,
+                                    allow_zero=True))
+
+    def q_filter(self, sample_period):
+        r"""Return the Q-filter pole :math:`q = e^{-2\pi f_q T_0}` (0: no filter)."""
+        if self.observer_bandwidth == 0.0:
+            return 0.0
+        return math.exp(-2.0 * math.pi * self.observer_bandwidth * sample_period)
 
 
 @dataclass(frozen=True)
@@ -129,7 +156,8 @@ class ControllerStatus:
     :math:`X_1 - X_{1d}` (rad) whatever the discretization; ``e1`` is the
     law's own error (on :math:`z_1` for ``zoh``). ``d2_hat_command`` is
     :math:`\hat D_2/(T_0\beta)`, the estimate as an equivalent additive
-    fault in control units.
+    fault in control units. With an ``observer_bandwidth`` the estimates are
+    the Q-filtered ones the law used.
     """
 
     tracking_error: tuple = ZERO3
@@ -182,18 +210,21 @@ class DtdoController:
     def __post_init__(self):
         self.observer = DisturbanceObserver(self.model, self.gains.rho, self.gains.rho2)
         self._lag, self._gamma = self.model.actuator_lag(self.gains.lag_compensation)
+        self._q = self.gains.q_filter(self.model.sample_period)
         self.reset()
 
     def reset(self):
-        """Reset the observer memory and the actuator-state estimate (zero input)."""
+        """Reset the observer memory, the Q-filter and the actuator-state estimate."""
         self.observer.reset()
         self.actuator_state = ZERO3
+        self.filtered_estimate = (ZERO3, ZERO3)
         self.status = ControllerStatus()
 
     def set_gains(self, gains: DtdoGains):
-        """Swap gains on the fly; the observer memory is kept (rho cancels)."""
+        """Swap gains on the fly; the observer and Q-filter memory are kept (rho cancels)."""
         self.gains = gains
         self._lag, self._gamma = self.model.actuator_lag(gains.lag_compensation)
+        self._q = gains.q_filter(self.model.sample_period)
         self.observer.rho = gains.rho
         self.observer.rho2 = gains.rho2
 
@@ -223,6 +254,12 @@ class DtdoController:
         # Position coordinate of the law: X1 (euler) or z1 = X1 - T0/2 X2 (zoh).
         z = tuple(x1[j] - c * x2[j] for j in range(3))
         d1_hat, d2_hat = self.observer.estimate(z, x2)
+        q = self._q
+        if q:  # the Q-filter: what the law uses is the low-passed estimate
+            f1, f2 = self.filtered_estimate
+            d1_hat = tuple(q * f1[j] + (1.0 - q) * d1_hat[j] for j in range(3))
+            d2_hat = tuple(q * f2[j] + (1.0 - q) * d2_hat[j] for j in range(3))
+            self.filtered_estimate = (d1_hat, d2_hat)
         d1, d2 = (d1_hat, d2_hat) if g.use_observer else (ZERO3, ZERO3)
         e1s, e2s, v1s, chis, raw, out, sat = [], [], [], [], [], [], []
         for j in range(3):

@@ -30,6 +30,7 @@ RHO = 0.1
 RHO2 = 0.1
 DISCRETIZATION = 'euler'
 LAG_COMPENSATION = 1.0      # fraction of model.motor_time_constant the law inverts
+OBSERVER_BANDWIDTH = 0.0    # Hz; 0 = the paper's exact one-step estimate (no Q-filter)
 
 # Table 4: the scenario.
 DURATION = 30.0                                  # s

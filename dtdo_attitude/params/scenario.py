@@ -172,7 +172,8 @@ def build_core(values):
                       values['sample_period'], values['model.motor_time_constant'])
     gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
                       values['use_observer'], values['discretization'],
-                      values['command_limit'], values['lag_compensation'])
+                      values['command_limit'], values['lag_compensation'],
+                      values['observer.bandwidth'])
     return model, gains
 
 

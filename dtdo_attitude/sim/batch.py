@@ -171,6 +171,8 @@ class BatchResult:
 
     ``recovery_time`` is the time after the onset until the error stays within
     1 mrad (inf if it never does, nan without a fault window).
+    ``saturated_fraction`` is the fraction of control periods with at least
+    one axis at the command limit.
     """
 
     rms_pre: np.ndarray
@@ -181,6 +183,7 @@ class BatchResult:
     diverged: np.ndarray
     steps: int
     history: dict = field(default_factory=dict)
+    saturated_fraction: np.ndarray = None
 
 
 def _reference_table(reference, k_total, t0):
@@ -244,6 +247,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
     sq_pre, sq_post = np.zeros((n, 3)), np.zeros((n, 3))
     n_pre, n_post = np.zeros((n, 1)), np.zeros((n, 1))
     peak_post, peak_u = np.zeros((n, 3)), np.zeros((n, 3))
+    at_limit = np.zeros(n)
     last_out = np.full(n, -np.inf)
     dead = np.zeros(n, dtype=bool)
     hist_e, hist_u = ([], []) if history else (None, None)
@@ -265,6 +269,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         u = np.clip(np.nan_to_num(u, nan=0.0, posinf=lim.max(), neginf=-lim.max()), -lim, lim)
         controller.applied(u)
         peak_u = np.maximum(peak_u, np.abs(u))
+        at_limit += np.any(np.abs(u) >= lim * (1 - 1e-9), axis=1)
         if history:
             hist_e.append(e.copy())
             hist_u.append(u.copy())
@@ -285,7 +290,8 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         arr[dead] = np.inf
     rec[dead] = np.inf
     steps = int(round(duration / integration_step)) * n  # 1 ms integration steps, all runs
-    out = BatchResult(rms_pre, rms_post, peak_post, rec, peak_u, dead, steps)
+    out = BatchResult(rms_pre, rms_post, peak_post, rec, peak_u, dead, steps,
+                      saturated_fraction=at_limit / max(k_total, 1))
     if history:
         out.history = {'t': np.arange(k_total) * t0, 'error': np.array(hist_e),
                        'command': np.array(hist_u)}
