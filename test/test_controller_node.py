@@ -19,20 +19,23 @@ from dtdo_attitude.ros.reference_node import ReferenceNode
 
 
 def _closed_loop(ros, use_observer, fault_time=4.0, duration=12.0):
-    t0 = time.time()
-    ros.add(PlantNode(context=ros.context,
-                      parameter_overrides=[Parameter('fault.onset_time', value=fault_time)]))
-    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+    # On simulation time in lockstep: every period is flown however loaded the machine is.
+    sim = [Parameter('use_sim_time', value=True)]
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('fault.onset_time', value=fault_time), Parameter('publish_clock', value=True)]))
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=sim + [
         Parameter('use_observer', value=use_observer)]))
-    ros.add(ReferenceNode(context=ros.context))
+    ros.add(ReferenceNode(context=ros.context, parameter_overrides=sim))
     errors = []
     probe = ros.node('probe')
     probe.create_subscription(Vector3Stamped, 'dtdo_controller/tracking_error',
-                              lambda msg: errors.append((m.stamp_seconds(msg.header.stamp) - t0,
+                              lambda msg: errors.append((plant.plant.time,
                                                          *m.vector3_values(msg))), 100)
-    ros.spin(duration)
+    assert ros.spin(120.0, until=lambda: plant.plant.time > duration)
+    assert plant.lockstep.timeouts <= 3 and ctrl.monitor.missed == 0
     e = np.array(errors)
     post = e[e[:, 0] >= fault_time, 1:]
+    assert len(post) > 0.95 * (duration - fault_time) / 0.01      # every period
     assert np.all(np.isfinite(e)) and np.max(np.abs(e[:, 1:])) < 0.5  # bounded
     return np.sqrt(np.mean(post ** 2, axis=0)), ctrl
 

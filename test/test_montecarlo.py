@@ -66,8 +66,21 @@ def test_draws_without_authority_are_counted_apart_from_the_success_rate():
     assert s['success_rate'] == 1.0 and s['survivable_runs'] == alive.sum()
     assert s['unsurvivable_runs'] == (~alive).sum() > 0 and s['unsurvivable_bounded'] == 0
     assert s['success_rate_all_draws'] == pytest.approx(alive.mean())
+    assert s['no_event_in_window'] == 0
     assert s['success_interval_95'] == list(mc.wilson(int(alive.sum()), int(alive.sum())))
     assert 0.98 < s['success_interval_95'][0] < 1.0 == s['success_interval_95'][1]
+
+
+def test_draws_whose_fault_falls_after_the_run_are_left_out():
+    cond = mc.draw(40, 5)
+    late = cond.fault_onset > 8.0
+    res = {'controller': 'x', 'rms_post': np.where(late, np.nan, 1e-4),
+           'diverged': np.zeros(40, dtype=bool), 'conditions': cond, 'wall_s': 1.0,
+           'integration_steps': 1}
+    s = mc.summary(res)
+    assert s['no_event_in_window'] == late.sum() > 0
+    assert s['survivable_runs'] + s['unsurvivable_runs'] == (~late).sum()
+    assert s['success_rate'] == 1.0
 
 
 def test_airframe_draws_scale_to_its_authority_and_fly_the_rigid_body():

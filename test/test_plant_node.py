@@ -109,8 +109,7 @@ def test_reset_and_disturbance_switch(ros):
 
 
 def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
-    t0 = time.time()
-    ros.add(PlantNode(context=ros.context, parameter_overrides=[
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
         Parameter('mode', value='paper'), Parameter('fault.onset_time', value=2.0)]))
     ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('a1', value=[0.02] * 3), Parameter('zeta', value=[0.2] * 3),
@@ -119,9 +118,12 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
         Parameter('stability_check.delay', value=0.0)]))
     ros.add(ReferenceNode(context=ros.context))
     ros.node('probe')
-    err = _recorder(ros, 'dtdo_controller/tracking_error')
-    ros.spin(6.0)
-    e = np.array([(m.stamp_seconds(x.header.stamp) - t0, *m.vector3_values(x)) for _, x in err])
+    err = []
+    ros.nodes[-1].create_subscription(  # stamped with the paper plant's own time (it steps
+        Vector3Stamped, 'dtdo_controller/tracking_error',  # once per command: no wall clock)
+        lambda msg: err.append((plant.plant.time, *m.vector3_values(msg))), 100)
+    assert ros.spin(60.0, until=lambda: plant.plant.time > 6.0)
+    e = np.array(err)
     post = e[e[:, 0] > 3.0, 1:]
     assert np.all(np.isfinite(post)) and len(post) > 200
     # 2e-5 offline; through DDS a late Imu (a loaded machine) costs one step of model

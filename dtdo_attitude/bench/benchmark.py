@@ -558,6 +558,19 @@ def render_markdown(results, plots=()):
         lines.append('')
     lines += ['## Goals (measured, met or not)', '']
     lines += [f'- {"met" if ok else "NOT met"}: {text}' for text, ok in goals(results)]
+    t = results['table']
+    faults = _fault_scenarios(results)
+    variants = [v for v in DTDO_VARIANTS if v in t]
+    lines += ['', 'Every DTDO variant against the best baseline on each scenario (best baseline '
+              'RMS / variant RMS; the goal is >= 2 on faults, >= 1/1.2 on noise):', '',
+              '| scenario | ' + ' | '.join(
+                  f'{v}{"" if results["tuned"][v]["admissible"] else " (not admissible)"}'
+                  for v in variants) + ' |', '|---|' + '---|' * len(variants)]
+    for s in [*faults, *NOISE_SCENARIOS]:
+        ref = min(t[b][s]['rms'] for b in BASELINES)
+        lines.append(f'| {s} | ' + ' | '.join(
+            'diverged' if t[v][s]['diverged'] else f'{ref / t[v][s]["rms"]:.2f}'
+            for v in variants) + ' |')
     if plots:
         lines += ['', '## Plots', ''] + [f'![{os.path.basename(q)}]({q})' for q in plots]
     return '\n'.join(lines) + '\n'

@@ -152,11 +152,15 @@ def summary(result):
     Return success rates (with Wilson 95% intervals) and error percentiles of a run.
 
     ``success_rate`` counts the survivable draws only (:func:`survivable`);
-    the others are reported apart, with how many of them stayed bounded.
+    the others are reported apart, with how many of them stayed bounded. Draws
+    whose fault onset falls after the end of the run are left out of both.
     """
     rms, div = result['rms_post'], result['diverged']
     ok = (~div) & (rms < SUCCESS_RMS)
-    alive = survivable(result['conditions'])
+    # A draw whose fault comes after the end of the run (a short --duration) tested nothing.
+    event = div | ~np.isnan(rms)
+    alive = survivable(result['conditions']) & event
+    dead = ~survivable(result['conditions']) & event
     finite = rms[alive & np.isfinite(rms)]
     pct = {f'p{q}': float(np.percentile(finite, q)) if len(finite) else None
            for q in (50, 90, 99)}
@@ -166,9 +170,11 @@ def summary(result):
             'runs': int(len(rms)), 'survivable_runs': trials,
             'success_rate': wins / trials if trials else None,
             'success_interval_95': [low, high],
-            'unsurvivable_runs': int((~alive).sum()),
-            'unsurvivable_bounded': int((~div[~alive]).sum()),
-            'success_rate_all_draws': float(ok.mean()), 'diverged': int(div.sum()),
+            'unsurvivable_runs': int(dead.sum()),
+            'unsurvivable_bounded': int((~div[dead]).sum()),
+            'no_event_in_window': int((~event).sum()),
+            'success_rate_all_draws': float(ok[event].mean()) if event.any() else None,
+            'diverged': int(div.sum()),
             'rms_post_worst_axis': pct, 'wall_s': round(result['wall_s'], 2),
             'integration_steps_per_s': float(result['integration_steps'] / result['wall_s'])}
 
