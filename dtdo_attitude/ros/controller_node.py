@@ -137,9 +137,11 @@ class ControllerNode(LifecycleNode):
         raw, self._imu_raw = self._imu_raw, None
         if raw is None:
             return
-        msg = deserialize_message(raw[0], Imu)
-        quat, rates = m.imu_fields(msg)
-        stamp = m.stamp_nanoseconds(msg.header.stamp)
+        fields = m.imu_from_cdr(raw[0])
+        if fields is None:  # not plain CDR: the general path
+            msg = deserialize_message(raw[0], Imu)
+            fields = (m.stamp_nanoseconds(msg.header.stamp), *m.imu_fields(msg))
+        stamp, quat, rates = fields
         state = self.gate.accept(quat, rates, stamp, self.get_clock().now().nanoseconds)
         if state is not None:
             self.state, self.state_rx, self.imu_ns = state, raw[1], stamp

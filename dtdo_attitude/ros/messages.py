@@ -1,5 +1,7 @@
 """Message conversions and QoS profiles of the interface contract (DESIGN.md §3)."""
 
+import struct
+
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -100,6 +102,35 @@ def euler_imu_message(stamp, attitude, euler_rates, **kwargs):
     """Return the Imu of a state given as ZYX Euler angles and their rates (the paper's)."""
     return imu_message(stamp, quaternion_from_euler(*attitude),
                        euler_rates_to_body(attitude, euler_rates), **kwargs)
+
+
+_CDR = {b'\x00\x01': '<', b'\x00\x00': '>'}  # plain CDR, little / big endian
+
+
+def imu_from_cdr(data):
+    """
+    Return ``(stamp_ns, (x, y, z, w), (p, q, r))`` read straight from a serialized Imu.
+
+    The controller's tick needs three fields of a 332-byte message; reading
+    them at their CDR offsets (header stamp, then ``frame_id``, then the
+    8-aligned orientation and angular velocity) costs a few µs where
+    ``deserialize_message`` builds the whole message with its three 3x3
+    covariance arrays (about 30 µs alone, 200 µs in a busy process). Returns
+    None for an encapsulation other than plain CDR (the caller then
+    deserializes) or a buffer too short. A test checks it against
+    ``deserialize_message`` on random messages.
+    """
+    order = _CDR.get(bytes(data[0:2]))
+    if order is None or len(data) < 16:
+        return None
+    sec, nanosec, length = struct.unpack_from(order + 'iII', data, 4)
+    pos = 16 + length
+    pos = 4 + ((pos - 4 + 7) & ~7)                  # doubles align to 8 in the payload
+    if len(data) < pos + 160:
+        return None
+    values = struct.unpack_from(order + '4d', data, pos)
+    rates = struct.unpack_from(order + '3d', data, pos + 104)   # after the 3x3 covariance
+    return sec * 1_000_000_000 + nanosec, values, rates
 
 
 def imu_fields(msg):

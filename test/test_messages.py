@@ -1,0 +1,43 @@
+"""Message conversions: the Imu CDR fast path against rclpy's own deserializer."""
+
+import math
+
+from hypothesis import given, settings, strategies as st
+from rclpy.serialization import deserialize_message, serialize_message
+from sensor_msgs.msg import Imu
+
+from dtdo_attitude.ros import messages as m
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+values = st.one_of(finite, st.just(math.nan), st.just(math.inf), st.just(-math.inf))
+
+
+@settings(max_examples=200, deadline=None)
+@given(frame=st.text(alphabet=st.characters(codec='ascii', min_codepoint=32), max_size=40),
+       sec=st.integers(-2 ** 31, 2 ** 31 - 1), nanosec=st.integers(0, 10 ** 9 - 1),
+       quat=st.tuples(values, values, values, values), rates=st.tuples(values, values, values),
+       cov=st.lists(finite, min_size=9, max_size=9))
+def test_imu_fields_read_from_cdr_equal_the_deserialized_message(frame, sec, nanosec, quat,
+                                                                 rates, cov):
+    msg = Imu()
+    msg.header.frame_id = frame
+    msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+    o, w = msg.orientation, msg.angular_velocity
+    o.x, o.y, o.z, o.w = quat
+    w.x, w.y, w.z = rates
+    msg.orientation_covariance = cov  # the fields between are skipped, not read
+    msg.angular_velocity_covariance = cov
+    data = serialize_message(msg)
+    ref = deserialize_message(data, Imu)
+    stamp, q, r = m.imu_from_cdr(data)
+    assert stamp == m.stamp_nanoseconds(ref.header.stamp)
+    want_q, want_r = m.imu_fields(ref)
+    assert [repr(v) for v in q] == [repr(v) for v in want_q]  # bit for bit, NaN included
+    assert [repr(v) for v in r] == [repr(v) for v in want_r]
+
+
+def test_imu_from_cdr_declines_what_it_does_not_know():
+    data = serialize_message(Imu())
+    assert m.imu_from_cdr(b'\x00\x07' + data[2:]) is None    # another encapsulation
+    assert m.imu_from_cdr(data[:100]) is None                  # truncated
+    assert m.imu_from_cdr(data[:8]) is None
