@@ -1,7 +1,9 @@
 """Two vehicles in namespaces uav1 and uav2 on one domain fly independently."""
 
+import os
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import Vector3Stamped
 from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
@@ -44,3 +46,32 @@ def test_two_namespaced_vehicles_do_not_cross_talk(ros):
         assert np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3), ns
     names = dict(probe.get_topic_names_and_types())
     assert '/uav1/imu' in names and '/uav2/torque_command' in names and '/imu' not in names
+
+
+@pytest.mark.parametrize('text,names', [('uav1,uav2', ['uav1', 'uav2']),
+                                        (' uav1 , uav_2 ', ['uav1', 'uav_2'])])
+def test_vehicle_namespaces_of_the_multi_vehicle_launch(text, names):
+    from dtdo_attitude.params.nodes import vehicle_namespaces
+
+    assert vehicle_namespaces(text) == names
+
+
+@pytest.mark.parametrize('text', ['', 'uav1,uav1', '1uav', 'uav-1', 'uav1,/uav2', ','])
+def test_bad_vehicle_lists_are_refused_with_the_value(text):
+    from dtdo_attitude.core.exceptions import ParameterError
+    from dtdo_attitude.params.nodes import vehicle_namespaces
+
+    with pytest.raises(ParameterError, match=r'vehicles: expected distinct ROS name tokens'):
+        vehicle_namespaces(text)
+
+
+def test_namespaced_recorders_write_one_bag_per_vehicle(ros, tmp_path, monkeypatch):
+    from dtdo_attitude.ros.recorder_node import RecorderNode
+
+    monkeypatch.chdir(tmp_path)
+    a = ros.add(RecorderNode(context=ros.context, namespace='uav1'))
+    b = ros.add(RecorderNode(context=ros.context, namespace='uav2'))
+    assert a.writer.directory != b.writer.directory
+    assert os.path.basename(a.writer.directory).startswith('dtdo_uav1_')
+    a.close()
+    b.close()

@@ -66,7 +66,7 @@ def test_colcon_build_installs_executables_where_ros2_run_looks(tmp_path):
     share = tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'dtdo_attitude'
     assert (share / 'package.xml').is_file()
     assert (share / 'config' / 'scenarios' / 'paper.yaml').is_file()
-    for f in ('LICENSE', 'CHANGELOG.rst', 'launch/sim.launch.py'):
+    for f in ('LICENSE', 'CHANGELOG.rst', 'launch/sim.launch.py', 'launch/multi.launch.py'):
         assert (share / f).is_file(), f
     # Every file the launch file names is installed where it looks for it.
     text = (share / 'launch' / 'sim.launch.py').read_text()
@@ -77,6 +77,8 @@ def test_colcon_build_installs_executables_where_ros2_run_looks(tmp_path):
     default = re.search(r"'airframe', default_value='([a-z0-9_]+)'", text).group(1)
     for airframe in {default, 'crazyflie', 'px4_sih', 'hummingbird'}:
         assert (share / 'config' / 'airframes' / f'{airframe}.yaml').is_file(), airframe
+    multi = (share / 'launch' / 'multi.launch.py').read_text()  # includes sim.launch.py
+    assert "'launch', 'sim.launch.py'" in multi and 'vehicle_namespaces' in multi
     assert (tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'ament_index' / 'resource_index'
             / 'packages' / 'dtdo_attitude').is_file()
 

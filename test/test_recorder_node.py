@@ -69,6 +69,35 @@ def test_recorded_topics_types_counts_and_fields_match_what_was_published(ros, t
     assert got['/torque_command'] == 100
 
 
+@pytest.mark.parametrize('topics', ['all', 'chatter,imu'])
+def test_topics_outside_the_contract_are_recorded_with_their_type_from_the_graph(
+        ros, tmp_path, topics):
+    from rosbags.highlevel import AnyReader
+    from std_msgs.msg import String
+
+    rec = ros.add(RecorderNode(context=ros.context, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'bag')), Parameter('topics', value=topics)]))
+    node, pubs = _publisher(ros)
+    chatter = node.create_publisher(String, 'chatter', 10)
+    assert ros.spin(10.0, until=lambda: '/chatter' in rec.received)  # discovered, typed
+    for k in range(30):
+        chatter.publish(String(data=f'hello {k}'))
+        pubs['imu'].publish(m.euler_imu_message(node.get_clock().now().to_msg(), (0, 0, 0),
+                                                (0, 0, 0)))
+        ros.spin(0.01)
+    ros.spin(0.5)
+    counts = rec.close()
+    assert counts['/chatter'] == (30, 30)
+    assert counts['/imu'][0] == counts['/imu'][1] >= 25
+    assert ('/torque_command' in counts) == (topics == 'all')  # every discovered topic
+    with AnyReader([tmp_path / 'bag']) as reader:
+        conn = next(c for c in reader.connections if c.topic == '/chatter')
+        assert conn.msgtype == 'std_msgs/msg/String'
+        texts = [reader.deserialize(raw, conn.msgtype).data
+                 for _, _, raw in reader.messages(connections=[conn])]
+    assert texts == [f'hello {k}' for k in range(30)]
+
+
 def test_unwritable_output_is_reported_once_and_the_node_stays_up(ros, tmp_path):
     blocker = tmp_path / 'file'
     blocker.write_text('x')

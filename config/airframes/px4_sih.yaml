@@ -20,4 +20,9 @@
     zeta: [-0.85, -0.85, -0.85]
     discretization: zoh
     lag_compensation: 0.6
+    # With 0.1 mrad of gyro noise the exact estimate, amplified by the lag inversion, holds the
+    # 0.196 N m yaw command at its limit in 33% of the periods; a 4 Hz Q-filter brings that
+    # below 1% (0.7% with the motors 2x slower than the model) for 6.2e-4 instead of 1.4e-4 rad
+    # post-fault RMS without noise (README, "Observer bandwidth"; `dtdo bench controllers`).
+    observer: {bandwidth: 4.0}
     command_limit: [6.9367, 6.9367, 0.1962]

@@ -166,7 +166,8 @@ def _setting(case):
     s = _scenario(case.airframe, case.motor_scale)
     options = {'lag_compensation': s.gains.lag_compensation}
     if s.model.motor_time_constant > 0.0:  # the airframe file's own gains (ROS configuration)
-        options['default'] = {'a1': s.gains.a1[0], 'zeta': s.gains.zeta[0]}
+        options['default'] = {'a1': s.gains.a1[0], 'zeta': s.gains.zeta[0],
+                              'observer_bandwidth': s.gains.observer_bandwidth}
     return (s.model, s.airframe, reference(s.reference), np.asarray(s.gains.command_limit),
             options)
 

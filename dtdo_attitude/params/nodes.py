@@ -79,7 +79,9 @@ CONTRACT_TOPICS = ('imu', 'attitude_reference', 'torque_command',
                    'quad_plant_sim/attitude', '/diagnostics', '/parameter_events')
 RECORDER_PARAMETERS = (
     ParamSpec('topics', 'str', ','.join(CONTRACT_TOPICS),
-              'comma-separated topics to record (relative names resolve in the namespace)'),
+              'comma-separated topics to record (relative names resolve in the namespace); a '
+              'name outside the contract takes its type and QoS from the graph; all = every '
+              'topic discovered'),
     ParamSpec('output', 'str', '', 'bag directory to create (default bags/dtdo_<date>_<time>)'),
     ParamSpec('chunk_size', 'int', 262144, 'bytes of messages per MCAP chunk', 1024, 1 << 30),
     ParamSpec('flush_period', 'float', 1.0, 'close the open chunk at least this often (s)',
@@ -124,3 +126,22 @@ def controller_defaults():
     """Return ``{name: value}`` of every core parameter as the controller node declares it."""
     return {p.name: CONTROLLER_NODE_DEFAULTS.get(p.name, p.default)
             for p in CONTROLLER_PARAMETERS}
+
+
+def vehicle_namespaces(text):
+    """
+    Return the vehicle namespaces of a ``vehicles:=uav1,uav2`` launch argument.
+
+    Each must be a ROS name token (a letter, then letters, digits or ``_``) and
+    appear once; anything else raises ParameterError naming the value.
+    """
+    import re
+
+    from ..core.exceptions import ParameterError
+
+    names = [n.strip() for n in str(text).split(',') if n.strip()]
+    bad = [n for n in names if not re.fullmatch(r'[A-Za-z][A-Za-z0-9_]*', n)]
+    if not names or bad or len(set(names)) != len(names):
+        raise ParameterError(f'vehicles: expected distinct ROS name tokens separated by '
+                             f'commas (e.g. uav1,uav2), got {text!r}')
+    return names

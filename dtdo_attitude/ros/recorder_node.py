@@ -8,6 +8,13 @@ thread writes them and closes a chunk every ``flush_period``, so compression
 and file I/O never stall the executor (or a controller sharing the process).
 Per topic, received == written is checked and reported at close;
 SIGINT/SIGTERM close the file with its summary.
+
+``topics`` lists the topics to record: the contract's by default (their types
+and QoS are known), any other name (its type is resolved from the ROS graph
+once a publisher appears, and its QoS follows the publishers': best effort if
+any is), or ``all`` for every topic discovered, as ``ros2 bag record --all``.
+Discovery runs once a second; a type whose Python package is not installed is
+reported once and skipped.
 """
 
 import importlib
@@ -19,6 +26,7 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from . import messages as m
 from .spinning import run
@@ -60,8 +68,10 @@ class RecorderNode(Node):
         super().__init__('mcap_recorder', **kwargs)
         self.opts = declare(self, RECORDER_PARAMETERS,
                             read_only=[p.name for p in RECORDER_PARAMETERS])
+        vehicle = self.get_namespace().strip('/').replace('/', '_')  # one bag per vehicle
         out = self.opts['output'] or os.path.join(
-            'bags', time.strftime('dtdo_%Y%m%d_%H%M%S', time.localtime()))
+            'bags', time.strftime(f'dtdo_{vehicle + "_" if vehicle else ""}%Y%m%d_%H%M%S',
+                                  time.localtime()))
         self.error, self.writer, self.received = None, None, {}
         try:
             custom = {'scenario': self.opts['scenario']} if self.opts['scenario'] else None
@@ -70,28 +80,61 @@ class RecorderNode(Node):
         except (OSError, BagError) as exc:
             self.error = f'not recording: cannot create bag {os.path.abspath(out)}: {exc}'
             self.get_logger().error(self.error)
-        for name in (t.strip() for t in self.opts['topics'].split(',') if t.strip()):
-            type_name, qos = TOPIC_TYPES.get(name, (None, None))
-            if type_name is None:
-                self.get_logger().error(f'topic {name!r}: not a contract topic, type unknown; '
-                                        f'skipped')
-                continue
-            topic = self.resolve_topic_name(name)
-            if self.writer is not None:
-                self.writer.add_topic(topic, type_name, _qos_spec(qos))
-            self.received[topic] = 0
-            self.create_subscription(_msg_class(type_name), topic,
-                                     lambda data, topic=topic: self._on_message(topic, data),
-                                     qos, raw=True)
-        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._queue = queue.SimpleQueue()
+        self._all, self._discovered, self._skipped = False, set(), set()
+        for name in (t.strip() for t in self.opts['topics'].split(',') if t.strip()):
+            if name == 'all':
+                self._all = True
+            elif name in TOPIC_TYPES:
+                type_name, qos = TOPIC_TYPES[name]
+                self._record(self.resolve_topic_name(name), type_name, qos)
+            else:  # type and QoS from the graph, once a publisher appears
+                self._discovered.add(self.resolve_topic_name(name))
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._thread = threading.Thread(target=self._drain, name='mcap_writer', daemon=True)
         self._thread.start()
         self.create_timer(1.0, self._report, clock=self._steady)
+        if self._all or self._discovered:
+            self._discover()
+            self.create_timer(1.0, self._discover, clock=self._steady)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         if self.writer is not None:
             self.get_logger().info(f'recording {len(self.received)} topics to '
                                    f'{self.writer.directory}')
+
+    def _record(self, topic, type_name, qos):
+        """Register ``topic`` in the bag (through the writer thread) and subscribe it raw."""
+        try:
+            cls = _msg_class(type_name)
+        except (ImportError, AttributeError, ValueError) as exc:
+            if topic not in self._skipped:
+                self._skipped.add(topic)
+                self.get_logger().error(f'topic {topic!r}: type {type_name!r} is not '
+                                        f'installed here ({exc}); skipped')
+            return
+        self.received[topic] = 0
+        self._queue.put(('add', topic, type_name, _qos_spec(qos)))  # before its messages
+        self.create_subscription(cls, topic,
+                                 lambda data, topic=topic: self._on_message(topic, data),
+                                 qos, raw=True)
+
+    def _discover(self):
+        """Subscribe the wanted topics that have appeared in the graph since the last look."""
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self.received or topic in self._skipped or not types:
+                continue
+            if not (self._all or topic in self._discovered):
+                continue
+            infos = self.get_publishers_info_by_topic(topic)
+            if not infos:
+                continue  # only a subscriber so far: nothing to record, and no QoS to match
+            best_effort = any(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+                              for i in infos)
+            qos = QoSProfile(depth=100, history=HistoryPolicy.KEEP_LAST,
+                             reliability=ReliabilityPolicy.BEST_EFFORT if best_effort
+                             else ReliabilityPolicy.RELIABLE)
+            self._record(topic, types[0], qos)
+            self.get_logger().info(f'recording {topic} ({types[0]})')
 
     def _on_message(self, topic, data):
         self.received[topic] += 1
@@ -109,6 +152,10 @@ class RecorderNode(Node):
             if item is None:
                 return
             ok = self.error is None and self.writer is not None
+            if item and item[0] == 'add':
+                if self.writer is not None:
+                    self.writer.add_topic(*item[1:])
+                continue
             if item and ok:
                 try:
                     self.writer.write(*item)
@@ -127,7 +174,10 @@ class RecorderNode(Node):
         self.get_logger().error(self.error)  # once: later writes are skipped, and counted
 
     def _written(self, topic):
-        return 0 if self.writer is None else self.writer.topics[topic].written
+        if self.writer is None:
+            return 0
+        entry = self.writer.topics.get(topic)  # None until the writer thread registered it
+        return 0 if entry is None else entry.written
 
     def _report(self):
         lost = {t: n - self._written(t) for t, n in self.received.items()
