@@ -157,8 +157,11 @@ def test_sigkill_leaves_every_completed_chunk_readable(ros, tmp_path):
         proc.kill()
     data = read_topics(str(tmp_path / 'bag'))
     xs = data.topics['/attitude_reference'].values[:, 0]
-    assert len(xs) >= sent - 5  # everything flushed before the kill (bar discovery)
-    assert np.all(np.diff(xs) == 1)  # in order, none missing in between
+    # Everything up to the kill was flushed and reads back, in order, none missing in between.
+    # The first samples may be lost to DDS discovery (a reliable, volatile reader matched late:
+    # up to 30 on a loaded machine), which is not what this test is about.
+    assert xs[-1] == sent - 1 and np.all(np.diff(xs) == 1), (xs[:3], xs[-3:], sent)
+    assert xs[0] <= 50
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])

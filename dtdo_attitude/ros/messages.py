@@ -75,14 +75,24 @@ def wrench_torque(msg):
     return (t.x, t.y, t.z)
 
 
-def imu_message(stamp, quaternion, body_rates, angle_std=0.0, rate_std=0.0, frame=FRAME):
+def imu_message(stamp, quaternion, body_rates, angle_std=0.0, rate_std=0.0, frame=FRAME,
+                msg=None):
     """
     Return an Imu: orientation ``quaternion`` (x, y, z, w; world ENU -> body FLU), body rates.
 
     Covariances come from the configured noise: ``angle_std``² and
     ``rate_std``² on the diagonals (all zeros, "unknown", without noise); the
     accelerometer is not simulated (element 0 = -1, per sensor_msgs/Imu).
+    ``msg``, an Imu this function built before with the same noise and frame,
+    is refilled (stamp, orientation, rates) instead of building a new one: at
+    1 kHz the allocation is most of the cost.
     """
+    if msg is not None:
+        msg.header.stamp = stamp
+        o, w = msg.orientation, msg.angular_velocity
+        o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
+        w.x, w.y, w.z = (float(v) for v in body_rates)
+        return msg
     msg = Imu()
     msg.header.stamp = stamp
     msg.header.frame_id = frame

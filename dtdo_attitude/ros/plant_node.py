@@ -108,10 +108,11 @@ class PlantNode(Node):
         self._samples += 1
         body = self.plant.body_rates[0] if hasattr(self.plant, 'body_rates') else \
             euler_rates_to_body(st.attitude, st.rates)
-        self.pub_imu.publish(m.imu_message(
+        self._imu_msg = m.imu_message(
             stamp, quaternion_from_euler(*(st.attitude[j] + da[0, j] for j in range(3))),
             [body[j] + dr[0, j] for j in range(3)], self.scenario.noise_angle_std,
-            self.scenario.noise_rate_std, self.frame))
+            self.scenario.noise_rate_std, self.frame, getattr(self, '_imu_msg', None))
+        self.pub_imu.publish(self._imu_msg)
         if truth:
             self.pub_att.publish(m.vector3_stamped(stamp, st.attitude, self.frame))
             self.pub_dist.publish(m.vector3_stamped(
@@ -219,6 +220,7 @@ class PlantNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         self.values.update(changes)
         self.scenario = scenario
+        self._imu_msg = None  # rebuilt with the covariances of the noise now configured
         if any(n.startswith('disturbance.') for n in changes):
             self.plant.disturbance = self._disturbance()
         return SetParametersResult(successful=True)
