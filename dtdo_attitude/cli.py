@@ -101,7 +101,8 @@ def cmd_stability(args):
         return 0
     print(f'a1 = {list(scen.gains.a1)}, zeta = {list(scen.gains.zeta)}, '
           f'discretization = {scen.gains.discretization}, input delay = {args.delay:g} T0, '
-          f'motor time constant = {scen.model.motor_time_constant:g} s')
+          f'motor time constant = {scen.model.motor_time_constant:g} s, '
+          f'observer.bandwidth = {scen.gains.observer_bandwidth:g} Hz')
     print(f'{"":18s} {"rho(euler plant)":>17s} {"rho(zoh plant)":>15s} '
           f'{"delay margin":>13s} {"noise gain":>11s} {"true/model lag ratio":>22s}')
     for name, r in rows.items():
