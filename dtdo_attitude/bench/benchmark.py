@@ -525,12 +525,13 @@ def render_markdown(results, plots=()):
         tu = results['tuned'][n]
         g = ', '.join(f'{k}={v:.4g}' for k, v in sorted(tu['gains'].items()))
         lines.append(f'| {n} | {g} | {_fmt(tu["objective"], "rms")} | '
-                     f'{"yes" if tu["admissible"] else "no: saturates in training"} | '
+                     f'{"yes" if tu["admissible"] else "no"} | '
                      f'{tu["evaluations"]} |')
-    lines += ['', 'A controller marked not admissible had no candidate that stayed off the '
-              'command limit in every training scenario; it is shown with its best bounded '
-              'candidate (a figure taken on the limit moves by a few percent with the size of '
-              'the tuning batch: such runs are chaotic in the last bits).',
+    lines += ['', 'A controller marked not admissible had no candidate that kept every rule '
+              '(off the command limit in every training scenario, and the constant fault '
+              'rejected); it is shown with its best bounded candidate, the rules on the limit '
+              'waived (a figure taken on the limit moves by a few percent with the size of the '
+              'tuning batch: such runs are chaotic in the last bits).',
               '', '## Training set (seen in tuning): whole-run RMS, worst axis (rad), and the '
               'fraction of periods at the command limit', '',
               '| controller | ' + ' | '.join(s for s, _ in results['training_set']) + ' |',
