@@ -77,6 +77,14 @@ def test_colcon_build_installs_executables_where_ros2_run_looks(tmp_path):
     default = re.search(r"'airframe', default_value='([a-z0-9_]+)'", text).group(1)
     for airframe in {default, 'crazyflie', 'px4_sih', 'hummingbird'}:
         assert (share / 'config' / 'airframes' / f'{airframe}.yaml').is_file(), airframe
+    # The installed package finds its own share folder without the ament index (an overlay
+    # whose prefix is not on AMENT_PREFIX_PATH, as `make` in a colcon test sets it).
+    site = next((tmp_path / 'install' / 'dtdo_attitude' / 'lib').glob('python3*/site-packages'))
+    bare = {k: v for k, v in env.items() if k not in ('AMENT_PREFIX_PATH', 'PYTHONPATH')}
+    r = subprocess.run([sys.executable, '-c', 'from dtdo_attitude.params.scenario import '
+                        'config_dir; print(config_dir())'], capture_output=True, text=True,
+                       cwd=tmp_path, env=dict(bare, PYTHONPATH=str(site)), timeout=120)
+    assert r.stdout.strip() == str(share / 'config'), r.stdout + r.stderr
     multi = (share / 'launch' / 'multi.launch.py').read_text()  # includes sim.launch.py
     assert "'launch', 'sim.launch.py'" in multi and 'vehicle_namespaces' in multi
     assert (tmp_path / 'install' / 'dtdo_attitude' / 'share' / 'ament_index' / 'resource_index'

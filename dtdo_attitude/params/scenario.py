@@ -20,9 +20,19 @@ from .table import ALL_PARAMETERS, flatten, resolve
 
 
 def config_dir():
-    """Return the ``config`` folder: the source tree's, else the installed share one."""
+    """
+    Return the ``config`` folder: the source tree's, else the installed share one.
+
+    Installed, the share folder is found from the package's own place
+    (``<prefix>/lib/pythonX.Y/site-packages/dtdo_attitude`` -> ``<prefix>/share``, a
+    colcon install), from the interpreter's prefix (a pip install) or through the ament
+    index, whichever holds it: a colcon overlay whose ament index is not on
+    ``AMENT_PREFIX_PATH`` still finds its own files.
+    """
     pkg = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    prefix = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(pkg))))
     candidates = [os.path.join(os.path.dirname(pkg), 'config'),
+                  os.path.join(prefix, 'share', 'dtdo_attitude', 'config'),
                   os.path.join(sys.prefix, 'share', 'dtdo_attitude', 'config')]
     try:
         from ament_index_python.packages import get_package_share_directory
