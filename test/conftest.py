@@ -11,6 +11,56 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 _DOMAINS = itertools.count(100 + (os.getpid() % 50) * 2)
 
 
+class Feeder:
+    """
+    Publish a fixed Imu at 500 Hz and a reference at 100 Hz; record the torque commands.
+
+    Switches: ``imu_on`` (stop the Imu), ``frozen`` (send the same sample, stamp and
+    all, again), ``bad`` (a function that corrupts the next sample, which then stays
+    the newest for a tick: the controller checks the newest sample of each tick) and
+    ``ref_offset_ns`` (shift the reference stamps).
+    """
+
+    def __init__(self, ros, attitude=(0.05, -0.02, 0.01), ref_offset_ns=0):
+        from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+        from sensor_msgs.msg import Imu
+
+        from dtdo_attitude.ros import messages as m
+
+        self._m = m
+        self.node = ros.node('feeder')
+        self.pub_imu = self.node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
+        self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
+                                                  m.RELIABLE_QOS)
+        self.attitude, self.ref_offset_ns = attitude, ref_offset_ns
+        self.imu_on, self.frozen, self.bad, self.pause_until = True, False, None, 0.0
+        self.msg, self.last_imu, self.torques = None, None, []
+        self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
+                                      self.torques.append((time.monotonic(),
+                                                           m.wrench_torque(msg))), 100)
+        self.node.create_timer(0.002, self._imu)
+        self.node.create_timer(0.01, self._ref)
+
+    def _imu(self):
+        if not self.imu_on or time.monotonic() < self.pause_until:
+            return
+        if not self.frozen or self.msg is None:
+            self.msg = self._m.euler_imu_message(self.node.get_clock().now().to_msg(),
+                                                 self.attitude, (0.0, 0.0, 0.0))
+            if self.bad is not None:
+                self.bad(self.msg)
+                self.bad = None
+                self.pause_until = time.monotonic() + 0.015
+        self.pub_imu.publish(self.msg)
+        self.last_imu = time.monotonic()
+
+    def _ref(self):
+        now = self.node.get_clock().now().nanoseconds + self.ref_offset_ns
+        msg = self._m.vector3_stamped(self.node.get_clock().now().to_msg(), (0.0, 0.0, 0.0))
+        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(max(now, 0), 10 ** 9)
+        self.pub_ref.publish(msg)
+
+
 class RosHarness:
     """A private rclpy context with an EventsExecutor; nodes added are spun by ``spin``."""
 

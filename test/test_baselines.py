@@ -100,18 +100,10 @@ REJECTORS = ('dtdo', 'dtdo_q', 'pid', 'indi', 'ladrc', 'dtdo_default')
 
 
 def _constant_fault(name, gains):
-    from dtdo_attitude.bench import benchmark as bm
-    from dtdo_attitude.sim.batch import ADDITIVE
-    from dtdo_attitude.sim.references import HoldReference
+    from dtdo_attitude.bench.benchmark import constant_fault_run
 
-    m = QuadModel()
-    cond = Conditions.nominal(1, fault_onset=1.0, fault_type=ADDITIVE,
-                              fault_magnitude=[bm.CONSTANT_FAULT], fault_time_constant=0.0,
-                              disturbance_amplitude=0.0)
-    ctrl = make(bm.controller_kind(name), m, {k: np.array([v]) for k, v in gains.items()},
-                bm.COMMAND_LIMIT)
-    return simulate_batch(ctrl, m, cond, 5.0, reference=HoldReference(bm.FAULT_HOLD),
-                          command_limit=bm.COMMAND_LIMIT, history=True)
+    # 20% of the authority, a step at 1 s, 5 s in all (the benchmark's admissibility run).
+    return constant_fault_run(name, {k: np.array([v]) for k, v in gains.items()})
 
 
 @pytest.mark.parametrize('name', REJECTORS)

@@ -1,17 +1,16 @@
 """In-process tests of ``dtdo_controller`` over real DDS (private context and domain)."""
 
 import math
-import time
 
 import numpy as np
 import pytest
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
+from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Imu
 
+from conftest import Feeder
 from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.controller_node import ControllerNode
 from dtdo_attitude.ros.plant_node import PlantNode
@@ -62,41 +61,9 @@ def test_observer_is_at_least_20x_better_through_topics(loop_rms):
     assert np.all(ratio >= 20.0), ratio
 
 
-class _Feeder:
-    """Publish a fixed Imu and reference, with switches for staleness and bad samples."""
-
-    def __init__(self, ros, attitude=(0.05, -0.02, 0.01)):
-        self.node = ros.node('feeder')
-        self.pub_imu = self.node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
-        self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
-                                                  m.RELIABLE_QOS)
-        self.attitude, self.imu_on, self.bad, self.pause_until = attitude, True, None, 0.0
-        self.torques = []
-        self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
-                                      self.torques.append((time.monotonic(),
-                                                           m.wrench_torque(msg))), 100)
-        self.node.create_timer(0.002, self._imu)
-        self.node.create_timer(0.01, self._ref)
-
-    def _imu(self):
-        if not self.imu_on or time.monotonic() < self.pause_until:
-            return
-        msg = m.euler_imu_message(self.node.get_clock().now().to_msg(), self.attitude, (0, 0, 0))
-        if self.bad is not None:
-            self.bad(msg)
-            self.bad = None
-            # The tick gates the newest sample only: leave the bad one newest for a tick.
-            self.pause_until = time.monotonic() + 0.015
-        self.pub_imu.publish(msg)
-        self.last_imu = time.monotonic()
-
-    def _ref(self):
-        self.pub_ref.publish(m.vector3_stamped(self.node.get_clock().now().to_msg(), (0, 0, 0)))
-
-
 def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
-    feed = _Feeder(ros)
+    feed = Feeder(ros)
     ros.spin(1.0)
     assert feed.torques and np.any(np.abs(feed.torques[-1][1]) > 1e-6)
     feed.imu_on = False
@@ -122,7 +89,7 @@ def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
 def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, reason):
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
-    feed = _Feeder(ros)
+    feed = Feeder(ros)
     ros.spin(1.0)
     steady = feed.torques[-1][1]
     for _ in range(5):
@@ -137,7 +104,7 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
 
 def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
-    feed = _Feeder(ros)
+    feed = Feeder(ros)
     ros.spin(0.5)
     feed.imu_on = False
     accepted, received = ctrl.gate.accepted, ctrl.imu_received
@@ -167,7 +134,7 @@ def _set(ros, name, values, kind=ParameterType.PARAMETER_DOUBLE_ARRAY):
 
 def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applied(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
-    feed = _Feeder(ros)
+    feed = Feeder(ros)
     ros.node('param_client')
     ros.spin(0.5)
     result = _set(ros, 'zeta', [0.2, 0.2, 0.2])  # paper zeta: margin 0.08 T0 < 0.2 T0
@@ -188,7 +155,7 @@ def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applie
 def test_lifecycle_without_autostart_waits_for_activation(ros):
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('autostart', value=False)]))
-    feed = _Feeder(ros)
+    feed = Feeder(ros)
     ros.spin(0.3)
     assert not feed.torques
     ctrl.trigger_configure()

@@ -14,11 +14,9 @@ import time
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.parameter import Parameter
-from sensor_msgs.msg import Imu
 
-from dtdo_attitude.ros import messages as m
+from conftest import Feeder
 from dtdo_attitude.ros.controller_node import ControllerNode, _stop
 from dtdo_attitude.ros.plant_node import PlantNode
 from dtdo_attitude.ros.reference_node import ReferenceNode
@@ -27,40 +25,11 @@ HOLD = [Parameter('reference.type', value='hold'),
         Parameter('reference.amplitude', value=[0.1, -0.1, 0.05])]
 
 
-class _Feeder:
-    """A fixed Imu at 500 Hz (optionally the same stamp, frozen) and a reference at 100 Hz."""
-
-    def __init__(self, ros, ref_offset_ns=0):
-        self.node = ros.node('feeder')
-        self.pub_imu = self.node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
-        self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
-                                                  m.RELIABLE_QOS)
-        self.frozen, self.ref_offset_ns, self.msg = False, ref_offset_ns, None
-        self.torques = []
-        self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
-                                      self.torques.append((time.monotonic(),
-                                                           m.wrench_torque(msg))), 100)
-        self.node.create_timer(0.002, self._imu)
-        self.node.create_timer(0.01, self._ref)
-
-    def _imu(self):
-        if not self.frozen or self.msg is None:
-            self.msg = m.euler_imu_message(self.node.get_clock().now().to_msg(),
-                                           (0.05, -0.02, 0.01), (0.0, 0.0, 0.0))
-        self.pub_imu.publish(self.msg)  # frozen: the same sample, stamp and all, again
-
-    def _ref(self):
-        now = self.node.get_clock().now().nanoseconds + self.ref_offset_ns
-        msg = m.vector3_stamped(self.node.get_clock().now().to_msg(), (0.0, 0.0, 0.0))
-        msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(max(now, 0), 10 ** 9)
-        self.pub_ref.publish(msg)
-
-
 def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros):
     # No plant: the feeder's attitude is fixed, so without the observer the command is too.
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
-    feed = _Feeder(ros)
+    feed = Feeder(ros)
     ros.spin(1.0)
     flying = feed.torques[-1][1]
     assert np.max(np.abs(flying)) > 1e-6
@@ -81,7 +50,7 @@ def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros)
 
 def test_a_reference_stamped_10_s_in_the_past_is_refused_not_extrapolated(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
-    feed = _Feeder(ros, ref_offset_ns=-10 * 10 ** 9)
+    feed = Feeder(ros, ref_offset_ns=-10 * 10 ** 9)
     ros.spin(1.0)
     # Before: 85 -> 3242 N m. Now: every sample refused with its cause, zero torque.
     assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
@@ -90,7 +59,7 @@ def test_a_reference_stamped_10_s_in_the_past_is_refused_not_extrapolated(ros):
 
 def test_a_reference_on_a_zero_based_clock_is_refused(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
-    feed = _Feeder(ros, ref_offset_ns=0)
+    feed = Feeder(ros, ref_offset_ns=0)
     feed.ref_offset_ns = -feed.node.get_clock().now().nanoseconds  # stamps near t = 0
     ros.spin(1.0)
     assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
@@ -100,7 +69,7 @@ def test_a_reference_on_a_zero_based_clock_is_refused(ros):
 def test_the_controller_leaves_zero_torque_when_it_stops(ros):
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
-    feed = _Feeder(ros)
+    feed = Feeder(ros)
     ros.spin(1.0)
     assert np.max(np.abs(feed.torques[-1][1])) > 1e-6
     before = len(feed.torques)

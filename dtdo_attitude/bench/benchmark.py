@@ -292,15 +292,12 @@ CONSTANT_FAULT = (6.0, -6.0, 6.0)   # control units: 20% of the authority on eve
 FAULT_HOLD = (0.1, -0.1, 0.05)      # rad: the attitude held against it
 
 
-def rejects_constant_fault(name, gains, within=3.0, bound=1e-4):
+def constant_fault_run(name, gains, within=3.0):
     """
-    Tell per candidate whether it rejects a constant additive fault within its authority.
+    Simulate the constant-fault check of :func:`rejects_constant_fault`; return the result.
 
     The paper's model holds :data:`FAULT_HOLD`; :data:`CONSTANT_FAULT` steps in at
-    1 s, with no disturbance or noise. A candidate passes when it stays bounded
-    and off the limit and its error is below ``bound`` (rad) on every axis from
-    ``within`` seconds after the step on (the benchmark's admissibility rule: a
-    controller that cannot hold attitude against a constant moment is not flown).
+    1 s, with no disturbance or noise; the run lasts ``within`` + 2 s, with history.
     """
     from ..sim.references import HoldReference
 
@@ -310,9 +307,21 @@ def rejects_constant_fault(name, gains, within=3.0, bound=1e-4):
                               fault_magnitude=[CONSTANT_FAULT] * n, fault_time_constant=0.0,
                               disturbance_amplitude=0.0)
     ctrl = make(controller_kind(name), model, dict(gains), COMMAND_LIMIT)
-    res = simulate_batch(ctrl, model, cond, 1.0 + within + 1.0,
-                         reference=HoldReference(FAULT_HOLD), command_limit=COMMAND_LIMIT,
-                         history=True)
+    return simulate_batch(ctrl, model, cond, 1.0 + within + 1.0,
+                          reference=HoldReference(FAULT_HOLD), command_limit=COMMAND_LIMIT,
+                          history=True)
+
+
+def rejects_constant_fault(name, gains, within=3.0, bound=1e-4):
+    """
+    Tell per candidate whether it rejects a constant additive fault within its authority.
+
+    A candidate of :func:`constant_fault_run` passes when it stays bounded and off
+    the limit and its error is below ``bound`` (rad) on every axis from ``within``
+    seconds after the step on (the benchmark's admissibility rule: a controller
+    that cannot hold attitude against a constant moment is not flown).
+    """
+    res = constant_fault_run(name, gains, within)
     t, e = res.history['t'], np.abs(res.history['error'])
     late = e[t >= 1.0 + within].max(axis=(0, 2))
     return ~res.diverged & (np.max(res.peak_command, axis=1) < COMMAND_LIMIT) & (late < bound)

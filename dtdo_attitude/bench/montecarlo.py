@@ -159,8 +159,8 @@ def summary(result):
     ok = (~div) & (rms < SUCCESS_RMS)
     # A draw whose fault comes after the end of the run (a short --duration) tested nothing.
     event = div | ~np.isnan(rms)
-    alive = survivable(result['conditions']) & event
-    dead = ~survivable(result['conditions']) & event
+    can = survivable(result['conditions'])
+    alive, dead = can & event, ~can & event
     finite = rms[alive & np.isfinite(rms)]
     pct = {f'p{q}': float(np.percentile(finite, q)) if len(finite) else None
            for q in (50, 90, 99)}

@@ -132,8 +132,8 @@ class ControllerNode(LifecycleNode):
         self._imu_raw = (data, self._now())
         self.imu_received += 1
 
-    def _take_imu(self):
-        """Decode and gate the newest Imu received since the last tick, if any."""
+    def _take_imu(self, now_ns):
+        """Decode and gate the newest Imu received since the last tick (``now_ns``: ROS clock)."""
         raw, self._imu_raw = self._imu_raw, None
         if raw is None:
             return
@@ -142,7 +142,7 @@ class ControllerNode(LifecycleNode):
             msg = deserialize_message(raw[0], Imu)
             fields = (m.stamp_nanoseconds(msg.header.stamp), *m.imu_fields(msg))
         stamp, quat, rates = fields
-        state = self.gate.accept(quat, rates, stamp, self.get_clock().now().nanoseconds)
+        state = self.gate.accept(quat, rates, stamp, now_ns)
         if state is not None:
             self.state, self.state_rx, self.imu_ns = state, raw[1], stamp
 
@@ -206,12 +206,12 @@ class ControllerNode(LifecycleNode):
     def _on_tick(self):
         cpu0, now = time.thread_time(), self._now()
         self.monitor.tick(now)
-        self._take_imu()
+        ros_now = self.get_clock().now()
+        self._take_imu(ros_now.nanoseconds)
         if not self.active:
             return
         if self._pending is not None:
             self._apply_pending()
-        ros_now = self.get_clock().now()
         stamp = ros_now.to_msg()
         fly, reason, reset = self.supervisor.decide(now, self.state_rx, self.ref_rx)
         torque, ran, flag = (0.0, 0.0, 0.0), False, 0

@@ -45,7 +45,7 @@ class PlantNode(Node):
         self.plant = EulerPlant(self.scenario.model) if self.paper else \
             build.plant(self.scenario)
         self.noise = build.noise(self.scenario)
-        self._samples = 0
+        self._samples, self._imu_msg = 0, None  # the Imu refilled per step (built on first)
         ns = self.get_namespace().strip('/')
         self.frame = self.values['frame_id'] or (f'{ns}/base_link' if ns else 'base_link')
         self._command_rx, self.command_timeouts, self._timed_out = None, 0, False
@@ -111,7 +111,7 @@ class PlantNode(Node):
         self._imu_msg = m.imu_message(
             stamp, quaternion_from_euler(*(st.attitude[j] + da[0, j] for j in range(3))),
             [body[j] + dr[0, j] for j in range(3)], self.scenario.noise_angle_std,
-            self.scenario.noise_rate_std, self.frame, getattr(self, '_imu_msg', None))
+            self.scenario.noise_rate_std, self.frame, self._imu_msg)
         self.pub_imu.publish(self._imu_msg)
         if truth:
             self.pub_att.publish(m.vector3_stamped(stamp, st.attitude, self.frame))
