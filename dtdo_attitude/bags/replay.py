@@ -3,12 +3,15 @@ Deterministic replay of a recorded bag through the controller core (no DDS).
 
 The controller records, per tick, which inputs it consumed
 (``dtdo_controller/loop_inputs``: tick time, stamp of the imu sample used,
-stamp of the newest reference sample, whether the law ran). Replay feeds the
+stamp of the newest reference sample, who flew the tick). Replay feeds the
 recorded ``imu`` and ``attitude_reference`` messages, in stamp order up to
 those stamps, through the same :class:`~dtdo_attitude.runtime.ImuGate`,
 :class:`~dtdo_attitude.runtime.ReferenceBuffer` and
 :class:`~dtdo_attitude.controller.DtdoController` the node uses, recomputes
-every torque and compares it with the recorded ``torque_command``.
+every torque and compares it with the recorded ``torque_command``. Ticks the
+recovery mode flew (flag 3) are recomputed by the same
+:class:`~dtdo_attitude.core.recovery.RecoveryController`, with the recorded
+``recovery.*`` parameters (the node's defaults where none were recorded).
 """
 
 from dataclasses import dataclass
@@ -17,6 +20,8 @@ import numpy as np
 
 from ..bags.analyze import ANALYSIS_ROLES, _name, load, node_parameters
 from ..core.controller import DtdoController
+from ..core.euler import quaternion_from_euler
+from ..core.recovery import RecoveryController, RecoveryGains
 from ..core.exceptions import BagError
 from ..params.table import CONTROLLER_PARAMETERS
 from ..live.loop import ImuGate, ReferenceBuffer
@@ -82,6 +87,8 @@ def replay(path, overrides=None, namespace=''):
     changes = [(t, {k: v for k, v in ch.items() if k in specs and k not in (overrides or {})})
                for t, ch in changes]
     ctrl = DtdoController(model, gains)
+    recovery_values = _recovery_values(run, namespace)
+    rescue = RecoveryController(model, gains.command_limit, recovery_values)
     gate, refs = ImuGate(), ReferenceBuffer()
     imu = _imu_rows(run.series('imu'))
     ref = run.series('reference')
@@ -92,7 +99,7 @@ def replay(path, overrides=None, namespace=''):
     i_imu = i_ref = 0
     worst = np.zeros(3)
     ticks = flying_ticks = 0
-    ran_last, out = False, (0.0, 0.0, 0.0)
+    ran_last, out, last_flag = False, (0.0, 0.0, 0.0), 0
     for tick_ns, imu_ns, ref_ns, flying in inputs.tolist():
         while changes and changes[0][0] <= tick_ns:
             values.update(changes.pop(0)[1])
@@ -101,6 +108,7 @@ def replay(path, overrides=None, namespace=''):
                 ctrl = DtdoController(new_model, new_gains)
             else:
                 ctrl.set_gains(new_gains)
+            rescue = RecoveryController(new_model, new_gains.command_limit, recovery_values)
         while i_imu < len(imu) and imu[i_imu][0] <= imu_ns:
             stamp, quat, rates = imu[i_imu]
             gate.accept(quat, rates, stamp)
@@ -108,19 +116,41 @@ def replay(path, overrides=None, namespace=''):
         while i_ref < len(ref_rows) and ref_rows[i_ref][0] <= ref_ns:
             refs.add(ref_rows[i_ref][0], ref_rows[i_ref][1])
             i_ref += 1
-        # loop_inputs flag: 1 the law ran, 2 the last command held (no new imu), 0 zero torque.
+        # loop_inputs flag: 1 the law ran, 2 the last command held (no new imu), 3 recovery
+        # flew, 0 zero torque.
+        if flying in (1, 3):
+            preview = refs.preview(tick_ns, ctrl.model.sample_period)
         if flying == 1:
+            state = gate.state
             if not ran_last:
                 ctrl.reset()
-            u = ctrl.update(gate.state, refs.preview(tick_ns, ctrl.model.sample_period))
+                state = gate.rebase(preview.angles[0])
+            u = ctrl.update(state, preview)
             out = ctrl.model.torque(u)
             flying_ticks += 1
+        elif flying == 3:
+            if last_flag != 3:
+                rescue.reset()
+            out = ctrl.model.torque(rescue.update(*gate.sample,
+                                                  quaternion_from_euler(*preview.angles[0])))
         elif flying != 2:
             out = (0.0, 0.0, 0.0)
         ran_last = flying == 1
+        last_flag = flying
         if tick_ns in recorded:
             worst = np.maximum(worst, np.abs(np.subtract(out, recorded[tick_ns])))
             ticks += 1
     if ticks == 0:
         raise BagError(f'{path}: no torque_command matches a recorded controller tick')
     return ReplayResult(tuple(float(v) for v in worst), ticks, flying_ticks)
+
+
+def _recovery_values(run, namespace):
+    """Return the controller's recorded ``recovery.*`` gains (node defaults where missing)."""
+    from ..params.nodes import node_defaults
+
+    values = dict(node_defaults(('controller',))['controller'])
+    events = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
+    if events:
+        values.update({k: v for k, v in events[0][1].items() if k.startswith('recovery.')})
+    return RecoveryGains.from_values(values)

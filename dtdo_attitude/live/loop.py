@@ -61,7 +61,7 @@ class ImuGate:
         """Forget the attitude history (the next sample picks the principal solution)."""
         self.state = None
         self.stamp = None
-        self._last = None
+        self.sample = None  # (unit quaternion, body rates) of the last accepted sample
 
     def rebase(self, target):
         """
@@ -71,9 +71,9 @@ class ImuGate:
         made while nobody flew it; taken nearest the reference, the recovery goes
         the short way round instead of unwinding them.
         """
-        if self._last is None:
+        if self.sample is None:
             return self.state
-        q, rates = self._last
+        q, rates = self.sample
         attitude = euler_nearest(q, tuple(target))
         self.state = AttitudeState(attitude, body_to_euler_rates(attitude, rates))
         return self.state
@@ -117,7 +117,7 @@ class ImuGate:
         attitude = euler_nearest(q, prediction)
         # sensor_msgs/Imu carries body rates; the law needs the rates of its Euler angles.
         self.state = AttitudeState(attitude, body_to_euler_rates(attitude, rates))
-        self._last = (q, rates)
+        self.sample = (q, rates)
         self.stamp = int(stamp_ns)
         self.accepted += 1
         return self.state

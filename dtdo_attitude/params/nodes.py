@@ -36,6 +36,22 @@ CONTROLLER_NODE_PARAMETERS = (
               'uncertainty range of (true inertia / model inertia): a live change must be stable '
               'on every plant in it, and a model change must keep the vehicle in use inside it',
               0.01, 100.0),
+    ParamSpec('recovery.enabled', 'bool', True, 'fly a tumbling vehicle back with a quaternion '
+              'attitude + body-rate loop (no Euler angles) before the DTDO takes over'),
+    ParamSpec('recovery.enter_angle', 'float', 1.0, 'recovery engages above this attitude '
+              'error from the reference (rad)', 1e-3, 3.2),
+    ParamSpec('recovery.enter_rate', 'float', 10.0, 'recovery engages above this body-rate '
+              'norm (rad/s)', 1e-3, 1e4),
+    ParamSpec('recovery.exit_angle', 'float', 0.2, 'recovery hands back to the DTDO below this '
+              'error (rad) ...', 1e-3, 3.2),
+    ParamSpec('recovery.exit_rate', 'float', 1.0, '... and below this body-rate norm (rad/s)',
+              1e-3, 1e4),
+    ParamSpec('recovery.max_rate', 'float', 5.0, 'largest body-rate set point of the recovery '
+              'attitude loop (rad/s)', 1e-3, 1e3),
+    ParamSpec('recovery.rate_gain', 'float', 0.0, 'recovery body-rate gain (1/s); 0 = '
+              '0.8 / model.motor_time_constant, at most 0.25 / sample_period', 0.0, 1e4),
+    ParamSpec('recovery.integrator_fraction', 'float', 0.3, 'recovery rate-integrator limit, '
+              'a fraction of command_limit per axis (PX4 style)', 0.0, 1.0),
 )
 
 _PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'model.iyy',

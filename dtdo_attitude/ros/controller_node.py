@@ -17,6 +17,8 @@ from . import messages as m
 from .spinning import loop_clock, run
 from .params import changes_of, declare
 from ..core.controller import DtdoController
+from ..core.euler import quaternion_from_euler
+from ..core.recovery import RecoveryController, RecoveryGains, RecoverySupervisor
 from ..core.exceptions import DtdoError, StateError
 from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
 from ..params.table import CONTROLLER_PARAMETERS
@@ -52,6 +54,8 @@ class ControllerNode(LifecycleNode):
         """Build the core and the ROS entities."""
         model, gains = build_core(self.values)
         self.controller = DtdoController(model, gains)
+        self.recovery = RecoverySupervisor(RecoveryController(
+            model, gains.command_limit, RecoveryGains.from_values(self.opts)))
         tol = self.opts['stamp_tolerance']
         self.gate = ImuGate(self.opts['max_rate'], stamp_tolerance=tol)
         self.refs = ReferenceBuffer(stamp_tolerance=tol)
@@ -155,6 +159,7 @@ class ControllerNode(LifecycleNode):
         try:
             options = {k: self._specs[k].coerce(v)
                        for k, v in changes_of(params, NODE_PARAMETERS).items()}
+            RecoveryGains.from_values({**self.opts, **options})
         except DtdoError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         changes = changes_of(params, CONTROLLER_PARAMETERS)
@@ -189,6 +194,14 @@ class ControllerNode(LifecycleNode):
         self.supervisor.state_timeout = self.opts['state_timeout']
         self.supervisor.reference_timeout = self.opts['reference_timeout']
         self.supervisor.max_held_ticks = self.opts['max_held_ticks']
+        self._rebuild_recovery()
+
+    def _rebuild_recovery(self):
+        """Recovery with the options and the model now flown (its counters kept)."""
+        old, c = self.recovery, self.controller
+        self.recovery = RecoverySupervisor(RecoveryController(
+            c.model, c.gains.command_limit, RecoveryGains.from_values(self.opts)),
+            engagements=old.engagements, ticks=old.ticks)
 
     def _apply_pending(self):
         model, gains, self.values = self._pending
@@ -202,6 +215,9 @@ class ControllerNode(LifecycleNode):
                 self.monitor = TickMonitor(model.sample_period)
         else:
             self.controller.set_gains(gains)  # observer memory kept
+        if self.controller.gains.command_limit != self.recovery.controller.command_limit or \
+                model != self.recovery.controller.model:
+            self._rebuild_recovery()
 
     def _on_tick(self):
         cpu0, now = time.thread_time(), self._now()
@@ -226,15 +242,20 @@ class ControllerNode(LifecycleNode):
             if mode == 'fly':
                 t0 = self.controller.model.sample_period
                 preview = self.refs.preview(ros_now.nanoseconds, t0)
-                if not self._ran_last:  # memory from before a gap, a fault or activation
-                    self.controller.reset()
-                    if reset:  # after an outage: the short way back to the reference
+                u = self.recovery.step(*self.gate.sample, quaternion_from_euler(
+                    *preview.angles[0])) if self.opts['recovery.enabled'] else None
+                if u is not None:  # tumbling: the quaternion/body-rate loop flies it back
+                    torque, flag = self.controller.model.torque(u), 3
+                else:
+                    if not self._ran_last:  # memory from before a gap, recovery or activation
+                        self.controller.reset()
+                        # The Euler angles nearest the reference: the short way back to it.
                         self.state = self.gate.rebase(preview.angles[0])
-                try:
-                    u = self.controller.update(self.state, preview)
-                    torque, ran, flag = self.controller.model.torque(u), True, 1
-                except StateError as exc:  # cannot happen after the gates; never crash
-                    reason = str(exc)
+                    try:
+                        u = self.controller.update(self.state, preview)
+                        torque, ran, flag = self.controller.model.torque(u), True, 1
+                    except StateError as exc:  # cannot happen after the gates; never crash
+                        reason = str(exc)
             elif mode == 'hold':  # no new imu sample: the last command, observer frozen
                 torque, flag = self._torque, 2
             else:
@@ -260,7 +281,13 @@ class ControllerNode(LifecycleNode):
 
     def _publish_diagnostics(self, stamp, reason):
         p50, p99, pmax = self.monitor.percentiles()
-        level = 'ERROR' if reason else ('WARN' if self.monitor.missed else 'OK')
+        rec = self.recovery
+        if reason is None and rec.engaged:
+            reason_ok = (f'recovering: {rec.status.error_angle:.2f} rad from the reference, '
+                         f'{rec.status.rate_norm:.2f} rad/s')
+        else:
+            reason_ok = 'flying'
+        level = 'ERROR' if reason else ('WARN' if self.monitor.missed or rec.engaged else 'OK')
         values = {'ticks': self.monitor.ticks, 'missed_ticks': self.monitor.missed,
                   'period_p50_ms': _ms(p50), 'period_p99_ms': _ms(p99),
                   'period_max_ms': _ms(pmax), 'imu_received': self.imu_received,
@@ -271,6 +298,7 @@ class ControllerNode(LifecycleNode):
                   'imu_rate_clipped': self.gate.clipped,
                   'imu_held_ticks': self.supervisor.held_ticks,
                   'imu_frozen_events': self.supervisor.frozen_events,
+                  'recovery_engagements': rec.engagements, 'recovery_ticks': rec.ticks,
                   'latency_p50_ms': _ms(_pct(self.latencies, 50)),
                   'latency_p99_ms': _ms(_pct(self.latencies, 99)),
                   'cpu_per_tick_p50_us': _us(_pct(self.cpu, 50)),
@@ -279,7 +307,7 @@ class ControllerNode(LifecycleNode):
                   **{f'imu_dropped.{k}': v for k, v in self.gate.dropped.items()},
                   **{f'reference_dropped.{k}': v for k, v in self.refs.dropped.items()}}
         self.pub_diag.publish(m.diagnostics(stamp, f'{self.get_fully_qualified_name()}: control '
-                                            'loop', level, reason or 'flying', values))
+                                            'loop', level, reason or reason_ok, values))
 
 
 def _ms(value):

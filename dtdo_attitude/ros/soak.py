@@ -6,7 +6,13 @@ controller: corrupt Imu messages (NaN, a bad quaternion, implausible rates, a
 stamp an hour off), references that are NaN, far off or stamped on another
 clock, Imu gaps (the plant stops publishing for 30 ms to 1 s), valid and
 invalid parameter changes, and the plant's fault, disturbance and reset
-services. Every tick it checks the invariant:
+services. The vehicle is an airframe file's rigid body (``px4_sih`` by default:
+1 kg, 50 ms motors, a mixer with rotor limits) under an additive moment fault of
+6.7 % (roll, pitch) and 3.3 % (yaw) of each axis's authority. The paper's Euler
+model is no vehicle to soak: it has no meaning beyond pitch ±90°, and a blind
+second with the fault acting tumbles the vehicle through it (the paper's
+coupled Euler equations, with the moments read as Euler-angle accelerations,
+then differ from any rigid body's). Every tick it checks the invariant:
 
 - the torque never exceeds the command limit (``l U`` for roll and pitch, ``U`` yaw);
 - the attitude error (the angle from the reference attitude to the vehicle's) stays
@@ -25,11 +31,19 @@ import time
 import numpy as np
 
 HOLD = (0.1, -0.1, 0.05)
-LIMIT = 30.0  # control units: the benchmark's |U| limit
+FAULT = (2.0 / 30.0, -2.0 / 30.0, 1.0 / 30.0)  # additive, fraction of each axis's limit
 
 
-def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
-    """Soak for ``seconds``; return a dict of counts, violations and tick percentiles."""
+def _overrides(values, names, extra=()):
+    from rclpy.parameter import Parameter
+
+    return [Parameter(k, value=[float(x) for x in v] if isinstance(v, (tuple, list)) else v)
+            for k, v in values.items() if k in names] + list(extra)
+
+
+def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
+             airframe='px4_sih'):
+    """Soak for ``seconds`` on ``airframe``; return a dict of counts, violations, percentiles."""
     import rclpy
     from geometry_msgs.msg import Vector3Stamped, WrenchStamped
     from rclpy.context import Context
@@ -40,6 +54,8 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
 
     from . import messages as m
     from ..core.euler import quaternion_from_euler
+    from ..params.nodes import NODES
+    from ..params.scenario import load_airframe, resolve
     from .controller_node import ControllerNode
     from .plant_node import PlantNode
     from .reference_node import ReferenceNode
@@ -49,12 +65,16 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain if domain is not None else 60 + seed % 40)
     executor = EventsExecutor(context=ctx)
-    plant = PlantNode(context=ctx, parameter_overrides=[
-        Parameter('fault.type', value='additive'), Parameter('fault.magnitude',
-                                                             value=[2.0, -2.0, 1.0]),
-        Parameter('fault.time_constant', value=0.3)])
-    ctrl = ControllerNode(context=ctx, parameter_overrides=[
-        Parameter('command_limit', value=[LIMIT] * 3)])
+    given = load_airframe(airframe)  # only the file's keys go to the nodes
+    values = resolve(given)
+    limit = values['command_limit']
+    plant_names = {p.name for p in NODES['quad_plant_sim'][1]}
+    ctrl_names = {p.name for p in NODES['controller'][1]}
+    plant = PlantNode(context=ctx, parameter_overrides=_overrides(given, plant_names, [
+        Parameter('fault.type', value='additive'),
+        Parameter('fault.magnitude', value=[f * c for f, c in zip(FAULT, limit)]),
+        Parameter('fault.time_constant', value=0.3)]))
+    ctrl = ControllerNode(context=ctx, parameter_overrides=_overrides(given, ctrl_names))
     ref = ReferenceNode(context=ctx, parameter_overrides=[
         Parameter('reference.type', value='hold'),
         Parameter('reference.amplitude', value=list(HOLD))])
@@ -62,9 +82,9 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
     nodes = [plant, ctrl, ref, driver]
     for n in nodes:
         executor.add_node(n)
-    arm = ctrl.controller.model.arm_length
     q_ref = np.array(quaternion_from_euler(*HOLD))
-    torque_limit = np.array([arm * LIMIT, arm * LIMIT, LIMIT]) * (1 + 1e-9)
+    torque_limit = np.array(ctrl.controller.model.torque(limit)) * (1 + 1e-9)
+    a1 = values['a1'][0]
     pub_imu = driver.create_publisher(Imu, 'imu', m.SENSOR_QOS)
     pub_ref = driver.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
     clients = {name: driver.create_client(kind, f'quad_plant_sim/{name}')
@@ -85,7 +105,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
             # The physical error: the angle of the rotation from the reference attitude to the
             # vehicle's (an Euler difference would count the second ZYX solution of the same
             # attitude, or a whole turn, as an error).
-            q = quaternion_from_euler(*plant.plant.state.attitude)
+            q = plant.plant.quaternion[0]
             err = 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(q, q_ref))))))
             stats['error_checks'] += 1
             stats['max_valid_error'] = max(stats['max_valid_error'], err)
@@ -148,11 +168,11 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
     def parameter():
         good = rng.random() < 0.5
         if good:
-            g = rng.choice([-0.6, -0.7, -0.8])
+            g = a1 + rng.choice([-0.05, 0.0, 0.05])
             params = [Parameter('a1', value=[g] * 3), Parameter('zeta', value=[g] * 3)]
         else:
             params = rng.choice([[Parameter('zeta', value=[1.5, 0.2, 0.2])],
-                                 [Parameter('model.ixx', value=0.09)],
+                                 [Parameter('model.ixx', value=3.0 * values['model.ixx'])],
                                  [Parameter('a1', value=[0.02] * 3),
                                   Parameter('zeta', value=[0.2] * 3)],
                                  [Parameter('sample_period', value=-1.0)]])
@@ -203,7 +223,10 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None):
                       'reference_dropped': dict(ctrl.refs.dropped),
                       'imu_frozen_events': ctrl.supervisor.frozen_events,
                       'stale_events': ctrl.supervisor.faults,
-                      'plant_command_timeouts': plant.command_timeouts})
+                      'plant_command_timeouts': plant.command_timeouts,
+                      'airframe': airframe,
+                      'recovery_engagements': ctrl.recovery.engagements,
+                      'recovery_ticks': ctrl.recovery.ticks})
         for n in nodes:
             executor.remove_node(n)
             n.destroy_node()

@@ -243,29 +243,38 @@ class RigidBodyPlant(_PlantBase):
         """
         Return rotor thrusts (n, 4) for ``moment`` (n, 3) with hover thrust, and a saturation flag.
 
-        Yaw is cut first, then roll and pitch, then thrust is clipped (PX4's order).
+        PX4's order with air-mode off (``MC_AIRMODE`` 0): roll and pitch come
+        first, and the collective thrust is lowered (never raised above the
+        demand) to make room for them; if even the whole range of a rotor is
+        too small, roll and pitch are scaled down together. Yaw then takes the
+        room that is left and is cut first. At the bottom of the range the
+        collective is raised as far as roll and pitch need. A tumbling vehicle
+        (hover demand ``m g / (cos roll cos pitch)`` beyond every rotor's
+        limit) so keeps its roll and pitch authority, as on hardware, instead
+        of sitting on full collective with none.
         """
         af = self.airframe
         tilt = np.maximum(np.cos(attitude[:, 0]) * np.cos(attitude[:, 1]), 0.3)
         thrust = af.mass * GRAVITY / tilt
         inv = self._alloc_inv
-        f_t = thrust[:, None] * inv[:, 0]
+        per_thrust = inv[:, 0]                                   # rotor thrust per N, (4,)
         f_rp = moment[:, 0:1] * inv[:, 1] + moment[:, 1:2] * inv[:, 2]
         f_y = moment[:, 2:3] * inv[:, 3]
         lo, hi = self._f_min, self._f_max
-        f_t = np.clip(f_t, lo, hi)
-
-        def scale(base, extra):
-            # Largest s in [0, 1] with lo <= base + s extra <= hi on every rotor.
-            room = np.where(extra > 0, hi - base, lo - base)
-            up = np.divide(room, extra, out=np.full(extra.shape, np.inf), where=extra != 0)
-            return np.clip(up.min(axis=1), 0.0, 1.0)[:, None]
-
-        s_rp = scale(f_t, f_rp)
-        base = f_t + s_rp * f_rp
-        s_y = scale(base, f_y)
+        spread = f_rp.max(axis=1) - f_rp.min(axis=1)
+        s_rp = np.minimum(1.0, np.divide(hi - lo, spread, out=np.ones_like(spread),
+                                         where=spread > 0))[:, None]
+        f_rp = s_rp * f_rp
+        # The collective that fits: (T v_i + rp_i) in [lo, hi] on every rotor.
+        top = ((hi - f_rp) / per_thrust).min(axis=1)
+        bottom = ((lo - f_rp) / per_thrust).max(axis=1)
+        collective = np.maximum(np.minimum(thrust, top), bottom)
+        base = collective[:, None] * per_thrust + f_rp
+        room = np.where(f_y > 0, hi - base, lo - base)
+        up = np.divide(room, f_y, out=np.full(f_y.shape, np.inf), where=f_y != 0)
+        s_y = np.clip(up.min(axis=1), 0.0, 1.0)[:, None]
         f = np.clip(base + s_y * f_y, lo, hi)
-        return f, (s_rp[:, 0] < 1.0) | (s_y[:, 0] < 1.0)
+        return f, (s_rp[:, 0] < 1.0) | (s_y[:, 0] < 1.0) | (collective < thrust * (1 - 1e-12))
 
     def advance(self, command, duration=None, previous=None, switch=0.0):
         """Hold U ``command`` (n, 3) for ``duration``; a delayed command switches at ``switch``."""
