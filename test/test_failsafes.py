@@ -17,6 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.parameter import Parameter
 
 from conftest import Feeder
+from dtdo_attitude.params.nodes import CONTROLLER_NODE_PARAMETERS
 from dtdo_attitude.ros.controller_node import ControllerNode, _stop
 from dtdo_attitude.ros.plant_node import PlantNode
 from dtdo_attitude.ros.reference_node import ReferenceNode
@@ -102,15 +103,36 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
     names = []
     ros.node('diag').create_subscription(
         DiagnosticArray, '/diagnostics', lambda msg: names.extend(s.name for s in msg.status), 10)
-    for name, value, check in [
-            ('state_timeout', 2.0, lambda: ctrl.supervisor.state_timeout == 2.0),
+
+    def rec():
+        return ctrl.recovery.controller.gains
+
+    live = [('state_timeout', 2.0, lambda: ctrl.supervisor.state_timeout == 2.0),
             ('reference_timeout', 0.5, lambda: ctrl.supervisor.reference_timeout == 0.5),
             ('max_rate', 20.0, lambda: ctrl.gate.max_rate == 20.0),
             ('stamp_tolerance', 0.25, lambda: ctrl.gate.stamp_tolerance_ns == 250_000_000),
             ('max_held_ticks', 4, lambda: ctrl.supervisor.max_held_ticks == 4),
-            ('stability_check.delay', 0.0, lambda: ctrl.opts['stability_check.delay'] == 0.0)]:
+            ('stability_check.delay', 0.0, lambda: ctrl.opts['stability_check.delay'] == 0.0),
+            ('stability_check.inertia_ratio', [0.8, 1.25],
+             lambda: ctrl.opts['stability_check.inertia_ratio'] == (0.8, 1.25)),
+            ('stability_check.plant', 'euler',
+             lambda: ctrl.opts['stability_check.plant'] == 'euler'),
+            ('recovery.enabled', False, lambda: not ctrl.opts['recovery.enabled']),
+            ('recovery.enter_angle', 1.2, lambda: rec().enter_angle == 1.2),
+            ('recovery.enter_rate', 20.0, lambda: rec().enter_rate == 20.0),
+            ('recovery.exit_angle', 0.3, lambda: rec().exit_angle == 0.3),
+            ('recovery.exit_rate', 2.0, lambda: rec().exit_rate == 2.0),
+            ('recovery.max_rate', 3.0, lambda: rec().max_rate == 3.0),
+            ('recovery.rate_gain', 12.0, lambda: ctrl.recovery.controller.rate_gain == 12.0),
+            ('recovery.integrator_fraction', 0.5, lambda: rec().integrator_fraction == 0.5)]
+    for name, value, check in live:
         result = ctrl.set_parameters([Parameter(name, value=value)])[0]
         assert result.successful and check(), name
+    # Every node option is in the list above (autostart is read-only, below).
+    assert {n for n, _, _ in live} == {p.name for p in CONTROLLER_NODE_PARAMETERS} - {'autostart'}
+    bad = ctrl.set_parameters([Parameter('recovery.exit_angle', value=2.0)])[0]
+    assert not bad.successful and 'expected below recovery.enter_angle' in bad.reason
+    assert ctrl.recovery.controller.gains.exit_angle == 0.3
     assert not ctrl.set_parameters([Parameter('autostart', value=False)])[0].successful
     ros.spin(1.5, until=lambda: names)
     assert '/uav7/dtdo_controller: control loop' in names
