@@ -41,3 +41,22 @@ def test_imu_from_cdr_declines_what_it_does_not_know():
     assert m.imu_from_cdr(b'\x00\x07' + data[2:]) is None    # another encapsulation
     assert m.imu_from_cdr(data[:100]) is None                  # truncated
     assert m.imu_from_cdr(data[:8]) is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(frame=st.text(alphabet=st.characters(codec='ascii', min_codepoint=32), max_size=40),
+       stamp=st.integers(0, 2 ** 31 * 10 ** 9 - 1),
+       quat=st.tuples(finite, finite, finite, finite), rates=st.tuples(finite, finite, finite),
+       angle_std=st.floats(0.0, 1.0), rate_std=st.floats(0.0, 1.0))
+def test_the_imu_writer_gives_the_bytes_serialize_message_gives(frame, stamp, quat, rates,
+                                                                angle_std, rate_std):
+    template = m.imu_message(Imu().header.stamp, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0),
+                             angle_std, rate_std, frame)
+    writer = m.ImuWriter(template)
+    writer.write(123, (1.0, 2.0, 3.0, 4.0), (5.0, 6.0, 7.0))  # a previous sample is overwritten
+    data = writer.write(stamp, quat, rates)
+    want = Imu()
+    want.header.stamp.sec, want.header.stamp.nanosec = divmod(stamp, 10 ** 9)
+    m.imu_message(want.header.stamp, quat, rates, angle_std, rate_std, frame, msg=template)
+    assert data == serialize_message(template)
+    assert m.imu_from_cdr(data) == (stamp, quat, rates)

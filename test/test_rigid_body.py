@@ -116,3 +116,65 @@ def test_a_lost_rotor_fraction_costs_thrust_and_a_stuck_rotor_holds_its_speed():
 def test_non_physical_airframes_fail_with_the_field_named(change, match):
     with pytest.raises(ParameterError, match=match):
         Airframe(**{**HUMMINGBIRD, **change})
+
+
+@pytest.mark.parametrize('tau,parts', [
+    (0.0, ()), (0.03, ()), (0.03, ('fault', 'disturbance')), (0.0, ('rotor', 'fault')),
+    (0.03, ('rotor', 'disturbance'))])
+def test_the_single_run_fast_path_equals_the_general_path_to_1e12(tau, parts):
+    from dtdo_attitude.sim.disturbances import SinusoidalDisturbance
+    from dtdo_attitude.sim.faults import AdditiveFault
+
+    plants = []
+    for _ in range(2):
+        plant, af = _plant(motor_time_constant=tau)
+        if 'fault' in parts:
+            plant.fault = AdditiveFault(magnitude=(0.02, -0.01, 0.003), onset=0.1,
+                                        time_constant=0.05)
+        if 'disturbance' in parts:
+            plant.disturbance = SinusoidalDisturbance(amplitudes=(0.2, 0.1))
+        if 'rotor' in parts:
+            plant.rotor_fault = RotorFault(loss=(0.3, 0, 0, 0), stuck=(False, False, True, False),
+                                           stuck_speed=900.0, onset=0.2)
+        plants.append(plant)
+    fast, general = plants
+    general._hold = general._hold_general
+    lx, ly, lz = af.moment_limits()
+    for k in range(400):  # 1 ms physics steps, a new command every 10, some saturating
+        if k % 10 == 0:
+            u = (1.3 * lx * math.sin(0.05 * k) / af.arm_length,
+                 0.4 * ly * math.cos(0.03 * k) / af.arm_length, 2.0 * lz * math.sin(0.02 * k))
+        for plant in (fast, general):
+            plant.advance(u, 1.0e-3 + 3e-7 * (k % 3))
+    for name in ('quaternion', 'body_rates', 'rotor_speeds', 'attitude', 'rates',
+                 'applied_moment', 'last_disturbance'):
+        assert np.max(np.abs(getattr(fast, name) - getattr(general, name))) < 1e-12, name
+    assert fast.saturated[0] == general.saturated[0] > 0
+    assert fast.time == pytest.approx(general.time, abs=1e-15)
+    assert np.max(np.abs(fast.body_rates)) > 0.1
+
+
+def test_the_single_run_mixer_equals_the_vectorised_one():
+    plant, af = _plant()
+    lx, ly, lz = af.moment_limits()
+    rng = np.random.default_rng(7)
+    for _ in range(300):  # inside and far outside the limits, level and tilted
+        moment = rng.normal(0.0, 1.0, 3) * np.array([lx, ly, lz]) * rng.choice([0.3, 1.0, 4.0])
+        att = rng.uniform(-1.5, 1.5, 3) * rng.choice([0.0, 1.0])
+        f, sat = plant.allocate(moment[None, :], att[None, :])
+        f1, sat1 = plant._allocate_one(tuple(moment), att[0], att[1])
+        assert f1 == pytest.approx(f[0].tolist(), rel=1e-12, abs=1e-15)
+        assert sat1 == bool(sat[0])
+
+
+def test_a_full_collective_demand_keeps_roll_authority_by_lowering_thrust():
+    # Upside down the hover demand m g / (cos roll cos pitch) exceeds every rotor's limit;
+    # PX4 (air-mode off) lowers the collective so that roll and pitch keep their authority.
+    plant, af = _plant(w_max=800.0)  # thrust/weight 2.9: the 3.3 m g demand saturates
+    lx, _, _ = af.moment_limits()
+    f, sat = plant.allocate(np.array([[0.5 * lx, 0.0, 0.0]]), np.array([[3.0, 0.0, 0.0]]))
+    delivered = af.allocation @ f[0]
+    assert sat[0]
+    assert delivered[1] == pytest.approx(0.5 * lx, rel=1e-9)        # the roll moment, whole
+    assert delivered[0] < af.mass * GRAVITY / 0.3                    # the collective, lowered
+    assert np.max(f[0]) == pytest.approx(af.k_f * af.w_max ** 2, rel=1e-12)

@@ -143,6 +143,39 @@ def imu_from_cdr(data):
     return sec * 1_000_000_000 + nanosec, values, rates
 
 
+class ImuWriter:
+    """
+    Serialize Imu messages by patching a template's CDR bytes: stamp, orientation, rates.
+
+    ``template`` (an Imu with the frame and covariances to publish) is serialized
+    once; :meth:`write` packs the three changing fields at their offsets (the
+    layout :func:`imu_from_cdr` reads) and returns bytes for
+    ``Publisher.publish``. At 1 kHz this costs a few µs where publishing the
+    message object cost about 60 µs, its conversion to C most of it (the
+    three 3x3 covariance arrays). A test checks the bytes against
+    ``serialize_message`` of the same message.
+    """
+
+    def __init__(self, template):
+        from rclpy.serialization import serialize_message
+
+        self._buf = bytearray(serialize_message(template))
+        self._order = _CDR[bytes(self._buf[0:2])]
+        length = struct.unpack_from(self._order + 'I', self._buf, 12)[0]
+        self._pos = 4 + ((16 + length - 4 + 7) & ~7)   # as imu_from_cdr
+        self._head = struct.Struct(self._order + 'iI')
+        self._quat = struct.Struct(self._order + '4d')
+        self._rates = struct.Struct(self._order + '3d')
+
+    def write(self, stamp_ns, quaternion, rates):
+        """Return the serialized Imu stamped ``stamp_ns`` (int ns) with these values."""
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        self._head.pack_into(self._buf, 4, sec, nanosec)
+        self._quat.pack_into(self._buf, self._pos, *quaternion)
+        self._rates.pack_into(self._buf, self._pos + 104, *rates)
+        return bytes(self._buf)
+
+
 def imu_fields(msg):
     """Return ((x, y, z, w), (p, q, r)) of an Imu."""
     o, w = msg.orientation, msg.angular_velocity

@@ -1,9 +1,10 @@
 """
 Node ``quad_plant_sim``: the continuous plant in real time, standing in for the vehicle.
 
-``mode: realtime`` integrates the core's RK4 plant on a 1 kHz steady timer
-with the last torque held; ``mode: paper`` steps the paper's Euler model once
-per received command, to reproduce the paper through the ROS loop.
+``mode: realtime`` integrates the core's plant (the paper's continuous model, or
+the rigid body) on a ``physics_rate`` timer with the last torque held; ``mode:
+paper`` steps the paper's Euler model once per received command, to reproduce
+the paper through the ROS loop.
 """
 
 from dataclasses import replace
@@ -45,7 +46,7 @@ class PlantNode(Node):
         self.plant = EulerPlant(self.scenario.model) if self.paper else \
             build.plant(self.scenario)
         self.noise = build.noise(self.scenario)
-        self._samples, self._imu_msg = 0, None  # the Imu refilled per step (built on first)
+        self._samples, self._imu = 0, None  # the Imu's serialized template (built on first)
         ns = self.get_namespace().strip('/')
         self.frame = self.values['frame_id'] or (f'{ns}/base_link' if ns else 'base_link')
         self._command_rx, self.command_timeouts, self._timed_out = None, 0, False
@@ -64,7 +65,7 @@ class PlantNode(Node):
         self.create_service(SetBool, 'quad_plant_sim/enable_disturbance', self._enable)
         self.create_service(Trigger, 'quad_plant_sim/reset', self._reset)
         self._reset(None, Trigger.Response())
-        rate = self.values['physics_rate']
+        rate = self._rate = self.values['physics_rate']
         self._imu_every = max(1, round(rate / self.values['imu_rate']))
         self._truth_every = max(1, round(rate / self.values['truth_rate']))
         period = self.scenario.model.sample_period if self.paper else 1.0 / rate
@@ -101,19 +102,32 @@ class PlantNode(Node):
         msg.sec, msg.nanosec = divmod(self.lockstep.sim_ns, 10 ** 9)
         return msg
 
+    def _stamp_ns(self):
+        return self.get_clock().now().nanoseconds if self.lockstep is None \
+            else self.lockstep.sim_ns
+
     def _publish(self, truth=True):
-        stamp = self._stamp()
-        st = self.plant.state
+        stamp_ns = self._stamp_ns()
+        plant = self.plant
         da, dr = self.noise.sample(self._samples)
         self._samples += 1
-        body = self.plant.body_rates[0] if hasattr(self.plant, 'body_rates') else \
-            euler_rates_to_body(st.attitude, st.rates)
-        self._imu_msg = m.imu_message(
-            stamp, quaternion_from_euler(*(st.attitude[j] + da[0, j] for j in range(3))),
-            [body[j] + dr[0, j] for j in range(3)], self.scenario.noise_angle_std,
-            self.scenario.noise_rate_std, self.frame, self._imu_msg)
-        self.pub_imu.publish(self._imu_msg)
+        if hasattr(plant, 'quaternion'):  # the rigid body: its own quaternion and body rates
+            body = plant.body_rates[0].tolist()
+            q = plant.quaternion[0].tolist() if not da.any() else quaternion_from_euler(
+                *(plant.attitude[0, j] + da[0, j] for j in range(3)))
+        else:
+            st = plant.state
+            body = euler_rates_to_body(st.attitude, st.rates)
+            q = quaternion_from_euler(*(st.attitude[j] + da[0, j] for j in range(3)))
+        if self._imu is None:  # frame and covariances (from the noise) as configured now
+            self._imu = m.ImuWriter(m.imu_message(
+                ClockMsg().clock, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0),
+                self.scenario.noise_angle_std, self.scenario.noise_rate_std, self.frame))
+        self.pub_imu.publish(self._imu.write(stamp_ns, q, [body[j] + dr[0, j] for j in range(3)]))
         if truth:
+            st = plant.state
+            stamp = ClockMsg().clock
+            stamp.sec, stamp.nanosec = divmod(stamp_ns, 10 ** 9)
             self.pub_att.publish(m.vector3_stamped(stamp, st.attitude, self.frame))
             self.pub_dist.publish(m.vector3_stamped(
                 stamp, self.plant.last_disturbance[0].tolist(), self.frame))
@@ -139,7 +153,14 @@ class PlantNode(Node):
             clock.clock = self._stamp()
             self.pub_clock.publish(clock)
         else:
-            dt, self._last_step = min(now - self._last_step, 0.05), now
+            # Whole physics steps of 1/physics_rate, the remainder carried: the timer's jitter
+            # (a 1.06 ms period) would otherwise cost two RK4 steps, and simulated time keeps
+            # to the steady clock on average.
+            self._debt += min(now - self._last_step, 0.05)
+            self._last_step = now
+            steps = int(self._debt * self._rate + 0.5)
+            dt = steps / self._rate
+            self._debt -= dt
         if self._command_rx is not None and now - self._command_rx > \
                 self.values['command_timeout']:
             if not self._timed_out:  # the controller went quiet: the dead-man's second half
@@ -209,6 +230,7 @@ class PlantNode(Node):
                                        self.plant.model.sample_period if self.paper else None)
         self.u, self.fault_stamp, self._ticks, self._last_step = (0.0, 0.0, 0.0), None, 0, \
             self._now()
+        self._debt = 0.0
         response.success, response.message = True, 'plant reset to its initial state, t = 0'
         return response
 
@@ -220,7 +242,7 @@ class PlantNode(Node):
             return SetParametersResult(successful=False, reason=str(exc))
         self.values.update(changes)
         self.scenario = scenario
-        self._imu_msg = None  # rebuilt with the covariances of the noise now configured
+        self._imu = None  # rebuilt with the covariances of the noise now configured
         if any(n.startswith('disturbance.') for n in changes):
             self.plant.disturbance = self._disturbance()
         return SetParametersResult(successful=True)

@@ -21,9 +21,10 @@ moment command costs what the mixer makes it cost.
 Each period the commanded moment (the controller's U in control units, made
 a moment by :meth:`QuadModel.torque <dtdo_attitude.core.model.QuadModel.torque>`,
 after the actuator fault the scenario names) is allocated to rotor thrusts.
-When a rotor would leave :math:`[f_{min}, f_{max}]` the yaw moment is cut
-first, then roll and pitch together, then the collective thrust is clipped:
-roll and pitch keep priority (the saturation is counted per run). Rotor faults
+When a rotor would leave :math:`[f_{min}, f_{max}]`, the collective thrust is
+lowered to make room for roll and pitch (scaled down together only if a rotor's
+whole range is too small), and yaw takes what room is left: PX4's order with
+air-mode off. The saturation is counted per run. Rotor faults
 act on the rotors: a lost fraction of thrust and drag moment, or a rotor stuck
 at a speed.
 
@@ -49,6 +50,8 @@ from ..core.euler import (body_to_euler_rates, euler_nearest, euler_rates_to_bod
 from ..core.airframe import GRAVITY, Airframe  # noqa: F401 - re-exported for users
 from ..core.exceptions import ParameterError
 from ..core.validation import positive
+from .disturbances import NoDisturbance
+from .faults import NoFault
 from .plants import _PlantBase
 
 _ZERO3 = np.zeros(3)
@@ -93,42 +96,105 @@ class RotorFault:
 
 
 def _dynamics(c):
-    """Return ``rhs(s, cmd)``: the state derivative with the period's constants ``c`` bound."""
-    (d1x, d1y, d1z), (m0, m1, m2), (g0, g1, g2, g3) = c['d1'], c['m'], c['gain']
+    """Return ``rhs(s, f)``: the attitude derivative with the period's constants ``c`` bound.
+
+    ``s`` is (qx, qy, qz, qw, wx, wy, wz); ``f`` the four rotors' ``gain * speed**2``.
+    """
+    (d1x, d1y, d1z), (m0, m1, m2) = c['d1'], c['m']
     a = c['alloc']
     (a10, a11, a12, a13), (a20, a21, a22, a23), (a30, a31, a32, a33) = a[1], a[2], a[3]
     (j00, j01, j02), (j10, j11, j12), (j20, j21, j22) = c['J']     # floats or (n,) arrays
     (i00, i01, i02), (i10, i11, i12), (i20, i21, i22) = c['Jinv']
-    k = c['k_lag']
 
-    def rhs(s, cmd):
-        qx, qy, qz, qw, wx, wy, wz, r1, r2, r3, r4 = s
+    def rhs(s, f):
+        qx, qy, qz, qw, wx, wy, wz = s
+        f0, f1, f2, f3 = f
         ox, oy, oz = wx + d1x, wy + d1y, wz + d1z
-        f0, f1, f2, f3 = g0 * r1 * r1, g1 * r2 * r2, g2 * r3 * r3, g3 * r4 * r4
         hx = j00 * wx + j01 * wy + j02 * wz
         hy = j10 * wx + j11 * wy + j12 * wz
         hz = j20 * wx + j21 * wy + j22 * wz
         tx = a10 * f0 + a11 * f1 + a12 * f2 + a13 * f3 + m0 - (wy * hz - wz * hy)
         ty = a20 * f0 + a21 * f1 + a22 * f2 + a23 * f3 + m1 - (wz * hx - wx * hz)
         tz = a30 * f0 + a31 * f1 + a32 * f2 + a33 * f3 + m2 - (wx * hy - wy * hx)
-        if k is None:  # instant rotors: speeds are algebraic, set outside
-            dr = (0.0, 0.0, 0.0, 0.0)
-        else:
-            dr = (k * (cmd[0] - r1), k * (cmd[1] - r2), k * (cmd[2] - r3), k * (cmd[3] - r4))
         return (0.5 * (qw * ox - qz * oy + qy * oz), 0.5 * (qz * ox + qw * oy - qx * oz),
                 0.5 * (-qy * ox + qx * oy + qw * oz), -0.5 * (qx * ox + qy * oy + qz * oz),
                 i00 * tx + i01 * ty + i02 * tz, i10 * tx + i11 * ty + i12 * tz,
-                i20 * tx + i21 * ty + i22 * tz, *dr)
-    return rhs
+                i20 * tx + i21 * ty + i22 * tz)
+
+    def rhs_diagonal(s, f):  # the same with a diagonal inertia: a third fewer operations
+        qx, qy, qz, qw, wx, wy, wz = s
+        f0, f1, f2, f3 = f
+        ox, oy, oz = wx + d1x, wy + d1y, wz + d1z
+        hx, hy, hz = j00 * wx, j11 * wy, j22 * wz
+        return (0.5 * (qw * ox - qz * oy + qy * oz), 0.5 * (qz * ox + qw * oy - qx * oz),
+                0.5 * (-qy * ox + qx * oy + qw * oz), -0.5 * (qx * ox + qy * oy + qz * oz),
+                i00 * (a10 * f0 + a11 * f1 + a12 * f2 + a13 * f3 + m0 - (wy * hz - wz * hy)),
+                i11 * (a20 * f0 + a21 * f1 + a22 * f2 + a23 * f3 + m1 - (wz * hx - wx * hz)),
+                i22 * (a30 * f0 + a31 * f1 + a32 * f2 + a33 * f3 + m2 - (wx * hy - wy * hx)))
+    return rhs_diagonal if c.get('diagonal') else rhs
 
 
-def _rk4(s, cmd, rhs, h):
-    k1 = rhs(s, cmd)
-    k2 = rhs([a + 0.5 * h * b for a, b in zip(s, k1)], cmd)
-    k3 = rhs([a + 0.5 * h * b for a, b in zip(s, k2)], cmd)
-    k4 = rhs([a + h * b for a, b in zip(s, k3)], cmd)
+def _steps(duration, max_step):
+    """
+    RK4 steps for ``duration``: steps of at most ``max_step``, with 5% of slack.
+
+    A real-time plant's measured 1.0003 ms period takes one 1 ms-class step, not two.
+    """
+    return max(1, math.ceil(duration / max_step - 0.05))
+
+
+def _integrate(s, r, cmd, gain, rhs, h, steps, tau):
+    r"""
+    Advance attitude ``s`` (7 values) by ``steps`` RK4 steps of ``h``; return ``(s, r)``.
+
+    The rotor speeds ``r`` follow their first-order lag exactly,
+    :math:`\Omega(t + h) = \Omega_c + (\Omega(t) - \Omega_c) e^{-h/\tau_m}`
+    (instant for ``tau`` 0), and each RK4 stage sees the thrusts of its own instant.
+    Values are floats (one run) or (n,) arrays (``h`` too, for per-run segments).
+    """
+    many = isinstance(cmd[0], np.ndarray)
+    if tau > 0.0:
+        half = np.exp(-0.5 * h / tau) if isinstance(h, np.ndarray) else math.exp(-0.5 * h / tau)
+        full = half * half
+    else:
+        r = cmd
+    if many:  # n runs: the four rotors as one (4, n) array, a few large operations
+        r, cmd, gain = np.array(r), np.array(cmd), np.array(gain)
+        fa = gain * r * r
+    else:
+        fa = [g * x * x for g, x in zip(gain, r)]
+    fb = fc = fa
+    hh = 0.5 * h
     h6 = h / 6.0
-    return [a + h6 * (b1 + 2.0 * (b2 + b3) + b4) for a, b1, b2, b3, b4 in zip(s, k1, k2, k3, k4)]
+    for _ in range(steps):
+        if tau > 0.0 and many:
+            rb = cmd + (r - cmd) * half
+            r = cmd + (r - cmd) * full
+            fb, fc = gain * rb * rb, gain * r * r
+        elif tau > 0.0:
+            (r0, r1, r2, r3), (u0, u1, u2, u3), (g0, g1, g2, g3) = r, cmd, gain
+            rb0, rb1 = u0 + (r0 - u0) * half, u1 + (r1 - u1) * half
+            rb2, rb3 = u2 + (r2 - u2) * half, u3 + (r3 - u3) * half
+            r = (u0 + (r0 - u0) * full, u1 + (r1 - u1) * full, u2 + (r2 - u2) * full,
+                 u3 + (r3 - u3) * full)
+            fb = (g0 * rb0 * rb0, g1 * rb1 * rb1, g2 * rb2 * rb2, g3 * rb3 * rb3)
+            fc = (g0 * r[0] * r[0], g1 * r[1] * r[1], g2 * r[2] * r[2], g3 * r[3] * r[3])
+        s0, s1, s2, s3, s4, s5, s6 = s  # unrolled: comprehensions cost a third of a step
+        a0, a1, a2, a3, a4, a5, a6 = rhs(s, fa)
+        b0, b1, b2, b3, b4, b5, b6 = rhs((s0 + hh * a0, s1 + hh * a1, s2 + hh * a2,
+                                          s3 + hh * a3, s4 + hh * a4, s5 + hh * a5,
+                                          s6 + hh * a6), fb)
+        c0, c1, c2, c3, c4, c5, c6 = rhs((s0 + hh * b0, s1 + hh * b1, s2 + hh * b2,
+                                          s3 + hh * b3, s4 + hh * b4, s5 + hh * b5,
+                                          s6 + hh * b6), fb)
+        d0, d1, d2, d3, d4, d5, d6 = rhs((s0 + h * c0, s1 + h * c1, s2 + h * c2, s3 + h * c3,
+                                          s4 + h * c4, s5 + h * c5, s6 + h * c6), fc)
+        s = (s0 + h6 * (a0 + 2.0 * (b0 + c0) + d0), s1 + h6 * (a1 + 2.0 * (b1 + c1) + d1),
+             s2 + h6 * (a2 + 2.0 * (b2 + c2) + d2), s3 + h6 * (a3 + 2.0 * (b3 + c3) + d3),
+             s4 + h6 * (a4 + 2.0 * (b4 + c4) + d4), s5 + h6 * (a5 + 2.0 * (b5 + c5) + d5),
+             s6 + h6 * (a6 + 2.0 * (b6 + c6) + d6))
+        fa = fc
+    return s, r
 
 
 def euler_nearest_array(q, prediction):
@@ -209,9 +275,11 @@ class RigidBodyPlant(_PlantBase):
         self._J = scale[:, None, None] * airframe.inertia_matrix          # (n, 3, 3)
         self._Jinv = np.linalg.inv(self._J)
         self._J_list, self._Jinv_list = self._J[0].tolist(), self._Jinv[0].tolist()
+        self._diagonal = not np.any(self._J * (1.0 - np.eye(3)))  # no products of inertia
         self._alloc_list = airframe.allocation.tolist()
         self._alloc = airframe.allocation
         self._alloc_inv = np.linalg.inv(self._alloc)
+        self._inv_list = self._alloc_inv.tolist()
         self._f_min = airframe.k_f * airframe.w_min ** 2
         self._f_max = airframe.k_f * airframe.w_max ** 2
         arm = model.arm_length
@@ -276,10 +344,40 @@ class RigidBodyPlant(_PlantBase):
         f = np.clip(base + s_y * f_y, lo, hi)
         return f, (s_rp[:, 0] < 1.0) | (s_y[:, 0] < 1.0) | (collective < thrust * (1 - 1e-12))
 
+    def _allocate_one(self, moment, roll, pitch):
+        """:meth:`allocate` for one run in plain floats (tested equal); returns (f, saturated)."""
+        af = self.airframe
+        tilt = max(math.cos(roll) * math.cos(pitch), 0.3)
+        thrust = af.mass * GRAVITY / tilt
+        inv = self._inv_list
+        mx, my, mz = moment
+        f_rp = [mx * inv[i][1] + my * inv[i][2] for i in range(4)]
+        f_y = [mz * inv[i][3] for i in range(4)]
+        lo, hi = self._f_min, self._f_max
+        spread = max(f_rp) - min(f_rp)
+        s_rp = min(1.0, (hi - lo) / spread) if spread > 0 else 1.0
+        f_rp = [s_rp * v for v in f_rp]
+        top = min((hi - f_rp[i]) / inv[i][0] for i in range(4))
+        bottom = max((lo - f_rp[i]) / inv[i][0] for i in range(4))
+        collective = max(min(thrust, top), bottom)
+        base = [collective * inv[i][0] + f_rp[i] for i in range(4)]
+        s_y = 1.0
+        for b, e in zip(base, f_y):
+            if e != 0:
+                s_y = min(s_y, ((hi - b) if e > 0 else (lo - b)) / e)
+        s_y = min(max(s_y, 0.0), 1.0)
+        f = [min(max(b + s_y * e, lo), hi) for b, e in zip(base, f_y)]
+        return f, s_rp < 1.0 or s_y < 1.0 or collective < thrust * (1 - 1e-12)
+
     def advance(self, command, duration=None, previous=None, switch=0.0):
         """Hold U ``command`` (n, 3) for ``duration``; a delayed command switches at ``switch``."""
         duration, u, old = self._period(command, duration, previous)
         if duration == 0.0:
+            return
+        if self.n == 1 and type(switch) is float and switch == 0.0:  # no delay: one hold
+            self._hold(u, duration)
+            self.time += duration
+            self._t = self.time
             return
         sw = np.clip(np.broadcast_to(np.asarray(switch, dtype=float), (self.n,)), 0.0, duration)
         if np.any(sw > 0.0):  # the delayed command first, for each run's own switch time
@@ -291,6 +389,11 @@ class RigidBodyPlant(_PlantBase):
         self._t = self.time
 
     def _hold(self, u, duration):
+        if self.n == 1:
+            return self._hold_one(u, float(duration))
+        return self._hold_general(u, duration)
+
+    def _hold_general(self, u, duration):
         t = np.full(self.n, self._t)
         eff = self.fault.effective(u, t) + _ZERO3
         key = eff.tobytes()
@@ -311,28 +414,23 @@ class RigidBodyPlant(_PlantBase):
             cmd = np.where(on & self.rotor_fault.stuck, self.rotor_fault.stuck_speed, cmd)
         d1, d2 = (d + _ZERO_N3[:self.n] for d in self.disturbance.both(t))   # full (n, 3)
         m_ext = np.einsum('nij,nj->ni', self._J, d2) if d2.any() else d2
-        steps = max(1, math.ceil(np.max(duration) / self.max_step - 1e-9))
+        steps = _steps(np.max(duration), self.max_step)
         h = duration / steps                                  # float, or (n,) per-run segments
-        lagging = self.motor_time_constant > 0.0
-        if not lagging:
-            self.rotor_speeds = cmd.copy()
         one = self.n == 1
         pick = (lambda a: a[0].tolist()) if one else (lambda a: list(a.T))
         # The drag moment scales with the same lost fraction as the thrust (same k ratio).
-        c = {'d1': pick(d1), 'm': pick(m_ext), 'gain': pick(gain), 'alloc': self._alloc_list,
+        c = {'d1': pick(d1), 'm': pick(m_ext), 'alloc': self._alloc_list,
              'J': self._J_list if one else self._J.transpose(1, 2, 0),
              'Jinv': self._Jinv_list if one else self._Jinv.transpose(1, 2, 0),
-             'k_lag': 1.0 / self.motor_time_constant if lagging else None}
-        s = pick(self.quaternion) + pick(self.body_rates) + pick(self.rotor_speeds)
-        cmd_c = pick(cmd)
-        rhs = _dynamics(c)
-        for _ in range(steps):
-            s = _rk4(s, cmd_c, rhs, h)
+             'diagonal': self._diagonal}
+        s, r = _integrate(pick(self.quaternion) + pick(self.body_rates), pick(self.rotor_speeds),
+                          pick(cmd), pick(gain), _dynamics(c), h, steps,
+                          self.motor_time_constant)
         arr = np.array([s]) if one else np.stack(s, axis=1)
         q = arr[:, 0:4]
         self.quaternion = q / np.linalg.norm(q, axis=1, keepdims=True)
         self.body_rates = arr[:, 4:7]
-        self.rotor_speeds = arr[:, 7:11] if lagging else cmd
+        self.rotor_speeds = np.array([r]) if one else np.stack(r, axis=1)
         self.applied_moment = (self._alloc[1:] @ (gain * self.rotor_speeds ** 2).T).T
         if one:
             a = euler_nearest(tuple(self.quaternion[0].tolist()), tuple(self.attitude[0]))
@@ -343,3 +441,68 @@ class RigidBodyPlant(_PlantBase):
             self.rates = body_to_euler_rates_array(self.attitude, self.body_rates)
         self.last_disturbance = self._lumped(u, eff, d2)
         self._t = self._t + np.max(duration)
+
+    def _hold_one(self, u, duration):
+        """
+        :meth:`_hold_general` for one run, in plain floats.
+
+        The same equations and steps (tested equal to 1e-12): a real-time plant calls
+        this 1000 times a second and an offline run 100 times per simulated second, and
+        numpy's per-call cost on 3- and 4-vectors was most of their CPU. The mixer and
+        the dynamics' constants are cached while the command, the fault's output and
+        the rotor fault's state stay the same.
+        """
+        t = self._t
+        tt = np.full(1, t) if type(self.fault) is not NoFault or self.rotor_fault or \
+            type(self.disturbance) is not NoDisturbance else None
+        eff = u if type(self.fault) is NoFault else self.fault.effective(u, tt) + _ZERO3
+        rf = self.rotor_fault
+        on = rf is not None and bool(rf.active(tt)[0, 0])
+        key = ('one', eff.tobytes(), on)  # never equal to the general path's keys
+        af = self.airframe
+        if key != self._mixed[0]:
+            tq = self._torque_per_unit
+            e = eff[0].tolist()
+            f, sat = self._allocate_one((e[0] * tq[0], e[1] * tq[1], e[2] * tq[2]),
+                                        *self.attitude[0, :2].tolist())
+            self.saturated += sat
+            cmd = [math.sqrt(v / af.k_f) for v in f]
+            gain = [af.k_f] * 4
+            if on:
+                loss = np.broadcast_to(rf.loss, (1, 4))[0].tolist()
+                stuck = np.broadcast_to(rf.stuck, (1, 4))[0].tolist()
+                gain = [g * (1.0 - x) for g, x in zip(gain, loss)]
+                cmd = [rf.stuck_speed if st else c for c, st in zip(cmd, stuck)]
+            self._mixed = (key, f, cmd, gain, self._constants(_ZERO3, _ZERO3))
+        _, _, cmd, gain, rhs = self._mixed
+        d2 = None
+        if type(self.disturbance) is not NoDisturbance:
+            d1, d2 = (d + _ZERO_N3 for d in self.disturbance.both(tt))
+            if d1.any() or d2.any():
+                rhs = self._constants(d1[0], self._J[0] @ d2[0])
+        steps = _steps(duration, self.max_step)
+        s, r = _integrate(self.quaternion[0].tolist() + self.body_rates[0].tolist(),
+                          self.rotor_speeds[0].tolist(), cmd, gain, rhs, duration / steps,
+                          steps, self.motor_time_constant)
+        n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2] + s[3] * s[3])
+        q = (s[0] / n, s[1] / n, s[2] / n, s[3] / n)
+        w = (s[4], s[5], s[6])
+        a = self._alloc_list
+        f0, f1, f2, f3 = (g * v * v for g, v in zip(gain, r))
+        self.applied_moment = np.array([[a[i][0] * f0 + a[i][1] * f1 + a[i][2] * f2
+                                         + a[i][3] * f3 for i in (1, 2, 3)]])
+        self.quaternion = np.array([q])
+        self.body_rates = np.array([w])
+        self.rotor_speeds = np.array([r])
+        att = euler_nearest(q, tuple(self.attitude[0].tolist()))
+        self.attitude = np.array([att])
+        self.rates = np.array([body_to_euler_rates(att, w)])
+        self.last_disturbance = np.zeros((1, 3)) if d2 is None and eff is u else \
+            self._lumped(u, eff, _ZERO_N3 if d2 is None else d2)
+        self._t = self._t + duration
+
+    def _constants(self, d1, m_ext):
+        """Return the one-run ``rhs`` with the period's constants bound."""
+        return _dynamics({'d1': tuple(d1.tolist()), 'm': tuple(m_ext.tolist()),
+                          'alloc': self._alloc_list, 'J': self._J_list, 'Jinv': self._Jinv_list,
+                          'diagonal': self._diagonal})
