@@ -60,3 +60,18 @@ def test_the_imu_writer_gives_the_bytes_serialize_message_gives(frame, stamp, qu
     m.imu_message(want.header.stamp, quat, rates, angle_std, rate_std, frame, msg=template)
     assert data == serialize_message(template)
     assert m.imu_from_cdr(data) == (stamp, quat, rates)
+
+
+@settings(max_examples=100, deadline=None)
+@given(stamp=st.integers(0, 2 ** 31 * 10 ** 9 - 1), v=st.tuples(finite, finite, finite),
+       ints=st.tuples(*[st.integers(-2 ** 63, 2 ** 63 - 1)] * 4))
+def test_the_tick_writers_give_the_bytes_serialize_message_gives(stamp, v, ints):
+    zero = Imu().header.stamp
+    when = Imu().header.stamp
+    when.sec, when.nanosec = divmod(stamp, 10 ** 9)
+    torque = m.StampedWriter(m.wrench_stamped(zero, (0.0, 0.0, 0.0)), (3, 3))
+    assert torque.write(stamp, v) == serialize_message(m.wrench_stamped(when, v))
+    vec = m.StampedWriter(m.vector3_stamped(zero, (0.0, 0.0, 0.0)), (0, 3))
+    assert vec.write(stamp, v) == serialize_message(m.vector3_stamped(when, v))
+    inputs = m.Int64Writer(m.loop_inputs(0, 0, 0, 0))
+    assert inputs.write(ints) == serialize_message(m.loop_inputs(*ints))

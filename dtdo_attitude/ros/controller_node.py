@@ -9,6 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.lifecycle import LifecycleNode, TransitionCallbackReturn
+from rclpy.time import Time
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray
@@ -68,10 +69,13 @@ class ControllerNode(LifecycleNode):
         self.imu_ns = self.ref_ns = 0
         self._imu_raw, self.imu_received, self.imu_superseded = None, 0, 0
         self._flown = False
-        # Messages reused every tick (filled, not rebuilt: allocation is most of a tick).
-        self._out = {'torque': WrenchStamped(), 'inputs': None, 'est': Vector3Stamped(),
-                     'err': Vector3Stamped()}
-        self._out['inputs'] = m.loop_inputs(0, 0, 0, False)
+        # The tick's four messages, serialized from templates and patched: building and
+        # converting message objects was most of a tick's CPU.
+        zero = m.wrench_stamped(Time().to_msg(), (0.0, 0.0, 0.0))
+        self._out = {'torque': m.StampedWriter(zero, (3, 3)),
+                     'inputs': m.Int64Writer(m.loop_inputs(0, 0, 0, False)),
+                     'est': m.StampedWriter(m.vector3_stamped(zero.header.stamp, (0, 0, 0)),
+                                            (0, 3))}
         self._last_diag, self._last_log = -1e9, -1e9
         self.pub_torque = self.create_lifecycle_publisher(WrenchStamped, 'torque_command',
                                                           m.RELIABLE_QOS)
@@ -228,7 +232,6 @@ class ControllerNode(LifecycleNode):
             return
         if self._pending is not None:
             self._apply_pending()
-        stamp = ros_now.to_msg()
         fly, reason, reset = self.supervisor.decide(now, self.state_rx, self.ref_rx)
         torque, ran, flag = (0.0, 0.0, 0.0), False, 0
         if fly:
@@ -262,21 +265,20 @@ class ControllerNode(LifecycleNode):
                 reason = (f'imu frozen: no new sample for {self.supervisor.held} ticks '
                           f'(max_held_ticks {self.supervisor.max_held_ticks})')
         self._torque, self._ran_last = torque, ran
-        out = self._out
-        self.pub_torque.publish(m.wrench_stamped(stamp, torque, out['torque']))
-        self.pub_inputs.publish(m.loop_inputs(ros_now.nanoseconds, self.imu_ns, self.ref_ns,
-                                              flag, out['inputs']))
+        out, now_ns = self._out, ros_now.nanoseconds
+        self.pub_torque.publish(out['torque'].write(now_ns, torque))
+        self.pub_inputs.publish(out['inputs'].write((now_ns, self.imu_ns, self.ref_ns, flag)))
         if reason is not None and now - self._last_log > 1.0:
             self._last_log = now
             self.get_logger().error(f'zero torque: {reason}')
         if ran:
             st = self.controller.status
-            self.pub_est.publish(m.vector3_stamped(stamp, st.d2_hat_command, msg=out['est']))
-            self.pub_err.publish(m.vector3_stamped(stamp, st.tracking_error, msg=out['err']))
-            self.latencies.append((ros_now.nanoseconds - self.imu_ns) * 1e-9)
+            self.pub_est.publish(out['est'].write(now_ns, st.d2_hat_command))
+            self.pub_err.publish(out['est'].write(now_ns, st.tracking_error))
+            self.latencies.append((now_ns - self.imu_ns) * 1e-9)
         if now - self._last_diag >= 1.0:
             self._last_diag = now
-            self._publish_diagnostics(stamp, reason)
+            self._publish_diagnostics(ros_now.to_msg(), reason)
         self.cpu.append(time.thread_time() - cpu0)
 
     def _publish_diagnostics(self, stamp, reason):

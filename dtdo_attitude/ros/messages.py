@@ -143,36 +143,68 @@ def imu_from_cdr(data):
     return sec * 1_000_000_000 + nanosec, values, rates
 
 
-class ImuWriter:
+class StampedWriter:
     """
-    Serialize Imu messages by patching a template's CDR bytes: stamp, orientation, rates.
+    Serialize a stamped message by patching its template's CDR bytes: the stamp and doubles.
 
-    ``template`` (an Imu with the frame and covariances to publish) is serialized
-    once; :meth:`write` packs the three changing fields at their offsets (the
-    layout :func:`imu_from_cdr` reads) and returns bytes for
-    ``Publisher.publish``. At 1 kHz this costs a few µs where publishing the
-    message object cost about 60 µs, its conversion to C most of it (the
-    three 3x3 covariance arrays). A test checks the bytes against
-    ``serialize_message`` of the same message.
+    ``template`` (with the frame and every constant field) is serialized once.
+    ``runs`` names where the changing doubles sit, as ``(index, count)`` in units
+    of doubles from the first 8-aligned double after ``header.frame_id``; for
+    example ``(0, 3)`` for a Vector3Stamped's vector, ``(3, 3)`` for a
+    WrenchStamped's torque, ``(0, 4), (13, 3)`` for an Imu's orientation and
+    angular velocity (the 3x3 covariance between). :meth:`write` packs the new
+    values and returns bytes for ``Publisher.publish``: a few µs where publishing
+    a message object cost 40-60 µs, its conversion to C most of it. Tests check
+    the bytes against ``serialize_message`` of the same message.
     """
+
+    def __init__(self, template, *runs):
+        from rclpy.serialization import serialize_message
+
+        self._buf = bytearray(serialize_message(template))
+        order = _CDR[bytes(self._buf[0:2])]
+        length = struct.unpack_from(order + 'I', self._buf, 12)[0]
+        base = 4 + ((16 + length - 4 + 7) & ~7)   # as imu_from_cdr
+        self._head = struct.Struct(order + 'iI')
+        self._runs = [(base + 8 * index, struct.Struct(f'{order}{count}d'))
+                      for index, count in runs]
+
+    def write(self, stamp_ns, *values):
+        """Return the message stamped ``stamp_ns`` (int ns), one sequence of values per run."""
+        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+        buf = self._buf
+        self._head.pack_into(buf, 4, sec, nanosec)
+        for (pos, packer), v in zip(self._runs, values):
+            packer.pack_into(buf, pos, *v)
+        return bytes(buf)
+
+
+class ImuWriter(StampedWriter):
+    """A :class:`StampedWriter` for an Imu: ``write(stamp_ns, quaternion, body_rates)``."""
+
+    def __init__(self, template):
+        super().__init__(template, (0, 4), (13, 3))
+
+
+class Int64Writer:
+    """Serialize an Int64MultiArray of fixed layout and length by patching its data."""
 
     def __init__(self, template):
         from rclpy.serialization import serialize_message
 
-        self._buf = bytearray(serialize_message(template))
-        self._order = _CDR[bytes(self._buf[0:2])]
-        length = struct.unpack_from(self._order + 'I', self._buf, 12)[0]
-        self._pos = 4 + ((16 + length - 4 + 7) & ~7)   # as imu_from_cdr
-        self._head = struct.Struct(self._order + 'iI')
-        self._quat = struct.Struct(self._order + '4d')
-        self._rates = struct.Struct(self._order + '3d')
+        n = len(template.data)
+        marks = [0x5EED_0000_0000_0000 + i for i in range(n)]
+        probe = type(template)()
+        probe.layout = template.layout
+        probe.data = marks
+        self._buf = bytearray(serialize_message(probe))
+        order = _CDR[bytes(self._buf[0:2])]
+        self._pos = bytes(self._buf).find(struct.pack(f'{order}{n}q', *marks))
+        self._packer = struct.Struct(f'{order}{n}q')
 
-    def write(self, stamp_ns, quaternion, rates):
-        """Return the serialized Imu stamped ``stamp_ns`` (int ns) with these values."""
-        sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-        self._head.pack_into(self._buf, 4, sec, nanosec)
-        self._quat.pack_into(self._buf, self._pos, *quaternion)
-        self._rates.pack_into(self._buf, self._pos + 104, *rates)
+    def write(self, values):
+        """Return the message with ``values`` (ints) as its data."""
+        self._packer.pack_into(self._buf, self._pos, *values)
         return bytes(self._buf)
 
 
