@@ -201,6 +201,14 @@ def cmd_bench(args):
         fixture = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                                'test', 'fixtures', 'demo_bag')
         result = run_analysis_bench(args.minutes, args.source or fixture)
+    elif args.what == 'bagwriter':
+        from .bench.perf import run_bagwriter_bench
+        fixture = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
+                               'test', 'fixtures', 'demo_bag')
+        result = run_bagwriter_bench(args.source or fixture, args.count)
+    elif args.what == 'rigid':
+        from .bench.perf import run_rigid_bench
+        result = run_rigid_bench(runs=args.runs)
     elif args.what == 'controllers':
         from .bench.benchmark import regenerate
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -345,10 +353,10 @@ def build_parser():
     s.set_defaults(func=cmd_params)
 
     s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
-                       '| airframes | soak | flood | observer')
+                       '| airframes | soak | flood | observer | bagwriter | rigid')
     s.add_argument('what', nargs='?', default='core',
                    choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes',
-                            'soak', 'flood', 'observer'))
+                            'soak', 'flood', 'observer', 'bagwriter', 'rigid'))
     s.add_argument('--root', help='controllers: where BENCHMARKS.md and benchmarks/ go')
     s.add_argument('--seed', type=int, default=1, help='controllers: tuning and noise seed')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')
@@ -356,7 +364,9 @@ def build_parser():
     s.add_argument('--rate', type=float, default=10000.0, help='flood: Imu messages per second')
     s.add_argument('--minutes', type=float, default=10.0,
                    help='analysis: bag length; soak: how long')
-    s.add_argument('--source', help='analysis: bag whose messages are replicated')
+    s.add_argument('--source', help='analysis, bagwriter: bag whose messages are replicated')
+    s.add_argument('--count', type=int, default=100_000, help='bagwriter: messages written')
+    s.add_argument('--runs', type=int, default=10_000, help='rigid: batch runs (2 s each)')
     s.set_defaults(func=cmd_bench)
     return p
 

@@ -121,3 +121,90 @@ def run_analysis_bench(minutes=10.0, source=None, repeats=3):
     return {'minutes': minutes, 'messages': count, 'bag_bytes': size,
             'write_s': round(write, 2), 'analyze_s_median': round(float(np.median(walls)), 2),
             'analyze_s_max': round(max(walls), 2), 'repeats': repeats}
+
+
+def _fixture_payload(source, topic='/imu'):
+    """Return (schema name, CDR bytes) of the first ``topic`` message of bag ``source``."""
+    from mcap.reader import make_reader
+
+    from ..bags.mcap_io import resolve_mcap
+
+    with open(resolve_mcap(source), 'rb') as fh:
+        for schema, channel, msg in make_reader(fh).iter_messages(topics=[topic]):
+            return schema.name, bytes(msg.data)
+    raise ValueError(f'{source}: no {topic} message')
+
+
+def run_bagwriter_bench(source, count=100_000, flush_every=1000):
+    """
+    Time this package's bag writer against ``rosbags.rosbag2.Writer`` (MCAP) per message.
+
+    Both write ``count`` copies of the fixture bag's first Imu payload, uncompressed; ours
+    flushes (closes a chunk, refreshes metadata.yaml) every ``flush_every`` messages, as the
+    recorder does every second at 1 kHz.
+    """
+    import shutil
+    import tempfile
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from ..bags.mcap_io import BagWriter
+
+    type_name, data = _fixture_payload(source)
+    out = {'messages': count, 'payload_bytes': len(data)}
+    for name in ('dtdo_attitude', 'rosbags'):
+        folder = tempfile.mkdtemp(prefix='dtdo_bench_')
+        path = os.path.join(folder, 'bag')
+        try:
+            t = time.perf_counter()
+            if name == 'dtdo_attitude':
+                w = BagWriter(path, compression='none')
+                w.add_topic('/imu', type_name)
+                for i in range(count):
+                    w.write('/imu', data, i * 1000)
+                    if i % flush_every == flush_every - 1:
+                        w.flush()
+                w.close()
+            else:
+                w = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
+                w.open()
+                c = w.add_connection('/imu', type_name, typestore=get_typestore(Stores.ROS2_JAZZY))
+                for i in range(count):
+                    w.write(c, i * 1000, data)
+                w.close()
+            wall = time.perf_counter() - t
+            size = sum(os.path.getsize(os.path.join(r, f)) for r, _, fs in os.walk(path)
+                       for f in fs)
+        finally:
+            shutil.rmtree(folder, ignore_errors=True)
+        out[name] = {'us_per_message': round(wall / count * 1e6, 2),
+                     'messages_per_s': round(count / wall), 'bytes': size}
+    out['rosbags_speedup'] = round(out['dtdo_attitude']['us_per_message']
+                                   / out['rosbags']['us_per_message'], 2)
+    return out
+
+
+def run_rigid_bench(runs=10_000, duration=2.0, repeats=3, airframe='crazyflie'):
+    """
+    Time one 30 s rigid-body run (the airframe scenario) and the batch engine's throughput.
+
+    The batch figure is the Monte Carlo engine in one process (``runs`` draws of
+    ``duration`` s, one batch): 1 ms RK4 integration steps of one run per second.
+    """
+    from . import montecarlo as mc
+
+    scen = sc.load('airframe', {'duration': 30.0}, airframe=airframe)
+    simulate(scen)  # imports and caches warm
+    walls = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        simulate(scen)
+        walls.append(time.perf_counter() - t)
+    batch = mc.run('dtdo_default', runs=runs, duration=duration, batch_size=runs, workers=1,
+                   airframe=airframe)
+    return {'airframe': airframe,
+            'run_30s_wall_s': {'min': round(min(walls), 3), 'median': round(
+                float(np.median(walls)), 3), 'max': round(max(walls), 3), 'runs': repeats},
+            'batch': {'runs': runs, 'duration_s': duration, 'wall_s': batch['wall_s'],
+                      'integration_steps_per_s': round(batch['integration_steps_per_s'])}}

@@ -27,6 +27,7 @@ It prints or returns its figures; ``test_soak.py`` runs a short one in CI and
 import os
 import random
 import time
+from collections import deque
 
 import numpy as np
 
@@ -94,9 +95,16 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
              'max_valid_error': 0.0, 'max_torque_ratio': 0.0, 'events': {}}
     last_event = [time.monotonic()]
 
+    trace = deque(maxlen=400)  # (t, error, recovering) of the last 4 s, for the first violation
+
     def on_torque(msg):
         tq = np.abs(m.wrench_torque(msg))
         stats['torques'] += 1
+        if stats['torques'] % 10 == 0:
+            q = plant.plant.quaternion[0]
+            trace.append((round(time.monotonic() - start, 2), round(2.0 * float(np.arccos(
+                min(1.0, abs(float(np.dot(q, q_ref)))))), 4), ctrl.recovery.engaged,
+                [round(v, 3) for v in plant.plant.body_rates[0].tolist()]))
         stats['max_torque_ratio'] = max(stats['max_torque_ratio'],
                                         float(np.max(tq / torque_limit)))
         if np.any(tq > torque_limit):
@@ -116,7 +124,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
                         't': round(time.monotonic() - start, 3), 'error': err,
                         'plant_attitude': list(plant.plant.state.attitude),
                         'controller_attitude': list(ctrl.state.attitude) if ctrl.state else None,
-                        'recent_events': list(recent)}
+                        'recent_events': list(recent), 'trace': list(trace)}
 
     driver.create_subscription(WrenchStamped, 'torque_command', on_torque, 100)
     publish = plant._publish

@@ -96,7 +96,8 @@ class RotorFault:
 
 
 def _dynamics(c):
-    """Return ``rhs(s, f)``: the attitude derivative with the period's constants ``c`` bound.
+    """
+    Return ``rhs(s, f)``: the attitude derivative with the period's constants ``c`` bound.
 
     ``s`` is (qx, qy, qz, qw, wx, wy, wz); ``f`` the four rotors' ``gain * speed**2``.
     """
