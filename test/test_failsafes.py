@@ -190,3 +190,22 @@ def test_parameters_set_one_by_one_are_checked_together_before_a_tick_applies_th
     ros.spin(0.05)                               # a tick applies what was accepted
     assert ctrl.controller.gains.a1 == (-0.4,) * 3 and ctrl.controller.gains.zeta == (-0.7,) * 3
     assert tuple(ctrl.get_parameter('zeta').value) == (-0.7,) * 3
+
+
+def test_a_gain_pair_set_atomically_is_refused_whole(ros):
+    # set_parameters above applies the half that passed; set_parameters_atomically (the
+    # service of the same name) checks the pair once and applies all of it or nothing. The
+    # soak now sets its pairs this way: "refused a1+zeta" had left a1 = 0.02 flying.
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    ros.spin(0.05)
+    result = ctrl.set_parameters_atomically([Parameter('a1', value=[-0.4] * 3),
+                                             Parameter('zeta', value=[-0.4] * 3)])
+    assert not result.successful and 'spectral radius 1.072 >= 1' in result.reason
+    ros.spin(0.05)
+    assert ctrl.controller.gains.a1 == (-0.7,) * 3 and ctrl.controller.gains.zeta == (-0.7,) * 3
+    assert tuple(ctrl.get_parameter('a1').value) == (-0.7,) * 3
+    ok = ctrl.set_parameters_atomically([Parameter('a1', value=[-0.6] * 3),
+                                         Parameter('zeta', value=[-0.6] * 3)])
+    assert ok.successful
+    ros.spin(0.05)
+    assert ctrl.controller.gains.a1 == (-0.6,) * 3 and ctrl.controller.gains.zeta == (-0.6,) * 3

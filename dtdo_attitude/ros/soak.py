@@ -184,8 +184,10 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
                                  [Parameter('a1', value=[0.02] * 3),
                                   Parameter('zeta', value=[0.2] * 3)],
                                  [Parameter('sample_period', value=-1.0)]])
-        results = ctrl.set_parameters(params)
-        ok = all(r.successful for r in results)
+        # All or nothing, as a careful integrator sets a gain pair: rclpy's set_parameters
+        # calls the node once per parameter, so the first of a pair can be accepted while the
+        # second is refused (a1 = 0.02 flew with zeta unchanged after "refused a1+zeta").
+        ok = ctrl.set_parameters_atomically(params).successful
         names = '+'.join(p.name for p in params)
         event(f'parameter.{"valid" if good else "invalid"}.{"accepted" if ok else "refused"}.'
               f'{names}')
