@@ -206,5 +206,6 @@ def run_rigid_bench(runs=10_000, duration=2.0, repeats=3, airframe='crazyflie'):
     return {'airframe': airframe,
             'run_30s_wall_s': {'min': round(min(walls), 3), 'median': round(
                 float(np.median(walls)), 3), 'max': round(max(walls), 3), 'runs': repeats},
-            'batch': {'runs': runs, 'duration_s': duration, 'wall_s': batch['wall_s'],
-                      'integration_steps_per_s': round(batch['integration_steps_per_s'])}}
+            'batch': {'runs': runs, 'duration_s': duration, 'wall_s': round(batch['wall_s'], 2),
+                      'integration_steps_per_s': round(batch['integration_steps']
+                                                       / batch['wall_s'])}}
