@@ -135,7 +135,7 @@ def test_the_single_run_fast_path_equals_the_general_path_to_1e12(tau, parts):
             plant.disturbance = SinusoidalDisturbance(amplitudes=(0.2, 0.1))
         if 'rotor' in parts:
             plant.rotor_fault = RotorFault(loss=(0.3, 0, 0, 0), stuck=(False, False, True, False),
-                                           stuck_speed=900.0, onset=0.2)
+                                           stuck_speed=900.0, onset=0.2055)  # mid-command
         plants.append(plant)
     fast, general = plants
     general._hold = general._hold_general

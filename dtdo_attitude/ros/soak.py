@@ -50,6 +50,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import Imu
     from std_srvs.srv import SetBool, Trigger
 
@@ -88,6 +89,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     a1 = values['a1'][0]
     pub_imu = driver.create_publisher(Imu, 'imu', m.SENSOR_QOS)
     pub_ref = driver.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
+    param_client = AsyncParameterClient(driver, 'dtdo_controller')
     clients = {name: driver.create_client(kind, f'quad_plant_sim/{name}')
                for name, kind in (('inject_fault', Trigger), ('clear_fault', Trigger),
                                   ('reset', Trigger), ('enable_disturbance', SetBool))}
@@ -184,13 +186,19 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
                                  [Parameter('a1', value=[0.02] * 3),
                                   Parameter('zeta', value=[0.2] * 3)],
                                  [Parameter('sample_period', value=-1.0)]])
-        # All or nothing, as a careful integrator sets a gain pair: rclpy's set_parameters
-        # calls the node once per parameter, so the first of a pair can be accepted while the
-        # second is refused (a1 = 0.02 flew with zeta unchanged after "refused a1+zeta").
-        ok = ctrl.set_parameters_atomically(params).successful
-        names = '+'.join(p.name for p in params)
-        event(f'parameter.{"valid" if good else "invalid"}.{"accepted" if ok else "refused"}.'
-              f'{names}')
+        # Through the node's service, all or nothing, as a careful integrator sets a gain pair:
+        # rclpy's set_parameters calls the node once per parameter, so the first of a pair can
+        # be accepted while the second is refused (a1 = 0.02 flew with zeta unchanged after
+        # "refused a1+zeta").
+        label = f'parameter.{"valid" if good else "invalid"}.{"+".join(p.name for p in params)}'
+
+        def done(future):
+            ok = future.result() is not None and future.result().result.successful
+            key = f'{label}.{"accepted" if ok else "refused"}'
+            stats['events'][key] = stats['events'].get(key, 0) + 1
+
+        param_client.set_parameters_atomically(params, done)
+        event(label)
 
     def service():
         name = rng.choice(['inject_fault', 'clear_fault', 'reset', 'enable_disturbance'])

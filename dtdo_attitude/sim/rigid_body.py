@@ -457,25 +457,24 @@ class RigidBodyPlant(_PlantBase):
         tt = np.full(1, t) if type(self.fault) is not NoFault or self.rotor_fault or \
             type(self.disturbance) is not NoDisturbance else None
         eff = u if type(self.fault) is NoFault else self.fault.effective(u, tt) + _ZERO3
-        rf = self.rotor_fault
-        on = rf is not None and bool(rf.active(tt)[0, 0])
-        key = ('one', eff.tobytes(), on)  # never equal to the general path's keys
+        key = ('one', eff.tobytes())  # never equal to the general path's keys
         af = self.airframe
-        if key != self._mixed[0]:
+        if key != self._mixed[0]:  # a new moment to mix (as the general path: see there)
             tq = self._torque_per_unit
             e = eff[0].tolist()
             f, sat = self._allocate_one((e[0] * tq[0], e[1] * tq[1], e[2] * tq[2]),
                                         *self.attitude[0, :2].tolist())
             self.saturated += sat
-            cmd = [math.sqrt(v / af.k_f) for v in f]
-            gain = [af.k_f] * 4
-            if on:
-                loss = np.broadcast_to(rf.loss, (1, 4))[0].tolist()
-                stuck = np.broadcast_to(rf.stuck, (1, 4))[0].tolist()
-                gain = [g * (1.0 - x) for g, x in zip(gain, loss)]
-                cmd = [rf.stuck_speed if st else c for c, st in zip(cmd, stuck)]
-            self._mixed = (key, f, cmd, gain, self._constants(_ZERO3, _ZERO3))
-        _, _, cmd, gain, rhs = self._mixed
+            self._mixed = (key, f, [math.sqrt(v / af.k_f) for v in f],
+                           self._constants(_ZERO3, _ZERO3))
+        _, _, cmd, rhs = self._mixed
+        gain = [af.k_f] * 4
+        rf = self.rotor_fault
+        if rf is not None and bool(rf.active(tt)[0, 0]):
+            loss = np.broadcast_to(rf.loss, (1, 4))[0].tolist()
+            stuck = np.broadcast_to(rf.stuck, (1, 4))[0].tolist()
+            gain = [g * (1.0 - x) for g, x in zip(gain, loss)]
+            cmd = [rf.stuck_speed if st else c for c, st in zip(cmd, stuck)]
         d2 = None
         if type(self.disturbance) is not NoDisturbance:
             d1, d2 = (d + _ZERO_N3 for d in self.disturbance.both(tt))
