@@ -203,9 +203,7 @@ def cmd_bench(args):
         result = run_analysis_bench(args.minutes, args.source or fixture)
     elif args.what == 'bagwriter':
         from .bench.perf import run_bagwriter_bench
-        fixture = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
-                               'test', 'fixtures', 'demo_bag')
-        result = run_bagwriter_bench(args.source or fixture, args.count)
+        result = run_bagwriter_bench(args.source, args.count)
     elif args.what == 'rigid':
         from .bench.perf import run_rigid_bench
         result = run_rigid_bench(runs=args.runs)

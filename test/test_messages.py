@@ -4,7 +4,9 @@ import math
 
 from hypothesis import given, settings, strategies as st
 from rclpy.serialization import deserialize_message, serialize_message
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from sensor_msgs.msg import Imu
+from std_msgs.msg import Int64MultiArray
 
 from dtdo_attitude.ros import messages as m
 
@@ -58,7 +60,9 @@ def test_the_imu_writer_gives_the_bytes_serialize_message_gives(frame, stamp, qu
     want = Imu()
     want.header.stamp.sec, want.header.stamp.nanosec = divmod(stamp, 10 ** 9)
     m.imu_message(want.header.stamp, quat, rates, angle_std, rate_std, frame, msg=template)
-    assert data == serialize_message(template)
+    # Field by field (rclpy leaves the CDR padding bytes unset, so bytes may differ there).
+    assert len(data) == len(serialize_message(template))
+    assert deserialize_message(data, Imu) == template
     assert m.imu_from_cdr(data) == (stamp, quat, rates)
 
 
@@ -69,9 +73,24 @@ def test_the_tick_writers_give_the_bytes_serialize_message_gives(stamp, v, ints)
     zero = Imu().header.stamp
     when = Imu().header.stamp
     when.sec, when.nanosec = divmod(stamp, 10 ** 9)
-    torque = m.StampedWriter(m.wrench_stamped(zero, (0.0, 0.0, 0.0)), (3, 3))
-    assert torque.write(stamp, v) == serialize_message(m.wrench_stamped(when, v))
-    vec = m.StampedWriter(m.vector3_stamped(zero, (0.0, 0.0, 0.0)), (0, 3))
-    assert vec.write(stamp, v) == serialize_message(m.vector3_stamped(when, v))
+    # Field by field (rclpy leaves the CDR padding bytes unset, so bytes may differ there).
+    for writer, want, kind in [
+            (m.StampedWriter(m.wrench_stamped(zero, (0.0, 0.0, 0.0)), (3, 3)),
+             m.wrench_stamped(when, v), WrenchStamped),
+            (m.StampedWriter(m.vector3_stamped(zero, (0.0, 0.0, 0.0)), (0, 3)),
+             m.vector3_stamped(when, v), Vector3Stamped)]:
+        data = writer.write(stamp, v)
+        assert len(data) == len(serialize_message(want))
+        assert deserialize_message(data, kind) == want
     inputs = m.Int64Writer(m.loop_inputs(0, 0, 0, 0))
-    assert inputs.write(ints) == serialize_message(m.loop_inputs(*ints))
+    assert deserialize_message(inputs.write(ints), Int64MultiArray) == m.loop_inputs(*ints)
+
+
+def test_the_benchmarks_hand_built_imu_payload_is_what_rclpy_serializes():
+    from dtdo_attitude.bench.perf import imu_payload
+
+    msg = Imu()
+    msg.header.frame_id = 'base_link'
+    data = imu_payload()
+    assert len(data) == len(serialize_message(msg))  # (rclpy leaves its padding bytes unset)
+    assert deserialize_message(data, Imu) == msg

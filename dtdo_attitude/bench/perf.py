@@ -135,13 +135,30 @@ def _fixture_payload(source, topic='/imu'):
     raise ValueError(f'{source}: no {topic} message')
 
 
-def run_bagwriter_bench(source, count=100_000, flush_every=1000):
+def imu_payload(frame='base_link'):
+    """
+    Return the CDR bytes of a default sensor_msgs/Imu with ``frame`` (no rclpy needed).
+
+    Little-endian plain CDR: the 4-byte encapsulation header, the stamp, the frame string
+    (length, bytes, NUL), padding to 8, then the 37 doubles of the message: all 0 but the
+    orientation's w, 1 (geometry_msgs/Quaternion's default).
+    """
+    import struct
+
+    text = frame.encode() + b'\x00'
+    body = struct.pack('<iII', 0, 0, len(text)) + text
+    body += b'\x00' * (-len(body) % 8)
+    return b'\x00\x01\x00\x00' + body + struct.pack('<37d', 0.0, 0.0, 0.0, 1.0, *([0.0] * 33))
+
+
+def run_bagwriter_bench(source=None, count=100_000, flush_every=1000):
     """
     Time this package's bag writer against ``rosbags.rosbag2.Writer`` (MCAP) per message.
 
-    Both write ``count`` copies of the fixture bag's first Imu payload, uncompressed; ours
-    flushes (closes a chunk, refreshes metadata.yaml) every ``flush_every`` messages, as the
-    recorder does every second at 1 kHz.
+    Both write ``count`` copies of one Imu payload (the first of bag ``source``, or
+    :func:`imu_payload`), uncompressed; ours flushes (closes a chunk, refreshes
+    metadata.yaml) every ``flush_every`` messages, as the recorder does every second at
+    1 kHz.
     """
     import shutil
     import tempfile
@@ -151,7 +168,8 @@ def run_bagwriter_bench(source, count=100_000, flush_every=1000):
 
     from ..bags.mcap_io import BagWriter
 
-    type_name, data = _fixture_payload(source)
+    type_name, data = _fixture_payload(source) if source else ('sensor_msgs/msg/Imu',
+                                                               imu_payload())
     out = {'messages': count, 'payload_bytes': len(data)}
     for name in ('dtdo_attitude', 'rosbags'):
         folder = tempfile.mkdtemp(prefix='dtdo_bench_')

@@ -154,8 +154,9 @@ class StampedWriter:
     WrenchStamped's torque, ``(0, 4), (13, 3)`` for an Imu's orientation and
     angular velocity (the 3x3 covariance between). :meth:`write` packs the new
     values and returns bytes for ``Publisher.publish``: a few µs where publishing
-    a message object cost 40-60 µs, its conversion to C most of it. Tests check
-    the bytes against ``serialize_message`` of the same message.
+    a message object cost 40-60 µs, its conversion to C most of it. Tests
+    deserialize the bytes and compare them with the same message built as an
+    object (rclpy leaves the CDR padding bytes unset, so those may differ).
     """
 
     def __init__(self, template, *runs):
