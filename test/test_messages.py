@@ -57,12 +57,12 @@ def test_the_imu_writer_gives_the_bytes_serialize_message_gives(frame, stamp, qu
     writer = m.ImuWriter(template)
     writer.write(123, (1.0, 2.0, 3.0, 4.0), (5.0, 6.0, 7.0))  # a previous sample is overwritten
     data = writer.write(stamp, quat, rates)
-    want = Imu()
-    want.header.stamp.sec, want.header.stamp.nanosec = divmod(stamp, 10 ** 9)
-    m.imu_message(want.header.stamp, quat, rates, angle_std, rate_std, frame, msg=template)
+    when = Imu().header.stamp
+    when.sec, when.nanosec = divmod(stamp, 10 ** 9)
+    want = m.imu_message(when, quat, rates, angle_std, rate_std, frame)
     # Field by field (rclpy leaves the CDR padding bytes unset, so bytes may differ there).
-    assert len(data) == len(serialize_message(template))
-    assert deserialize_message(data, Imu) == template
+    assert len(data) == len(serialize_message(want))
+    assert deserialize_message(data, Imu) == want
     assert m.imu_from_cdr(data) == (stamp, quat, rates)
 
 

@@ -30,7 +30,7 @@ def stamp_nanoseconds(stamp):
 LOOP_INPUT_FIELDS = ('tick_ns', 'imu_stamp_ns', 'reference_stamp_ns', 'flying')
 
 
-def loop_inputs(tick_ns, imu_ns, reference_ns, flying, msg=None):
+def loop_inputs(tick_ns, imu_ns, reference_ns, flying):
     """
     Return the record of what one controller tick consumed (for exact bag replay).
 
@@ -38,17 +38,16 @@ def loop_inputs(tick_ns, imu_ns, reference_ns, flying, msg=None):
     the newest reference sample used, and a flag: 1 the law ran, 2 the last command was
     held for want of a new imu sample, 0 zero torque), nanoseconds.
     """
-    if msg is None:
-        msg = Int64MultiArray()
-        msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),
-                                              size=len(LOOP_INPUT_FIELDS), stride=1)]
+    msg = Int64MultiArray()
+    msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),
+                                          size=len(LOOP_INPUT_FIELDS), stride=1)]
     msg.data = [int(tick_ns), int(imu_ns), int(reference_ns), int(flying)]
     return msg
 
 
-def vector3_stamped(stamp, values, frame=FRAME, msg=None):
-    """Return a Vector3Stamped of three floats (filling ``msg`` if given, to save allocations)."""
-    msg = Vector3Stamped() if msg is None else msg
+def vector3_stamped(stamp, values, frame=FRAME):
+    """Return a Vector3Stamped of three floats."""
+    msg = Vector3Stamped()
     msg.header.stamp = stamp
     msg.header.frame_id = frame
     msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in values)
@@ -60,9 +59,9 @@ def vector3_values(msg):
     return (msg.vector.x, msg.vector.y, msg.vector.z)
 
 
-def wrench_stamped(stamp, torque, msg=None):
-    """Return the torque command (force zero, frame base_link); fills ``msg`` if given."""
-    msg = WrenchStamped() if msg is None else msg
+def wrench_stamped(stamp, torque):
+    """Return the torque command (force zero, frame base_link)."""
+    msg = WrenchStamped()
     msg.header.stamp = stamp
     msg.header.frame_id = FRAME
     msg.wrench.torque.x, msg.wrench.torque.y, msg.wrench.torque.z = (float(v) for v in torque)
@@ -75,24 +74,15 @@ def wrench_torque(msg):
     return (t.x, t.y, t.z)
 
 
-def imu_message(stamp, quaternion, body_rates, angle_std=0.0, rate_std=0.0, frame=FRAME,
-                msg=None):
+def imu_message(stamp, quaternion, body_rates, angle_std=0.0, rate_std=0.0, frame=FRAME):
     """
     Return an Imu: orientation ``quaternion`` (x, y, z, w; world ENU -> body FLU), body rates.
 
     Covariances come from the configured noise: ``angle_std``² and
     ``rate_std``² on the diagonals (all zeros, "unknown", without noise); the
-    accelerometer is not simulated (element 0 = -1, per sensor_msgs/Imu).
-    ``msg``, an Imu this function built before with the same noise and frame,
-    is refilled (stamp, orientation, rates) instead of building a new one: at
-    1 kHz the allocation is most of the cost.
+    accelerometer is not simulated (element 0 = -1, per sensor_msgs/Imu). At
+    1 kHz publish :class:`ImuWriter` bytes made from one such message instead.
     """
-    if msg is not None:
-        msg.header.stamp = stamp
-        o, w = msg.orientation, msg.angular_velocity
-        o.x, o.y, o.z, o.w = (float(v) for v in quaternion)
-        w.x, w.y, w.z = (float(v) for v in body_rates)
-        return msg
     msg = Imu()
     msg.header.stamp = stamp
     msg.header.frame_id = frame
@@ -117,6 +107,16 @@ def euler_imu_message(stamp, attitude, euler_rates, **kwargs):
 _CDR = {b'\x00\x01': '<', b'\x00\x00': '>'}  # plain CDR, little / big endian
 
 
+def _first_double(frame_length):
+    """
+    Return the offset of the first double after a header whose frame_id takes ``frame_length``.
+
+    The 4-byte encapsulation, the stamp (8), the string's length (4) and bytes, then
+    padding: doubles align to 8 within the payload (after the encapsulation).
+    """
+    return 4 + ((16 + frame_length - 4 + 7) & ~7)
+
+
 def imu_from_cdr(data):
     """
     Return ``(stamp_ns, (x, y, z, w), (p, q, r))`` read straight from a serialized Imu.
@@ -134,8 +134,7 @@ def imu_from_cdr(data):
     if order is None or len(data) < 16:
         return None
     sec, nanosec, length = struct.unpack_from(order + 'iII', data, 4)
-    pos = 16 + length
-    pos = 4 + ((pos - 4 + 7) & ~7)                  # doubles align to 8 in the payload
+    pos = _first_double(length)
     if len(data) < pos + 160:
         return None
     values = struct.unpack_from(order + '4d', data, pos)
@@ -164,8 +163,7 @@ class StampedWriter:
 
         self._buf = bytearray(serialize_message(template))
         order = _CDR[bytes(self._buf[0:2])]
-        length = struct.unpack_from(order + 'I', self._buf, 12)[0]
-        base = 4 + ((16 + length - 4 + 7) & ~7)   # as imu_from_cdr
+        base = _first_double(struct.unpack_from(order + 'I', self._buf, 12)[0])
         self._head = struct.Struct(order + 'iI')
         self._runs = [(base + 8 * index, struct.Struct(f'{order}{count}d'))
                       for index, count in runs]

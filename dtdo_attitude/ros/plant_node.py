@@ -95,16 +95,15 @@ class PlantNode(Node):
     def _now(self):
         return self._steady.now().nanoseconds * 1e-9
 
-    def _stamp(self):
-        if self.lockstep is None:
-            return self.get_clock().now().to_msg()
-        msg = ClockMsg().clock
-        msg.sec, msg.nanosec = divmod(self.lockstep.sim_ns, 10 ** 9)
-        return msg
-
     def _stamp_ns(self):
         return self.get_clock().now().nanoseconds if self.lockstep is None \
             else self.lockstep.sim_ns
+
+    def _stamp(self, stamp_ns=None):
+        msg = ClockMsg().clock
+        msg.sec, msg.nanosec = divmod(self._stamp_ns() if stamp_ns is None else stamp_ns,
+                                      10 ** 9)
+        return msg
 
     def _publish(self, truth=True):
         stamp_ns = self._stamp_ns()
@@ -126,8 +125,7 @@ class PlantNode(Node):
         self.pub_imu.publish(self._imu.write(stamp_ns, q, [body[j] + dr[0, j] for j in range(3)]))
         if truth:
             st = plant.state
-            stamp = ClockMsg().clock
-            stamp.sec, stamp.nanosec = divmod(stamp_ns, 10 ** 9)
+            stamp = self._stamp(stamp_ns)
             self.pub_att.publish(m.vector3_stamped(stamp, st.attitude, self.frame))
             self.pub_dist.publish(m.vector3_stamped(
                 stamp, self.plant.last_disturbance[0].tolist(), self.frame))
