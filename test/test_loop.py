@@ -2,7 +2,9 @@
 
 import math
 
+import numpy as np
 import pytest
+from hypothesis import given, settings, strategies as st
 
 from dtdo_attitude.core.euler import body_to_euler_rates, quaternion_from_euler
 from dtdo_attitude.params.table import CONTROLLER_PARAMETERS
@@ -105,6 +107,29 @@ def test_tick_monitor_counts_missed_ticks():
         mon.tick(t)
     assert mon.missed == 2 and mon.ticks == 5
     assert mon.percentiles()[2] == pytest.approx(0.03)
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(0.0, 0.2), min_size=1, max_size=400), st.sampled_from([50, 90, 99]))
+def test_tick_monitor_percentiles_are_the_sample_percentile_to_one_bin(periods, q):
+    # All-flight percentiles from 10 µs bins: never below numpy's percentile of the same
+    # periods (inverted CDF, no interpolation), at most one bin above it; the max exact.
+    mon = TickMonitor(0.01)
+    t = 0.0
+    mon.tick(t)
+    for dt in periods:
+        t += dt
+        mon.tick(t)
+    # the recorded periods are differences of the running sum, as the node's clock gives them
+    recorded = np.diff(np.concatenate(([0.0], np.cumsum(periods))))
+    exact = float(np.percentile(recorded, q, method='inverted_cdf'))
+    got = mon.percentile(q)
+    if exact < 0.1 - TickMonitor.BIN:  # below the overflow bin (ten periods)
+        assert exact - 1e-12 <= got <= exact + TickMonitor.BIN + 1e-12
+    elif exact >= 0.1:  # in the overflow bin: the longest period stands for it
+        assert got == pytest.approx(float(recorded.max()), abs=1e-12)
+    assert mon.percentiles()[2] == pytest.approx(float(recorded.max()), abs=1e-12)
+    assert mon.count == len(periods)
 
 
 def test_check_change_rejects_unstable_with_the_radius_and_accepts_stable():

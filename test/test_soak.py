@@ -3,8 +3,8 @@ A randomized fault-injection soak of the live loop (40 s): no violation, no dead
 
 The driver (dtdo_attitude.ros.soak) throws corrupt Imu and reference messages,
 stamps on other clocks, Imu gaps up to 1 s, valid and invalid parameter changes
-and the plant's services at the running controller; ``dtdo bench soak --minutes N``
-runs the same for longer.
+and the plant's services at the running controller, which runs in its own process;
+``dtdo bench soak --minutes N`` runs the same for longer.
 """
 
 from dtdo_attitude.ros.soak import run_soak
@@ -17,3 +17,8 @@ def test_a_randomized_soak_keeps_the_invariant():
     assert r['error_violations'] == 0, (r['max_valid_error'], r['events'])
     assert r['error_checks'] > 300 and r['torques'] > 3000
     assert sum(r['events'].values()) >= 15   # it really threw things at the loop
+    # The controller ran as its own process, as ros2 run starts it, and left cleanly on
+    # SIGINT; its figures came from its /diagnostics, every tick of the run counted.
+    assert r['controller_exit_code'] == 0
+    assert r['ticks'] >= 3000 and r['tick_p50_ms'] <= r['tick_p99_ms'] <= r['tick_max_ms']
+    assert r['machine_floor']['periods'] > 3000

@@ -227,3 +227,28 @@ def run_rigid_bench(runs=10_000, duration=2.0, repeats=3, airframe='crazyflie'):
             'batch': {'runs': runs, 'duration_s': duration, 'wall_s': round(batch['wall_s'], 2),
                       'integration_steps_per_s': round(batch['integration_steps']
                                                        / batch['wall_s'])}}
+
+
+def sleep_loop_jitter(seconds=10.0, period=0.01):
+    """
+    Return the period figures of a bare ``time.sleep`` loop: this machine's timing floor.
+
+    The loop sleeps to absolute deadlines ``period`` apart and does nothing else, no
+    ROS and no work, so its late wake-ups are the kernel's and the hypervisor's. A
+    controller tick on the same machine cannot be steadier than this; the soak and
+    ``dtdo bench ros`` report it beside the tick's figures.
+    """
+    n = max(2, int(seconds / period))
+    stamps = np.empty(n)
+    deadline = time.monotonic() + period
+    for i in range(n):
+        wait = deadline - time.monotonic()
+        if wait > 0.0:
+            time.sleep(wait)
+        stamps[i] = time.monotonic()
+        deadline += period
+    d = np.diff(stamps)
+    return {'period_ms': 1e3 * period, 'p50_ms': round(1e3 * float(np.percentile(d, 50)), 3),
+            'p99_ms': round(1e3 * float(np.percentile(d, 99)), 3),
+            'max_ms': round(1e3 * float(d.max()), 3),
+            'late_over_1_5_periods': int(np.sum(d > 1.5 * period)), 'periods': int(d.size)}

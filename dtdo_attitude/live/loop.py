@@ -209,11 +209,22 @@ class ReferenceBuffer:
 
 
 class TickMonitor:
-    """Timer period statistics and missed ticks (a tick later than 1.5 periods)."""
+    """
+    Timer period statistics over the whole flight, and missed ticks (later than 1.5 periods).
 
-    def __init__(self, period, keep=6000):
+    Periods are counted in 10 µs bins up to ten periods, with the longest one kept
+    exactly (PX4's perf counters keep all-time figures the same way): a soak of an
+    hour reports the percentiles of every tick at fixed memory, and a percentile
+    costs one cumulative sum, not a sort of the last minute's samples. A
+    percentile is the upper edge of its bin, so it is never reported low.
+    """
+
+    BIN = 1e-5  # s
+
+    def __init__(self, period):
         self.period = float(period)
-        self.periods = deque(maxlen=keep)
+        self._bins = np.zeros(int(round(10.0 * self.period / self.BIN)) + 1, dtype=np.int64)
+        self.longest = None
         self.missed = 0
         self.ticks = 0
         self._last = None
@@ -223,17 +234,33 @@ class TickMonitor:
         self.ticks += 1
         if self._last is not None:
             dt = now - self._last
-            self.periods.append(dt)
+            self._bins[min(max(int(dt / self.BIN), 0), len(self._bins) - 1)] += 1
+            if self.longest is None or dt > self.longest:
+                self.longest = dt
             if dt > 1.5 * self.period:
                 self.missed += int(round(dt / self.period)) - 1
         self._last = now
 
+    @property
+    def count(self):
+        """Return how many periods have been recorded."""
+        return self.ticks - 1 if self.ticks else 0
+
+    def percentile(self, q):
+        """Return a percentile ``q`` (0-100) of the recorded periods (s), or None."""
+        if self.longest is None:
+            return None
+        cum = np.cumsum(self._bins)
+        i = int(np.searchsorted(cum, q / 100.0 * cum[-1]))
+        if i >= len(self._bins) - 1:  # the overflow bin: beyond ten periods
+            return self.longest
+        return min((i + 1) * self.BIN, self.longest)
+
     def percentiles(self):
         """Return (p50, p99, max) of the recorded periods (s), or Nones."""
-        if not self.periods:
+        if self.longest is None:
             return None, None, None
-        p = np.asarray(self.periods)
-        return float(np.percentile(p, 50)), float(np.percentile(p, 99)), float(p.max())
+        return self.percentile(50), self.percentile(99), self.longest
 
 
 @dataclass

@@ -9,6 +9,7 @@ Imu-stamp-to-publish latency, CPU per tick) after ``seconds``.
 and drops. These print measurements; nothing asserts them.
 """
 
+import json
 import os
 import random
 import signal
@@ -17,6 +18,9 @@ import sys
 import tempfile
 import time
 
+_FLOOR = ('import json, sys\n'
+          'from dtdo_attitude.bench.perf import sleep_loop_jitter\n'
+          'print(json.dumps(sleep_loop_jitter(float(sys.argv[1]))))\n')
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
@@ -106,20 +110,45 @@ def run_ros_bench(seconds=60.0):
     domain = random.randint(150, 220)
     plant = _plant_and_reference(domain)
     ctrl = _spawn('dtdo_attitude.ros.controller_node', domain)
+    floor = None
     try:
         time.sleep(2.0)  # start-up and discovery, not measured
         cpu0 = _cpu_seconds(ctrl.pid)
+        floor = _floor_process(seconds, domain)
         status = _last_status(seconds, domain, 'dtdo_controller')
         cpu = _cpu_seconds(ctrl.pid) - cpu0
     finally:
         _stop(ctrl, plant)
+        floor = _floor_result(floor)
     keys = ('ticks', 'missed_ticks', 'period_p50_ms', 'period_p99_ms', 'period_max_ms',
             'latency_p50_ms', 'latency_p99_ms', 'cpu_per_tick_p50_us', 'cpu_per_tick_p99_us',
             'imu_dropped', 'stale_events')
     out = {k: status.get(k) for k in keys}
     out['controller_process_cpu_share'] = round(cpu / seconds, 4)
     out['seconds'] = seconds
+    out['machine_floor'] = floor  # a bare sleep loop's periods over the same seconds
     return out
+
+
+def _floor_process(seconds, domain):
+    """Start the machine's timing floor (a bare 100 Hz sleep loop) in its own process."""
+    return subprocess.Popen([sys.executable, '-c', _FLOOR, str(seconds)], env=_env(domain),
+                            stdout=subprocess.PIPE, text=True)
+
+
+def _floor_result(proc):
+    return None if proc is None else _floor(proc)
+
+
+def _floor(proc):
+    """Return the sleep loop's figures (it ends on its own); None if it failed."""
+    try:
+        out, _ = proc.communicate(timeout=15.0)
+        return json.loads(out)
+    except (subprocess.TimeoutExpired, ValueError):
+        proc.kill()
+        proc.communicate()
+        return None
 
 
 def run_recorder_bench(seconds=60.0):

@@ -6,7 +6,10 @@ controller: corrupt Imu messages (NaN, a bad quaternion, implausible rates, a
 stamp an hour off), references that are NaN, far off or stamped on another
 clock, Imu gaps (the plant stops publishing for 30 ms to 1 s), valid and
 invalid parameter changes, and the plant's fault, disturbance and reset
-services. The vehicle is an airframe file's rigid body (``px4_sih`` by default:
+services. The controller runs in its own process, started as ``ros2 run
+dtdo_attitude controller --ros-args --params-file config/airframes/NAME.yaml``
+would start it; the plant, the reference and the driver share the soak's
+process. The vehicle is an airframe file's rigid body (``px4_sih`` by default:
 1 kg, 50 ms motors, a mixer with rotor limits) under an additive moment fault of
 6.7 % (roll, pitch) and 3.3 % (yaw) of each axis's authority. The paper's Euler
 model is no vehicle to soak: it has no meaning beyond pitch ±90°, and a blind
@@ -18,14 +21,22 @@ then differ from any rigid body's). Every tick it checks the invariant:
 - the attitude error (the angle from the reference attitude to the vehicle's) stays
   below ``error_bound`` whenever the inputs have been valid for ``settle`` seconds (no
   bad input, gap, reset or parameter change);
-- no node dies (a callback that raises stops the run).
+- no node dies: the controller's process stays up and exits 0 with no FATAL line on
+  SIGINT at the end, and no callback of the in-process nodes raises.
 
+The controller's own figures (tick periods over the whole run, drops by cause,
+recovery counts) come from its last ``/diagnostics``. Beside them stands this
+machine's timing floor: the periods of a bare 100 Hz ``time.sleep`` loop in a
+third process over the same minutes (:func:`~dtdo_attitude.bench.perf.sleep_loop_jitter`).
 It prints or returns its figures; ``test_soak.py`` runs a short one in CI and
 ``dtdo bench soak --minutes N`` a long one.
 """
 
 import os
 import random
+import subprocess
+import sys
+import tempfile
 import time
 from collections import deque
 
@@ -42,50 +53,93 @@ def _overrides(values, names, extra=()):
             for k, v in values.items() if k in names] + list(extra)
 
 
+def _airframe_file(airframe):
+    from ..params.scenario import config_dir
+
+    if os.path.isfile(airframe):
+        return os.path.abspath(airframe)
+    return os.path.join(config_dir(), 'airframes', f'{airframe}.yaml')
+
+
+def _controller_status(values):
+    """Return the soak's figures from the controller's ``/diagnostics`` key-values."""
+    def num(key):
+        v = values.get(key)
+        return None if v in (None, 'n/a') else float(v)
+
+    def causes(prefix):
+        return {k[len(prefix):]: int(v) for k, v in values.items()
+                if k.startswith(prefix) and int(v)}
+
+    return {'ticks': num('ticks'), 'tick_p50_ms': num('period_p50_ms'),
+            'tick_p99_ms': num('period_p99_ms'), 'tick_max_ms': num('period_max_ms'),
+            'missed_ticks': num('missed_ticks'),
+            'imu_dropped': causes('imu_dropped.'),
+            'reference_dropped': causes('reference_dropped.'),
+            'imu_frozen_events': num('imu_frozen_events'), 'stale_events': num('stale_events'),
+            'recovery_engagements': num('recovery_engagements'),
+            'recovery_ticks': num('recovery_ticks'),
+            'cpu_per_tick_p50_us': num('cpu_per_tick_p50_us')}
+
+
 def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
-             airframe='px4_sih'):
-    """Soak for ``seconds`` on ``airframe``; return a dict of counts, violations, percentiles."""
+             airframe='px4_sih', startup_timeout=40.0):
+    """
+    Soak for ``seconds`` on ``airframe``; return a dict of counts, violations, percentiles.
+
+    ``startup_timeout`` (s) bounds the controller process's start-up (imports,
+    discovery, its first torque); the soak's clock starts at that first torque.
+    """
     import rclpy
+    from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import Vector3Stamped, WrenchStamped
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import Imu
+    from std_msgs.msg import Int64MultiArray
     from std_srvs.srv import SetBool, Trigger
 
     from . import messages as m
+    from .ros_bench import _env, _floor, _floor_process
     from ..core.euler import quaternion_from_euler
     from ..params.nodes import NODES
-    from ..params.scenario import load_airframe, resolve
-    from .controller_node import ControllerNode
+    from ..params.scenario import build_core, load_airframe, resolve
     from .plant_node import PlantNode
     from .reference_node import ReferenceNode
 
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rng = random.Random(seed)
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain if domain is not None else 60 + seed % 40)
-    executor = EventsExecutor(context=ctx)
-    given = load_airframe(airframe)  # only the file's keys go to the nodes
+    domain = domain if domain is not None else 60 + seed % 40
+    path = _airframe_file(airframe)
+    given = load_airframe(path)  # only the file's keys go to the nodes
     values = resolve(given)
     limit = values['command_limit']
+    model, _ = build_core(values)
+    torque_limit = np.array(model.torque(limit)) * (1 + 1e-9)
+    log = tempfile.TemporaryFile('w+')  # a pipe could fill and block the controller
+    ctrl_proc = subprocess.Popen(
+        [sys.executable, '-m', 'dtdo_attitude.ros.controller_node', '--ros-args',
+         '--params-file', path], env=_env(domain), stdout=log, stderr=subprocess.STDOUT,
+        text=True)
+    floor_proc = None
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    executor = EventsExecutor(context=ctx)
     plant_names = {p.name for p in NODES['quad_plant_sim'][1]}
-    ctrl_names = {p.name for p in NODES['controller'][1]}
     plant = PlantNode(context=ctx, parameter_overrides=_overrides(given, plant_names, [
         Parameter('fault.type', value='additive'),
         Parameter('fault.magnitude', value=[f * c for f, c in zip(FAULT, limit)]),
         Parameter('fault.time_constant', value=0.3)]))
-    ctrl = ControllerNode(context=ctx, parameter_overrides=_overrides(given, ctrl_names))
     ref = ReferenceNode(context=ctx, parameter_overrides=[
         Parameter('reference.type', value='hold'),
         Parameter('reference.amplitude', value=list(HOLD))])
     driver = rclpy.create_node('soak_driver', context=ctx)
-    nodes = [plant, ctrl, ref, driver]
+    nodes = [plant, ref, driver]
     for n in nodes:
         executor.add_node(n)
     q_ref = np.array(quaternion_from_euler(*HOLD))
-    torque_limit = np.array(ctrl.controller.model.torque(limit)) * (1 + 1e-9)
     a1 = values['a1'][0]
     pub_imu = driver.create_publisher(Imu, 'imu', m.SENSOR_QOS)
     pub_ref = driver.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
@@ -96,27 +150,33 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     stats = {'torques': 0, 'torque_violations': 0, 'error_checks': 0, 'error_violations': 0,
              'max_valid_error': 0.0, 'max_torque_ratio': 0.0, 'events': {}}
     last_event = [time.monotonic()]
+    status, mode = {}, [0]  # the controller's last diagnostics; its last tick's flag
 
-    trace = deque(maxlen=400)  # (t, error, recovering) of the last 4 s, for the first violation
+    trace = deque(maxlen=400)  # (t, error, recovering, body rates) of the last 4 s
+    start = None
+
+    def error_now():
+        # The physical error: the angle of the rotation from the reference attitude to the
+        # vehicle's (an Euler difference would count the second ZYX solution of the same
+        # attitude, or a whole turn, as an error).
+        q = plant.plant.quaternion[0]
+        return 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(q, q_ref))))))
 
     def on_torque(msg):
+        if start is None:
+            first.append(1)  # start-up: the soak's clock starts at the first torque
+            return
         tq = np.abs(m.wrench_torque(msg))
         stats['torques'] += 1
         if stats['torques'] % 10 == 0:
-            q = plant.plant.quaternion[0]
-            trace.append((round(time.monotonic() - start, 2), round(2.0 * float(np.arccos(
-                min(1.0, abs(float(np.dot(q, q_ref)))))), 4), ctrl.recovery.engaged,
-                [round(v, 3) for v in plant.plant.body_rates[0].tolist()]))
+            trace.append((round(time.monotonic() - start, 2), round(error_now(), 4),
+                          mode[0] == 3, [round(v, 3) for v in plant.plant.body_rates[0].tolist()]))
         stats['max_torque_ratio'] = max(stats['max_torque_ratio'],
                                         float(np.max(tq / torque_limit)))
         if np.any(tq > torque_limit):
             stats['torque_violations'] += 1
-        if time.monotonic() - last_event[0] > settle and ctrl.active:
-            # The physical error: the angle of the rotation from the reference attitude to the
-            # vehicle's (an Euler difference would count the second ZYX solution of the same
-            # attitude, or a whole turn, as an error).
-            q = plant.plant.quaternion[0]
-            err = 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(q, q_ref))))))
+        if time.monotonic() - last_event[0] > settle:
+            err = error_now()
             stats['error_checks'] += 1
             stats['max_valid_error'] = max(stats['max_valid_error'], err)
             if err > error_bound:
@@ -125,10 +185,22 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
                     stats['first_violation'] = {
                         't': round(time.monotonic() - start, 3), 'error': err,
                         'plant_attitude': list(plant.plant.state.attitude),
-                        'controller_attitude': list(ctrl.state.attitude) if ctrl.state else None,
+                        'controller_flag': mode[0],
                         'recent_events': list(recent), 'trace': list(trace)}
 
+    def on_diagnostics(msg):
+        for st in msg.status:
+            if st.name.endswith('dtdo_controller: control loop'):
+                status.clear()
+                status.update({kv.key: kv.value for kv in st.values})
+
+    def on_inputs(msg):
+        mode[0] = int(msg.data[3])
+
+    first = []
     driver.create_subscription(WrenchStamped, 'torque_command', on_torque, 100)
+    driver.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
+    driver.create_subscription(Int64MultiArray, 'dtdo_controller/loop_inputs', on_inputs, 10)
     publish = plant._publish
     gap = {'until': 0.0}
 
@@ -215,40 +287,67 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
         event(f'imu_gap.{length:g}s')
 
     actions = [bad_imu, bad_reference, parameter, service, imu_gap]
-    start = time.monotonic()
-    end = start + seconds
-    next_action = time.monotonic() + 2.0
     dead = None
     try:
+        deadline = time.monotonic() + startup_timeout
+        while not first and time.monotonic() < deadline and ctrl_proc.poll() is None:
+            executor.spin_once(timeout_sec=0.05)
+        if not first:
+            raise RuntimeError(f'the controller process sent no torque in {startup_timeout:g} s '
+                               f'(exit code {ctrl_proc.poll()})')
+        floor_proc = _floor_process(seconds, domain)
+        start = time.monotonic()
+        last_event[0] = start
+        end = start + seconds
+        next_action = start + 2.0
         while time.monotonic() < end:
             executor.spin_once(timeout_sec=0.005)
+            if ctrl_proc.poll() is not None:
+                raise RuntimeError(f'the controller process exited with {ctrl_proc.returncode}')
             if time.monotonic() >= next_action:
                 rng.choice(actions)()
                 next_action = time.monotonic() + rng.uniform(0.1, 2.5)
                 if time.monotonic() < gap['until']:
                     last_event[0] = max(last_event[0], gap['until'])
-    except Exception as exc:  # noqa: B902 - a callback raised: that node would be dead
+        final = time.monotonic() + 1.2  # one more /diagnostics, covering the last second
+        status.clear()
+        while time.monotonic() < final or not status:
+            executor.spin_once(timeout_sec=0.05)
+            if time.monotonic() > final + 3.0:
+                break
+    except Exception as exc:  # noqa: B902 - a callback raised, or the controller died
         dead = f'{type(exc).__name__}: {exc}'
     finally:
-        monitor = ctrl.monitor
-        p50, p99, pmax = monitor.percentiles()
-        stats.update({'seconds': seconds, 'seed': seed, 'dead_nodes': 0 if dead is None else 1,
-                      'dead': dead, 'tick_p50_ms': None if p50 is None else 1e3 * p50,
-                      'tick_p99_ms': None if p99 is None else 1e3 * p99,
-                      'tick_max_ms': None if pmax is None else 1e3 * pmax,
-                      'missed_ticks': monitor.missed,
-                      'imu_dropped': dict(ctrl.gate.dropped),
-                      'reference_dropped': dict(ctrl.refs.dropped),
-                      'imu_frozen_events': ctrl.supervisor.frozen_events,
-                      'stale_events': ctrl.supervisor.faults,
-                      'plant_command_timeouts': plant.command_timeouts,
-                      'airframe': airframe,
-                      'recovery_engagements': ctrl.recovery.engagements,
-                      'recovery_ticks': ctrl.recovery.ticks})
+        exit_code = _interrupt(ctrl_proc)
+        log.seek(0)
+        output = log.read()
+        log.close()
+        floor = None if floor_proc is None else _floor(floor_proc)
         for n in nodes:
             executor.remove_node(n)
             n.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=ctx)
+    if dead is None and (exit_code != 0 or 'FATAL' in output or 'Traceback' in output):
+        dead = f'the controller exited with {exit_code} on SIGINT:\n{output[-2000:]}'
+    stats.update({'seconds': seconds, 'seed': seed, 'airframe': airframe,
+                  'dead_nodes': 0 if dead is None else 1, 'dead': dead,
+                  'controller_exit_code': exit_code,
+                  'plant_command_timeouts': plant.command_timeouts,
+                  **_controller_status(status), 'machine_floor': floor})
     stats['violations'] = stats['torque_violations'] + stats['error_violations']
     return stats
+
+
+def _interrupt(proc, timeout=20.0):
+    """SIGINT ``proc`` as Ctrl-C would; return its exit code (killed after ``timeout``)."""
+    import signal
+
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+        return None

@@ -1,5 +1,6 @@
 """One ``main()`` for every node: init, spin with the EventsExecutor, clean shutdown."""
 
+import gc
 import signal
 
 import rclpy
@@ -22,6 +23,11 @@ def run(node_factory, args=None, on_exit=None):
     every 0.1 s to see the flag. ``on_exit(node)`` runs before the node is
     destroyed (the controller publishes zero torque there, the recorder closes
     its bag); the exit code is 0.
+
+    Once the node is built, ``gc.freeze()`` moves everything the imports and the
+    set-up made into the collector's permanent generation: a full collection then
+    walks only what the loop allocates, not rclpy's and numpy's objects (a 33 ms
+    pause in a 40 s soak before).
     """
     stop = []
 
@@ -33,6 +39,7 @@ def run(node_factory, args=None, on_exit=None):
     node = None
     try:
         node = node_factory()
+        gc.freeze()
         executor = EventsExecutor()
         executor.add_node(node)
         while not stop and rclpy.ok():
