@@ -43,5 +43,6 @@
     truth_rate: 100.0
     command_timeout: 0.05
     frame_id: ''
+    world_frame_id: world
     publish_clock: false
     lockstep_timeout: 0.5

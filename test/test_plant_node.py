@@ -129,3 +129,47 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     # 2e-5 offline; through DDS a late Imu (a loaded machine) costs one step of model
     # mismatch now and then. Without the observer the paper's loop stays above 2.6e-3.
     assert np.max(np.sqrt(np.mean(post ** 2, axis=0))) < 1e-3
+
+
+def test_the_true_attitude_is_broadcast_on_tf_from_world_to_the_namespaced_body_frame(ros):
+    # Foxglove's 3D panel and RViz draw the vehicle from /tf: world -> uav7/base_link, with the
+    # rotation of the Imu's (noise-free) orientation at the same stamp, at the truth rate.
+    from tf2_msgs.msg import TFMessage
+    from geometry_msgs.msg import WrenchStamped
+
+    from dtdo_attitude.params.nodes import NODES
+    from dtdo_attitude.params.scenario import load_airframe
+    from dtdo_attitude.ros.soak import _overrides
+
+    names = {p.name for p in NODES['quad_plant_sim'][1]}
+    ros.add(PlantNode(context=ros.context, namespace='uav7', parameter_overrides=_overrides(
+        load_airframe('crazyflie'), names, [Parameter('disturbance.enabled', value=False)])))
+    probe = ros.node('probe')
+    tfs, imus = [], {}
+    probe.create_subscription(TFMessage, '/tf', tfs.append, m.TF_QOS)
+    probe.create_subscription(Imu, 'uav7/imu', lambda msg: imus.setdefault(
+        m.stamp_nanoseconds(msg.header.stamp), msg), m.SENSOR_QOS)
+    pub = probe.create_publisher(WrenchStamped, 'uav7/torque_command', m.RELIABLE_QOS)
+
+    sent = [0.0]
+
+    def push():  # a small roll and yaw moment at 100 Hz, so that the attitude moves
+        if time.monotonic() - sent[0] >= 0.01:
+            sent[0] = time.monotonic()
+            pub.publish(m.wrench_stamped(probe.get_clock().now().to_msg(), (2e-6, 0.0, 1e-6)))
+        return len(tfs) >= 50
+    assert ros.spin(10.0, push)
+    matched = 0
+    for msg in tfs:
+        (t,) = msg.transforms
+        assert (t.header.frame_id, t.child_frame_id) == ('world', 'uav7/base_link')
+        q = t.transform.rotation
+        imu = imus.get(m.stamp_nanoseconds(t.header.stamp))
+        if imu is not None:  # best-effort Imu: most stamps, not all
+            o = imu.orientation
+            assert np.allclose([q.x, q.y, q.z, q.w], [o.x, o.y, o.z, o.w], atol=1e-12)
+            assert imu.header.frame_id == 'uav7/base_link'
+            matched += 1
+    assert matched >= 20
+    last = tfs[-1].transforms[0].transform.rotation
+    assert abs(last.w) < 1.0 - 1e-9  # it really rotated

@@ -77,6 +77,8 @@ PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
               'input is zero (s): the dead-man against a controller that died', 1e-3, 10.0),
     ParamSpec('frame_id', 'str', '', 'frame of the imu and truth topics; empty = '
               '<namespace>/base_link (REP-103 FLU body frame)'),
+    ParamSpec('world_frame_id', 'str', 'world', 'parent frame of the true attitude broadcast '
+              'on /tf (world ENU -> frame_id; attitude only, no translation)'),
     ParamSpec('publish_clock', 'bool', False, 'be the time source: publish /clock and step in '
               'lockstep with the controller (run it and the reference with use_sim_time)'),
     ParamSpec('lockstep_timeout', 'float', 0.5, 'publish_clock: wait this long (steady s) for '
@@ -92,7 +94,7 @@ REFERENCE_PARAMETERS = tuple(ALL_PARAMETERS[f'reference.{n}'] for n in
 CONTRACT_TOPICS = ('imu', 'attitude_reference', 'torque_command',
                    'dtdo_controller/disturbance_estimate', 'dtdo_controller/tracking_error',
                    'dtdo_controller/loop_inputs', 'quad_plant_sim/true_disturbance',
-                   'quad_plant_sim/attitude', '/diagnostics', '/parameter_events')
+                   'quad_plant_sim/attitude', '/diagnostics', '/parameter_events', '/tf')
 RECORDER_PARAMETERS = (
     ParamSpec('topics', 'str', ','.join(CONTRACT_TOPICS),
               'comma-separated topics to record (relative names resolve in the namespace); a '

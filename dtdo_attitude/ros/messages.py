@@ -74,6 +74,27 @@ def wrench_torque(msg):
     return (t.x, t.y, t.z)
 
 
+TF_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                    history=HistoryPolicy.KEEP_LAST)  # tf2_ros's TransformBroadcaster's
+
+
+def tf_message(stamp, parent, child, quaternion):
+    """
+    Return a tf2_msgs/TFMessage with one transform: ``parent`` -> ``child``, rotation only.
+
+    ``quaternion`` is (x, y, z, w), the rotation from ``parent`` to ``child``
+    (the Imu's orientation convention); the translation is zero.
+    """
+    from geometry_msgs.msg import TransformStamped
+    from tf2_msgs.msg import TFMessage
+
+    t = TransformStamped()
+    t.header.stamp, t.header.frame_id, t.child_frame_id = stamp, parent, child
+    r = t.transform.rotation
+    r.x, r.y, r.z, r.w = (float(v) for v in quaternion)
+    return TFMessage(transforms=[t])
+
+
 def imu_message(stamp, quaternion, body_rates, angle_std=0.0, rate_std=0.0, frame=FRAME):
     """
     Return an Imu: orientation ``quaternion`` (x, y, z, w; world ENU -> body FLU), body rates.

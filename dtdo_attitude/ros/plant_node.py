@@ -18,7 +18,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
 from . import messages as m
-from .spinning import loop_clock, run
+from .spinning import clock_readers, loop_clock, run
 from .params import changes_of, declare, read
 from ..core.euler import euler_rates_to_body, quaternion_from_euler
 from ..core.exceptions import DtdoError, ScenarioError
@@ -38,9 +38,11 @@ class PlantNode(Node):
     def __init__(self, **kwargs):
         super().__init__('quad_plant_sim', **kwargs)
         self.values = declare(self, PLANT_PARAMETERS, PLANT_NODE_DEFAULTS,
-                              read_only=('mode', 'plant', 'frame_id', 'publish_clock'))
+                              read_only=('mode', 'plant', 'frame_id', 'world_frame_id',
+                                         'publish_clock'))
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
+        self._now, self._ros_ns = clock_readers(self)  # the same two clocks, read fast
         self.scenario = self._scenario(self.values)
         self.paper = self.values['mode'] == 'paper'
         self.plant = EulerPlant(self.scenario.model) if self.paper else \
@@ -58,6 +60,7 @@ class PlantNode(Node):
         self.pub_dist = self.create_publisher(Vector3Stamped, 'quad_plant_sim/true_disturbance',
                                               m.RELIABLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
+        self.pub_tf = self._tf_publisher()
         self.create_subscription(WrenchStamped, 'torque_command', self._on_command,
                                  m.RELIABLE_QOS)
         self.create_service(Trigger, 'quad_plant_sim/inject_fault', self._inject)
@@ -88,15 +91,22 @@ class PlantNode(Node):
             raise ScenarioError("plant: euler is stepped per command: use mode: paper")
         return from_values({**known, 'duration': 0.0})
 
+    def _tf_publisher(self):
+        """Return the /tf publisher (world -> frame_id), or None without tf2_msgs."""
+        try:
+            from tf2_msgs.msg import TFMessage
+        except ImportError:  # a venv of the PyPI wheels before tools/build_tf2_msgs.py ran
+            self.get_logger().warn('tf2_msgs does not import: no /tf broadcast (build it into '
+                                   'the venv with tools/build_tf2_msgs.py)')
+            return None
+        return self.create_publisher(TFMessage, '/tf', m.TF_QOS)
+
     def _disturbance(self):
         return build.disturbance(self.scenario.disturbance, self.plant.beta,
                                  self.scenario.fault.onset_time)
 
-    def _now(self):
-        return self._steady.now().nanoseconds * 1e-9
-
     def _stamp_ns(self):
-        return self.get_clock().now().nanoseconds if self.lockstep is None \
+        return self._ros_ns() if self.lockstep is None \
             else self.lockstep.sim_ns
 
     def _stamp(self, stamp_ns=None):
@@ -129,6 +139,11 @@ class PlantNode(Node):
             self.pub_att.publish(m.vector3_stamped(stamp, st.attitude, self.frame))
             self.pub_dist.publish(m.vector3_stamped(
                 stamp, self.plant.last_disturbance[0].tolist(), self.frame))
+            if self.pub_tf is not None:  # the true attitude, for Foxglove's 3D panel and RViz
+                true_q = plant.quaternion[0].tolist() if hasattr(plant, 'quaternion') else \
+                    quaternion_from_euler(*st.attitude)
+                self.pub_tf.publish(m.tf_message(stamp, self.values['world_frame_id'],
+                                                 self.frame, true_q))
 
     def _watch_fault(self):
         onset = getattr(self.plant.fault, 'onset', None)

@@ -46,6 +46,7 @@ TOPIC_TYPES = {  # relative name -> (type, QoS) of params.nodes.CONTRACT_TOPICS
     'quad_plant_sim/attitude': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 10),
     '/parameter_events': ('rcl_interfaces/msg/ParameterEvent', 10),
+    '/tf': ('tf2_msgs/msg/TFMessage', m.TF_QOS),  # skipped, with an error, without tf2_msgs
 }
 
 

@@ -71,3 +71,21 @@ def loop_clock(node):
     if node.get_parameter('use_sim_time').value:
         return node.get_clock()
     return Clock(clock_type=ClockType.STEADY_TIME)
+
+
+def clock_readers(node):
+    """
+    Return ``(loop_now, stamp_ns)``: the node's loop time (s) and its stamp time (ns), fast.
+
+    Without ``use_sim_time`` the loop clock is the steady clock and stamps are system
+    time, which ``time.monotonic`` and ``time.time_ns`` read (the same clocks rclpy's
+    STEADY_TIME and ROS_TIME read, CLOCK_MONOTONIC and CLOCK_REALTIME) without making
+    rclpy ``Time`` objects: a 1 kHz plant reads them several times a period. With
+    ``use_sim_time`` both follow the node's ROS clock (``/clock``).
+    """
+    import time
+
+    if node.get_parameter('use_sim_time').value:
+        clock = node.get_clock()
+        return (lambda: clock.now().nanoseconds * 1e-9), (lambda: clock.now().nanoseconds)
+    return time.monotonic, time.time_ns
