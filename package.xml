@@ -2,7 +2,7 @@
 <?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
 <package format="3">
   <name>dtdo_attitude</name>
-  <version>0.4.0</version>
+  <version>0.5.0</version>
   <description>
     Quadrotor attitude control with a discrete-time disturbance observer (DTDO) and a discrete
     backstepping law, tolerant of actuator faults: ROS-free core, ROS 2 nodes (controller,

@@ -8,7 +8,7 @@ package_name = 'dtdo_attitude'
 
 setup(
     name=package_name,
-    version='0.4.0',
+    version='0.5.0',
     packages=find_packages(exclude=['test']),
     package_data={'dtdo_attitude.bench': ['tuned_gains.json']},
     data_files=[

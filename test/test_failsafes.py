@@ -209,3 +209,6 @@ def test_a_gain_pair_set_atomically_is_refused_whole(ros):
     assert ok.successful
     ros.spin(0.05)
     assert ctrl.controller.gains.a1 == (-0.6,) * 3 and ctrl.controller.gains.zeta == (-0.6,) * 3
+    # Each check ran on the loop's thread; /diagnostics says how many and the longest.
+    count, longest = ctrl.checks
+    assert count == 2 and 0.0 < longest < 10.0

@@ -42,6 +42,7 @@ class ControllerNode(LifecycleNode):
         self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
         self._timer = self._pending = None
         self.active = False
+        self.checks = (0, 0.0)  # live stability checks run, the longest (s)
         self.latencies, self.cpu = deque(maxlen=6000), deque(maxlen=6000)
         if self.opts['autostart']:
             self.trigger_configure()
@@ -174,9 +175,12 @@ class ControllerNode(LifecycleNode):
             # (that let two changes, each fine with the old value of the other, fly together
             # unchecked: the soak lost the vehicle that way).
             base = self._pending[2] if self._pending is not None else self.values
+            t0 = time.perf_counter()
             ok, reason, model, gains = check_change(
                 base, changes, self.opts['stability_check.plant'],
                 self.opts['stability_check.delay'], self.opts['stability_check.inertia_ratio'])
+            # The check runs on the loop's thread: how long it held the loop is a diagnostic.
+            self.checks = (self.checks[0] + 1, max(self.checks[1], time.perf_counter() - t0))
             if not ok:
                 return SetParametersResult(successful=False, reason=reason)
             merged = dict(base)
@@ -305,6 +309,8 @@ class ControllerNode(LifecycleNode):
                   'latency_p99_ms': _ms(_pct(self.latencies, 99)),
                   'cpu_per_tick_p50_us': _us(_pct(self.cpu, 50)),
                   'cpu_per_tick_p99_us': _us(_pct(self.cpu, 99)),
+                  'parameter_checks': self.checks[0],
+                  'parameter_check_max_ms': _ms(self.checks[1] if self.checks[0] else None),
                   'discretization': self.controller.gains.discretization,
                   **{f'imu_dropped.{k}': v for k, v in self.gate.dropped.items()},
                   **{f'reference_dropped.{k}': v for k, v in self.refs.dropped.items()}}

@@ -79,7 +79,9 @@ def _controller_status(values):
             'imu_frozen_events': num('imu_frozen_events'), 'stale_events': num('stale_events'),
             'recovery_engagements': num('recovery_engagements'),
             'recovery_ticks': num('recovery_ticks'),
-            'cpu_per_tick_p50_us': num('cpu_per_tick_p50_us')}
+            'cpu_per_tick_p50_us': num('cpu_per_tick_p50_us'),
+            'parameter_checks': num('parameter_checks'),
+            'parameter_check_max_ms': num('parameter_check_max_ms')}
 
 
 def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
