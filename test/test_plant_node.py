@@ -36,8 +36,11 @@ def test_injected_step_fault_is_tracked_within_10_percent_in_under_200_ms(ros):
     ros.add(ReferenceNode(context=ros.context, parameter_overrides=HOLD))
     ros.node('probe')
     est = _recorder(ros, 'dtdo_controller/disturbance_estimate')
-    ros.spin(1.0)
-    assert np.max(np.abs([m.vector3_values(e) for _, e in est[-20:]])) < 1e-3
+
+    def settled():  # start-up (discovery, the hold's first transient) over: a condition, not
+        return len(est) >= 20 and np.max(np.abs(  # a fixed spin, so that load only slows it
+            [m.vector3_values(e) for _, e in est[-20:]])) < 1e-3
+    assert ros.spin(20.0, until=settled)
     client = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/inject_fault')
     t_inject = time.monotonic()
     resp = ros.call(client, Trigger.Request())
@@ -122,7 +125,10 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     ros.nodes[-1].create_subscription(  # stamped with the paper plant's own time (it steps
         Vector3Stamped, 'dtdo_controller/tracking_error',  # once per command: no wall clock)
         lambda msg: err.append((plant.plant.time, *m.vector3_values(msg))), 100)
-    assert ros.spin(60.0, until=lambda: plant.plant.time > 6.0)
+    # Until 6 s of the plant's time and 200 flown periods after 3 s: on a loaded machine a
+    # period whose Imu came late is held, not flown (no tracking error), so count, don't time.
+    assert ros.spin(120.0, until=lambda: plant.plant.time > 6.0 and sum(
+        1 for row in err if row[0] > 3.0) > 200)
     e = np.array(err)
     post = e[e[:, 0] > 3.0, 1:]
     assert np.all(np.isfinite(post)) and len(post) > 200
