@@ -130,13 +130,18 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     rclpy.init(context=ctx, domain_id=domain)
     executor = EventsExecutor(context=ctx)
     plant_names = {p.name for p in NODES['quad_plant_sim'][1]}
-    plant = PlantNode(context=ctx, parameter_overrides=_overrides(given, plant_names, [
-        Parameter('fault.type', value='additive'),
-        Parameter('fault.magnitude', value=[f * c for f, c in zip(FAULT, limit)]),
-        Parameter('fault.time_constant', value=0.3)]))
-    ref = ReferenceNode(context=ctx, parameter_overrides=[
-        Parameter('reference.type', value='hold'),
-        Parameter('reference.amplitude', value=list(HOLD))])
+    try:
+        plant = PlantNode(context=ctx, parameter_overrides=_overrides(given, plant_names, [
+            Parameter('fault.type', value='additive'),
+            Parameter('fault.magnitude', value=[f * c for f, c in zip(FAULT, limit)]),
+            Parameter('fault.time_constant', value=0.3)]))
+        ref = ReferenceNode(context=ctx, parameter_overrides=[
+            Parameter('reference.type', value='hold'),
+            Parameter('reference.amplitude', value=list(HOLD))])
+    except BaseException:  # never leave the controller's process behind
+        _interrupt(ctrl_proc)
+        rclpy.try_shutdown(context=ctx)
+        raise
     driver = rclpy.create_node('soak_driver', context=ctx)
     nodes = [plant, ref, driver]
     for n in nodes:
