@@ -157,16 +157,25 @@ def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
     rclpy.init(context=ctx, domain_id=domain)
     probe = rclpy.create_node('shutdown_probe', context=ctx)
     try:
-        for _ in range(3):
-            proc = subprocess.Popen([sys.executable, '-m', module], env=env, text=True,
+        for i in range(3):
+            # A name of its own per process: the graph still lists the previous process's node
+            # for a while, and a signal sent while the new one is still importing (a loaded
+            # machine: a core kept busy) found no handler yet (exit -15, or a SIGINT lost).
+            unique = f'{name}_{i}'
+            proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', '-r',
+                                     f'__node:={unique}'], env=env, text=True,
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
             end = time.monotonic() + 60.0  # a fresh venv compiles its imports first
-            while name not in probe.get_node_names() and time.monotonic() < end:
+            while unique not in probe.get_node_names() and time.monotonic() < end:
                 time.sleep(0.1)
-            assert name in probe.get_node_names(), f'{name} did not come up'
+            assert unique in probe.get_node_names(), f'{unique} did not come up'
             time.sleep(1.0)  # running: timers firing at 100 Hz / 1 kHz
             proc.send_signal(sig)
-            out, _ = proc.communicate(timeout=20)
+            try:
+                out, _ = proc.communicate(timeout=20)
+            except subprocess.TimeoutExpired:  # never leave it flying into the next tests
+                proc.kill()
+                raise
             assert proc.returncode == 0, out
             assert 'FATAL' not in out and 'Traceback' not in out, out
     finally:

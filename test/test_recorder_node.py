@@ -180,7 +180,9 @@ def test_sigint_and_sigterm_close_the_file_with_its_summary(ros, tmp_path, sig):
     assert proc.returncode == 0, out
     got = re.search(r'/attitude_reference (\d+)/(\d+)', out)
     assert got and got.group(1) == got.group(2) and ' 0 lost' in out, out
-    assert int(got.group(1)) >= 0.8 * sent
+    # The first samples may be lost to discovery (a reliable, volatile reader matched late: 26
+    # of 87 in one run with a core kept busy); what follows the match is all there.
+    assert int(got.group(1)) >= sent - 50
     with open(next(Path(tmp_path / 'bag').glob('*.mcap')), 'rb') as fh:
         summary = make_reader(fh).get_summary()
     assert summary is not None and summary.statistics.message_count == int(got.group(1))
