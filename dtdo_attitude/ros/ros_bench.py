@@ -119,7 +119,7 @@ def run_ros_bench(seconds=60.0):
         cpu = _cpu_seconds(ctrl.pid) - cpu0
     finally:
         _stop(ctrl, plant)
-        floor = _floor_result(floor)
+        floor = _floor(floor)
     keys = ('ticks', 'missed_ticks', 'period_p50_ms', 'period_p99_ms', 'period_max_ms',
             'latency_p50_ms', 'latency_p99_ms', 'cpu_per_tick_p50_us', 'cpu_per_tick_p99_us',
             'imu_dropped', 'stale_events')
@@ -136,12 +136,10 @@ def _floor_process(seconds, domain):
                             stdout=subprocess.PIPE, text=True)
 
 
-def _floor_result(proc):
-    return None if proc is None else _floor(proc)
-
-
 def _floor(proc):
     """Return the sleep loop's figures (it ends on its own); None if it failed."""
+    if proc is None:  # never started
+        return None
     try:
         out, _ = proc.communicate(timeout=15.0)
         return json.loads(out)

@@ -329,7 +329,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
         log.seek(0)
         output = log.read()
         log.close()
-        floor = None if floor_proc is None else _floor(floor_proc)
+        floor = _floor(floor_proc)
         for n in nodes:
             executor.remove_node(n)
             n.destroy_node()
