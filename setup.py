@@ -30,10 +30,10 @@ setup(
     entry_points={
         'console_scripts': [
             'dtdo = dtdo_attitude.cli:main',
-            'controller = dtdo_attitude.ros.controller_node:main',
-            'quad_plant_sim = dtdo_attitude.ros.plant_node:main',
-            'reference = dtdo_attitude.ros.reference_node:main',
-            'recorder = dtdo_attitude.ros.recorder_node:main',
+            'controller = dtdo_attitude.ros.entry:controller',
+            'quad_plant_sim = dtdo_attitude.ros.entry:quad_plant_sim',
+            'reference = dtdo_attitude.ros.entry:reference',
+            'recorder = dtdo_attitude.ros.entry:recorder',
             'demo = dtdo_attitude.ros.demo:main',
         ],
     },

@@ -19,6 +19,7 @@ from rclpy.parameter import Parameter
 from conftest import Feeder
 from dtdo_attitude.params.nodes import CONTROLLER_NODE_PARAMETERS
 from dtdo_attitude.ros.controller_node import ControllerNode, _stop
+from dtdo_attitude.ros.entry import NODE_COMMAND, NODE_MODULES
 from dtdo_attitude.ros.plant_node import PlantNode
 from dtdo_attitude.ros.reference_node import ReferenceNode
 
@@ -138,13 +139,13 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
     assert '/uav7/dtdo_controller: control loop' in names
 
 
-@pytest.mark.parametrize('module,sig', [
-    ('dtdo_attitude.ros.controller_node', signal.SIGINT),
-    ('dtdo_attitude.ros.controller_node', signal.SIGTERM),
-    ('dtdo_attitude.ros.plant_node', signal.SIGINT),
-    ('dtdo_attitude.ros.plant_node', signal.SIGTERM),
+@pytest.mark.parametrize('executable,sig', [
+    ('controller', signal.SIGINT),
+    ('controller', signal.SIGTERM),
+    ('quad_plant_sim', signal.SIGINT),
+    ('quad_plant_sim', signal.SIGTERM),
 ])
-def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
+def test_nodes_stop_cleanly_on_sigint_and_sigterm(executable, sig):
     # Before: a KeyboardInterrupt inside a timer callback logged "[FATAL] Exception in
     # 'timers' callback" and the process sometimes exited 1.
     import rclpy
@@ -152,7 +153,7 @@ def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
 
     domain = 180 + os.getpid() % 20
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    name = 'dtdo_controller' if 'controller' in module else 'quad_plant_sim'
+    name = 'dtdo_controller' if executable == 'controller' else 'quad_plant_sim'
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     probe = rclpy.create_node('shutdown_probe', context=ctx)
@@ -162,7 +163,7 @@ def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
             # for a while, and a signal sent while the new one is still importing (a loaded
             # machine: a core kept busy) found no handler yet (exit -15, or a SIGINT lost).
             unique = f'{name}_{i}'
-            proc = subprocess.Popen([sys.executable, '-m', module, '--ros-args', '-r',
+            proc = subprocess.Popen([*NODE_COMMAND, executable, '--ros-args', '-r',
                                      f'__node:={unique}'], env=env, text=True,
                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
             end = time.monotonic() + 60.0  # a fresh venv compiles its imports first
@@ -181,6 +182,42 @@ def test_nodes_stop_cleanly_on_sigint_and_sigterm(module, sig):
     finally:
         probe.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.mark.parametrize('executable', ['controller', 'quad_plant_sim', 'recorder'])
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM], ids=lambda s: s.name)
+def test_a_signal_while_the_node_still_imports_stops_it_cleanly(executable, sig, tmp_path):
+    # Before: the process inherited SIGINT ignored (as a background job of a script does, and
+    # so every process of a backgrounded test run), a SIGINT during the imports was lost, and
+    # the node then flew on (13 minutes, until a second SIGINT). A SIGTERM there killed it
+    # (-15) with no zero torque published.
+    env = dict(os.environ, ROS_DOMAIN_ID=str(200 + os.getpid() % 20),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    ignore_sigint = ('import os, signal, sys; signal.signal(signal.SIGINT, signal.SIG_IGN); '
+                     'os.execv(sys.executable, sys.argv[1:])')
+    bag = ['--ros-args', '-p', f'output:={tmp_path / "bag"}'] if executable == 'recorder' else []
+    proc = subprocess.Popen([sys.executable, '-c', ignore_sigint, *NODE_COMMAND, executable,
+                             *bag], cwd=tmp_path, env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    time.sleep(0.25)  # the interpreter is up; rclpy, numpy and the core are still importing
+    proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=30)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        pytest.fail(f'{executable} ignored an early {sig.name} and kept running')
+    assert proc.returncode == 0, out
+    assert 'Traceback' not in out and 'FATAL' not in out, out
+    assert out == '', out  # it stopped before it built the node: not one line logged
+
+
+def test_every_node_executable_takes_the_signals_before_its_imports():
+    from importlib.metadata import entry_points
+
+    scripts = {e.name: e.value for e in entry_points(group='console_scripts')
+               if e.value.startswith('dtdo_attitude.')}
+    for name in NODE_MODULES:
+        assert scripts[name] == f'dtdo_attitude.ros.entry:{name}', scripts
 
 
 def test_parameters_set_one_by_one_are_checked_together_before_a_tick_applies_them(ros):

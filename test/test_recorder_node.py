@@ -5,7 +5,6 @@ import random
 import re
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -18,6 +17,7 @@ from sensor_msgs.msg import Imu
 
 from dtdo_attitude.bags.mcap_io import read_topics
 from dtdo_attitude.ros import messages as m
+from dtdo_attitude.ros.entry import NODE_COMMAND
 from dtdo_attitude.ros.recorder_node import RecorderNode
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -123,7 +123,7 @@ def _recorder_process(tmp_path, ros, topics='attitude_reference', file_limit=Non
         resource.setrlimit(resource.RLIMIT_FSIZE, (file_limit, file_limit))
 
     return subprocess.Popen(
-        [sys.executable, '-m', 'dtdo_attitude.ros.recorder_node', '--ros-args',
+        [*NODE_COMMAND, 'recorder', '--ros-args',
          '-p', f'output:={tmp_path / "bag"}', '-p', 'flush_period:=0.2',
          '-p', f'topics:={topics}'],
         env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,

@@ -18,6 +18,8 @@ import sys
 import tempfile
 import time
 
+from .entry import NODE_COMMAND
+
 _FLOOR = ('import json, sys\n'
           'from dtdo_attitude.bench.perf import sleep_loop_jitter\n'
           'print(json.dumps(sleep_loop_jitter(float(sys.argv[1]))))\n')
@@ -30,8 +32,9 @@ def _env(domain):
     return env
 
 
-def _spawn(module, domain, *ros_args, **popen):
-    return subprocess.Popen([sys.executable, '-m', module, '--ros-args', *ros_args],
+def _spawn(executable, domain, *ros_args, **popen):
+    """Start a node executable as ``ros2 run`` does (``entry``: signals taken first)."""
+    return subprocess.Popen([*NODE_COMMAND, executable, '--ros-args', *ros_args],
                             env=_env(domain),
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
 
@@ -109,7 +112,7 @@ def run_ros_bench(seconds=60.0):
     """Return the controller's loop figures after ``seconds`` of closed loop."""
     domain = random.randint(150, 220)
     plant = _plant_and_reference(domain)
-    ctrl = _spawn('dtdo_attitude.ros.controller_node', domain)
+    ctrl = _spawn('controller', domain)
     floor = None
     try:
         time.sleep(2.0)  # start-up and discovery, not measured
@@ -154,8 +157,8 @@ def run_recorder_bench(seconds=60.0):
     domain = random.randint(150, 220)
     folder = tempfile.mkdtemp(prefix='dtdo_bench_')
     plant = _plant_and_reference(domain)
-    ctrl = _spawn('dtdo_attitude.ros.controller_node', domain)
-    rec = _spawn('dtdo_attitude.ros.recorder_node', domain, '-p',
+    ctrl = _spawn('controller', domain)
+    rec = _spawn('recorder', domain, '-p',
                  f'output:={os.path.join(folder, "bag")}')
     try:
         time.sleep(2.0)
@@ -201,13 +204,13 @@ def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie
     for k, name in enumerate(airframes):
         domain = 140 + random.randrange(40) + k
         path = os.path.join(ROOT, 'config', 'airframes', f'{name}.yaml')
-        procs = [subprocess.Popen([sys.executable, '-m', module, '--ros-args', *args],
+        procs = [subprocess.Popen([*NODE_COMMAND, executable, '--ros-args', *args],
                                   env=_env(domain), stdout=subprocess.DEVNULL,
                                   stderr=subprocess.DEVNULL)
-                 for module, args in (
-                     ('dtdo_attitude.ros.plant_node', ('--params-file', path, *AIRFRAME_FAULT)),
-                     ('dtdo_attitude.ros.controller_node', ('--params-file', path)),
-                     ('dtdo_attitude.ros.reference_node', AIRFRAME_WAVE))]
+                 for executable, args in (
+                     ('quad_plant_sim', ('--params-file', path, *AIRFRAME_FAULT)),
+                     ('controller', ('--params-file', path)),
+                     ('reference', AIRFRAME_WAVE))]
         ctx = Context()
         rclpy.init(context=ctx, domain_id=domain)
         node = rclpy.create_node('airframe_probe', context=ctx)
@@ -295,7 +298,7 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0):
     the two processes' CPU shares.
     """
     domain = random.randint(150, 220)
-    ctrl = _spawn('dtdo_attitude.ros.controller_node', domain)
+    ctrl = _spawn('controller', domain)
     time.sleep(3.0)  # imports and discovery
     flood = subprocess.Popen([sys.executable, '-c', _FLOOD, str(rate_hz), str(seconds + 4.0)],
                              env=_env(domain), stdout=subprocess.PIPE,

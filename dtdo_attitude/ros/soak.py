@@ -35,12 +35,13 @@ It prints or returns its figures; ``test_soak.py`` runs a short one in CI and
 import os
 import random
 import subprocess
-import sys
 import tempfile
 import time
 from collections import deque
 
 import numpy as np
+
+from .entry import NODE_COMMAND
 
 HOLD = (0.1, -0.1, 0.05)
 FAULT = (2.0 / 30.0, -2.0 / 30.0, 1.0 / 30.0)  # additive, fraction of each axis's limit
@@ -122,7 +123,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     torque_limit = np.array(model.torque(limit)) * (1 + 1e-9)
     log = tempfile.TemporaryFile('w+')  # a pipe could fill and block the controller
     ctrl_proc = subprocess.Popen(
-        [sys.executable, '-m', 'dtdo_attitude.ros.controller_node', '--ros-args',
+        [*NODE_COMMAND, 'controller', '--ros-args',
          '--params-file', path], env=_env(domain), stdout=log, stderr=subprocess.STDOUT,
         text=True)
     floor_proc = None

@@ -8,7 +8,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
-_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+from .entry import received, take_signals
 
 
 def run(node_factory, args=None, on_exit=None):
@@ -20,7 +20,9 @@ def run(node_factory, args=None, on_exit=None):
     set a flag: a KeyboardInterrupt raised inside a timer callback made the
     executor log ``[FATAL] Exception in 'timers' callback`` and sometimes the
     process exit 1. ``spin_once`` with a timeout returns to the loop at least
-    every 0.1 s to see the flag. ``on_exit(node)`` runs before the node is
+    every 0.1 s to see the flag. A signal that came while the process was still
+    importing (the executables take the signals first, :mod:`.entry`) ends the
+    run before the node is built. ``on_exit(node)`` runs before the node is
     destroyed (the controller publishes zero torque there, the recorder closes
     its bag); the exit code is 0.
 
@@ -29,13 +31,12 @@ def run(node_factory, args=None, on_exit=None):
     walks only what the loop allocates, not rclpy's and numpy's objects (a 33 ms
     pause in a 40 s soak before).
     """
-    stop = []
-
-    def request_stop(signum, frame):
-        stop.append(signum)
-
+    previous = take_signals()  # a signal from before (the executables take them first) stays
+    stop = received
+    if stop:  # stopped while still importing: no node to build
+        _restore(previous)
+        return
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    previous = {s: signal.signal(s, request_stop) for s in _STOP_SIGNALS}
     node = None
     try:
         node = node_factory()
@@ -54,8 +55,14 @@ def run(node_factory, args=None, on_exit=None):
                 node.destroy_node()
         finally:
             rclpy.try_shutdown()
-            for s, handler in previous.items():
-                signal.signal(s, handler)
+            _restore(previous)
+
+
+def _restore(previous):
+    """Put the signal handlers from before :func:`run` back; forget the signals it took."""
+    for s, handler in previous.items():
+        signal.signal(s, handler)
+    received.clear()
 
 
 def loop_clock(node):
