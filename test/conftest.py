@@ -41,6 +41,16 @@ class Feeder:
         self.node.create_timer(0.002, self._imu)
         self.node.create_timer(0.01, self._ref)
 
+    def flying(self):
+        """Return whether the newest torque command received is not zero."""
+        import numpy as np
+
+        return bool(self.torques) and bool(np.any(np.abs(self.torques[-1][1]) > 1e-6))
+
+    def zeros_after(self, start):
+        """Return the receive times of the zero torque commands after ``start`` (monotonic)."""
+        return [t for t, tq in self.torques if t > start and tq == (0.0, 0.0, 0.0)]
+
     def _imu(self):
         if not self.imu_on or time.monotonic() < self.pause_until:
             return

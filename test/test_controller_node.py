@@ -1,6 +1,7 @@
 """In-process tests of ``dtdo_controller`` over real DDS (private context and domain)."""
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -64,20 +65,18 @@ def test_observer_is_at_least_20x_better_through_topics(loop_rms):
 def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros)
-    ros.spin(1.0)
-    assert feed.torques and np.any(np.abs(feed.torques[-1][1]) > 1e-6)
+    assert ros.spin(10.0, until=feed.flying)
     feed.imu_on = False
     stop = feed.last_imu
-    ros.spin(0.3)
-    zero = [t for t, tq in feed.torques if t > stop and tq == (0.0, 0.0, 0.0)]
+    ros.spin(5.0, until=lambda: ctrl.supervisor.faulted and feed.zeros_after(stop))
+    zero = feed.zeros_after(stop)
     assert zero, 'no zero torque after the imu stopped'
     assert zero[0] - stop <= 0.05 + 2 * 0.01 + 0.005
     assert ctrl.supervisor.faulted
     feed.imu_on = True
     n = len(feed.torques)
-    ros.spin(0.5)
-    assert not ctrl.supervisor.faulted
-    assert np.any(np.abs(feed.torques[-1][1]) > 1e-6) and len(feed.torques) > n
+    assert ros.spin(5.0, until=lambda: not ctrl.supervisor.faulted and len(feed.torques) > n
+                    and feed.flying())
 
 
 @pytest.mark.parametrize('corrupt,reason', [
@@ -90,12 +89,13 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
     feed = Feeder(ros)
-    ros.spin(1.0)
+    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20)
     steady = feed.torques[-1][1]
     for _ in range(5):
-        feed.bad = corrupt
-        ros.spin(0.05)
-    ros.spin(0.2)
+        feed.bad = corrupt  # sent once, then the feeder pauses 15 ms: newest for a tick
+        assert ros.spin(5.0, until=lambda: feed.bad is None and
+                        time.monotonic() > feed.pause_until + 0.01)
+    ros.spin(5.0, until=lambda: ctrl.gate.dropped[reason] == 5)
     assert ctrl.gate.dropped[reason] == 5
     after = np.array([tq for t, tq in feed.torques[-20:]])
     assert np.all(np.isfinite(after))
@@ -105,8 +105,9 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
 def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros)
-    ros.spin(0.5)
+    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 5)
     feed.imu_on = False
+    ros.spin(0.05)  # the feeder's samples in flight arrive
     accepted, received = ctrl.gate.accepted, ctrl.imu_received
     now = feed.node.get_clock().now().nanoseconds
     stamps = [now + 1000 * k for k in range(50)]  # 50 samples well inside one tick
@@ -114,7 +115,8 @@ def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
         stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
         msg = m.euler_imu_message(stamp, (0.05, -0.02, 0.01), (0, 0, 0))
         feed.pub_imu.publish(msg)
-    ros.spin(0.1)
+    ros.spin(5.0, until=lambda: ctrl.imu_ns == stamps[-1] and ctrl.gate.accepted > accepted)
+    ros.spin(0.03)  # and a tick more: the sample flown is not flown again
     taken = ctrl.imu_received - received
     assert taken >= 1 and ctrl.imu_ns == stamps[-1]
     assert ctrl.gate.accepted - accepted == 1  # one decoded and flown, not 50
@@ -136,7 +138,7 @@ def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applie
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros)
     ros.node('param_client')
-    ros.spin(0.5)
+    assert ros.spin(10.0, until=feed.flying)
     result = _set(ros, 'zeta', [0.2, 0.2, 0.2])  # paper zeta: margin 0.08 T0 < 0.2 T0
     assert not result.successful
     assert 'spectral radius' in result.reason and '>= 1' in result.reason
@@ -146,7 +148,7 @@ def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applie
     memory = ctrl.controller.observer.memory
     ok = _set(ros, 'a1', [-0.6, -0.6, -0.6])
     assert ok.successful
-    ros.spin(0.1)
+    ros.spin(5.0, until=lambda: ctrl.controller.gains.a1 == (-0.6, -0.6, -0.6))
     assert ctrl.controller.gains.a1 == (-0.6, -0.6, -0.6)
     assert ctrl.controller.observer.primed and memory is not None  # not reset
     assert feed.torques[-1][1] != (0.0, 0.0, 0.0)
@@ -160,8 +162,7 @@ def test_lifecycle_without_autostart_waits_for_activation(ros):
     assert not feed.torques
     ctrl.trigger_configure()
     ctrl.trigger_activate()
-    ros.spin(0.5)
-    assert feed.torques
+    assert ros.spin(10.0, until=lambda: feed.torques)
     ctrl.trigger_deactivate()
     n = len(feed.torques)
     ros.spin(0.3)

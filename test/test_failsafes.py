@@ -32,12 +32,13 @@ def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros)
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
     feed = Feeder(ros)
-    ros.spin(1.0)
+    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20 and feed.flying())
     flying = feed.torques[-1][1]
-    assert np.max(np.abs(flying)) > 1e-6
     feed.frozen = True
     start = time.monotonic()
-    ros.spin(0.3)
+    ros.spin(5.0, until=lambda: ctrl.supervisor.frozen_events == 1 and
+             len(feed.zeros_after(start)) >= 5 and feed.torques[-1][1] == (0.0, 0.0, 0.0))
+    ros.spin(0.05)
     during = np.array([tq for t, tq in feed.torques if t > start])
     # Before: the law kept running on the frozen sample and the command ramped 0.009 -> 3.49
     # N m in 5 ticks. Now: at most the last command, then zero.
@@ -45,7 +46,7 @@ def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros)
     assert np.all(during[-5:] == 0.0)
     assert ctrl.supervisor.frozen_events == 1
     feed.frozen = False
-    ros.spin(0.5)
+    ros.spin(5.0, until=lambda: np.allclose(feed.torques[-1][1], flying, atol=1e-6))
     after = np.array([tq for t, tq in feed.torques[-20:]])
     assert np.allclose(after[-1], flying, atol=1e-6)   # back to the same steady command
 
@@ -53,7 +54,7 @@ def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros)
 def test_a_reference_stamped_10_s_in_the_past_is_refused_not_extrapolated(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros, ref_offset_ns=-10 * 10 ** 9)
-    ros.spin(1.0)
+    ros.spin(10.0, until=lambda: ctrl.refs.dropped['stamp_out_of_tolerance'] > 50)
     # Before: 85 -> 3242 N m. Now: every sample refused with its cause, zero torque.
     assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
     assert all(tq == (0.0, 0.0, 0.0) for _, tq in feed.torques)
@@ -63,7 +64,7 @@ def test_a_reference_on_a_zero_based_clock_is_refused(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros, ref_offset_ns=0)
     feed.ref_offset_ns = -feed.node.get_clock().now().nanoseconds  # stamps near t = 0
-    ros.spin(1.0)
+    ros.spin(10.0, until=lambda: ctrl.refs.dropped['stamp_out_of_tolerance'] > 50)
     assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
     assert all(tq == (0.0, 0.0, 0.0) for _, tq in feed.torques)
 
@@ -72,15 +73,15 @@ def test_the_controller_leaves_zero_torque_when_it_stops(ros):
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
     feed = Feeder(ros)
-    ros.spin(1.0)
-    assert np.max(np.abs(feed.torques[-1][1])) > 1e-6
+    assert ros.spin(10.0, until=feed.flying)
     before = len(feed.torques)
     _stop(ctrl)                     # what main() runs on SIGINT / SIGTERM / shutdown
-    ros.spin(0.05)
+    ros.spin(5.0, until=lambda: (0.0, 0.0, 0.0) in [tq for _, tq in feed.torques[before:]])
     stop_index = len(feed.torques)
     assert (0.0, 0.0, 0.0) in [tq for _, tq in feed.torques[before:]]
     ctrl.trigger_deactivate()
-    ros.spin(0.2)
+    ros.spin(5.0, until=lambda: feed.torques[-1][1] == (0.0, 0.0, 0.0))
+    ros.spin(0.1)  # and nothing but zero after it
     assert feed.torques[-1][1] == (0.0, 0.0, 0.0) and len(feed.torques) >= stop_index
 
 
@@ -89,11 +90,10 @@ def test_the_plant_zeroes_its_input_when_commands_stop(ros):
         Parameter('disturbance.enabled', value=False)]))
     ctrl = ros.add(ControllerNode(context=ros.context))
     ros.add(ReferenceNode(context=ros.context, parameter_overrides=HOLD))
-    ros.spin(1.5)
-    assert np.max(np.abs(plant.u)) > 0.0 or plant.commands > 50
+    assert ros.spin(10.0, until=lambda: plant.commands > 50 and np.max(np.abs(plant.u)) > 0.0)
     ros.executor.remove_node(ctrl)  # the controller dies without a word (SIGKILL)
     start = time.monotonic()
-    ros.spin(0.2)
+    ros.spin(5.0, until=lambda: plant.command_timeouts == 1)
     assert plant.u == (0.0, 0.0, 0.0) and plant.command_timeouts == 1
     assert time.monotonic() - start < 0.5
     ros.executor.add_node(ctrl)
@@ -233,7 +233,7 @@ def test_parameters_set_one_by_one_are_checked_together_before_a_tick_applies_th
                                    Parameter('zeta', value=[-0.4] * 3)])
     assert results[0].successful and not results[1].successful
     assert 'spectral radius 1.072 >= 1' in results[1].reason
-    ros.spin(0.05)                               # a tick applies what was accepted
+    ros.spin(5.0, until=lambda: ctrl.controller.gains.a1 == (-0.4,) * 3)  # a tick applies it
     assert ctrl.controller.gains.a1 == (-0.4,) * 3 and ctrl.controller.gains.zeta == (-0.7,) * 3
     assert tuple(ctrl.get_parameter('zeta').value) == (-0.7,) * 3
 
@@ -253,7 +253,7 @@ def test_a_gain_pair_set_atomically_is_refused_whole(ros):
     ok = ctrl.set_parameters_atomically([Parameter('a1', value=[-0.6] * 3),
                                          Parameter('zeta', value=[-0.6] * 3)])
     assert ok.successful
-    ros.spin(0.05)
+    ros.spin(5.0, until=lambda: ctrl.controller.gains.zeta == (-0.6,) * 3)
     assert ctrl.controller.gains.a1 == (-0.6,) * 3 and ctrl.controller.gains.zeta == (-0.6,) * 3
     # Each check ran on the loop's thread; /diagnostics says how many and the longest.
     count, longest = ctrl.checks

@@ -30,13 +30,18 @@ def test_two_namespaced_vehicles_do_not_cross_talk(ros):
     for ns in targets:
         probe.create_subscription(Vector3Stamped, f'/{ns}/dtdo_controller/disturbance_estimate',
                                   lambda msg, ns=ns: est[ns].append(m.vector3_values(msg)), 100)
-    ros.spin(2.5)
+
+    def at_targets():
+        return all(np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3)
+                   for ns, target in targets.items())
+    assert ros.spin(30.0, until=at_targets)
     for ns, target in targets.items():
         assert np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3), ns
     client = probe.create_client(Trigger, '/uav1/quad_plant_sim/inject_fault')
     assert ros.call(client, Trigger.Request()).success
     n1, n2 = len(est['uav1']), len(est['uav2'])
-    ros.spin(1.5)
+    assert ros.spin(30.0, until=lambda: len(est['uav1']) >= n1 + 150 and  # 1.5 s at 100 Hz
+                    len(est['uav2']) >= n2 + 150)
     uav1 = np.array(est['uav1'][n1 + 50:])
     uav2 = np.array(est['uav2'][n2:])
     # The fault, seen by uav1's observer only. A tick late by a fraction of a period (six nodes

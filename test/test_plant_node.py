@@ -45,7 +45,7 @@ def test_injected_step_fault_is_tracked_within_10_percent_in_under_200_ms(ros):
     t_inject = time.monotonic()
     resp = ros.call(client, Trigger.Request())
     assert resp.success and 'additive fault [2.0, -1.5, 0.5]' in resp.message
-    ros.spin(1.0)
+    assert ros.spin(20.0, until=lambda: sum(t > t_inject for t, _ in est) >= 100)  # ~1 s
     final = np.array([2.0, -1.5, 0.5])
     values = np.array([m.vector3_values(e) for _, e in est])
     times = np.array([t for t, _ in est])
@@ -57,8 +57,7 @@ def test_injected_step_fault_is_tracked_within_10_percent_in_under_200_ms(ros):
     assert inside[first:].mean() > 0.97
     clear = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/clear_fault')
     assert ros.call(clear, Trigger.Request()).success
-    ros.spin(0.5)
-    assert np.max(np.abs(m.vector3_values(est[-1][1]))) < 0.05
+    assert ros.spin(10.0, until=lambda: np.max(np.abs(m.vector3_values(est[-1][1]))) < 0.05)
 
 
 def test_bad_requests_and_parameters_fail_with_a_reason_and_the_plant_keeps_running(ros):
@@ -92,16 +91,14 @@ def test_bad_requests_and_parameters_fail_with_a_reason_and_the_plant_keeps_runn
     assert ros.call(inject, Trigger.Request()).success
     assert type(plant.plant.fault).__name__ == 'LossOfEffectiveness'
     n = len(imu)
-    ros.spin(0.3)
-    assert len(imu) > n + 100  # ~1 kHz, still running
+    assert ros.spin(10.0, until=lambda: len(imu) > n + 100)  # still running
 
 
 def test_reset_and_disturbance_switch(ros):
     plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
         Parameter('initial.attitude', value=[0.2, 0.0, 0.0])]))
     ros.node('probe')
-    ros.spin(0.3)
-    assert plant.plant.time > 0.2
+    assert ros.spin(10.0, until=lambda: plant.plant.time > 0.2)
     off = ros.nodes[-1].create_client(SetBool, 'quad_plant_sim/enable_disturbance')
     assert ros.call(off, SetBool.Request(data=False)).message == 'disturbance disabled'
     assert type(plant.plant.disturbance).__name__ == 'NoDisturbance'

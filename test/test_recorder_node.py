@@ -36,7 +36,7 @@ def test_recorded_topics_types_counts_and_fields_match_what_was_published(ros, t
     rec = ros.add(RecorderNode(context=ros.context, parameter_overrides=[
         Parameter('output', value=str(tmp_path / 'bag'))]))
     node, pubs = _publisher(ros)
-    ros.spin(1.0)  # discovery
+    assert ros.spin(15.0, until=lambda: all(p.get_subscription_count() for p in pubs.values()))
     sent = []
     for k in range(100):
         stamp = node.get_clock().now().to_msg()
@@ -45,7 +45,8 @@ def test_recorded_topics_types_counts_and_fields_match_what_was_published(ros, t
         pubs['imu'].publish(m.euler_imu_message(stamp, (0.1, 0.2, 0.3), (k, 0, 0)))
         sent.append((m.stamp_nanoseconds(stamp), (0.01 * k, -0.5, 1e-3 * k)))
         ros.spin(0.005)
-    ros.spin(0.5)
+    ros.spin(10.0, until=lambda: rec.received.get('/attitude_reference') == 100 and
+             rec.received.get('/torque_command') == 100 and rec.received.get('/imu', 0) >= 95)
     counts = rec.close()
     assert counts['/attitude_reference'] == (100, 100)
     assert counts['/torque_command'] == (100, 100)
@@ -85,7 +86,8 @@ def test_topics_outside_the_contract_are_recorded_with_their_type_from_the_graph
         pubs['imu'].publish(m.euler_imu_message(node.get_clock().now().to_msg(), (0, 0, 0),
                                                 (0, 0, 0)))
         ros.spin(0.01)
-    ros.spin(0.5)
+    ros.spin(10.0, until=lambda: rec.received.get('/chatter') == 30 and
+             rec.received.get('/imu', 0) >= 25)
     counts = rec.close()
     assert counts['/chatter'] == (30, 30)
     assert counts['/imu'][0] == counts['/imu'][1] >= 25
@@ -105,11 +107,11 @@ def test_unwritable_output_is_reported_once_and_the_node_stays_up(ros, tmp_path)
         Parameter('output', value=str(blocker / 'bag'))]))
     assert rec.error.startswith('not recording: cannot create bag')
     node, pubs = _publisher(ros)
-    ros.spin(0.8)
+    _wait_for_subscriber(ros, pubs['ref'])
     for k in range(10):
         pubs['ref'].publish(m.vector3_stamped(node.get_clock().now().to_msg(), (0, 0, 0)))
         ros.spin(0.01)
-    ros.spin(0.3)
+    ros.spin(10.0, until=lambda: rec.received.get('/attitude_reference') == 10)
     assert rec.received['/attitude_reference'] == 10  # still subscribed, losses counted
     assert rec.close()['/attitude_reference'] == (10, 0)
 

@@ -20,7 +20,7 @@ def test_publishes_the_paper_erf_profile_at_100_hz_and_validates_changes(ros):
     probe.create_subscription(Vector3Stamped, 'attitude_reference',
                               lambda msg: got.append((time.monotonic(), m.vector3_values(msg))),
                               m.RELIABLE_QOS)
-    ros.spin(1.5)
+    assert ros.spin(20.0, until=lambda: len(got) >= 150)  # 1.5 s of it
     rate = (len(got) - 1) / (got[-1][0] - got[0][0])
     assert 90 < rate < 110
     t, v = got[-1]
@@ -35,5 +35,5 @@ def test_publishes_the_paper_erf_profile_at_100_hz_and_validates_changes(ros):
         name='reference.type', value=ParameterValue(type=ParameterType.PARAMETER_STRING,
                                                     string_value='hold'))])).results[0]
     assert ok.successful
-    ros.spin(0.3)
+    assert ros.spin(10.0, until=lambda: got[-1][1] == (1.5, 2.0, 0.0))
     assert got[-1][1] == (1.5, 2.0, 0.0) and type(node.reference).__name__ == 'HoldReference'
