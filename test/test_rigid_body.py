@@ -154,6 +154,27 @@ def test_the_single_run_fast_path_equals_the_general_path_to_1e12(tau, parts):
     assert np.max(np.abs(fast.body_rates)) > 0.1
 
 
+def test_a_plant_never_read_between_steps_follows_the_same_unwrapped_attitude():
+    # A 1 kHz plant keeps its state in floats between calls and builds the arrays when read.
+    # Read every step or only at the end, the trajectory is the same, and the Euler angles
+    # still unwrap: a 30 rad/s yaw spin turns 30 rad in 1 s, not 30 mod 2 pi.
+    plants = [_plant()[0] for _ in range(2)]
+    for plant in plants:
+        plant.reset(rates=(0.0, 0.0, 30.0))
+    lazy, read = plants
+    for k in range(1000):
+        u = (1e-3, -1e-3, 0.0)  # held: the mixer (which reads the attitude) mixes it once
+        lazy.advance(u, 1e-3)
+        read.advance(u, 1e-3)
+        assert read.attitude.shape == (1, 3)  # built each step
+        if k % 97 == 0:
+            assert lazy.latest() == (tuple(read.quaternion[0]), tuple(read.body_rates[0]))
+    assert lazy.attitude[0, 2] == pytest.approx(30.0, abs=0.5)
+    for name in ('quaternion', 'body_rates', 'rotor_speeds', 'attitude', 'rates',
+                 'applied_moment', 'last_disturbance'):
+        assert np.max(np.abs(getattr(lazy, name) - getattr(read, name))) < 1e-12, name
+
+
 def test_the_single_run_mixer_equals_the_vectorised_one():
     plant, af = _plant()
     lx, ly, lz = af.moment_limits()

@@ -31,6 +31,8 @@ from ..sim.faults import NoFault
 from ..live.loop import Lockstep
 from ..sim.plants import EulerPlant
 
+_NO_NOISE = (0.0, 0.0, 0.0)
+
 
 class PlantNode(Node):
     """Publish ``imu`` and the truth; take ``torque_command``; serve fault services."""
@@ -118,21 +120,24 @@ class PlantNode(Node):
     def _publish(self, truth=True):
         stamp_ns = self._stamp_ns()
         plant = self.plant
-        da, dr = self.noise.sample(self._samples)
+        if self.noise.active:
+            da, dr = (v[0].tolist() for v in self.noise.sample(self._samples))
+        else:
+            da = dr = _NO_NOISE
         self._samples += 1
-        if hasattr(plant, 'quaternion'):  # the rigid body: its own quaternion and body rates
-            body = plant.body_rates[0].tolist()
-            q = plant.quaternion[0].tolist() if not da.any() else quaternion_from_euler(
-                *(plant.attitude[0, j] + da[0, j] for j in range(3)))
+        if hasattr(plant, 'latest'):  # the rigid body: its own quaternion and body rates
+            q, body = plant.latest()
+            if da is not _NO_NOISE:
+                q = quaternion_from_euler(*(plant.attitude[0, j] + da[j] for j in range(3)))
         else:
             st = plant.state
             body = euler_rates_to_body(st.attitude, st.rates)
-            q = quaternion_from_euler(*(st.attitude[j] + da[0, j] for j in range(3)))
+            q = quaternion_from_euler(*(st.attitude[j] + da[j] for j in range(3)))
         if self._imu is None:  # frame and covariances (from the noise) as configured now
             self._imu = m.ImuWriter(m.imu_message(
                 ClockMsg().clock, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0),
                 self.scenario.noise_angle_std, self.scenario.noise_rate_std, self.frame))
-        self.pub_imu.publish(self._imu.write(stamp_ns, q, [body[j] + dr[0, j] for j in range(3)]))
+        self.pub_imu.publish(self._imu.write(stamp_ns, q, [body[j] + dr[j] for j in range(3)]))
         if truth:
             st = plant.state
             stamp = self._stamp(stamp_ns)
@@ -140,7 +145,7 @@ class PlantNode(Node):
             self.pub_dist.publish(m.vector3_stamped(
                 stamp, self.plant.last_disturbance[0].tolist(), self.frame))
             if self.pub_tf is not None:  # the true attitude, for Foxglove's 3D panel and RViz
-                true_q = plant.quaternion[0].tolist() if hasattr(plant, 'quaternion') else \
+                true_q = plant.latest()[0] if hasattr(plant, 'latest') else \
                     quaternion_from_euler(*st.attitude)
                 self.pub_tf.publish(m.tf_message(stamp, self.values['world_frame_id'],
                                                  self.frame, true_q))

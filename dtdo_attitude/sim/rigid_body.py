@@ -235,6 +235,23 @@ def body_to_euler_rates_array(attitude, body_rates):
     return np.stack([p + wv * sp, q * cr - r * sr, wv], axis=1)
 
 
+def _lazy(name, doc):
+    """Return a property for the state array ``name``, built from the pending one-run step."""
+    key = '_' + name
+
+    def get(self):
+        if self._pending is not None:
+            self._materialize()
+        return self.__dict__[key]
+
+    def put(self, value):
+        if self._pending is not None:
+            self._materialize()
+        self.__dict__[key] = value
+
+    return property(get, put, doc=doc)
+
+
 class RigidBodyPlant(_PlantBase):
     """
     The rigid-body quadrotor of :mod:`dtdo_attitude.sim.rigid_body`, n runs at once.
@@ -259,7 +276,25 @@ class RigidBodyPlant(_PlantBase):
     inertia_scale : float or array (n,)
         True inertia / the airframe's, per run.
 
+    Notes
+    -----
+    One run stepped at a time (a real-time plant: 1000 calls a second) keeps its
+    state in plain floats between calls; the state arrays below are built from
+    them when read (and at least every ``_MATERIALIZE_EVERY`` steps, so that the
+    Euler angles' branch follows the motion as it does offline, where one call is
+    one 10 ms control period). The same values either way: a test compares them.
+
     """
+
+    _pending = None  # the one-run step whose arrays are not built yet (floats), or None
+    _MATERIALIZE_EVERY = 10
+    quaternion = _lazy('quaternion', 'Attitude quaternions (n, 4), x y z w, body to world.')
+    body_rates = _lazy('body_rates', 'Body angular velocity (n, 3), rad/s, FLU.')
+    rotor_speeds = _lazy('rotor_speeds', 'Rotor speeds (n, 4), rad/s.')
+    attitude = _lazy('attitude', 'ZYX Euler angles (n, 3), rad, continuous.')
+    rates = _lazy('rates', 'Euler-angle rates (n, 3), rad/s.')
+    applied_moment = _lazy('applied_moment', 'Body moment the rotors made (n, 3), N m.')
+    last_disturbance = _lazy('last_disturbance', 'Lumped disturbance of the last step, U units.')
 
     def __init__(self, model, airframe, disturbance=None, fault=None, rotor_fault=None,
                  max_step=D.INTEGRATION_STEP, n=1, motor_time_constant=None, inertia_scale=1.0):
@@ -454,6 +489,10 @@ class RigidBodyPlant(_PlantBase):
         the rotor fault's state stay the same.
         """
         t = self._t
+        pending = self._pending
+        if pending is not None and pending[-1] >= self._MATERIALIZE_EVERY:
+            self._materialize()
+            pending = None
         tt = np.full(1, t) if type(self.fault) is not NoFault or self.rotor_fault or \
             type(self.disturbance) is not NoDisturbance else None
         eff = u if type(self.fault) is NoFault else self.fault.effective(u, tt) + _ZERO3
@@ -481,25 +520,44 @@ class RigidBodyPlant(_PlantBase):
             if d1.any() or d2.any():
                 rhs = self._constants(d1[0], self._J[0] @ d2[0])
         steps = _steps(duration, self.max_step)
-        s, r = _integrate(self.quaternion[0].tolist() + self.body_rates[0].tolist(),
-                          self.rotor_speeds[0].tolist(), cmd, gain, rhs, duration / steps,
+        pending = self._pending  # None if the mixer above read the attitude (built it)
+        if pending is None:
+            state = self.quaternion[0].tolist() + self.body_rates[0].tolist()
+            speeds = self.rotor_speeds[0].tolist()
+        else:
+            state, speeds = list(pending[0] + pending[1]), pending[2]
+        s, r = _integrate(state, speeds, cmd, gain, rhs, duration / steps,
                           steps, self.motor_time_constant)
         n = math.sqrt(s[0] * s[0] + s[1] * s[1] + s[2] * s[2] + s[3] * s[3])
         q = (s[0] / n, s[1] / n, s[2] / n, s[3] / n)
-        w = (s[4], s[5], s[6])
+        self._pending = (q, (s[4], s[5], s[6]), r, gain, u, eff, d2,
+                         1 if pending is None else pending[-1] + 1)
+        self._t = self._t + duration
+
+    def latest(self):
+        """Return ``(quaternion, body_rates)`` of run 0 as tuples, without building arrays."""
+        p = self._pending
+        if p is not None:
+            return p[0], p[1]
+        return tuple(self.quaternion[0].tolist()), tuple(self.body_rates[0].tolist())
+
+    def _materialize(self):
+        """Build the state arrays from the pending one-run step (what :meth:`_hold_one` left)."""
+        q, w, r, gain, u, eff, d2, _ = self._pending
+        self._pending = None
+        d = self.__dict__
         a = self._alloc_list
         f0, f1, f2, f3 = (g * v * v for g, v in zip(gain, r))
-        self.applied_moment = np.array([[a[i][0] * f0 + a[i][1] * f1 + a[i][2] * f2
-                                         + a[i][3] * f3 for i in (1, 2, 3)]])
-        self.quaternion = np.array([q])
-        self.body_rates = np.array([w])
-        self.rotor_speeds = np.array([r])
-        att = euler_nearest(q, tuple(self.attitude[0].tolist()))
-        self.attitude = np.array([att])
-        self.rates = np.array([body_to_euler_rates(att, w)])
-        self.last_disturbance = np.zeros((1, 3)) if d2 is None and eff is u else \
+        d['_applied_moment'] = np.array([[a[i][0] * f0 + a[i][1] * f1 + a[i][2] * f2
+                                          + a[i][3] * f3 for i in (1, 2, 3)]])
+        d['_quaternion'] = np.array([q])
+        d['_body_rates'] = np.array([w])
+        d['_rotor_speeds'] = np.array([r])
+        att = euler_nearest(q, tuple(d['_attitude'][0].tolist()))
+        d['_attitude'] = np.array([att])
+        d['_rates'] = np.array([body_to_euler_rates(att, w)])
+        d['_last_disturbance'] = np.zeros((1, 3)) if d2 is None and eff is u else \
             self._lumped(u, eff, _ZERO_N3 if d2 is None else d2)
-        self._t = self._t + duration
 
     def _constants(self, d1, m_ext):
         """Return the one-run ``rhs`` with the period's constants bound."""
