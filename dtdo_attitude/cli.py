@@ -226,6 +226,9 @@ def cmd_bench(args):
     elif args.what == 'flood':
         from .ros.ros_bench import run_flood_bench
         result = run_flood_bench(args.rate, args.seconds)
+    elif args.what == 'plant':
+        from .ros.ros_bench import run_plant_cpu_bench
+        result = run_plant_cpu_bench(seconds=min(args.seconds, 20.0))
     elif args.what == 'airframes':
         from .ros.ros_bench import run_airframes_bench
         result = run_airframes_bench(seconds=min(args.seconds, 12.0))
@@ -351,14 +354,15 @@ def build_parser():
     s.set_defaults(func=cmd_params)
 
     s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
-                       '| airframes | soak | flood | observer | bagwriter | rigid')
+                       '| airframes | soak | flood | observer | bagwriter | rigid | plant')
     s.add_argument('what', nargs='?', default='core',
                    choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes',
-                            'soak', 'flood', 'observer', 'bagwriter', 'rigid'))
+                            'soak', 'flood', 'observer', 'bagwriter', 'rigid', 'plant'))
     s.add_argument('--root', help='controllers: where BENCHMARKS.md and benchmarks/ go')
     s.add_argument('--seed', type=int, default=1, help='controllers: tuning and noise seed')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')
-    s.add_argument('--seconds', type=float, default=60.0, help='ros/recorder/flood: run length')
+    s.add_argument('--seconds', type=float, default=60.0,
+                   help='ros/recorder/flood: run length; plant: each measurement (at most 20)')
     s.add_argument('--rate', type=float, default=10000.0, help='flood: Imu messages per second')
     s.add_argument('--minutes', type=float, default=10.0,
                    help='analysis: bag length; soak: how long')

@@ -10,7 +10,7 @@ from dtdo_attitude.core.euler import body_to_euler_rates, quaternion_from_euler
 from dtdo_attitude.params.table import CONTROLLER_PARAMETERS
 from dtdo_attitude.sim.references import ErfReference
 from dtdo_attitude.live.loop import (ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor,
-                                     check_change)
+                                     check_change, command_segments)
 
 
 def test_reference_buffer_previews_the_paper_profile_to_micro_radians():
@@ -199,3 +199,37 @@ def test_check_change_covers_the_observer_bandwidth(bandwidth, accepted):
         assert gains.observer_bandwidth == 1.0
     else:
         assert 'spectral radius 1.0' in reason
+
+
+A, B, C, H = (1.0, 0.0, 0.0), (0.0, 2.0, 0.0), (0.0, 0.0, 3.0), (0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize('inbox,steps,expected', [
+    ([], 4, [(H, 4)]),                                 # nothing new: the held command
+    ([(10.0025, A)], 4, [(H, 2), (A, 2)]),             # arrived in step 2 of 0..3
+    ([(10.0001, A)], 4, [(A, 4)]),                     # in the first step: all of it
+    ([(10.0012, A), (10.0018, B)], 4, [(H, 1), (B, 3)]),  # same step: the later one
+    ([(10.0005, A), (10.0031, C)], 4, [(A, 3), (C, 1)]),
+    ([(10.0039, A)], 0, []),                           # an early wake: nothing to step
+    ([(9.0, A), (11.0, B)], 4, [(A, 4)]),              # clock outliers clamp to the ends
+])
+def test_command_segments_act_from_the_step_each_command_arrived_in(inbox, steps, expected):
+    assert command_segments(H, inbox, 10.0, 0.004, steps) == expected
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(1, 8), st.lists(st.floats(0.0, 0.999), max_size=6))
+def test_waking_once_for_several_steps_applies_what_waking_every_step_would(steps, fractions):
+    # A plant woken every step (one-step intervals) and one woken once for all of them give
+    # each step the same command.
+    arrivals = sorted(fractions)
+    inbox = [(f * steps * 1e-3, (float(i), 0.0, 0.0)) for i, f in enumerate(arrivals)]
+    once = [u for u, n in command_segments(H, inbox, 0.0, steps * 1e-3, steps)
+            for _ in range(n)]
+    every, held = [], H
+    for k in range(steps):
+        mine = [(t, u) for t, u in inbox if k * 1e-3 <= t < (k + 1) * 1e-3]
+        every += [u for u, n in command_segments(held, mine, k * 1e-3, 1e-3, 1)
+                  for _ in range(n)]
+        held = mine[-1][1] if mine else held
+    assert once == every and len(once) == steps

@@ -3,6 +3,7 @@
 import time
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -176,3 +177,34 @@ def test_the_true_attitude_is_broadcast_on_tf_from_world_to_the_namespaced_body_
     assert matched >= 20
     last = tfs[-1].transforms[0].transform.rotation
     assert abs(last.w) < 1.0 - 1e-9  # it really rotated
+
+
+def test_a_250_hz_imu_wakes_the_plant_at_250_hz_over_its_1_khz_physics(ros):
+    # imu_rate below physics_rate: the node wakes once per Imu period and integrates the
+    # whole 1 ms steps since, each command from the step it arrived in.
+    from geometry_msgs.msg import WrenchStamped
+
+    from dtdo_attitude.params.nodes import NODES
+    from dtdo_attitude.params.scenario import load_airframe
+    from dtdo_attitude.ros.soak import _overrides
+
+    names = {p.name for p in NODES['quad_plant_sim'][1]}
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=_overrides(
+        load_airframe('crazyflie'), names, [Parameter('imu_rate', value=250.0),
+                                            Parameter('disturbance.enabled', value=False)])))
+    probe = ros.node('probe')
+    imus = _recorder(ros, 'imu', Imu)
+    pub = probe.create_publisher(WrenchStamped, 'torque_command', m.RELIABLE_QOS)
+    sent = [0.0]
+
+    def push():  # a small roll moment at 100 Hz
+        if time.monotonic() - sent[0] >= 0.01:
+            sent[0] = time.monotonic()
+            pub.publish(m.wrench_stamped(probe.get_clock().now().to_msg(), (2e-6, 0.0, 0.0)))
+        return len(imus) >= 250
+    assert ros.spin(30.0, push)
+    gaps = np.diff([m.stamp_nanoseconds(msg.header.stamp) for _, msg in imus]) * 1e-9
+    assert np.median(gaps) == pytest.approx(0.004, abs=5e-4)  # 250 Hz, not 1 kHz
+    ms = plant.plant.time * 1e3
+    assert abs(ms - round(ms)) < 1e-6 and ms > 900  # whole 1 ms physics steps
+    assert plant.commands > 20 and plant.plant.body_rates[0, 0] > 1e-3  # the moment acted

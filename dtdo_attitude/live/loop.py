@@ -7,6 +7,8 @@ ROS-free pieces of the live control loop, so the nodes only convert messages.
 - :class:`TickMonitor` measures timer periods and missed ticks.
 - :class:`LoopSupervisor` decides, each tick, whether the law may fly.
 - :func:`check_change` validates a parameter change with the stability analysis.
+- :class:`Lockstep` is the plant's side of ``use_sim_time``; :func:`command_segments`
+  splits a real-time plant's interval at the commands that arrived in it.
 """
 
 import math
@@ -428,3 +430,43 @@ class Lockstep:
         if self.sim_ns % self.period_ns == 0:
             self.awaiting, self.since = self.sim_ns, now
         return self.sim_ns
+
+
+def command_segments(held, inbox, start, elapsed, steps):
+    """
+    Split ``steps`` physics steps at the commands that arrived during them.
+
+    A real-time plant that wakes less often than it steps (an Imu at 250 Hz over
+    1 kHz physics) integrates the steps of the interval since its last wake at
+    once. Each command acts from the start of the physics step it arrived in,
+    exactly as a plant that woke every step would have applied it.
+
+    Parameters
+    ----------
+    held : tuple
+        The command in force when the interval began.
+    inbox : sequence of (float, tuple)
+        ``(arrival time, command)`` of the commands received in the interval, in
+        order, times on the loop's clock (s).
+    start, elapsed : float
+        The interval's start on that clock and its length (s).
+    steps : int
+        Whole physics steps the interval is integrated in.
+
+    Returns
+    -------
+    list of (tuple, int)
+        ``(command, steps)`` in order, the steps adding up to ``steps``; segments
+        of no step are left out. The last command is the one to hold next.
+    """
+    out, first, current = [], 0, held
+    for arrival, command in inbox:
+        k = steps if elapsed <= 0.0 else int((arrival - start) / elapsed * steps)
+        k = min(steps, max(0, k))
+        if k > first:
+            out.append((current, k - first))
+            first = k
+        current = command
+    if steps > first:
+        out.append((current, steps - first))
+    return out

@@ -68,11 +68,14 @@ PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
     ParamSpec('mode', 'str', 'realtime', 'realtime (the plant parameter: continuous or '
               'rigid_body, at physics_rate) or paper (Euler model stepped once per command)',
               choices=('realtime', 'paper')),
-    ParamSpec('physics_rate', 'float', 1000.0, 'physics timer rate (Hz)', 1.0, 10000.0),
-    ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), at most physics_rate',
+    ParamSpec('physics_rate', 'float', 1000.0, 'physics step rate (Hz): simulated time '
+              'advances in whole steps, each command acts from the step it arrived in',
               1.0, 10000.0),
-    ParamSpec('truth_rate', 'float', 100.0, 'true attitude/disturbance publish rate (Hz)',
+    ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), a whole fraction of '
+              'physics_rate: the node wakes at this rate and integrates the steps since',
               1.0, 10000.0),
+    ParamSpec('truth_rate', 'float', 100.0, 'true attitude/disturbance publish rate (Hz), '
+              'a whole number of imu periods', 1.0, 10000.0),
     ParamSpec('command_timeout', 'float', 0.05, 'without a torque_command for this long the '
               'input is zero (s): the dead-man against a controller that died', 1e-3, 10.0),
     ParamSpec('frame_id', 'str', '', 'frame of the imu and truth topics; empty = '

@@ -28,7 +28,7 @@ from ..params.table import ALL_PARAMETERS
 from ..sim import build
 from ..sim.disturbances import NoDisturbance
 from ..sim.faults import NoFault
-from ..live.loop import Lockstep
+from ..live.loop import Lockstep, command_segments
 from ..sim.plants import EulerPlant
 
 _NO_NOISE = (0.0, 0.0, 0.0)
@@ -73,7 +73,12 @@ class PlantNode(Node):
         rate = self._rate = self.values['physics_rate']
         self._imu_every = max(1, round(rate / self.values['imu_rate']))
         self._truth_every = max(1, round(rate / self.values['truth_rate']))
-        period = self.scenario.model.sample_period if self.paper else 1.0 / rate
+        # Real time wakes once per Imu and integrates the physics steps since, each command
+        # from the step it arrived in (live.loop.command_segments): a 1 kHz plant under a
+        # 250 Hz Imu costs a quarter of the wake-ups and flies the same physics.
+        period = self.scenario.model.sample_period if self.paper else self._imu_every / rate
+        self._wake_truth = max(1, round(self._truth_every / self._imu_every))
+        self._inbox = []
         self.lockstep = None
         if self.values['publish_clock'] and not self.paper:
             # The plant is the time source: /clock advances as fast as the controller answers.
@@ -170,28 +175,43 @@ class PlantNode(Node):
             clock = ClockMsg()
             clock.clock = self._stamp()
             self.pub_clock.publish(clock)
-        else:
-            # Whole physics steps of 1/physics_rate, the remainder carried: the timer's jitter
-            # (a 1.06 ms period) would otherwise cost two RK4 steps, and simulated time keeps
-            # to the steady clock on average.
-            self._debt += min(now - self._last_step, 0.05)
-            self._last_step = now
-            steps = int(self._debt * self._rate + 0.5)
-            dt = steps / self._rate
-            self._debt -= dt
-        if self._command_rx is not None and now - self._command_rx > \
-                self.values['command_timeout']:
-            if not self._timed_out:  # the controller went quiet: the dead-man's second half
-                self._timed_out, self.command_timeouts = True, self.command_timeouts + 1
-                self.get_logger().warn(f'no torque_command for {self.values["command_timeout"]:g}'
-                                       ' s: input zeroed')
-            self.u = (0.0, 0.0, 0.0)
-        if dt > 0.0:
+            self._check_timeout(now)
             self.plant.advance(self.u, dt)
+            self._watch_fault()
+            self._ticks += 1
+            if self._ticks % self._imu_every == 0:
+                self._publish(truth=self._ticks % self._truth_every == 0)
+            return
+        # Whole physics steps of 1/physics_rate, the remainder carried: the timer's jitter
+        # (a 1.06 ms period) would otherwise cost two RK4 steps, and simulated time keeps
+        # to the steady clock on average.
+        elapsed = min(now - self._last_step, 0.05)
+        start = now - elapsed
+        self._debt += elapsed
+        self._last_step = now
+        steps = int(self._debt * self._rate + 0.5)
+        self._debt -= steps / self._rate
+        inbox, self._inbox = self._inbox, []
+        if self._check_timeout(now):
+            inbox, self._held = [], (0.0, 0.0, 0.0)
+        for u, n in command_segments(self._held, inbox, start, elapsed, steps):
+            self.plant.advance(u, n / self._rate)
+        if inbox:
+            self._held = inbox[-1][1]
         self._watch_fault()
         self._ticks += 1
-        if self._ticks % self._imu_every == 0:
-            self._publish(truth=self._ticks % self._truth_every == 0)
+        self._publish(truth=self._ticks % self._wake_truth == 0)
+
+    def _check_timeout(self, now):
+        """Zero the input once commands stopped for ``command_timeout``; say whether they did."""
+        if self._command_rx is None or now - self._command_rx <= self.values['command_timeout']:
+            return False
+        if not self._timed_out:  # the controller went quiet: the dead-man's second half
+            self._timed_out, self.command_timeouts = True, self.command_timeouts + 1
+            self.get_logger().warn(f'no torque_command for {self.values["command_timeout"]:g}'
+                                   ' s: input zeroed')
+        self.u = (0.0, 0.0, 0.0)
+        return True
 
     def _on_command(self, msg):
         torque = m.wrench_torque(msg)
@@ -204,6 +224,8 @@ class PlantNode(Node):
             return
         self.u, self.commands = u, self.commands + 1
         self._command_rx, self._timed_out = self._now(), False
+        if not self.paper and self.lockstep is None:
+            self._inbox.append((self._command_rx, u))
         self._command_ns = m.stamp_nanoseconds(msg.header.stamp)
         if self.paper:
             self.plant.advance(u)
@@ -248,7 +270,7 @@ class PlantNode(Node):
                                        self.plant.model.sample_period if self.paper else None)
         self.u, self.fault_stamp, self._ticks, self._last_step = (0.0, 0.0, 0.0), None, 0, \
             self._now()
-        self._debt = 0.0
+        self._debt, self._held, self._inbox = 0.0, (0.0, 0.0, 0.0), []
         response.success, response.message = True, 'plant reset to its initial state, t = 0'
         return response
 

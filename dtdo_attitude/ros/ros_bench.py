@@ -183,6 +183,48 @@ AIRFRAME_WAVE = ('-p', 'reference.type:=wave', '-p', 'reference.amplitude:=[0.2,
                  '-p', 'reference.frequencies:=[0.5,0.35]')
 
 
+_SLEEP_1KHZ = ('import sys, time\n'
+               'end = time.monotonic() + float(sys.argv[1])\n'
+               'while time.monotonic() < end:\n'
+               '    time.sleep(0.001)\n')
+
+
+def run_plant_cpu_bench(airframe='crazyflie', seconds=10.0, imu_rates=(1000.0, 500.0, 250.0),
+                        repeats=2, warmup=5.0):
+    """
+    Return ``quad_plant_sim``'s CPU share (of one core) per Imu rate, over 1 kHz physics.
+
+    The plant runs alone in its own process with the airframe file as ``--params-file``,
+    as ``ros2 run`` starts it; after ``warmup`` seconds its user + system CPU time is
+    read from /proc over ``seconds``. The rates alternate, ``repeats`` rounds. Beside
+    them, the CPU of a bare 1 kHz ``time.sleep`` loop: what a thousand wake-ups a second
+    cost this machine before any work.
+    """
+    path = os.path.join(ROOT, 'config', 'airframes', f'{airframe}.yaml')
+    shares = {rate: [] for rate in imu_rates}
+    floor = []
+    for k in range(repeats):
+        for rate in imu_rates:
+            proc = _spawn('quad_plant_sim', 150 + random.randrange(40), '--params-file', path,
+                          '-p', f'imu_rate:={rate}')
+            try:
+                time.sleep(warmup)
+                c0, t0 = _cpu_seconds(proc.pid), time.monotonic()
+                time.sleep(seconds)
+                shares[rate].append((_cpu_seconds(proc.pid) - c0) / (time.monotonic() - t0))
+            finally:
+                _stop(proc)
+        sleeper = subprocess.Popen([sys.executable, '-c', _SLEEP_1KHZ, str(seconds + 1.0)])
+        c0, t0 = _cpu_seconds(sleeper.pid), time.monotonic()
+        time.sleep(seconds)
+        floor.append((_cpu_seconds(sleeper.pid) - c0) / (time.monotonic() - t0))
+        sleeper.wait()
+    pct = (lambda xs: [round(100.0 * x, 1) for x in xs])
+    return {'airframe': airframe, 'physics_rate_hz': 1000.0, 'seconds': seconds,
+            'cpu_percent_by_imu_rate': {f'{rate:g}': pct(v) for rate, v in shares.items()},
+            'sleep_loop_1khz_cpu_percent': pct(floor)}
+
+
 def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie'),
                         seconds=12.0):
     """
