@@ -199,7 +199,11 @@ def test_a_signal_while_the_node_still_imports_stops_it_cleanly(executable, sig,
     proc = subprocess.Popen([sys.executable, '-c', ignore_sigint, *NODE_COMMAND, executable,
                              *bag], cwd=tmp_path, env=env, text=True,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    time.sleep(0.25)  # the interpreter is up; rclpy, numpy and the core are still importing
+    # Signal it mid-import: once rclpy's extension is mapped, and long before a node exists.
+    end = time.monotonic() + 30.0
+    while proc.poll() is None and time.monotonic() < end and \
+            '_rclpy_pybind11' not in open(f'/proc/{proc.pid}/maps', encoding='utf-8').read():
+        time.sleep(0.002)
     proc.send_signal(sig)
     try:
         out, _ = proc.communicate(timeout=30)

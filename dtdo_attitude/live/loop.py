@@ -458,6 +458,7 @@ def command_segments(held, inbox, start, elapsed, steps):
     list of (tuple, int)
         ``(command, steps)`` in order, the steps adding up to ``steps``; segments
         of no step are left out. The last command is the one to hold next.
+
     """
     out, first, current = [], 0, held
     for arrival, command in inbox:
