@@ -208,3 +208,18 @@ def test_a_250_hz_imu_wakes_the_plant_at_250_hz_over_its_1_khz_physics(ros):
     ms = plant.plant.time * 1e3
     assert abs(ms - round(ms)) < 1e-6 and ms > 900  # whole 1 ms physics steps
     assert plant.commands > 20 and plant.plant.body_rates[0, 0] > 1e-3  # the moment acted
+
+
+def test_a_diverged_vehicle_is_reported_and_the_plant_keeps_running(ros):
+    # Found beside a heavy load: the paper's fragile gains diverged through ROS, and the
+    # Euler angles' math.sin(inf) raised out of the command callback (a dead plant process).
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('mode', value='paper')]))
+    plant.plant.attitude = np.array([[np.inf, 0.0, 0.0]])
+    plant._publish()
+    assert plant.diverged
+    ros.node('probe')
+    reset = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/reset')
+    assert ros.call(reset, Trigger.Request()).success and not plant.diverged
+    imus = _recorder(ros, 'imu', Imu)
+    assert ros.spin(10.0, until=lambda: len(imus) > 5)  # publishing again (the heartbeat)

@@ -123,6 +123,16 @@ class PlantNode(Node):
         return msg
 
     def _publish(self, truth=True):
+        try:
+            self._publish_state(truth)
+        except ValueError:  # math.sin(inf) in the Euler angles: the simulated vehicle diverged
+            if not self.diverged:
+                self.get_logger().error(f'the simulated vehicle diverged at t = '
+                                        f'{self.plant.time:.3f} s: no imu published until '
+                                        'quad_plant_sim/reset')
+            self.diverged = True
+
+    def _publish_state(self, truth):
         stamp_ns = self._stamp_ns()
         plant = self.plant
         if self.noise.active:
@@ -270,7 +280,7 @@ class PlantNode(Node):
                                        self.plant.model.sample_period if self.paper else None)
         self.u, self.fault_stamp, self._ticks, self._last_step = (0.0, 0.0, 0.0), None, 0, \
             self._now()
-        self._debt, self._held, self._inbox = 0.0, (0.0, 0.0, 0.0), []
+        self._debt, self._held, self._inbox, self.diverged = 0.0, (0.0, 0.0, 0.0), [], False
         response.success, response.message = True, 'plant reset to its initial state, t = 0'
         return response
 
@@ -299,7 +309,9 @@ class PlantNode(Node):
             values['rotor_saturations'] = int(self.plant.saturated[0])
         self.pub_diag.publish(m.diagnostics(self.get_clock().now().to_msg(),
                                             f'{self.get_fully_qualified_name()}: plant',
+                                            'ERROR' if self.diverged else
                                             'WARN' if self._timed_out else 'OK',
+                                            'diverged' if self.diverged else
                                             'fault active' if self.fault_stamp else 'nominal',
                                             values))
 
