@@ -31,8 +31,9 @@ def test_two_namespaced_vehicles_do_not_cross_talk(ros):
         probe.create_subscription(Vector3Stamped, f'/{ns}/dtdo_controller/disturbance_estimate',
                                   lambda msg, ns=ns: est[ns].append(m.vector3_values(msg)), 100)
 
-    def at_targets():
-        return all(np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3)
+    def at_targets():  # the attitudes held and both observers' start-up transients over
+        return all(np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3) and
+                   len(est[ns]) >= 20 and np.max(np.abs(est[ns][-20:])) < 0.02
                    for ns, target in targets.items())
     assert ros.spin(30.0, until=at_targets)
     for ns, target in targets.items():
