@@ -78,7 +78,6 @@ class PlantNode(Node):
         # 250 Hz Imu costs a quarter of the wake-ups and flies the same physics.
         period = self.scenario.model.sample_period if self.paper else self._imu_every / rate
         self._wake_truth = max(1, round(self._truth_every / self._imu_every))
-        self._inbox = []
         self.lockstep = None
         if self.values['publish_clock'] and not self.paper:
             # The plant is the time source: /clock advances as fast as the controller answers.

@@ -183,10 +183,9 @@ AIRFRAME_WAVE = ('-p', 'reference.type:=wave', '-p', 'reference.amplitude:=[0.2,
                  '-p', 'reference.frequencies:=[0.5,0.35]')
 
 
-_SLEEP_1KHZ = ('import sys, time\n'
-               'end = time.monotonic() + float(sys.argv[1])\n'
-               'while time.monotonic() < end:\n'
-               '    time.sleep(0.001)\n')
+_SLEEP_1KHZ = ('import sys\n'
+               'from dtdo_attitude.bench.perf import sleep_loop_jitter\n'
+               'sleep_loop_jitter(float(sys.argv[1]), period=0.001)\n')
 
 
 def run_plant_cpu_bench(airframe='crazyflie', seconds=10.0, imu_rates=(1000.0, 500.0, 250.0),
@@ -214,7 +213,8 @@ def run_plant_cpu_bench(airframe='crazyflie', seconds=10.0, imu_rates=(1000.0, 5
                 shares[rate].append((_cpu_seconds(proc.pid) - c0) / (time.monotonic() - t0))
             finally:
                 _stop(proc)
-        sleeper = subprocess.Popen([sys.executable, '-c', _SLEEP_1KHZ, str(seconds + 1.0)])
+        sleeper = subprocess.Popen([sys.executable, '-c', _SLEEP_1KHZ, str(seconds + 1.0)],
+                                   env=_env(0))
         c0, t0 = _cpu_seconds(sleeper.pid), time.monotonic()
         time.sleep(seconds)
         floor.append((_cpu_seconds(sleeper.pid) - c0) / (time.monotonic() - t0))

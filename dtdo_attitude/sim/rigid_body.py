@@ -489,10 +489,8 @@ class RigidBodyPlant(_PlantBase):
         the rotor fault's state stay the same.
         """
         t = self._t
-        pending = self._pending
-        if pending is not None and pending[-1] >= self._MATERIALIZE_EVERY:
+        if self._pending is not None and self._pending[-1] >= self._MATERIALIZE_EVERY:
             self._materialize()
-            pending = None
         tt = np.full(1, t) if type(self.fault) is not NoFault or self.rotor_fault or \
             type(self.disturbance) is not NoDisturbance else None
         eff = u if type(self.fault) is NoFault else self.fault.effective(u, tt) + _ZERO3
