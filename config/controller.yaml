@@ -15,6 +15,7 @@
     command_limit: [0.0, 0.0, 0.0]
     observer: {bandwidth: 0.0}
     autostart: true
+    thread_priority: 0
     state_timeout: 0.05
     reference_timeout: 0.2
     max_rate: 50.0

@@ -219,7 +219,8 @@ def cmd_bench(args):
         result = run_ros_bench(args.seconds)
     elif args.what == 'soak':
         from .ros.soak import run_soak
-        result = run_soak(60.0 * args.minutes, seed=args.seed)
+        result = run_soak(60.0 * args.minutes, seed=args.seed,
+                          thread_priority=args.thread_priority)
     elif args.what == 'observer':
         from .bench.benchmark import observer_tradeoff
         result = observer_tradeoff()
@@ -366,6 +367,8 @@ def build_parser():
     s.add_argument('--rate', type=float, default=10000.0, help='flood: Imu messages per second')
     s.add_argument('--minutes', type=float, default=10.0,
                    help='analysis: bag length; soak: how long')
+    s.add_argument('--thread-priority', type=int, default=0,
+                   help="soak: the controller's thread_priority (SCHED_FIFO 1-99; 0 normal)")
     s.add_argument('--source', help='analysis, bagwriter: bag whose messages are replicated')
     s.add_argument('--count', type=int, default=100_000, help='bagwriter: messages written')
     s.add_argument('--runs', type=int, default=10_000, help='rigid: batch runs (2 s each)')

@@ -129,12 +129,14 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
     for name, value, check in live:
         result = ctrl.set_parameters([Parameter(name, value=value)])[0]
         assert result.successful and check(), name
-    # Every node option is in the list above (autostart is read-only, below).
-    assert {n for n, _, _ in live} == {p.name for p in CONTROLLER_NODE_PARAMETERS} - {'autostart'}
+    # Every node option is in the list above (autostart and thread_priority are read-only).
+    assert {n for n, _, _ in live} == {p.name for p in CONTROLLER_NODE_PARAMETERS} - {
+        'autostart', 'thread_priority'}
     bad = ctrl.set_parameters([Parameter('recovery.exit_angle', value=2.0)])[0]
     assert not bad.successful and 'expected below recovery.enter_angle' in bad.reason
     assert ctrl.recovery.controller.gains.exit_angle == 0.3
     assert not ctrl.set_parameters([Parameter('autostart', value=False)])[0].successful
+    assert not ctrl.set_parameters([Parameter('thread_priority', value=10)])[0].successful
     ros.spin(1.5, until=lambda: names)
     assert '/uav7/dtdo_controller: control loop' in names
 
@@ -262,3 +264,79 @@ def test_a_gain_pair_set_atomically_is_refused_whole(ros):
     # Each check ran on the loop's thread; /diagnostics says how many and the longest.
     count, longest = ctrl.checks
     assert count == 2 and 0.0 < longest < 10.0
+
+
+def _fifo_allowed():
+    probe = 'import os; os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))'
+    return subprocess.run([sys.executable, '-c', probe], capture_output=True).returncode == 0
+
+
+def _policy(pid, tid):
+    # /proc/PID/task/TID/stat: field 40 is rt_priority, 41 the policy (1 = SCHED_FIFO).
+    with open(f'/proc/{pid}/task/{tid}/stat', encoding='utf-8') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return int(fields[38]), int(fields[37])
+
+
+def test_thread_priority_puts_every_controller_thread_under_fifo_or_says_why_not():
+    # ros2_control's controller manager runs its loop SCHED_FIFO at 50; the soak's tick p99
+    # sat on the machine's floor at normal priority (README, the soak's row).
+    import rclpy
+    from rclpy.context import Context
+
+    domain = 220 + os.getpid() % 10
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    probe = rclpy.create_node('priority_probe', context=ctx)
+    proc = subprocess.Popen([*NODE_COMMAND, 'controller', '--ros-args', '-p',
+                             'thread_priority:=10'], env=env, text=True,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    try:
+        end = time.monotonic() + 60.0
+        while 'dtdo_controller' not in probe.get_node_names() and time.monotonic() < end:
+            time.sleep(0.1)
+        time.sleep(1.0)  # spinning: the priority is set once the executor exists
+        threads = [(t, _policy(proc.pid, t)) for t in os.listdir(f'/proc/{proc.pid}/task')]
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        probe.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    assert proc.returncode == 0, out
+    assert 'configured: accepted: spectral radius' in out, out  # the start-up check, logged
+    if _fifo_allowed():
+        assert len(threads) > 5 and all(p == (1, 10) for _, p in threads), threads
+        assert 'every thread runs SCHED_FIFO at priority 10' in out, out
+    else:
+        assert all(p[0] == 0 for _, p in threads), threads
+        assert 'thread_priority 10: SCHED_FIFO refused' in out, out
+
+
+def test_a_refused_priority_changes_no_thread_and_names_the_way_to_allow_it(monkeypatch):
+    from dtdo_attitude.ros.spinning import set_fifo_priority
+
+    calls = []
+
+    def refuse(tid, policy, param):
+        calls.append((tid, policy))
+        if policy == os.SCHED_FIFO:
+            raise PermissionError(1, 'Operation not permitted')
+
+    monkeypatch.setattr(os, 'sched_setscheduler', refuse)
+    reason = set_fifo_priority(50)
+    assert reason.startswith('thread_priority 50: SCHED_FIFO refused (PermissionError')
+    assert 'rtprio' in reason and 'normal priority' in reason
+    # Each thread's FIFO attempt is undone: every thread is put back to SCHED_OTHER.
+    assert {p for _, p in calls[1:]} == {os.SCHED_OTHER}
+    assert len(calls) == 1 + len(os.listdir('/proc/self/task'))
+
+
+def test_the_nodes_keep_blas_to_one_thread_unless_the_user_chose():
+    from dtdo_attitude.ros.entry import BLAS_THREADS, single_threaded_blas
+
+    env = {'OMP_NUM_THREADS': '4'}
+    single_threaded_blas(env)
+    assert env == {**{v: '1' for v in BLAS_THREADS}, 'OMP_NUM_THREADS': '4'}

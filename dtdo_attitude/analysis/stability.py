@@ -20,6 +20,7 @@ The plant is the paper's Euler model or the exact zero-order-hold sampling
 of :math:`\ddot x = \beta U` (:func:`scipy.signal.cont2discrete`).
 """
 
+import functools
 import math
 from dataclasses import dataclass, replace
 
@@ -71,6 +72,7 @@ def _controller_slots(model, gains):
     return slots
 
 
+@functools.lru_cache(maxsize=64)
 def _controller_rows(model, gains, axis):
     """
     Read the linear law of one axis off the real controller.
@@ -79,6 +81,11 @@ def _controller_rows(model, gains, axis):
     next value of M1, M2, the actuator estimate x3_hat, the Q-filter states
     f1, f2), each over ``slots``; x3_hat exists only with a model motor lag
     and f1, f2 only with an observer bandwidth.
+
+    The rows depend on the controller alone, not on the plant, its delay or
+    its mismatch, so they are cached (read-only arrays): a live parameter
+    check analyses one controller on up to five plants, and probing it was
+    three quarters of the check's time.
     """
     # Linear: probe without the saturation (unit states would hit a small command limit).
     ctrl = DtdoController(model, replace(gains, command_limit=ZERO3))
@@ -102,7 +109,10 @@ def _controller_rows(model, gains, axis):
         after = {'u': u, 'm1': m1, 'm2': m2, 'x3': ctrl.actuator_state, 'f1': f1, 'f2': f2}
         for name, row in rows.items():
             row.append(after[name][axis])
-    return slots, {k: np.array(v) for k, v in rows.items()}
+    out = {k: np.array(v) for k, v in rows.items()}
+    for row in out.values():
+        row.setflags(write=False)
+    return tuple(slots), out
 
 
 def _plant_split(t0, beta, fraction, sampling, tau=0.0):

@@ -18,6 +18,9 @@ CONTROLLER_NODE_DEFAULTS = {'a1': D.NODE_A1, 'zeta': D.NODE_ZETA,
 
 CONTROLLER_NODE_PARAMETERS = (
     ParamSpec('autostart', 'bool', True, 'configure and activate at start (ros2 run flies)'),
+    ParamSpec('thread_priority', 'int', 0, 'SCHED_FIFO priority of the process\'s threads '
+              '(1-99, as ros2_control\'s controller manager sets 50); 0 = normal scheduling. '
+              'Needs root or an rtprio limit; refused, the node warns and runs normally', 0, 99),
     ParamSpec('state_timeout', 'float', 0.05, 'imu older than this -> zero torque (s)', 1e-3, 10.),
     ParamSpec('reference_timeout', 'float', 0.2, 'reference older than this -> zero torque (s)',
               1e-3, 100.0),

@@ -35,7 +35,7 @@ class ControllerNode(LifecycleNode):
     def __init__(self, **kwargs):
         super().__init__('dtdo_controller', **kwargs)
         self.values = declare(self, CONTROLLER_PARAMETERS, CONTROLLER_NODE_DEFAULTS)
-        self.opts = declare(self, NODE_PARAMETERS, read_only=('autostart',))
+        self.opts = declare(self, NODE_PARAMETERS, read_only=('autostart', 'thread_priority'))
         self._specs = {p.name: p for p in NODE_PARAMETERS}
         self._core_specs = {p.name: p for p in CONTROLLER_PARAMETERS}
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -94,7 +94,28 @@ class ControllerNode(LifecycleNode):
         self.sub_ref = self.create_subscription(Vector3Stamped, 'attitude_reference',
                                                 self._on_reference, m.RELIABLE_QOS)
         self._timer = self.create_timer(model.sample_period, self._on_tick, clock=self._steady)
+        self._log_stability()
         return TransitionCallbackReturn.SUCCESS
+
+    def _log_stability(self):
+        """
+        Say how stable the configured loop is, by the analysis a live change must pass.
+
+        This also does, before the first tick, what would otherwise stall the loop
+        the first time: rclpy's first log call scans every loaded module for its
+        caller's file (50 ms measured, 90 ms in the soak), and the analysis's first
+        run imports and probes.
+        """
+        ok, reason, _, _ = check_change(
+            self.values, {}, self.opts['stability_check.plant'],
+            self.opts['stability_check.delay'], self.opts['stability_check.inertia_ratio'])
+        log = self.get_logger()
+        where = (f"({self.opts['stability_check.plant']} plant, delay "
+                 f"{self.opts['stability_check.delay']:g} T0)")
+        if ok:
+            log.info(f'configured: {reason} {where}')
+        else:  # the user's own configuration flies, but not silently
+            log.warn(f'configured gains fail the live check {where}: {reason}')
 
     def on_activate(self, state):
         """Start flying on the next tick (observer fresh)."""
@@ -310,6 +331,7 @@ class ControllerNode(LifecycleNode):
                   'cpu_per_tick_p50_us': _us(_pct(self.cpu, 50)),
                   'cpu_per_tick_p99_us': _us(_pct(self.cpu, 99)),
                   'parameter_checks': self.checks[0],
+                  'thread_priority': getattr(self, 'thread_priority', 0),
                   'parameter_check_max_ms': _ms(self.checks[1] if self.checks[0] else None),
                   'discretization': self.controller.gains.discretization,
                   **{f'imu_dropped.{k}': v for k, v in self.gate.dropped.items()},

@@ -16,15 +16,24 @@ early SIGINT: it was lost, and the node then flew on, measured at 13 minutes.
 The window that is left is the interpreter's own start-up, before this module
 runs (tens of milliseconds).
 
+It also sets ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` and
+``MKL_NUM_THREADS`` to 1 unless they are set: the nodes' matrices are 9 x 9
+at most, and each BLAS library numpy and scipy load otherwise starts a
+worker thread that spins after each call, beside the loop. Under
+``thread_priority`` (SCHED_FIFO) the soak saw one ``eigvals`` of a live
+parameter check take 90 ms that way.
+
 ``python -m dtdo_attitude.ros.entry controller --ros-args ...`` is the same as the
 executable (the soak and the tests start the nodes that way).
 """
 
 import importlib
+import os
 import signal
 import sys
 
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+BLAS_THREADS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
 NODE_MODULES = {'controller': 'controller_node', 'quad_plant_sim': 'plant_node',
                 'reference': 'reference_node', 'recorder': 'recorder_node'}
 
@@ -44,11 +53,18 @@ def take_signals():
     return {s: signal.signal(s, _record) for s in STOP_SIGNALS}
 
 
+def single_threaded_blas(environ=os.environ):
+    """Set each of :data:`BLAS_THREADS` to 1 in ``environ`` unless the user set it."""
+    for var in BLAS_THREADS:
+        environ.setdefault(var, '1')
+
+
 def launch(name):
     """Take the stop signals, then import the node executable ``name``'s module and run it."""
     if name not in NODE_MODULES:
         raise SystemExit(f'executable: expected one of {sorted(NODE_MODULES)}, got {name!r}')
     take_signals()
+    single_threaded_blas()  # before numpy loads its BLAS
     importlib.import_module(f'{__package__}.{NODE_MODULES[name]}').main()
 
 

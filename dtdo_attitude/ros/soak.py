@@ -82,16 +82,19 @@ def _controller_status(values):
             'recovery_ticks': num('recovery_ticks'),
             'cpu_per_tick_p50_us': num('cpu_per_tick_p50_us'),
             'parameter_checks': num('parameter_checks'),
-            'parameter_check_max_ms': num('parameter_check_max_ms')}
+            'parameter_check_max_ms': num('parameter_check_max_ms'),
+            'thread_priority': num('thread_priority')}
 
 
 def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
-             airframe='px4_sih', startup_timeout=40.0):
+             airframe='px4_sih', startup_timeout=40.0, thread_priority=0):
     """
     Soak for ``seconds`` on ``airframe``; return a dict of counts, violations, percentiles.
 
     ``startup_timeout`` (s) bounds the controller process's start-up (imports,
     discovery, its first torque); the soak's clock starts at that first torque.
+    ``thread_priority`` is the controller's parameter of that name (0: normal
+    scheduling; the machine floor's loop always runs at normal scheduling).
     """
     import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
@@ -112,6 +115,11 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     from .plant_node import PlantNode
     from .reference_node import ReferenceNode
 
+    from ..core.exceptions import ParameterError
+
+    if not (isinstance(thread_priority, int) and 0 <= thread_priority <= 99):
+        raise ParameterError(f'thread_priority: expected an integer in [0, 99], '
+                             f'got {thread_priority!r}')
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     rng = random.Random(seed)
     domain = domain if domain is not None else 60 + seed % 40
@@ -124,7 +132,8 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     log = tempfile.TemporaryFile('w+')  # a pipe could fill and block the controller
     ctrl_proc = subprocess.Popen(
         [*NODE_COMMAND, 'controller', '--ros-args',
-         '--params-file', path], env=_env(domain), stdout=log, stderr=subprocess.STDOUT,
+         '--params-file', path, '-p', f'thread_priority:={thread_priority}'],
+        env=_env(domain), stdout=log, stderr=subprocess.STDOUT,
         text=True)
     floor_proc = None
     ctx = Context()

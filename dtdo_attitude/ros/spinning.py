@@ -43,6 +43,7 @@ def run(node_factory, args=None, on_exit=None):
         gc.freeze()
         executor = EventsExecutor()
         executor.add_node(node)
+        _realtime(node)  # after the executor: its threads exist now
         while not stop and rclpy.ok():
             executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
@@ -56,6 +57,50 @@ def run(node_factory, args=None, on_exit=None):
         finally:
             rclpy.try_shutdown()
             _restore(previous)
+
+
+def set_fifo_priority(priority, tasks_dir='/proc/self/task'):
+    """
+    Put every thread of this process under ``SCHED_FIFO`` at ``priority``; return a reason or None.
+
+    Every thread, like ``chrt -a -p``: the executor's wait, the DDS receive
+    thread that delivers the Imu and the callbacks all stand between a timer
+    and its torque. Refused (no root, no rtprio limit, not Linux), nothing is
+    changed and the reason names the priority and the way to allow it.
+    """
+    import os
+
+    try:
+        param = os.sched_param(priority)
+        for tid in os.listdir(tasks_dir):
+            os.sched_setscheduler(int(tid), os.SCHED_FIFO, param)
+    except (AttributeError, OSError) as exc:  # AttributeError: no sched_setscheduler
+        if hasattr(os, 'sched_setscheduler'):
+            for tid in os.listdir(tasks_dir):  # undo a partial change
+                try:
+                    os.sched_setscheduler(int(tid), os.SCHED_OTHER, os.sched_param(0))
+                except OSError:
+                    pass
+        return (f'thread_priority {priority}: SCHED_FIFO refused ({type(exc).__name__}: {exc}); '
+                'running at normal priority. Allow it with an rtprio limit (ros2_control\'s '
+                'controller manager guide: a realtime group with rtprio 99 in '
+                '/etc/security/limits.conf) or run as root')
+    return None
+
+
+def _realtime(node):
+    """Apply a node's ``thread_priority`` parameter (if it has one); record what applies."""
+    if not node.has_parameter('thread_priority'):
+        return
+    priority = node.get_parameter('thread_priority').value
+    node.thread_priority = 0
+    if priority:
+        reason = set_fifo_priority(priority)
+        if reason:
+            node.get_logger().warn(reason)
+        else:
+            node.thread_priority = priority
+            node.get_logger().info(f'every thread runs SCHED_FIFO at priority {priority}')
 
 
 def _restore(previous):
