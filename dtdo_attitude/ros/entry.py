@@ -19,9 +19,10 @@ runs (tens of milliseconds).
 It also sets ``OPENBLAS_NUM_THREADS``, ``OMP_NUM_THREADS`` and
 ``MKL_NUM_THREADS`` to 1 unless they are set: the nodes' matrices are 9 x 9
 at most, and each BLAS library numpy and scipy load otherwise starts a
-worker thread that spins after each call, beside the loop. Under
-``thread_priority`` (SCHED_FIFO) the soak saw one ``eigvals`` of a live
-parameter check take 90 ms that way.
+worker thread that spins after each call, beside the loop. With those
+threads, under ``thread_priority`` (SCHED_FIFO), the soak saw one ``eigvals``
+of a live parameter check hold the loop for 90 ms; without them (and with the
+analysis's cached probe rows) the longest check of the same soak was 5.8 ms.
 
 ``python -m dtdo_attitude.ros.entry controller --ros-args ...`` is the same as the
 executable (the soak and the tests start the nodes that way).
