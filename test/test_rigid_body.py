@@ -120,9 +120,9 @@ def test_non_physical_airframes_fail_with_the_field_named(change, match):
 
 @pytest.mark.parametrize('tau,parts', [
     (0.0, ()), (0.03, ()), (0.03, ('fault', 'disturbance')), (0.0, ('rotor', 'fault')),
-    (0.03, ('rotor', 'disturbance'))])
+    (0.03, ('rotor', 'disturbance')), (0.03, ('d2_only',)), (0.0, ('step', 'fault'))])
 def test_the_single_run_fast_path_equals_the_general_path_to_1e12(tau, parts):
-    from dtdo_attitude.sim.disturbances import SinusoidalDisturbance
+    from dtdo_attitude.sim.disturbances import SinusoidalDisturbance, StepTorqueDisturbance
     from dtdo_attitude.sim.faults import AdditiveFault
 
     plants = []
@@ -131,8 +131,13 @@ def test_the_single_run_fast_path_equals_the_general_path_to_1e12(tau, parts):
         if 'fault' in parts:
             plant.fault = AdditiveFault(magnitude=(0.02, -0.01, 0.003), onset=0.1,
                                         time_constant=0.05)
-        if 'disturbance' in parts:
+        if 'disturbance' in parts:  # the paper's sines (one run: a float path of its own)
             plant.disturbance = SinusoidalDisturbance(amplitudes=(0.2, 0.1))
+        if 'd2_only' in parts:
+            plant.disturbance = SinusoidalDisturbance(amplitudes=(0.2, 0.1), d1_enabled=False)
+        if 'step' in parts:  # any other disturbance: the array path
+            plant.disturbance = StepTorqueDisturbance(magnitude=(0.01, -0.02, 0.005),
+                                                      beta=plant.beta, onset=0.15)
         if 'rotor' in parts:
             plant.rotor_fault = RotorFault(loss=(0.3, 0, 0, 0), stuck=(False, False, True, False),
                                            stuck_speed=900.0, onset=0.2055)  # mid-command

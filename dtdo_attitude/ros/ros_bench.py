@@ -213,8 +213,10 @@ def run_plant_cpu_bench(airframe='crazyflie', seconds=10.0, imu_rates=(1000.0, 5
                 shares[rate].append((_cpu_seconds(proc.pid) - c0) / (time.monotonic() - t0))
             finally:
                 _stop(proc)
-        sleeper = subprocess.Popen([sys.executable, '-c', _SLEEP_1KHZ, str(seconds + 1.0)],
-                                   env=_env(0))
+        # Measured after the same warm-up: its imports (numpy) are no part of a wake-up's cost.
+        sleeper = subprocess.Popen([sys.executable, '-c', _SLEEP_1KHZ,
+                                    str(warmup + seconds + 1.0)], env=_env(0))
+        time.sleep(warmup)
         c0, t0 = _cpu_seconds(sleeper.pid), time.monotonic()
         time.sleep(seconds)
         floor.append((_cpu_seconds(sleeper.pid) - c0) / (time.monotonic() - t0))

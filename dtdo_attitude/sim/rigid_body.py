@@ -50,12 +50,13 @@ from ..core.euler import (body_to_euler_rates, euler_nearest, euler_rates_to_bod
 from ..core.airframe import GRAVITY, Airframe  # noqa: F401 - re-exported for users
 from ..core.exceptions import ParameterError
 from ..core.validation import positive
-from .disturbances import NoDisturbance
+from .disturbances import NoDisturbance, SinusoidalDisturbance
 from .faults import NoFault
 from .plants import _PlantBase
 
 _ZERO3 = np.zeros(3)
 _ZERO_N3 = np.zeros((1, 3))
+_ZERO_T3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True, eq=False)
@@ -491,8 +492,10 @@ class RigidBodyPlant(_PlantBase):
         t = self._t
         if self._pending is not None and self._pending[-1] >= self._MATERIALIZE_EVERY:
             self._materialize()
+        dist = self.disturbance
+        sines = type(dist) is SinusoidalDisturbance and dist.amplitudes.ndim == 1
         tt = np.full(1, t) if type(self.fault) is not NoFault or self.rotor_fault or \
-            type(self.disturbance) is not NoDisturbance else None
+            (type(dist) is not NoDisturbance and not sines) else None
         eff = u if type(self.fault) is NoFault else self.fault.effective(u, tt) + _ZERO3
         key = ('one', eff.tobytes())  # never equal to the general path's keys
         af = self.airframe
@@ -513,10 +516,20 @@ class RigidBodyPlant(_PlantBase):
             gain = [g * (1.0 - x) for g, x in zip(gain, loss)]
             cmd = [rf.stuck_speed if st else c for c, st in zip(cmd, stuck)]
         d2 = None
-        if type(self.disturbance) is not NoDisturbance:
-            d1, d2 = (d + _ZERO_N3 for d in self.disturbance.both(tt))
+        if sines:  # the paper's sines in floats: numpy's per-call cost was most of them
+            (w1, w2), (a1, a2) = dist.omegas, dist.amplitudes.tolist()
+            v = a1 * math.sin(w1 * t) + a2 * math.sin(w2 * t)
+            d1 = (v, v, v) if dist.d1_enabled else _ZERO_T3
+            d2 = (v, v, v) if dist.d2_enabled else _ZERO_T3
+            if v != 0.0 and (dist.d1_enabled or dist.d2_enabled):
+                j = self._J_list
+                rhs = self._constants_floats(d1, tuple(row[0] * d2[0] + row[1] * d2[1]
+                                                       + row[2] * d2[2] for row in j))
+        elif type(dist) is not NoDisturbance:
+            d1, d2 = (d + _ZERO_N3 for d in dist.both(tt))
             if d1.any() or d2.any():
                 rhs = self._constants(d1[0], self._J[0] @ d2[0])
+            d2 = tuple(d2[0].tolist())
         steps = _steps(duration, self.max_step)
         pending = self._pending  # None if the mixer above read the attitude (built it)
         if pending is None:
@@ -555,10 +568,13 @@ class RigidBodyPlant(_PlantBase):
         d['_attitude'] = np.array([att])
         d['_rates'] = np.array([body_to_euler_rates(att, w)])
         d['_last_disturbance'] = np.zeros((1, 3)) if d2 is None and eff is u else \
-            self._lumped(u, eff, _ZERO_N3 if d2 is None else d2)
+            self._lumped(u, eff, _ZERO_N3 if d2 is None else np.array([d2]))
 
     def _constants(self, d1, m_ext):
-        """Return the one-run ``rhs`` with the period's constants bound."""
-        return _dynamics({'d1': tuple(d1.tolist()), 'm': tuple(m_ext.tolist()),
-                          'alloc': self._alloc_list, 'J': self._J_list, 'Jinv': self._Jinv_list,
-                          'diagonal': self._diagonal})
+        """Return the one-run ``rhs`` with the period's constants bound (arrays)."""
+        return self._constants_floats(tuple(d1.tolist()), tuple(m_ext.tolist()))
+
+    def _constants_floats(self, d1, m_ext):
+        """Return the one-run ``rhs`` with the period's constants bound (3-tuples)."""
+        return _dynamics({'d1': d1, 'm': m_ext, 'alloc': self._alloc_list, 'J': self._J_list,
+                          'Jinv': self._Jinv_list, 'diagonal': self._diagonal})
