@@ -120,18 +120,25 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     ros.add(ReferenceNode(context=ros.context))
     ros.node('probe')
     err = []
-    ros.nodes[-1].create_subscription(  # stamped with the paper plant's own time (it steps
-        Vector3Stamped, 'dtdo_controller/tracking_error',  # once per command: no wall clock)
-        lambda msg: err.append((plant.plant.time, *m.vector3_values(msg))), 100)
+    ros.nodes[-1].create_subscription(  # with the paper plant's own time (it steps once per
+        Vector3Stamped, 'dtdo_controller/tracking_error',  # command) and the tick's stamp
+        lambda msg: err.append((plant.plant.time, m.stamp_nanoseconds(msg.header.stamp) * 1e-9,
+                                *m.vector3_values(msg))), 100)
     # Until 6 s of the plant's time and 200 flown periods after 3 s: on a loaded machine a
     # period whose Imu came late is held, not flown (no tracking error), so count, don't time.
     assert ros.spin(120.0, until=lambda: plant.plant.time > 6.0 and sum(
         1 for row in err if row[0] > 3.0) > 200)
     e = np.array(err)
-    post = e[e[:, 0] > 3.0, 1:]
-    assert np.all(np.isfinite(post)) and len(post) > 200
-    # 2e-5 offline; through DDS a late Imu (a loaded machine) costs one step of model
-    # mismatch now and then. Without the observer the paper's loop stays above 2.6e-3.
+    e = e[e[:, 0] > 3.0]
+    # The plant steps T0 per command, the reference follows the wall clock: a tick the loaded
+    # machine delayed by a period (two busy cores: 1-3 in 300) shifts the reference a step
+    # against the plant, and the tracking error jumps for a few steps. Those steps are
+    # counted and left out; the paper's own loop is reproduced exactly offline (test_simulate).
+    late = np.concatenate([[False], np.diff(e[:, 1]) > 1.5 * 0.01])
+    shifted = np.convolve(late, np.ones(4), mode='full')[:len(late)] > 0  # it and 3 after
+    post = e[~shifted, 2:]
+    assert np.all(np.isfinite(e[:, 2:])) and len(post) > 0.8 * len(e) > 160, late.sum()
+    # 2e-5 offline. Without the observer the paper's loop stays above 2.6e-3.
     assert np.max(np.sqrt(np.mean(post ** 2, axis=0))) < 1e-3
 
 
