@@ -20,8 +20,11 @@ def test_a_randomized_soak_keeps_the_invariant():
     # The controller ran as its own process, as ros2 run starts it, and left cleanly on
     # SIGINT; its figures came from its /diagnostics, every tick of the run counted.
     assert r['controller_exit_code'] == 0
-    # Every torque the driver received was a tick the diagnostics counted (their last message
-    # is at most a second old), however late the process started on a loaded machine.
-    assert r['ticks'] >= r['torques'] - 250, (r['ticks'], r['torques'])
+    # Every torque the driver received once the controller flew was a tick the diagnostics
+    # counted (their statistics start at the first flying tick; their last message is at most
+    # a second old), however late the process started on a loaded machine.
+    assert r['ticks'] >= r['torques_flying'] - 250, (
+        r['ticks'], r['torques_flying'], r['torques'], r['first_flight_s'],
+        r['imu_dropped'], r['reference_dropped'], r['stale_events'])
     assert r['tick_p50_ms'] <= r['tick_p99_ms'] <= r['tick_max_ms']
     assert r['machine_floor']['periods'] > 2000

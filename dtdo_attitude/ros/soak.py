@@ -164,7 +164,9 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     clients = {name: driver.create_client(kind, f'quad_plant_sim/{name}')
                for name, kind in (('inject_fault', Trigger), ('clear_fault', Trigger),
                                   ('reset', Trigger), ('enable_disturbance', SetBool))}
-    stats = {'torques': 0, 'torque_violations': 0, 'error_checks': 0, 'error_violations': 0,
+    flying = []
+    stats = {'torques': 0, 'torques_flying': 0, 'first_flight_s': None,
+             'torque_violations': 0, 'error_checks': 0, 'error_violations': 0,
              'max_valid_error': 0.0, 'max_torque_ratio': 0.0, 'events': {}}
     last_event = [time.monotonic()]
     status, mode = {}, [0]  # the controller's last diagnostics; its last tick's flag
@@ -185,6 +187,8 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
             return
         tq = np.abs(m.wrench_torque(msg))
         stats['torques'] += 1
+        if flying:  # the controller's tick statistics count from its first flying tick
+            stats['torques_flying'] += 1
         if stats['torques'] % 10 == 0:
             trace.append((round(time.monotonic() - start, 2), round(error_now(), 4),
                           mode[0] == 3, [round(v, 3) for v in plant.plant.body_rates[0].tolist()]))
@@ -213,6 +217,9 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
 
     def on_inputs(msg):
         mode[0] = int(msg.data[3])
+        if mode[0] and not flying and start is not None:
+            flying.append(1)
+            stats['first_flight_s'] = round(time.monotonic() - start, 3)
 
     first = []
     driver.create_subscription(WrenchStamped, 'torque_command', on_torque, 100)
