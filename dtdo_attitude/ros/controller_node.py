@@ -106,9 +106,7 @@ class ControllerNode(LifecycleNode):
         caller's file (50 ms measured, 90 ms in the soak), and the analysis's first
         run imports and probes.
         """
-        ok, reason, _, _ = check_change(
-            self.values, {}, self.opts['stability_check.plant'],
-            self.opts['stability_check.delay'], self.opts['stability_check.inertia_ratio'])
+        ok, reason, _, _ = self._check(self.values, {})
         log = self.get_logger()
         where = (f"({self.opts['stability_check.plant']} plant, delay "
                  f"{self.opts['stability_check.delay']:g} T0)")
@@ -197,9 +195,7 @@ class ControllerNode(LifecycleNode):
             # unchecked: the soak lost the vehicle that way).
             base = self._pending[2] if self._pending is not None else self.values
             t0 = time.perf_counter()
-            ok, reason, model, gains = check_change(
-                base, changes, self.opts['stability_check.plant'],
-                self.opts['stability_check.delay'], self.opts['stability_check.inertia_ratio'])
+            ok, reason, model, gains = self._check(base, changes)
             # The check runs on the loop's thread: how long it held the loop is a diagnostic.
             self.checks = (self.checks[0] + 1, max(self.checks[1], time.perf_counter() - t0))
             if not ok:
@@ -210,6 +206,12 @@ class ControllerNode(LifecycleNode):
         if options:
             self._apply_options(options)
         return SetParametersResult(successful=True)
+
+    def _check(self, base, changes):
+        """Run the live stability check of ``changes`` over ``base`` with the node's options."""
+        return check_change(base, changes, self.opts['stability_check.plant'],
+                            self.opts['stability_check.delay'],
+                            self.opts['stability_check.inertia_ratio'])
 
     def _apply_options(self, options):
         """Apply node options live (every one but autostart, which is read-only)."""

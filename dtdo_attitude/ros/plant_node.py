@@ -122,13 +122,14 @@ class PlantNode(Node):
         return msg
 
     def _publish(self, truth=True):
+        if self.diverged:  # nothing to publish until quad_plant_sim/reset
+            return
         try:
             self._publish_state(truth)
         except ValueError:  # math.sin(inf) in the Euler angles: the simulated vehicle diverged
-            if not self.diverged:
-                self.get_logger().error(f'the simulated vehicle diverged at t = '
-                                        f'{self.plant.time:.3f} s: no imu published until '
-                                        'quad_plant_sim/reset')
+            self.get_logger().error(f'the simulated vehicle diverged at t = '
+                                    f'{self.plant.time:.3f} s: no imu published until '
+                                    'quad_plant_sim/reset')
             self.diverged = True
 
     def _publish_state(self, truth):

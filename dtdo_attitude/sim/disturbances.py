@@ -13,6 +13,7 @@ Paper, Table 4: :math:`d_{1j} = d_{2j} = 0.002\sin(\pi t) + 0.002\sin(10\pi t)`.
 
 """
 
+import math
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -95,6 +96,11 @@ class SinusoidalDisturbance:
         (w1, w2), a = self.omegas, self.amplitudes
         v = a[..., 0] * np.sin(w1 * t) + a[..., 1] * np.sin(w2 * t)
         return v[..., None]
+
+    def scalar(self, t):
+        """Return the sum of sines at float ``t`` for one run ((2,) amplitudes), as a float."""
+        (w1, w2), (a1, a2) = self.omegas, self.amplitudes.tolist()
+        return a1 * math.sin(w1 * t) + a2 * math.sin(w2 * t)
 
     def d1(self, t):
         """Return the rate disturbance at ``t``, rad/s."""

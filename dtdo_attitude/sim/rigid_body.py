@@ -517,8 +517,7 @@ class RigidBodyPlant(_PlantBase):
             cmd = [rf.stuck_speed if st else c for c, st in zip(cmd, stuck)]
         d2 = None
         if sines:  # the paper's sines in floats: numpy's per-call cost was most of them
-            (w1, w2), (a1, a2) = dist.omegas, dist.amplitudes.tolist()
-            v = a1 * math.sin(w1 * t) + a2 * math.sin(w2 * t)
+            v = dist.scalar(t)
             d1 = (v, v, v) if dist.d1_enabled else _ZERO_T3
             d2 = (v, v, v) if dist.d2_enabled else _ZERO_T3
             if v != 0.0 and (dist.d1_enabled or dist.d2_enabled):
