@@ -136,3 +136,71 @@ def test_non_finite_state_is_rejected_before_the_law(state):
 def test_wrong_reference_shape_rejected():
     with pytest.raises(StateError, match='expected 3 samples'):
         ReferencePreview.checked(((0, 0, 0), (0, 0, 0)))
+
+
+def _paper_with_holds(holds, on_hold, steps=600):
+    """Fly the paper's loop with its fault at 2 s; ticks in ``holds`` find no new sample."""
+    scen = sc.load('paper', {'fault.onset_time': 2.0})
+    plant, ctrl = build.plant(scen), DtdoController(scen.model, scen.gains)
+    reference, u, worst = build.reference(scen.reference), (0.0, 0.0, 0.0), 0.0
+    for k in range(steps):
+        ref = preview(reference, k * T0, T0)
+        if k in holds:  # the plant flies the last command again
+            on_hold(ctrl, u)
+        else:
+            if k - 1 in holds and on_hold is _reset:
+                ctrl.reset()
+            u = ctrl.update(plant.state, ref)
+        plant.advance(u)
+        if k >= 150:
+            worst = max(worst, float(np.max(np.abs(np.subtract(plant.state.attitude,
+                                                               preview(reference, (k + 1) * T0,
+                                                                       T0).angles[0])))))
+    return worst
+
+
+def _reset(ctrl, u):
+    pass  # the return resets the observer (what the node did before coast)
+
+
+def test_a_held_tick_that_coasts_keeps_the_faults_estimate_and_a_reset_loses_it():
+    clean = _paper_with_holds(set(), None)
+    coasted = _paper_with_holds({300}, DtdoController.coast)  # 1 s into the fault's rise
+    reset = _paper_with_holds({300}, _reset)
+    assert clean < 2e-4
+    assert coasted == pytest.approx(clean, rel=0.05)
+    assert reset > 20 * clean  # 8.0e-3 rad: a period flown without the fault's estimate
+    two = _paper_with_holds({230, 231}, DtdoController.coast)
+    assert two < 0.5 * _paper_with_holds({230, 231}, _reset)
+
+
+def test_coast_predicts_a_constant_disturbance_exactly_on_the_observers_own_model():
+    # X(k+1) = M(X(k), U(k)) + D with D constant: after the observer has it, a period without a
+    # sample predicted from M and D_hat leaves the next estimate exact (1e-12).
+    model, d1, d2 = QuadModel(), (1e-3, -2e-3, 5e-4), (0.02, -0.01, 0.03)
+    ctrl = DtdoController(model, DtdoGains(discretization='euler'))
+    x1, x2 = (0.05, -0.02, 0.1), (0.3, -0.2, 0.4)
+
+    def step(x1, x2, u):
+        f = model.coupling(x2)
+        return (tuple(x1[j] + T0 * x2[j] + d1[j] for j in range(3)),
+                tuple(x2[j] + T0 * f[j] + T0 * model.beta[j] * u[j] + d2[j] for j in range(3)))
+    hold = ReferencePreview.hold((0.0, 0.0, 0.0))
+    for _ in range(3):
+        u = ctrl.update(AttitudeState(x1, x2), hold)
+        x1, x2 = step(x1, x2, u)
+    for _ in range(2):  # two held periods
+        ctrl.coast(u)
+        x1, x2 = step(x1, x2, u)
+    ctrl.update(AttitudeState(x1, x2), hold)
+    st = ctrl.observer.status
+    assert st.d1_hat == pytest.approx(d1, abs=1e-12) and st.d2_hat == pytest.approx(d2, abs=1e-12)
+
+
+def test_coast_before_the_first_sample_does_nothing_and_a_bad_command_is_named():
+    ctrl = DtdoController()
+    ctrl.coast((1.0, 2.0, 3.0))
+    assert not ctrl.observer.primed
+    ctrl.update(AttitudeState(), ReferencePreview.hold((0.0, 0.0, 0.0)))
+    with pytest.raises(StateError, match=r'coast: expected 3 finite command values, got \[nan'):
+        ctrl.coast((math.nan, 0.0, 0.0))

@@ -112,7 +112,7 @@ def test_reset_and_disturbance_switch(ros):
 def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
         Parameter('mode', value='paper'), Parameter('fault.onset_time', value=2.0)]))
-    ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('a1', value=[0.02] * 3), Parameter('zeta', value=[0.2] * 3),
         Parameter('discretization', value='euler'),
         Parameter('stability_check.plant', value='euler'),
@@ -126,8 +126,13 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
                                 *m.vector3_values(msg))), 100)
     # Until 6 s of the plant's time and 200 flown periods after 3 s: on a loaded machine a
     # period whose Imu came late is held, not flown (no tracking error), so count, don't time.
-    assert ros.spin(120.0, until=lambda: plant.plant.time > 6.0 and sum(
+    flown = ros.spin(120.0, until=lambda: plant.plant.time > 6.0 and sum(
         1 for row in err if row[0] > 3.0) > 200)
+    assert flown, (f'plant t {plant.plant.time:.2f} s, {len(err)} flown, imu dropped '
+                   f'{dict(ctrl.gate.dropped)}, clipped {ctrl.gate.clipped}, held '
+                   f'{ctrl.supervisor.held_ticks}, frozen {ctrl.supervisor.frozen_events}, '
+                   f'recovery engaged {ctrl.recovery.engagements}x for {ctrl.recovery.ticks} '
+                   f'ticks, missed ticks {ctrl.monitor.missed}')
     e = np.array(err)
     e = e[e[:, 0] > 3.0]
     # The plant steps T0 per command, the reference follows the wall clock: a tick the loaded

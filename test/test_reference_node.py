@@ -37,3 +37,21 @@ def test_publishes_the_paper_erf_profile_at_100_hz_and_validates_changes(ros):
     assert ok.successful
     assert ros.spin(10.0, until=lambda: got[-1][1] == (1.5, 2.0, 0.0))
     assert got[-1][1] == (1.5, 2.0, 0.0) and type(node.reference).__name__ == 'HoldReference'
+
+
+def test_every_sample_is_the_profile_at_its_own_stamp(ros):
+    # The controller fits its preview through the stamps: a value sampled at another instant
+    # than its stamp (two clocks read apart, a preemption between them) is a kink in the
+    # reference, which the paper's near-deadbeat gains turned into a 10 rad/s kick.
+    from dtdo_attitude.sim.references import make_reference
+
+    node = ros.add(ReferenceNode(context=ros.context))
+    probe = ros.node('probe')
+    got = []
+    probe.create_subscription(Vector3Stamped, 'attitude_reference', lambda msg: got.append(
+        (m.stamp_nanoseconds(msg.header.stamp), m.vector3_values(msg))), m.RELIABLE_QOS)
+    assert ros.spin(20.0, until=lambda: len(got) >= 50)
+    profile = make_reference('erf', (1.5, 2.0, 0.0), 0.3)
+    assert node.start_ns is not None and got[0][0] >= node.start_ns
+    for stamp, values in got:  # exact: the same float operations on the same instant
+        assert values == profile.sample((stamp - node.start_ns) * 1e-9)[0]

@@ -99,7 +99,7 @@ def replay(path, overrides=None, namespace=''):
     i_imu = i_ref = 0
     worst = np.zeros(3)
     ticks = flying_ticks = 0
-    ran_last, out, last_flag = False, (0.0, 0.0, 0.0), 0
+    in_step, out, last_flag = False, (0.0, 0.0, 0.0), 0
     for tick_ns, imu_ns, ref_ns, flying in inputs.tolist():
         while changes and changes[0][0] <= tick_ns:
             values.update(changes.pop(0)[1])
@@ -122,7 +122,7 @@ def replay(path, overrides=None, namespace=''):
             preview = refs.preview(tick_ns, ctrl.model.sample_period)
         if flying == 1:
             state = gate.state
-            if not ran_last:
+            if not in_step:
                 ctrl.reset()
                 state = gate.rebase(preview.angles[0])
             u = ctrl.update(state, preview)
@@ -133,9 +133,12 @@ def replay(path, overrides=None, namespace=''):
                 rescue.reset()
             out = ctrl.model.torque(rescue.update(*gate.sample,
                                                   quaternion_from_euler(*preview.angles[0])))
-        elif flying != 2:
+        elif flying == 2:  # the last command held; the observer coasts, as in the node
+            if in_step:
+                ctrl.coast(ctrl.status.command)
+        else:
             out = (0.0, 0.0, 0.0)
-        ran_last = flying == 1
+        in_step = flying == 1 or (flying == 2 and in_step)
         last_flag = flying
         if tick_ns in recorded:
             worst = np.maximum(worst, np.abs(np.subtract(out, recorded[tick_ns])))

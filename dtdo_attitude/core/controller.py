@@ -228,6 +228,57 @@ class DtdoController:
         self.observer.rho = gains.rho
         self.observer.rho2 = gains.rho2
 
+    def coast(self, command):
+        r"""
+        Advance one period without a measurement, the plant flying ``command``.
+
+        A tick that finds no new sample repeats the last command; this keeps the
+        observer's memory in step with the plant instead of restarting it. The
+        state the observer would have measured is predicted from its memory and
+        its last estimate, and the memory of the next period is formed from that
+        prediction and the command the plant really got:
+
+        .. math::
+
+            \hat X(k) = M(k) + \hat D(k-1), \qquad
+            M(k+1) = \mathcal{M}(\hat X(k), U(k-1))
+
+        with :math:`\mathcal{M}` the observer's own one-step model (Table 2). The
+        next measured sample is then compared against a two-step prediction, and
+        the disturbance estimate (a fault's, say) carries across the gap: with a
+        constant disturbance it is exact, and a reset would instead fly a period
+        without it. The actuator-state estimate is propagated with ``command``
+        too. Before the first sample there is nothing to carry: a no-op.
+
+        Parameters
+        ----------
+        command : sequence of 3 float
+            The command the plant flew over the period (control units, after
+            saturation): normally the last :meth:`update`'s.
+
+        References
+        ----------
+        Paper, Table 2 (the observer's update), applied to a predicted sample.
+
+        """
+        memory = self.observer.memory
+        if memory is None:
+            return
+        u = tuple(float(v) for v in command)
+        if len(u) != 3 or not all(math.isfinite(v) for v in u):
+            raise StateError(f'coast: expected 3 finite command values, got {list(command)}')
+        st = self.observer.status
+        z = tuple(memory[0][j] + st.d1_hat[j] for j in range(3))
+        x2 = tuple(memory[1][j] + st.d2_hat[j] for j in range(3))
+        gamma, x3 = self._gamma, self.actuator_state
+        if gamma:
+            felt = tuple((1.0 - gamma) * u[j] + gamma * x3[j] for j in range(3))
+            lag = self._lag
+            self.actuator_state = tuple(lag * x3[j] + (1.0 - lag) * u[j] for j in range(3))
+        else:
+            felt = u
+        self.observer.advance(z, x2, felt)
+
     def update(self, state: AttitudeState, reference: ReferencePreview):
         """
         Return U(k) for the measured ``state`` and the reference preview.

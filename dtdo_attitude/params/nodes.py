@@ -29,7 +29,7 @@ CONTROLLER_NODE_PARAMETERS = (
     ParamSpec('stamp_tolerance', 'float', 0.5, 'imu and reference stamps further than this from '
               "the controller's clock are dropped (s); 0 = no check", 0.0, 1e6),
     ParamSpec('max_held_ticks', 'int', 2, 'ticks without a new imu sample that repeat the last '
-              'command (observer frozen) before zero torque', 0, 100),
+              'command (the observer coasting) before zero torque', 0, 100),
     ParamSpec('stability_check.plant', 'str', 'zoh',
               'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
               choices=('zoh', 'euler')),

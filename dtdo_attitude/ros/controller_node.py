@@ -64,7 +64,7 @@ class ControllerNode(LifecycleNode):
         self.supervisor = LoopSupervisor(self.opts['state_timeout'],
                                          self.opts['reference_timeout'],
                                          self.opts['max_held_ticks'])
-        self._torque, self._ran_last = (0.0, 0.0, 0.0), False
+        self._torque, self._in_step = (0.0, 0.0, 0.0), False
         self.monitor = TickMonitor(model.sample_period)
         self.state = self.state_rx = self.ref_rx = None
         self.imu_ns = self.ref_ns = 0
@@ -260,7 +260,7 @@ class ControllerNode(LifecycleNode):
         if self._pending is not None:
             self._apply_pending()
         fly, reason, reset = self.supervisor.decide(now, self.state_rx, self.ref_rx)
-        torque, ran, flag = (0.0, 0.0, 0.0), False, 0
+        torque, ran, flag, in_step = (0.0, 0.0, 0.0), False, 0, False
         if fly:
             if reset:
                 self.get_logger().info('inputs fresh: observer reset, flying')
@@ -277,7 +277,7 @@ class ControllerNode(LifecycleNode):
                 if u is not None:  # tumbling: the quaternion/body-rate loop flies it back
                     torque, flag = self.controller.model.torque(u), 3
                 else:
-                    if not self._ran_last:  # memory from before a gap, recovery or activation
+                    if not self._in_step:  # memory from before a gap, recovery or activation
                         self.controller.reset()
                         # The Euler angles nearest the reference: the short way back to it.
                         self.state = self.gate.rebase(preview.angles[0])
@@ -286,12 +286,15 @@ class ControllerNode(LifecycleNode):
                         torque, ran, flag = self.controller.model.torque(u), True, 1
                     except StateError as exc:  # cannot happen after the gates; never crash
                         reason = str(exc)
-            elif mode == 'hold':  # no new imu sample: the last command, observer frozen
-                torque, flag = self._torque, 2
+            elif mode == 'hold':  # no new imu sample: the last command again, and the
+                torque, flag = self._torque, 2  # observer coasts on its own prediction
+                if self._in_step:  # the law's memory stays in step: no reset on return
+                    self.controller.coast(self.controller.status.command)
+                    in_step = True
             else:
                 reason = (f'imu frozen: no new sample for {self.supervisor.held} ticks '
                           f'(max_held_ticks {self.supervisor.max_held_ticks})')
-        self._torque, self._ran_last = torque, ran
+        self._torque, self._in_step = torque, ran or in_step
         out, now_ns = self._out, ros_now.nanoseconds
         self.pub_torque.publish(out['torque'].write(now_ns, torque))
         self.pub_inputs.publish(out['inputs'].write((now_ns, self.imu_ns, self.ref_ns, flag)))

@@ -36,7 +36,8 @@ def loop_inputs(tick_ns, imu_ns, reference_ns, flying):
 
     ``data`` = (tick time, header stamp of the imu sample used, header stamp of
     the newest reference sample used, and a flag: 1 the law ran, 2 the last command was
-    held for want of a new imu sample, 0 zero torque), nanoseconds.
+    held for want of a new imu sample, 3 the recovery mode flew, 0 zero torque),
+    nanoseconds.
     """
     msg = Int64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),

@@ -27,19 +27,23 @@ class ReferenceNode(Node):
         self.reference = _build(self.values)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
-        self._t0 = None  # t = 0 at the first tick: on sim time, the first /clock
+        self.start_ns = None  # ROS time of t = 0, the first tick (on sim time, the first /clock)
         self.pub = self.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
         self.create_timer(1.0 / self.values['publish_rate'], self._on_timer, clock=self._steady)
 
     def _on_timer(self):
-        now = self._steady.now().nanoseconds
-        if self._t0 is None:
+        # One clock reading gives both the stamp and the time the profile is sampled at: the
+        # controller fits its preview through the stamps, so a value sampled at another instant
+        # than its stamp says (the steady clock read, then a preemption, then the stamp) is a
+        # kink in the reference. A 6 ms one kicked the paper's near-deadbeat loop to 10 rad/s.
+        stamp = self.get_clock().now()
+        now = stamp.nanoseconds
+        if self.start_ns is None:
             if now == 0:  # use_sim_time and no /clock yet
                 return
-            self._t0 = now
-        t = (now - self._t0) * 1e-9
-        angles, _ = self.reference.sample(t)
-        self.pub.publish(m.vector3_stamped(self.get_clock().now().to_msg(), angles))
+            self.start_ns = now
+        angles, _ = self.reference.sample((now - self.start_ns) * 1e-9)
+        self.pub.publish(m.vector3_stamped(stamp.to_msg(), angles))
 
     def _on_set_parameters(self, params):
         changes = changes_of(params, REFERENCE_PARAMETERS)
