@@ -16,9 +16,10 @@ class Feeder:
     Publish a fixed Imu at 500 Hz and a reference at 100 Hz; record the torque commands.
 
     Switches: ``imu_on`` (stop the Imu), ``frozen`` (send the same sample, stamp and
-    all, again), ``bad`` (a function that corrupts the next sample, which then stays
-    the newest for a tick: the controller checks the newest sample of each tick) and
-    ``ref_offset_ns`` (shift the reference stamps).
+    all, again), ``rates`` (the body rates every sample carries), ``bad`` (a function
+    that corrupts the next sample, which then stays the newest for a tick: the
+    controller checks the newest sample of each tick) and ``ref_offset_ns`` (shift the
+    reference stamps).
     """
 
     def __init__(self, ros, attitude=(0.05, -0.02, 0.01), ref_offset_ns=0):
@@ -32,7 +33,7 @@ class Feeder:
         self.pub_imu = self.node.create_publisher(Imu, 'imu', m.SENSOR_QOS)
         self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
                                                   m.RELIABLE_QOS)
-        self.attitude, self.ref_offset_ns = attitude, ref_offset_ns
+        self.attitude, self.ref_offset_ns, self.rates = attitude, ref_offset_ns, (0.0, 0.0, 0.0)
         self.imu_on, self.frozen, self.bad, self.pause_until = True, False, None, 0.0
         self.msg, self.last_imu, self.torques = None, None, []
         self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
@@ -56,7 +57,7 @@ class Feeder:
             return
         if not self.frozen or self.msg is None:
             self.msg = self._m.euler_imu_message(self.node.get_clock().now().to_msg(),
-                                                 self.attitude, (0.0, 0.0, 0.0))
+                                                 self.attitude, self.rates)
             if self.bad is not None:
                 self.bad(self.msg)
                 self.bad = None

@@ -51,6 +51,30 @@ def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros)
     assert np.allclose(after[-1], flying, atol=1e-6)   # back to the same steady command
 
 
+def test_an_imu_the_gate_refuses_is_reported_with_its_cause_not_as_stale(ros):
+    # Found in the paper-mode flake: a vehicle spinning past 10x max_rate had every sample
+    # refused (rate_implausible), and the controller said "imu stale" for two minutes.
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = Feeder(ros)
+    statuses = []
+    ros.node('diag').create_subscription(
+        DiagnosticArray, '/diagnostics', lambda msg: statuses.extend(
+            s for s in msg.status if s.name.endswith('control loop')), 10)
+    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20 and feed.flying())
+    feed.rates = (600.0, 0.0, 0.0)  # beyond 10 x max_rate (50 rad/s): a broken sensor
+    start = len(statuses)
+    assert ros.spin(10.0, until=lambda: any('imu refused' in s.message
+                                            for s in statuses[start:]))
+    message = next(s.message for s in statuses[start:] if 'imu refused' in s.message)
+    assert 'samples rate_implausible since the last accepted one' in message, message
+    assert feed.torques[-1][1] == (0.0, 0.0, 0.0)
+    feed.rates = (0.0, 0.0, 0.0)  # the sensor is back: flying again, and no longer refused
+    assert ros.spin(10.0, until=lambda: feed.flying() and not ctrl.gate.refusals())
+    feed.imu_on = False  # nothing arrives at all: that is stale, and says so
+    start = len(statuses)
+    assert ros.spin(10.0, until=lambda: any('imu stale' in s.message for s in statuses[start:]))
+
+
 def test_a_reference_stamped_10_s_in_the_past_is_refused_not_extrapolated(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros, ref_offset_ns=-10 * 10 ** 9)

@@ -51,6 +51,22 @@ def test_imu_gate_normalizes_and_counts():
     assert s.rates == pytest.approx(body_to_euler_rates(s.attitude, (10.0, 0, 0)))
     assert gate.accept(q, (0, 0, 0), 3_000_000) is None              # same stamp again
     assert gate.dropped['stamp_not_newer'] == 1
+    assert gate.refusals() == {'stamp_not_newer': 1}  # since the last accepted sample
+
+
+def test_refusals_count_the_causes_since_the_last_accepted_sample_only():
+    gate = ImuGate(max_rate=10.0)
+    q = quaternion_from_euler(0.0, 0.0, 0.0)
+    assert gate.refusals() == {}
+    for k in range(3):
+        assert gate.accept(q, (200.0, 0, 0), k) is None
+    assert gate.accept(q, (math.nan, 0, 0), 3) is None
+    assert gate.refusals() == {'rate_implausible': 3, 'non_finite': 1}
+    assert gate.accept(q, (0, 0, 0), 4) is not None
+    assert gate.refusals() == {}
+    assert gate.accept(q, (200.0, 0, 0), 5) is None
+    assert gate.refusals() == {'rate_implausible': 1}
+    assert gate.dropped['rate_implausible'] == 4  # the totals are kept
 
 
 def test_imu_and_reference_stamps_far_from_the_clock_are_refused():

@@ -55,9 +55,16 @@ class ImuGate:
         self.implausible = float(implausible_factor) * self.max_rate
         self.stamp_tolerance_ns = int(float(stamp_tolerance) * 1e9)
         self.dropped = Counter()
+        self._dropped_at_accept = {}
         self.clipped = 0
         self.accepted = 0
         self.reset()
+
+    def refusals(self):
+        """Return ``{cause: count}`` of the samples dropped since the last accepted one."""
+        before = self._dropped_at_accept
+        return {k: n - before.get(k, 0) for k, n in self.dropped.items()
+                if n > before.get(k, 0)}
 
     def reset(self):
         """Forget the attitude history (the next sample picks the principal solution)."""
@@ -122,6 +129,8 @@ class ImuGate:
         self.sample = (q, rates)
         self.stamp = int(stamp_ns)
         self.accepted += 1
+        if self.dropped:
+            self._dropped_at_accept = dict(self.dropped)
         return self.state
 
 

@@ -69,6 +69,7 @@ class ControllerNode(LifecycleNode):
         self.state = self.state_rx = self.ref_rx = None
         self.imu_ns = self.ref_ns = 0
         self._imu_raw, self.imu_received, self.imu_superseded = None, 0, 0
+        self._imu_rx = None  # when the newest sample the tick took arrived (steady s)
         self._flown = False
         # The tick's four messages, serialized from templates and patched: building and
         # converting message objects was most of a tick's CPU.
@@ -165,6 +166,7 @@ class ControllerNode(LifecycleNode):
         raw, self._imu_raw = self._imu_raw, None
         if raw is None:
             return
+        self._imu_rx = raw[1]
         fields = m.imu_from_cdr(raw[0])
         if fields is None:  # not plain CDR: the general path
             msg = deserialize_message(raw[0], Imu)
@@ -260,6 +262,9 @@ class ControllerNode(LifecycleNode):
         if self._pending is not None:
             self._apply_pending()
         fly, reason, reset = self.supervisor.decide(now, self.state_rx, self.ref_rx)
+        if not fly and self.state_rx is not None and now - self.state_rx > \
+                self.supervisor.state_timeout:
+            reason = self._stale_cause(now, reason)
         torque, ran, flag, in_step = (0.0, 0.0, 0.0), False, 0, False
         if fly:
             if reset:
@@ -310,6 +315,17 @@ class ControllerNode(LifecycleNode):
             self._last_diag = now
             self._publish_diagnostics(ros_now.to_msg(), reason)
         self.cpu.append(time.thread_time() - cpu0)
+
+    def _stale_cause(self, now, reason):
+        """Name why the imu is stale when samples still arrive and the gate refuses them."""
+        refused = self.gate.refusals()
+        if not refused or self._imu_rx is None or now - self._imu_rx > \
+                self.supervisor.state_timeout:
+            return reason  # nothing arrives: stale is the cause
+        cause, n = max(refused.items(), key=lambda kv: kv[1])
+        limit = 1e3 * self.supervisor.state_timeout
+        return (f'imu refused: {n} samples {cause} since the last accepted one, '
+                f'{1e3 * (now - self.state_rx):.1f} ms ago (> {limit:g} ms)')
 
     def _publish_diagnostics(self, stamp, reason):
         p50, p99, pmax = self.monitor.percentiles()
