@@ -116,7 +116,10 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
         Parameter('a1', value=[0.02] * 3), Parameter('zeta', value=[0.2] * 3),
         Parameter('discretization', value='euler'),
         Parameter('stability_check.plant', value='euler'),
-        Parameter('stability_check.delay', value=0.0)]))
+        Parameter('stability_check.delay', value=0.0),
+        # Recovery is a rigid-body law (body moments); the paper's model takes moments as
+        # Euler-angle accelerations, and recovery engaged on it lost the vehicle past 1 rad.
+        Parameter('recovery.enabled', value=False)]))
     ros.add(ReferenceNode(context=ros.context))
     ros.node('probe')
     err = []
@@ -131,8 +134,7 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     assert flown, (f'plant t {plant.plant.time:.2f} s, {len(err)} flown, imu dropped '
                    f'{dict(ctrl.gate.dropped)}, clipped {ctrl.gate.clipped}, held '
                    f'{ctrl.supervisor.held_ticks}, frozen {ctrl.supervisor.frozen_events}, '
-                   f'recovery engaged {ctrl.recovery.engagements}x for {ctrl.recovery.ticks} '
-                   f'ticks, missed ticks {ctrl.monitor.missed}')
+                   f'missed ticks {ctrl.monitor.missed}')
     e = np.array(err)
     e = e[e[:, 0] > 3.0]
     # The plant steps T0 per command, the reference follows the wall clock: a tick the loaded
