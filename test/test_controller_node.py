@@ -151,7 +151,10 @@ def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applie
     ros.spin(5.0, until=lambda: ctrl.controller.gains.a1 == (-0.6, -0.6, -0.6))
     assert ctrl.controller.gains.a1 == (-0.6, -0.6, -0.6)
     assert ctrl.controller.observer.primed and memory is not None  # not reset
-    assert feed.torques[-1][1] != (0.0, 0.0, 0.0)
+    # ... and it flies on with the new gain: a non-zero command after the change (not the
+    # newest one alone: a machine stall of three ticks can make that a zero).
+    n = len(feed.torques)
+    assert ros.spin(5.0, until=lambda: any(tq != (0.0, 0.0, 0.0) for _, tq in feed.torques[n:]))
 
 
 def test_lifecycle_without_autostart_waits_for_activation(ros):

@@ -301,10 +301,9 @@ class LoopSupervisor:
         Returns ``(mode, reset)``: mode ``'fly'`` (a sample newer than the last
         one the law used), ``'hold'`` (no new sample: repeat the last command,
         the observer coasting on its prediction; at most ``max_held_ticks`` in
-        a row) or ``'stop'``
-        (the input is frozen: zero torque until a new sample comes); ``reset``
-        is True on the first flying tick after a hold or a stop, whose
-        observer memory is from before the gap.
+        a row) or ``'stop'`` (the input is frozen: zero torque until a new
+        sample comes); ``reset`` is True on the first flying tick after a hold
+        or a stop.
         """
         if stamp_ns != self._last_sample:
             self._last_sample = stamp_ns
