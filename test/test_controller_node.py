@@ -89,7 +89,7 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
     feed = Feeder(ros)
-    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20)
+    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20 and feed.flying())
     steady = feed.torques[-1][1]
     for _ in range(5):
         feed.bad = corrupt  # sent once, then the feeder pauses 15 ms: newest for a tick
@@ -99,7 +99,10 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
     assert ctrl.gate.dropped[reason] == 5
     after = np.array([tq for t, tq in feed.torques[-20:]])
     assert np.all(np.isfinite(after))
-    assert np.max(np.abs(after - np.array(steady))) < 1e-9
+    # The steady command, or zero on a tick the machine stalled three ticks long (imu
+    # frozen): never anything a corrupt sample made.
+    flown = after[np.any(after != 0.0, axis=1)]
+    assert len(flown) >= 15 and np.max(np.abs(flown - np.array(steady))) < 1e-9
 
 
 def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
@@ -171,3 +174,24 @@ def test_lifecycle_without_autostart_waits_for_activation(ros):
     ros.spin(0.3)
     assert len(feed.torques) <= n + 3  # what was in flight, then the final zero
     assert feed.torques[-1][1] == (0.0, 0.0, 0.0)
+
+
+def test_tick_statistics_start_at_the_first_flight_and_survive_a_later_fault(ros):
+    # Inputs already flowing when the controller activates: its first flying tick follows no
+    # fault. The statistics used to restart at the first recovery from a fault instead, mid-
+    # flight (a loaded soak counted 2988 of its 4121 ticks).
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('autostart', value=False)]))
+    feed = Feeder(ros)
+    ctrl.trigger_configure()
+    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 10 and ctrl.ref_rx is not None)
+    ctrl.trigger_activate()
+    assert ros.spin(10.0, until=feed.flying)
+    assert ctrl.supervisor.faults == 0  # flying, with no fault before it
+    assert ros.spin(10.0, until=lambda: ctrl.monitor.ticks >= 30)
+    feed.imu_on = False  # an outage: zero torque, then a recovery
+    assert ros.spin(10.0, until=lambda: ctrl.supervisor.faults == 1)
+    before = ctrl.monitor.ticks
+    feed.imu_on = True
+    assert ros.spin(10.0, until=lambda: not ctrl.supervisor.faulted and feed.flying())
+    assert ctrl.monitor.ticks > before  # counted on, not restarted

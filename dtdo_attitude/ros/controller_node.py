@@ -267,12 +267,15 @@ class ControllerNode(LifecycleNode):
             reason = self._stale_cause(now, reason)
         torque, ran, flag, in_step = (0.0, 0.0, 0.0), False, 0, False
         if fly:
+            # Loop statistics count from the first flying tick, also one with no fault before
+            # it (inputs that flowed before the activation): tied to the first recovery from
+            # a fault instead, they restarted mid-flight (the soak saw 2988 of 4121 ticks).
+            if not self._flown:
+                self._flown = True
+                self.monitor = TickMonitor(self.monitor.period)
+                self.monitor.tick(now)
             if reset:
                 self.get_logger().info('inputs fresh: observer reset, flying')
-                if not self._flown:  # loop statistics count from the first flying tick
-                    self._flown = True
-                    self.monitor = TickMonitor(self.monitor.period)
-                    self.monitor.tick(now)
             mode, _ = self.supervisor.sample(self.imu_ns)
             if mode == 'fly':
                 t0 = self.controller.model.sample_period
