@@ -270,14 +270,16 @@ class DtdoController:
         st = self.observer.status
         z = tuple(memory[0][j] + st.d1_hat[j] for j in range(3))
         x2 = tuple(memory[1][j] + st.d2_hat[j] for j in range(3))
-        gamma, x3 = self._gamma, self.actuator_state
-        if gamma:
-            felt = tuple((1.0 - gamma) * u[j] + gamma * x3[j] for j in range(3))
-            lag = self._lag
-            self.actuator_state = tuple(lag * x3[j] + (1.0 - lag) * u[j] for j in range(3))
-        else:
-            felt = u
-        self.observer.advance(z, x2, felt)
+        self.observer.advance(z, x2, self._actuate(u))
+
+    def _actuate(self, command):
+        """Return the input the vehicle feels over a period of ``command``; step ``x3`` on."""
+        gamma = self._gamma
+        if not gamma:
+            return command
+        x3, lag = self.actuator_state, self._lag
+        self.actuator_state = tuple(lag * x3[j] + (1.0 - lag) * command[j] for j in range(3))
+        return tuple((1.0 - gamma) * command[j] + gamma * x3[j] for j in range(3))
 
     def update(self, state: AttitudeState, reference: ReferencePreview):
         """
@@ -336,14 +338,8 @@ class DtdoController:
             out.append(ua)
             sat.append(ua != u)
         command = tuple(out)
-        if gamma:
-            felt = tuple((1.0 - gamma) * out[j] + gamma * x3[j] for j in range(3))
-            lag = self._lag
-            self.actuator_state = tuple(lag * x3[j] + (1.0 - lag) * out[j] for j in range(3))
-        else:
-            felt = command
         # eta_hat(k+1) from the input the applied command produces (after saturation).
-        self.observer.advance(z, x2, felt, f)
+        self.observer.advance(z, x2, self._actuate(command), f)
         self.status = ControllerStatus(
             tracking_error=tuple(x1[j] - ref[0][j] for j in range(3)),
             e1=tuple(e1s), e2=tuple(e2s), v1=tuple(v1s), chi=tuple(chis),
