@@ -86,6 +86,22 @@ def test_the_tick_writers_give_the_bytes_serialize_message_gives(stamp, v, ints)
     assert deserialize_message(inputs.write(ints), Int64MultiArray) == m.loop_inputs(*ints)
 
 
+@settings(max_examples=100, deadline=None)
+@given(stamp=st.integers(0, 2 ** 31 * 10 ** 9 - 1), quat=st.tuples(finite, finite, finite, finite),
+       frames=st.sampled_from([('world', 'base_link'), ('map', 'uav1/base_link'), ('', 'b')]))
+def test_the_tf_writer_gives_the_message_tf_message_builds(stamp, quat, frames):
+    from tf2_msgs.msg import TFMessage
+
+    writer = m.TfWriter(*frames)
+    writer.write(5, (1.0, 2.0, 3.0, 4.0))  # a previous transform is overwritten
+    data = writer.write(stamp, quat)
+    when = Imu().header.stamp
+    when.sec, when.nanosec = divmod(stamp, 10 ** 9)
+    want = m.tf_message(when, *frames, quat)
+    assert len(data) == len(serialize_message(want))
+    assert deserialize_message(data, TFMessage) == want
+
+
 def test_the_benchmarks_hand_built_imu_payload_is_what_rclpy_serializes():
     from dtdo_attitude.bench.perf import imu_payload
 

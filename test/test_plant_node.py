@@ -1,5 +1,6 @@
 """In-process tests of ``quad_plant_sim`` over real DDS: services, faults, paper mode."""
 
+import threading
 import time
 
 import numpy as np
@@ -106,7 +107,7 @@ def test_reset_and_disturbance_switch(ros):
     reset = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/reset')
     assert ros.call(reset, Trigger.Request()).success
     assert plant.plant.time < 0.05
-    assert plant.plant.state.attitude[0] == 0.2 or abs(plant.plant.state.attitude[0] - 0.2) < 1e-3
+    assert abs(plant.truth()[2][0] - 0.2) < 1e-3
 
 
 def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
@@ -221,7 +222,7 @@ def test_a_250_hz_imu_wakes_the_plant_at_250_hz_over_its_1_khz_physics(ros):
     assert np.median(gaps) == pytest.approx(0.004, abs=5e-4)  # 250 Hz, not 1 kHz
     ms = plant.plant.time * 1e3
     assert abs(ms - round(ms)) < 1e-6 and ms > 900  # whole 1 ms physics steps
-    assert plant.commands > 20 and plant.plant.body_rates[0, 0] > 1e-3  # the moment acted
+    assert plant.commands > 20 and plant.truth()[1][0] > 1e-3  # the moment acted
 
 
 def test_a_diverged_vehicle_is_reported_and_the_plant_keeps_running(ros):
@@ -237,3 +238,33 @@ def test_a_diverged_vehicle_is_reported_and_the_plant_keeps_running(ros):
     assert ros.call(reset, Trigger.Request()).success and not plant.diverged
     imus = _recorder(ros, 'imu', Imu)
     assert ros.spin(10.0, until=lambda: len(imus) > 5)  # publishing again (the heartbeat)
+
+
+def test_real_time_physics_runs_on_its_own_thread_and_a_step_that_raises_is_reported(ros):
+    # One wake-up per Imu on a thread of its own (an rclpy timer wakes rclpy's timer thread
+    # and then the executor's); a step that raises there must not die silently.
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('disturbance.enabled', value=False)]))
+    assert plant._physics is not None and plant._physics.running
+    assert 'physics' in [t.name for t in threading.enumerate()]
+    probe = ros.node('probe')
+    imus = _recorder(ros, 'imu', Imu)
+    assert ros.spin(10.0, until=lambda: len(imus) > 50 and plant.plant.time > 0.05)
+
+    def broken(*args, **kwargs):
+        raise FloatingPointError('overflow in the rotor speeds')
+    with plant._lock:
+        plant.plant.advance = broken
+    diags = []
+    probe.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: diags.extend(
+        s for s in msg.status if s.name.endswith('quad_plant_sim: plant')), 10)
+    assert ros.spin(10.0, until=lambda: plant.physics_error is not None and any(
+        s.message.startswith('physics stopped') for s in diags))
+    assert plant.physics_error == 'FloatingPointError: overflow in the rotor speeds'
+    st = next(s for s in diags if s.message.startswith('physics stopped'))
+    assert st.level == m.LEVELS['ERROR']
+    assert not plant._physics.running
+    reset = probe.create_client(Trigger, 'quad_plant_sim/reset')
+    assert ros.call(reset, Trigger.Request()).success  # the node still serves

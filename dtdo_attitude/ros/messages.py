@@ -207,6 +207,43 @@ class ImuWriter(StampedWriter):
         super().__init__(template, (0, 4), (13, 3))
 
 
+class TfWriter:
+    """
+    Serialize :func:`tf_message` (one transform, rotation only) by patching stamp and rotation.
+
+    The TFMessage's transform sits inside a sequence, so its offsets are found,
+    not computed: a probe with marker values for the stamp and the rotation is
+    serialized once and the markers are looked up in its bytes (as
+    :class:`Int64Writer` does). ``write(stamp_ns, quaternion)`` then costs a few
+    µs where building and publishing the message object cost about 50.
+    """
+
+    _SEC, _NSEC = 0x5EED_0001, 0x1D5E_ED02  # marker stamp (an int32 and a uint32)
+    _ROT = (0.1234567890123, -0.2345678901234, 0.3456789012345, -0.4567890123456)
+
+    def __init__(self, parent, child):
+        from rclpy.serialization import serialize_message
+
+        stamp = Imu().header.stamp
+        stamp.sec, stamp.nanosec = self._SEC, self._NSEC
+        self._buf = bytearray(serialize_message(tf_message(stamp, parent, child, self._ROT)))
+        order = _CDR[bytes(self._buf[0:2])]
+        self._head = struct.Struct(order + 'iI')
+        self._rot = struct.Struct(order + '4d')
+        raw = bytes(self._buf)
+        self._at_stamp = raw.find(self._head.pack(self._SEC, self._NSEC))
+        self._at_rot = raw.find(self._rot.pack(*self._ROT))
+        if self._at_stamp < 0 or self._at_rot < 0:  # a serializer that moved the fields
+            raise RuntimeError('TfWriter: the stamp or rotation markers are not in the CDR bytes')
+
+    def write(self, stamp_ns, quaternion):
+        """Return the message stamped ``stamp_ns`` (int ns) with rotation ``(x, y, z, w)``."""
+        buf = self._buf
+        self._head.pack_into(buf, self._at_stamp, *divmod(int(stamp_ns), 1_000_000_000))
+        self._rot.pack_into(buf, self._at_rot, *quaternion)
+        return bytes(buf)
+
+
 class Int64Writer:
     """Serialize an Int64MultiArray of fixed layout and length by patching its data."""
 

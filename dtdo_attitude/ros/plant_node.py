@@ -5,8 +5,16 @@ Node ``quad_plant_sim``: the continuous plant in real time, standing in for the 
 the rigid body) on a ``physics_rate`` timer with the last torque held; ``mode:
 paper`` steps the paper's Euler model once per received command, to reproduce
 the paper through the ROS loop.
+
+Real time on the steady clock runs the physics on a thread of its own
+(:class:`~dtdo_attitude.live.periodic.PeriodicThread`), one wake-up per Imu
+instead of the two an rclpy timer costs under the EventsExecutor; the callbacks
+(commands, services, parameters, diagnostics) share one lock with it. Lockstep
+and ``use_sim_time`` keep an rclpy timer, which follows the ROS clock.
 """
 
+import functools
+import threading
 from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -29,9 +37,19 @@ from ..sim import build
 from ..sim.disturbances import NoDisturbance
 from ..sim.faults import NoFault
 from ..live.loop import Lockstep, command_segments
+from ..live.periodic import PeriodicThread
 from ..sim.plants import EulerPlant
 
 _NO_NOISE = (0.0, 0.0, 0.0)
+
+
+def _locked(method):
+    """Run a callback holding the node's lock (the physics thread's state is shared)."""
+    @functools.wraps(method)
+    def call(self, *args):
+        with self._lock:
+            return method(self, *args)
+    return call
 
 
 class PlantNode(Node):
@@ -42,6 +60,7 @@ class PlantNode(Node):
         self.values = declare(self, PLANT_PARAMETERS, PLANT_NODE_DEFAULTS,
                               read_only=('mode', 'plant', 'frame_id', 'world_frame_id',
                                          'publish_clock'))
+        self._lock, self._physics, self.physics_error = threading.Lock(), None, None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
         self._now, self._ros_ns = clock_readers(self)  # the same two clocks, read fast
@@ -63,6 +82,11 @@ class PlantNode(Node):
                                               m.RELIABLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_tf = self._tf_publisher()
+        # The truth as serialized bytes (frames are read-only): a message object cost ~50 µs.
+        self._truth_writers = (
+            m.StampedWriter(m.vector3_stamped(ClockMsg().clock, _NO_NOISE, self.frame), (0, 3)),
+            None if self.pub_tf is None else m.TfWriter(self.values['world_frame_id'],
+                                                        self.frame))
         self.create_subscription(WrenchStamped, 'torque_command', self._on_command,
                                  m.RELIABLE_QOS)
         self.create_service(Trigger, 'quad_plant_sim/inject_fault', self._inject)
@@ -85,8 +109,47 @@ class PlantNode(Node):
                                      round(1e9 / rate), self.values['lockstep_timeout'])
             self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
             period = 5e-5
-        self.create_timer(period, self._on_physics, clock=self._steady)
         self.create_timer(1.0, self._on_diagnostics, clock=self._steady)
+        if self.paper or self.lockstep is not None or self.get_parameter('use_sim_time').value:
+            self.create_timer(period, self._on_physics_timer, clock=self._steady)
+        else:
+            self._physics = PeriodicThread(period, self._on_physics, self._lock,
+                                           self._physics_failed, name='physics')
+            self._physics.start()
+
+    @_locked
+    def _on_physics_timer(self):
+        """Step the physics on an rclpy timer (paper mode, lockstep, ``use_sim_time``)."""
+        self._on_physics()
+
+    def _physics_failed(self, exc):
+        """Report the exception that stopped the physics thread (diagnostics: ERROR)."""
+        self.physics_error = f'{type(exc).__name__}: {exc}'
+        self.get_logger().error(f'the physics stopped at t = {self.plant.time:.3f} s: '
+                                f'{self.physics_error}')
+
+    def truth(self):
+        """
+        Return the simulated vehicle now: ``(quaternion xyzw, body rates, ZYX Euler angles)``.
+
+        Read under the physics lock, so the three belong to the same instant (the
+        physics thread steps the plant between any two unlocked reads). Radians and
+        rad/s, body frame FLU, world ENU (DESIGN.md section 6).
+        """
+        with self._lock:
+            st = self.plant.state
+            if hasattr(self.plant, 'latest'):
+                q, body = self.plant.latest()
+            else:
+                q = quaternion_from_euler(*st.attitude)
+                body = euler_rates_to_body(st.attitude, st.rates)
+            return tuple(q), tuple(body), tuple(float(a) for a in st.attitude)
+
+    def destroy_node(self):
+        """Stop the physics thread, then destroy the node."""
+        if self._physics is not None:
+            self._physics.stop()
+        return super().destroy_node()
 
     @staticmethod
     def _scenario(values):
@@ -155,15 +218,13 @@ class PlantNode(Node):
         self.pub_imu.publish(self._imu.write(stamp_ns, q, [body[j] + dr[j] for j in range(3)]))
         if truth:
             st = plant.state
-            stamp = self._stamp(stamp_ns)
-            self.pub_att.publish(m.vector3_stamped(stamp, st.attitude, self.frame))
-            self.pub_dist.publish(m.vector3_stamped(
-                stamp, self.plant.last_disturbance[0].tolist(), self.frame))
-            if self.pub_tf is not None:  # the true attitude, for Foxglove's 3D panel and RViz
+            vec, tf = self._truth_writers
+            self.pub_att.publish(vec.write(stamp_ns, st.attitude))
+            self.pub_dist.publish(vec.write(stamp_ns, self.plant.last_disturbance[0].tolist()))
+            if tf is not None:  # the true attitude, for Foxglove's 3D panel and RViz
                 true_q = plant.latest()[0] if hasattr(plant, 'latest') else \
                     quaternion_from_euler(*st.attitude)
-                self.pub_tf.publish(m.tf_message(stamp, self.values['world_frame_id'],
-                                                 self.frame, true_q))
+                self.pub_tf.publish(tf.write(stamp_ns, true_q))
 
     def _watch_fault(self):
         onset = getattr(self.plant.fault, 'onset', None)
@@ -223,6 +284,7 @@ class PlantNode(Node):
         self.u = (0.0, 0.0, 0.0)
         return True
 
+    @_locked
     def _on_command(self, msg):
         torque = m.wrench_torque(msg)
         try:
@@ -243,6 +305,7 @@ class PlantNode(Node):
             self._watch_fault()
             self._publish()
 
+    @_locked
     def _inject(self, request, response):
         try:
             spec = self._scenario(read(self, PLANT_PARAMETERS)).fault
@@ -262,17 +325,20 @@ class PlantNode(Node):
                             f't = {self.plant.time:.3f} s')
         return response
 
+    @_locked
     def _clear(self, request, response):
         self.plant.fault, self.fault_stamp = NoFault(), None
         response.success, response.message = True, 'fault cleared'
         return response
 
+    @_locked
     def _enable(self, request, response):
         self.plant.disturbance = self._disturbance() if request.data else NoDisturbance()
         response.success = True
         response.message = 'disturbance ' + ('enabled' if request.data else 'disabled')
         return response
 
+    @_locked
     def _reset(self, request, response):
         self.plant.reset(self.scenario.initial)
         self.plant.disturbance = self._disturbance()
@@ -284,6 +350,7 @@ class PlantNode(Node):
         response.success, response.message = True, 'plant reset to its initial state, t = 0'
         return response
 
+    @_locked
     def _on_set_parameters(self, params):
         changes = changes_of(params, PLANT_PARAMETERS)
         try:
@@ -297,6 +364,7 @@ class PlantNode(Node):
             self.plant.disturbance = self._disturbance()
         return SetParametersResult(successful=True)
 
+    @_locked
     def _on_diagnostics(self):
         fault = type(self.plant.fault).__name__
         values = {'mode': self.values['mode'], 'sim_time': f'{self.plant.time:.3f}',
@@ -309,9 +377,11 @@ class PlantNode(Node):
             values['rotor_saturations'] = int(self.plant.saturated[0])
         self.pub_diag.publish(m.diagnostics(self.get_clock().now().to_msg(),
                                             f'{self.get_fully_qualified_name()}: plant',
-                                            'ERROR' if self.diverged else
+                                            'ERROR' if self.diverged or self.physics_error else
                                             'WARN' if self._timed_out else 'OK',
                                             'diverged' if self.diverged else
+                                            f'physics stopped: {self.physics_error}'
+                                            if self.physics_error else
                                             'fault active' if self.fault_stamp else 'nominal',
                                             values))
 

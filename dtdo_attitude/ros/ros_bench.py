@@ -60,7 +60,9 @@ def _plant_and_reference(domain):
             '    while rclpy.ok():\n'
             '        ex.spin_once(timeout_sec=0.1)\n'
             'except KeyboardInterrupt:\n'
-            '    pass\n')
+            '    pass\n'
+            'finally:\n'
+            '    [n.destroy_node() for n in nodes]\n')
     return subprocess.Popen([sys.executable, '-c', code, '--ros-args', '-p',
                              'fault.onset_time:=10.0'], env=_env(domain),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)

@@ -22,7 +22,8 @@ then differ from any rigid body's). Every tick it checks the invariant:
   below ``error_bound`` whenever the inputs have been valid for ``settle`` seconds (no
   bad input, gap, reset or parameter change);
 - no node dies: the controller's process stays up and exits 0 with no FATAL line on
-  SIGINT at the end, and no callback of the in-process nodes raises.
+  SIGINT at the end, and no callback of the in-process nodes (nor the plant's physics
+  thread) raises.
 
 The controller's own figures (tick periods over the whole run, drops by cause,
 recovery counts) come from its last ``/diagnostics``. Beside them stands this
@@ -178,7 +179,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
         # The physical error: the angle of the rotation from the reference attitude to the
         # vehicle's (an Euler difference would count the second ZYX solution of the same
         # attitude, or a whole turn, as an error).
-        q = plant.plant.quaternion[0]
+        q = plant.truth()[0]
         return 2.0 * float(np.arccos(min(1.0, abs(float(np.dot(q, q_ref))))))
 
     def on_torque(msg):
@@ -191,7 +192,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
             stats['torques_flying'] += 1
         if stats['torques'] % 10 == 0:
             trace.append((round(time.monotonic() - start, 2), round(error_now(), 4),
-                          mode[0] == 3, [round(v, 3) for v in plant.plant.body_rates[0].tolist()]))
+                          mode[0] == 3, [round(v, 3) for v in plant.truth()[1]]))
         stats['max_torque_ratio'] = max(stats['max_torque_ratio'],
                                         float(np.max(tq / torque_limit)))
         if np.any(tq > torque_limit):
@@ -205,7 +206,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
                 if stats['error_violations'] == 1:
                     stats['first_violation'] = {
                         't': round(time.monotonic() - start, 3), 'error': err,
-                        'plant_attitude': list(plant.plant.state.attitude),
+                        'plant_attitude': list(plant.truth()[2]),
                         'controller_flag': mode[0],
                         'recent_events': list(recent), 'trace': list(trace)}
 
@@ -244,7 +245,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
 
     def bad_imu():
         now = driver.get_clock().now()
-        msg = m.euler_imu_message(now.to_msg(), plant.plant.state.attitude, (0.0, 0.0, 0.0))
+        msg = m.euler_imu_message(now.to_msg(), plant.truth()[2], (0.0, 0.0, 0.0))
         kind = rng.choice(['nan', 'norm', 'rate', 'stamp'])
         if kind == 'nan':
             msg.angular_velocity.y = float('nan')
@@ -328,6 +329,8 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
             executor.spin_once(timeout_sec=0.005)
             if ctrl_proc.poll() is not None:
                 raise RuntimeError(f'the controller process exited with {ctrl_proc.returncode}')
+            if plant.physics_error is not None:  # its thread's step raised (a dead plant)
+                raise RuntimeError(f'quad_plant_sim: {plant.physics_error}')
             if time.monotonic() >= next_action:
                 rng.choice(actions)()
                 next_action = time.monotonic() + rng.uniform(0.1, 2.5)
