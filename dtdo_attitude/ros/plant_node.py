@@ -124,6 +124,8 @@ class PlantNode(Node):
 
     def _physics_failed(self, exc):
         """Report the exception that stopped the physics thread (diagnostics: ERROR)."""
+        if not self.context.ok():  # shut down under the thread (no destroy_node): not a fault
+            return
         self.physics_error = f'{type(exc).__name__}: {exc}'
         self.get_logger().error(f'the physics stopped at t = {self.plant.time:.3f} s: '
                                 f'{self.physics_error}')
