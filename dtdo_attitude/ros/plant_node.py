@@ -2,7 +2,7 @@
 Node ``quad_plant_sim``: the continuous plant in real time, standing in for the vehicle.
 
 ``mode: realtime`` integrates the core's plant (the paper's continuous model, or
-the rigid body) on a ``physics_rate`` timer with the last torque held; ``mode:
+the rigid body) in ``physics_rate`` steps with the last torque held; ``mode:
 paper`` steps the paper's Euler model once per received command, to reproduce
 the paper through the ROS loop.
 
