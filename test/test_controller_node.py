@@ -195,3 +195,51 @@ def test_tick_statistics_start_at_the_first_flight_and_survive_a_later_fault(ros
     feed.imu_on = True
     assert ros.spin(10.0, until=lambda: not ctrl.supervisor.faulted and feed.flying())
     assert ctrl.monitor.ticks > before  # counted on, not restarted
+
+
+def test_on_the_steady_clock_the_tick_has_its_own_thread_and_a_tick_that_raises_stops_safe(ros):
+    # The tick on a thread of its own (an rclpy timer's event waited in the executor's queue
+    # behind the 1 kHz Imu); a failure there must leave zero torque and say so, not go quiet.
+    import threading
+
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = Feeder(ros)
+    assert ros.spin(10.0, until=feed.flying)
+    assert [t.name for t in threading.enumerate()].count('tick') == 1
+    diags = []
+    feed.node.create_subscription(DiagnosticArray, '/diagnostics', lambda msg: diags.extend(
+        s for s in msg.status if s.name.endswith('dtdo_controller: control loop')), 10)
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError('a model the checks let through')
+    with ctrl._lock:
+        ctrl.controller.update = broken
+    assert ros.spin(10.0, until=lambda: ctrl.tick_error is not None and any(
+        s.message.startswith('control loop stopped') for s in diags))
+    assert ctrl.tick_error == 'ZeroDivisionError: a model the checks let through'
+    assert ros.spin(5.0, until=lambda: feed.torques[-1][1] == (0.0, 0.0, 0.0))
+    st = next(s for s in diags if s.message.startswith('control loop stopped'))
+    assert st.level == m.LEVELS['ERROR'] and 'ZeroDivisionError' in st.message
+    n = len(feed.torques)
+    ros.spin(0.3)
+    assert len(feed.torques) == n  # nothing flies after the zero
+
+
+def test_a_live_sample_period_change_moves_the_tick_to_the_new_period(ros):
+    import threading
+
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    feed = Feeder(ros)
+    assert ros.spin(10.0, until=feed.flying)
+    client = feed.node.create_client(SetParameters, 'dtdo_controller/set_parameters')
+    value = ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.02)
+    resp = ros.call(client, SetParameters.Request(parameters=[
+        ParameterMsg(name='sample_period', value=value)]))
+    assert resp.results[0].successful, resp.results[0].reason
+    assert ros.spin(10.0, until=lambda: ctrl.monitor.period == 0.02 and ctrl.monitor.ticks > 60)
+    p50 = ctrl.monitor.percentile(50)
+    assert p50 == pytest.approx(0.02, abs=2e-4)  # 50 Hz now (a 10 µs bin's upper edge)
+    assert [t.name for t in threading.enumerate()].count('tick') == 1  # the old one ended
+    assert feed.flying()

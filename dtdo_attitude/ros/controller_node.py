@@ -1,5 +1,17 @@
-"""Lifecycle node ``dtdo_controller``: the DTDO + backstepping law on a 10 ms steady timer."""
+"""
+Lifecycle node ``dtdo_controller``: the DTDO + backstepping law, ticking every 10 ms.
 
+On the steady clock the tick runs on a thread of its own
+(:class:`~dtdo_attitude.live.periodic.PeriodicThread`, absolute deadlines): an
+rclpy timer's event crossed rclpy's timer thread and then waited in the
+executor's queue behind the 1 kHz Imu. The callbacks (Imu, reference,
+parameters, lifecycle) share one lock with the tick and only convert messages.
+With ``use_sim_time`` the tick is an rclpy timer on the ROS clock.
+"""
+
+import functools
+import sys
+import threading
 import time
 from collections import deque
 
@@ -24,9 +36,20 @@ from ..core.exceptions import DtdoError, StateError
 from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
 from ..params.table import CONTROLLER_PARAMETERS
 from ..live.loop import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, check_change
+from ..live.periodic import PeriodicThread
 from ..params.scenario import build_core
 
 NODE_PARAMETERS = CONTROLLER_NODE_PARAMETERS
+_SWITCH_INTERVAL = 5e-4  # s: the longest a Python callback keeps the tick from the GIL
+
+
+def _locked(method):
+    """Run a callback holding the node's lock (the tick thread reads what it changes)."""
+    @functools.wraps(method)
+    def call(self, *args):
+        with self._lock:
+            return method(self, *args)
+    return call
 
 
 class ControllerNode(LifecycleNode):
@@ -40,7 +63,9 @@ class ControllerNode(LifecycleNode):
         self._core_specs = {p.name: p for p in CONTROLLER_PARAMETERS}
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
-        self._timer = self._pending = None
+        self._lock = threading.Lock()
+        self._timer = self._loop = self._pending = None
+        self.tick_error = None
         self.active = False
         self.checks = (0, 0.0)  # live stability checks run, the longest (s)
         self.latencies, self.cpu = deque(maxlen=6000), deque(maxlen=6000)
@@ -94,9 +119,53 @@ class ControllerNode(LifecycleNode):
                                                 raw=True)
         self.sub_ref = self.create_subscription(Vector3Stamped, 'attitude_reference',
                                                 self._on_reference, m.RELIABLE_QOS)
-        self._timer = self.create_timer(model.sample_period, self._on_tick, clock=self._steady)
         self._log_stability()
+        self._start_loop(model.sample_period)
         return TransitionCallbackReturn.SUCCESS
+
+    def _start_loop(self, period):
+        """Tick every ``period`` s: a thread of its own, or a ROS-clock timer (sim time)."""
+        if self.get_parameter('use_sim_time').value:
+            self._timer = self.create_timer(period, self._on_tick_locked, clock=self._steady)
+            return
+        # A Python callback on the executor's thread (a live stability check runs for
+        # milliseconds) holds the GIL for up to the switch interval once the tick wakes.
+        sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL))
+        self._loop = PeriodicThread(period, self._on_tick, self._lock, self._tick_failed,
+                                    name='tick')
+        self._loop.start()
+
+    def _stop_loop(self):
+        """Stop ticking: after this returns no tick runs (unless called from the tick)."""
+        if self._loop is not None:
+            self._loop.stop()
+            self._loop = None
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+
+    @_locked
+    def _on_tick_locked(self):
+        """Tick on an rclpy timer (``use_sim_time``)."""
+        self._on_tick()
+
+    def _tick_failed(self, exc):
+        """Publish zero torque and report the exception that stopped the tick (never silent)."""
+        if not self.context.ok():
+            return
+        self.tick_error = f'{type(exc).__name__}: {exc}'
+        self.get_logger().error(f'the control loop stopped: {self.tick_error}')
+        self.publish_zero_torque()
+        try:  # one last status, ERROR with the cause (the tick published them)
+            self._publish_diagnostics(self.get_clock().now().to_msg(),
+                                      f'control loop stopped: {self.tick_error}')
+        except Exception:  # noqa: B902 - the state that broke the tick may break this too
+            pass
+
+    def destroy_node(self):
+        """Stop the tick, then destroy the node."""
+        self._stop_loop()
+        return super().destroy_node()
 
     def _log_stability(self):
         """
@@ -118,8 +187,9 @@ class ControllerNode(LifecycleNode):
 
     def on_activate(self, state):
         """Start flying on the next tick (observer fresh)."""
-        self.controller.reset()
-        self.active = True
+        with self._lock:
+            self.controller.reset()
+            self.active = True
         return super().on_activate(state)
 
     def publish_zero_torque(self):
@@ -133,13 +203,14 @@ class ControllerNode(LifecycleNode):
 
     def on_deactivate(self, state):
         """Publish zero torque and stop publishing; a managed stack takes over."""
-        self.publish_zero_torque()
-        self.active = False
+        with self._lock:  # no tick between the zero and the stop
+            self.publish_zero_torque()
+            self.active = False
         return super().on_deactivate(state)
 
     def on_cleanup(self, state):
         """Destroy the ROS entities."""
-        self.destroy_timer(self._timer)
+        self._stop_loop()
         for sub in (self.sub_imu, self.sub_ref):
             self.destroy_subscription(sub)
         for pub in (self.pub_torque, self.pub_est, self.pub_err, self.pub_diag,
@@ -149,11 +220,13 @@ class ControllerNode(LifecycleNode):
 
     def on_shutdown(self, state):
         """Leave with zero torque."""
+        self._stop_loop()
         self.publish_zero_torque()
         self.active = False
         return TransitionCallbackReturn.SUCCESS
 
     # Callbacks: conversions only -------------------------------------------------------
+    @_locked
     def _on_imu(self, data):
         """Keep the newest serialized Imu and when it came (PX4's copy-latest, uORB style)."""
         if self._imu_raw is not None:
@@ -176,6 +249,7 @@ class ControllerNode(LifecycleNode):
         if state is not None:
             self.state, self.state_rx, self.imu_ns = state, raw[1], stamp
 
+    @_locked
     def _on_reference(self, msg):
         stamp = m.stamp_nanoseconds(msg.header.stamp)
         if self.refs.add(stamp, m.vector3_values(msg), self.get_clock().now().nanoseconds):
@@ -195,18 +269,22 @@ class ControllerNode(LifecycleNode):
             # applied values plus every accepted change, never against the applied ones alone
             # (that let two changes, each fine with the old value of the other, fly together
             # unchecked: the soak lost the vehicle that way).
-            base = self._pending[2] if self._pending is not None else self.values
+            with self._lock:
+                base = self._pending[2] if self._pending is not None else self.values
             t0 = time.perf_counter()
             ok, reason, model, gains = self._check(base, changes)
-            # The check runs on the loop's thread: how long it held the loop is a diagnostic.
+            # The check runs on the executor's thread, beside the tick (a timer's tick, with
+            # use_sim_time, waits for it): how long it took is a diagnostic.
             self.checks = (self.checks[0] + 1, max(self.checks[1], time.perf_counter() - t0))
             if not ok:
                 return SetParametersResult(successful=False, reason=reason)
             merged = dict(base)
             merged.update({k: self._core_specs[k].coerce(v) for k, v in changes.items()})
-            self._pending = (model, gains, merged)
+            with self._lock:
+                self._pending = (model, gains, merged)
         if options:
-            self._apply_options(options)
+            with self._lock:
+                self._apply_options(options)
         return SetParametersResult(successful=True)
 
     def _check(self, base, changes):
@@ -242,9 +320,8 @@ class ControllerNode(LifecycleNode):
         if model != self.controller.model:
             self.controller = DtdoController(model, gains)  # new model: observer restarts
             if model.sample_period != self.monitor.period:
-                self.destroy_timer(self._timer)
-                self._timer = self.create_timer(model.sample_period, self._on_tick,
-                                                clock=self._steady)
+                self._stop_loop()  # from the tick itself: this thread ends after this tick
+                self._start_loop(model.sample_period)
                 self.monitor = TickMonitor(model.sample_period)
         else:
             self.controller.set_gains(gains)  # observer memory kept
@@ -378,6 +455,7 @@ def _pct(values, q):
 
 def _stop(node):
     """Leave the vehicle with zero torque on SIGINT, SIGTERM and shutdown (the dead-man)."""
+    node._stop_loop()  # no tick after the zero
     node.publish_zero_torque()
 
 
