@@ -115,7 +115,8 @@ def test_the_plant_zeroes_its_input_when_commands_stop(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     ros.add(ReferenceNode(context=ros.context, parameter_overrides=HOLD))
     assert ros.spin(10.0, until=lambda: plant.commands > 50 and np.max(np.abs(plant.u)) > 0.0)
-    ros.executor.remove_node(ctrl)  # the controller dies without a word (SIGKILL)
+    ros.executor.remove_node(ctrl)  # the controller dies without a word (SIGKILL):
+    ctrl._stop_loop()  # no callback and no tick of it runs any more
     start = time.monotonic()
     ros.spin(5.0, until=lambda: plant.command_timeouts == 1)
     assert plant.u == (0.0, 0.0, 0.0) and plant.command_timeouts == 1
