@@ -9,7 +9,6 @@ parameters, lifecycle) share one lock with the tick and only convert messages.
 With ``use_sim_time`` the tick is an rclpy timer on the ROS clock.
 """
 
-import functools
 import sys
 import threading
 import time
@@ -27,7 +26,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
-from .spinning import loop_clock, run
+from .spinning import locked, loop_clock, run
 from .params import changes_of, declare
 from ..core.controller import DtdoController
 from ..core.euler import quaternion_from_euler
@@ -41,15 +40,6 @@ from ..params.scenario import build_core
 
 NODE_PARAMETERS = CONTROLLER_NODE_PARAMETERS
 _SWITCH_INTERVAL = 5e-4  # s: the longest a Python callback keeps the tick from the GIL
-
-
-def _locked(method):
-    """Run a callback holding the node's lock (the tick thread reads what it changes)."""
-    @functools.wraps(method)
-    def call(self, *args):
-        with self._lock:
-            return method(self, *args)
-    return call
 
 
 class ControllerNode(LifecycleNode):
@@ -144,7 +134,7 @@ class ControllerNode(LifecycleNode):
             self.destroy_timer(self._timer)
             self._timer = None
 
-    @_locked
+    @locked
     def _on_tick_locked(self):
         """Tick on an rclpy timer (``use_sim_time``)."""
         self._on_tick()
@@ -226,7 +216,7 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     # Callbacks: conversions only -------------------------------------------------------
-    @_locked
+    @locked
     def _on_imu(self, data):
         """Keep the newest serialized Imu and when it came (PX4's copy-latest, uORB style)."""
         if self._imu_raw is not None:
@@ -249,7 +239,7 @@ class ControllerNode(LifecycleNode):
         if state is not None:
             self.state, self.state_rx, self.imu_ns = state, raw[1], stamp
 
-    @_locked
+    @locked
     def _on_reference(self, msg):
         stamp = m.stamp_nanoseconds(msg.header.stamp)
         if self.refs.add(stamp, m.vector3_values(msg), self.get_clock().now().nanoseconds):

@@ -13,7 +13,6 @@ instead of the two an rclpy timer costs under the EventsExecutor; the callbacks
 and ``use_sim_time`` keep an rclpy timer, which follows the ROS clock.
 """
 
-import functools
 import threading
 from dataclasses import replace
 
@@ -26,7 +25,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
 from . import messages as m
-from .spinning import clock_readers, loop_clock, run
+from .spinning import clock_readers, locked, loop_clock, run
 from .params import changes_of, declare, read
 from ..core.euler import euler_rates_to_body, quaternion_from_euler
 from ..core.exceptions import DtdoError, ScenarioError
@@ -41,15 +40,6 @@ from ..live.periodic import PeriodicThread
 from ..sim.plants import EulerPlant
 
 _NO_NOISE = (0.0, 0.0, 0.0)
-
-
-def _locked(method):
-    """Run a callback holding the node's lock (the physics thread's state is shared)."""
-    @functools.wraps(method)
-    def call(self, *args):
-        with self._lock:
-            return method(self, *args)
-    return call
 
 
 class PlantNode(Node):
@@ -117,7 +107,7 @@ class PlantNode(Node):
                                            self._physics_failed, name='physics')
             self._physics.start()
 
-    @_locked
+    @locked
     def _on_physics_timer(self):
         """Step the physics on an rclpy timer (paper mode, lockstep, ``use_sim_time``)."""
         self._on_physics()
@@ -286,7 +276,7 @@ class PlantNode(Node):
         self.u = (0.0, 0.0, 0.0)
         return True
 
-    @_locked
+    @locked
     def _on_command(self, msg):
         torque = m.wrench_torque(msg)
         try:
@@ -307,7 +297,7 @@ class PlantNode(Node):
             self._watch_fault()
             self._publish()
 
-    @_locked
+    @locked
     def _inject(self, request, response):
         try:
             spec = self._scenario(read(self, PLANT_PARAMETERS)).fault
@@ -327,20 +317,20 @@ class PlantNode(Node):
                             f't = {self.plant.time:.3f} s')
         return response
 
-    @_locked
+    @locked
     def _clear(self, request, response):
         self.plant.fault, self.fault_stamp = NoFault(), None
         response.success, response.message = True, 'fault cleared'
         return response
 
-    @_locked
+    @locked
     def _enable(self, request, response):
         self.plant.disturbance = self._disturbance() if request.data else NoDisturbance()
         response.success = True
         response.message = 'disturbance ' + ('enabled' if request.data else 'disabled')
         return response
 
-    @_locked
+    @locked
     def _reset(self, request, response):
         self.plant.reset(self.scenario.initial)
         self.plant.disturbance = self._disturbance()
@@ -352,7 +342,7 @@ class PlantNode(Node):
         response.success, response.message = True, 'plant reset to its initial state, t = 0'
         return response
 
-    @_locked
+    @locked
     def _on_set_parameters(self, params):
         changes = changes_of(params, PLANT_PARAMETERS)
         try:
@@ -366,7 +356,7 @@ class PlantNode(Node):
             self.plant.disturbance = self._disturbance()
         return SetParametersResult(successful=True)
 
-    @_locked
+    @locked
     def _on_diagnostics(self):
         fault = type(self.plant.fault).__name__
         values = {'mode': self.values['mode'], 'sim_time': f'{self.plant.time:.3f}',

@@ -1,5 +1,6 @@
 """One ``main()`` for every node: init, spin with the EventsExecutor, clean shutdown."""
 
+import functools
 import gc
 import signal
 
@@ -57,6 +58,21 @@ def run(node_factory, args=None, on_exit=None):
         finally:
             rclpy.try_shutdown()
             _restore(previous)
+
+
+def locked(method):
+    """
+    Run a node's callback holding ``self._lock``.
+
+    The plant's physics and the controller's tick run on threads of their own
+    (:class:`~dtdo_attitude.live.periodic.PeriodicThread`) that hold the same lock
+    while they step: a callback never sees, nor changes, a state half stepped.
+    """
+    @functools.wraps(method)
+    def call(self, *args):
+        with self._lock:
+            return method(self, *args)
+    return call
 
 
 def set_fifo_priority(priority, tasks_dir='/proc/self/task'):
