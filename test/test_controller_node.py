@@ -111,7 +111,7 @@ def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
     assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 5)
     feed.imu_on = False
     ros.spin(0.05)  # the feeder's samples in flight arrive
-    accepted, received = ctrl.gate.accepted, ctrl.imu_received
+    accepted, received, superseded = ctrl.gate.accepted, ctrl.imu_received, ctrl.imu_superseded
     now = feed.node.get_clock().now().nanoseconds
     stamps = [now + 1000 * k for k in range(50)]  # 50 samples well inside one tick
     for ns in stamps:
@@ -120,10 +120,10 @@ def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
         feed.pub_imu.publish(msg)
     ros.spin(5.0, until=lambda: ctrl.imu_ns == stamps[-1] and ctrl.gate.accepted > accepted)
     ros.spin(0.03)  # and a tick more: the sample flown is not flown again
-    taken = ctrl.imu_received - received
-    assert taken >= 1 and ctrl.imu_ns == stamps[-1]
+    assert ctrl.imu_ns == stamps[-1]
     assert ctrl.gate.accepted - accepted == 1  # one decoded and flown, not 50
-    assert ctrl.imu_superseded >= taken - 1
+    assert ctrl.imu_received - received == 50  # counted from the sequence numbers
+    assert ctrl.imu_superseded - superseded == 49
 
 
 def _set(ros, name, values, kind=ParameterType.PARAMETER_DOUBLE_ARRAY):

@@ -4,9 +4,11 @@ Lifecycle node ``dtdo_controller``: the DTDO + backstepping law, ticking every 1
 On the steady clock the tick runs on a thread of its own
 (:class:`~dtdo_attitude.live.periodic.PeriodicThread`, absolute deadlines): an
 rclpy timer's event crossed rclpy's timer thread and then waited in the
-executor's queue behind the 1 kHz Imu. The callbacks (Imu, reference,
-parameters, lifecycle) share one lock with the tick and only convert messages.
-With ``use_sim_time`` the tick is an rclpy timer on the ROS clock.
+executor's queue behind the 1 kHz Imu. The tick takes the newest Imu itself
+from a reader no executor waits on (:class:`~.latest.LatestReader`), so a flood
+of Imu runs no Python at all. The callbacks (reference, parameters, lifecycle)
+share one lock with the tick and only convert messages. With ``use_sim_time``
+the tick is an rclpy timer on the ROS clock.
 """
 
 import sys
@@ -26,6 +28,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
+from .latest import LatestReader
 from .spinning import locked, loop_clock, run
 from .params import changes_of, declare
 from ..core.controller import DtdoController
@@ -83,8 +86,9 @@ class ControllerNode(LifecycleNode):
         self.monitor = TickMonitor(model.sample_period)
         self.state = self.state_rx = self.ref_rx = None
         self.imu_ns = self.ref_ns = 0
-        self._imu_raw, self.imu_received, self.imu_superseded = None, 0, 0
+        self.imu_received = self.imu_superseded = 0
         self._imu_rx = None  # when the newest sample the tick took arrived (steady s)
+        self._last_take = -float('inf')
         self._flown = False
         # The tick's four messages, serialized from templates and patched: building and
         # converting message objects was most of a tick's CPU.
@@ -103,10 +107,9 @@ class ControllerNode(LifecycleNode):
         self.pub_diag = self.create_lifecycle_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_inputs = self.create_lifecycle_publisher(
             Int64MultiArray, 'dtdo_controller/loop_inputs', m.RELIABLE_QOS)
-        # Serialized: the callback only keeps the newest sample, the tick decodes it, so
-        # that an Imu flood costs a few µs per message and cannot starve the timer.
-        self.sub_imu = self.create_subscription(Imu, 'imu', self._on_imu, m.SENSOR_QOS,
-                                                raw=True)
+        # No callback: DDS keeps the newest sample and the tick takes it (copy-latest), so
+        # that an Imu flood runs no Python and cannot starve the tick.
+        self.sub_imu = LatestReader(self, Imu, 'imu')
         self.sub_ref = self.create_subscription(Vector3Stamped, 'attitude_reference',
                                                 self._on_reference, m.RELIABLE_QOS)
         self._log_stability()
@@ -155,6 +158,8 @@ class ControllerNode(LifecycleNode):
     def destroy_node(self):
         """Stop the tick, then destroy the node."""
         self._stop_loop()
+        if hasattr(self, 'sub_imu'):
+            self.sub_imu.destroy()
         return super().destroy_node()
 
     def _log_stability(self):
@@ -201,8 +206,8 @@ class ControllerNode(LifecycleNode):
     def on_cleanup(self, state):
         """Destroy the ROS entities."""
         self._stop_loop()
-        for sub in (self.sub_imu, self.sub_ref):
-            self.destroy_subscription(sub)
+        self.sub_imu.destroy()
+        self.destroy_subscription(self.sub_ref)
         for pub in (self.pub_torque, self.pub_est, self.pub_err, self.pub_diag,
                     self.pub_inputs):
             self.destroy_lifecycle_publisher(pub)
@@ -216,28 +221,31 @@ class ControllerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     # Callbacks: conversions only -------------------------------------------------------
-    @locked
-    def _on_imu(self, data):
-        """Keep the newest serialized Imu and when it came (PX4's copy-latest, uORB style)."""
-        if self._imu_raw is not None:
-            self.imu_superseded += 1  # a newer sample replaced it before a tick used it
-        self._imu_raw = (data, self._now())
-        self.imu_received += 1
+    def _take_imu(self, now, now_ns):
+        """
+        Decode and gate the newest Imu received since the last tick.
 
-    def _take_imu(self, now_ns):
-        """Decode and gate the newest Imu received since the last tick (``now_ns``: ROS clock)."""
-        raw, self._imu_raw = self._imu_raw, None
-        if raw is None:
+        ``now`` is the loop clock (s), ``now_ns`` the ROS clock. When the sample
+        arrived comes from DDS's reception stamp (system time) as an age, and is
+        never before the last take (which would have taken it): a wall-clock step
+        cannot make a fresh sample look stale.
+        """
+        sample, since = self.sub_imu.take(), self._last_take
+        self._last_take = now
+        if sample is None:
             return
-        self._imu_rx = raw[1]
-        fields = m.imu_from_cdr(raw[0])
+        self.imu_received += sample.published
+        self.imu_superseded += sample.published - 1  # overwritten before a tick took one
+        rx = min(now, max(since, now - (time.time_ns() - sample.received_ns) * 1e-9))
+        self._imu_rx = rx
+        fields = m.imu_from_cdr(sample.data)
         if fields is None:  # not plain CDR: the general path
-            msg = deserialize_message(raw[0], Imu)
+            msg = deserialize_message(sample.data, Imu)
             fields = (m.stamp_nanoseconds(msg.header.stamp), *m.imu_fields(msg))
         stamp, quat, rates = fields
         state = self.gate.accept(quat, rates, stamp, now_ns)
         if state is not None:
-            self.state, self.state_rx, self.imu_ns = state, raw[1], stamp
+            self.state, self.state_rx, self.imu_ns = state, rx, stamp
 
     @locked
     def _on_reference(self, msg):
@@ -323,7 +331,7 @@ class ControllerNode(LifecycleNode):
         cpu0, now = time.thread_time(), self._now()
         self.monitor.tick(now)
         ros_now = self.get_clock().now()
-        self._take_imu(ros_now.nanoseconds)
+        self._take_imu(now, ros_now.nanoseconds)
         if not self.active:
             return
         if self._pending is not None:

@@ -340,8 +340,10 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0):
     A publisher process sends level Imu samples at ``rate_hz`` (busy-waiting on
     its own core) and a zero reference at 100 Hz; the controller runs as
     ``ros2 run`` would run it. The figures are the controller's own
-    ``/diagnostics`` after ``seconds`` (counted from its first flying tick) and
-    the two processes' CPU shares.
+    ``/diagnostics`` after ``seconds`` (counted from its first flying tick), the
+    two processes' CPU shares, and the machine's timing floor over the same
+    seconds (a bare 100 Hz sleep loop in a third process): a tick cannot be
+    steadier than the machine lets a sleep be.
     """
     domain = random.randint(150, 220)
     ctrl = _spawn('controller', domain)
@@ -349,12 +351,18 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0):
     flood = subprocess.Popen([sys.executable, '-c', _FLOOD, str(rate_hz), str(seconds + 4.0)],
                              env=_env(domain), stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, text=True)
+    floor_proc = None
     try:
         time.sleep(2.0)
         cpu0 = _cpu_seconds(ctrl.pid), _cpu_seconds(flood.pid)
+        floor_proc = _floor_process(seconds, domain)
         status = _last_status(seconds, domain, 'dtdo_controller')
         cpu = _cpu_seconds(ctrl.pid) - cpu0[0], _cpu_seconds(flood.pid) - cpu0[1]
+        floor = _floor(floor_proc)
     finally:
+        if floor_proc is not None and floor_proc.poll() is None:
+            floor_proc.kill()
+            floor_proc.communicate()
         _, sent = _stop(ctrl, flood)
     keys = ('ticks', 'missed_ticks', 'period_p50_ms', 'period_p99_ms', 'period_max_ms',
             'imu_received', 'imu_superseded', 'imu_accepted', 'imu_dropped',
@@ -362,5 +370,5 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0):
     out = {k: status.get(k) for k in keys}
     out.update(rate_hz=rate_hz, seconds=seconds, publisher=sent.strip().splitlines()[-1:],
                controller_process_cpu_share=round(cpu[0] / seconds, 4),
-               publisher_process_cpu_share=round(cpu[1] / seconds, 4))
+               publisher_process_cpu_share=round(cpu[1] / seconds, 4), machine_floor=floor)
     return out
