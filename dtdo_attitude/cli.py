@@ -226,7 +226,7 @@ def cmd_bench(args):
         result = observer_tradeoff()
     elif args.what == 'flood':
         from .ros.ros_bench import run_flood_bench
-        result = run_flood_bench(args.rate, args.seconds)
+        result = run_flood_bench(args.rate, args.seconds, args.thread_priority)
     elif args.what == 'plant':
         from .ros.ros_bench import run_plant_cpu_bench
         result = run_plant_cpu_bench(seconds=min(args.seconds, 20.0))
@@ -368,7 +368,8 @@ def build_parser():
     s.add_argument('--minutes', type=float, default=10.0,
                    help='analysis: bag length; soak: how long')
     s.add_argument('--thread-priority', type=int, default=0,
-                   help="soak: the controller's thread_priority (SCHED_FIFO 1-99; 0 normal)")
+                   help="soak, flood: the controller's thread_priority (SCHED_FIFO 1-99; 0 "
+                        'normal)')
     s.add_argument('--source', help='analysis, bagwriter: bag whose messages are replicated')
     s.add_argument('--count', type=int, default=100_000, help='bagwriter: messages written')
     s.add_argument('--runs', type=int, default=10_000, help='rigid: batch runs (2 s each)')

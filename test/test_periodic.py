@@ -57,6 +57,21 @@ def test_a_wake_more_than_a_period_late_rebases_instead_of_bursting():
     assert min(gaps) == pytest.approx(1e-3, abs=1e-9)  # no catch-up calls back to back
 
 
+def test_the_latest_wake_and_the_longest_step_are_kept_apart():
+    # One wake 2.5 ms late, and one call that takes 4 ms (the fake clock moves in the step).
+    fake = FakeTime()
+    fake.extra[round(100.0 + 4e-3, 9)] = 2.5e-3
+    calls = []
+
+    def step():
+        calls.append(fake.t)
+        if len(calls) == 12:
+            fake.t += 4e-3
+    _, thread = _run(1e-3, 20, fake, step=step)
+    assert thread.latest_wake == pytest.approx(2.5e-3, abs=1e-9)
+    assert thread.longest_step == pytest.approx(4e-3, abs=1e-9)
+
+
 def test_the_step_runs_holding_the_lock():
     lock, held = threading.Lock(), []
     _run(1e-3, 5, FakeTime(), step=lambda: held.append(lock.locked()), lock=lock)

@@ -22,6 +22,8 @@ class PeriodicThread:
     that really passed), so a burst would only add CPU. A step that raises ends
     the thread: ``error`` holds the exception and ``on_error(exc)`` is called
     once (the node logs it and reports ERROR), so the failure is not silent.
+    ``latest_wake`` and ``longest_step`` (s) tell the two causes of a long
+    period apart: a late wake-up, or a call that took long (PX4's perf counters).
 
     Parameters
     ----------
@@ -53,6 +55,8 @@ class PeriodicThread:
         self.error = None
         self.calls = 0
         self.rebased = 0
+        self.latest_wake = 0.0  # s: the latest a sleep ended after its deadline
+        self.longest_step = 0.0  # s: the longest call (lock wait included)
 
     def start(self):
         """Start calling ``step``; the first call comes one period from now."""
@@ -80,12 +84,15 @@ class PeriodicThread:
         deadline = clock()
         while not stopped():
             deadline += period
-            wait = deadline - clock()
-            if wait > 0.0:
-                sleep(wait)
+            before = clock()
+            if deadline > before:
+                sleep(deadline - before)
             if stopped():
                 return
             now = clock()
+            late = now - max(deadline, before)  # the wake-up's own lateness, not an overrun's
+            if late > self.latest_wake:
+                self.latest_wake = late
             if now - deadline > period:  # more than a period late: no catch-up burst after
                 deadline = now
                 self.rebased += 1
@@ -98,3 +105,6 @@ class PeriodicThread:
                     self._on_error(exc)
                 return
             self.calls += 1
+            took = clock() - now
+            if took > self.longest_step:
+                self.longest_step = took

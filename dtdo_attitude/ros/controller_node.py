@@ -429,6 +429,8 @@ class ControllerNode(LifecycleNode):
                   'latency_p99_ms': _ms(_pct(self.latencies, 99)),
                   'cpu_per_tick_p50_us': _us(_pct(self.cpu, 50)),
                   'cpu_per_tick_p99_us': _us(_pct(self.cpu, 99)),
+                  'tick_wake_late_max_ms': _ms(getattr(self._loop, 'latest_wake', None)),
+                  'tick_step_max_ms': _ms(getattr(self._loop, 'longest_step', None)),
                   'parameter_checks': self.checks[0],
                   'thread_priority': getattr(self, 'thread_priority', 0),
                   'parameter_check_max_ms': _ms(self.checks[1] if self.checks[0] else None),

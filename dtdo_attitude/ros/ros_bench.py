@@ -333,7 +333,7 @@ print(f'sent {sent} in {time.monotonic() - start:.3f} s')
 '''
 
 
-def run_flood_bench(rate_hz=10000.0, seconds=60.0):
+def run_flood_bench(rate_hz=10000.0, seconds=60.0, thread_priority=0):
     """
     Flood the controller's ``imu`` at ``rate_hz`` from another process; return its tick figures.
 
@@ -343,10 +343,11 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0):
     ``/diagnostics`` after ``seconds`` (counted from its first flying tick), the
     two processes' CPU shares, and the machine's timing floor over the same
     seconds (a bare 100 Hz sleep loop in a third process): a tick cannot be
-    steadier than the machine lets a sleep be.
+    steadier than the machine lets a sleep be. ``thread_priority`` is the
+    controller's parameter of that name (0: normal scheduling).
     """
     domain = random.randint(150, 220)
-    ctrl = _spawn('controller', domain)
+    ctrl = _spawn('controller', domain, '-p', f'thread_priority:={int(thread_priority)}')
     time.sleep(3.0)  # imports and discovery
     flood = subprocess.Popen([sys.executable, '-c', _FLOOD, str(rate_hz), str(seconds + 4.0)],
                              env=_env(domain), stdout=subprocess.PIPE,
@@ -366,9 +367,11 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0):
         _, sent = _stop(ctrl, flood)
     keys = ('ticks', 'missed_ticks', 'period_p50_ms', 'period_p99_ms', 'period_max_ms',
             'imu_received', 'imu_superseded', 'imu_accepted', 'imu_dropped',
-            'cpu_per_tick_p50_us', 'cpu_per_tick_p99_us', 'latency_p99_ms')
+            'cpu_per_tick_p50_us', 'cpu_per_tick_p99_us', 'latency_p99_ms',
+            'tick_wake_late_max_ms', 'tick_step_max_ms')
     out = {k: status.get(k) for k in keys}
-    out.update(rate_hz=rate_hz, seconds=seconds, publisher=sent.strip().splitlines()[-1:],
+    out.update(rate_hz=rate_hz, seconds=seconds, thread_priority=status.get('thread_priority'),
+               publisher=sent.strip().splitlines()[-1:],
                controller_process_cpu_share=round(cpu[0] / seconds, 4),
                publisher_process_cpu_share=round(cpu[1] / seconds, 4), machine_floor=floor)
     return out
