@@ -29,7 +29,7 @@ from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
 from .latest import LatestReader
-from .spinning import locked, loop_clock, run
+from .spinning import locked, loop_clock, run, start_loop
 from .params import changes_of, declare
 from ..core.controller import DtdoController
 from ..core.euler import quaternion_from_euler
@@ -38,7 +38,6 @@ from ..core.exceptions import DtdoError, StateError
 from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
 from ..params.table import CONTROLLER_PARAMETERS
 from ..live.loop import ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor, check_change
-from ..live.periodic import PeriodicThread
 from ..params.scenario import build_core
 
 NODE_PARAMETERS = CONTROLLER_NODE_PARAMETERS
@@ -57,7 +56,7 @@ class ControllerNode(LifecycleNode):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._steady = loop_clock(self)  # steady, or the ROS clock with use_sim_time
         self._lock = threading.Lock()
-        self._timer = self._loop = self._pending = None
+        self._loop = self._pending = None
         self.tick_error = None
         self.active = False
         self.checks = (0, 0.0)  # live stability checks run, the longest (s)
@@ -118,29 +117,18 @@ class ControllerNode(LifecycleNode):
 
     def _start_loop(self, period):
         """Tick every ``period`` s: a thread of its own, or a ROS-clock timer (sim time)."""
-        if self.get_parameter('use_sim_time').value:
-            self._timer = self.create_timer(period, self._on_tick_locked, clock=self._steady)
-            return
-        # A Python callback on the executor's thread (a live stability check runs for
-        # milliseconds) holds the GIL for up to the switch interval once the tick wakes.
-        sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL))
-        self._loop = PeriodicThread(period, self._on_tick, self._lock, self._tick_failed,
-                                    name='tick')
-        self._loop.start()
+        sim = self.get_parameter('use_sim_time').value
+        if not sim:  # a Python callback on the executor's thread (a live stability check
+            # runs for milliseconds) holds the GIL up to the switch interval once the tick wakes
+            sys.setswitchinterval(min(sys.getswitchinterval(), _SWITCH_INTERVAL))
+        self._loop = start_loop(self, period, self._on_tick, self._lock, self._tick_failed,
+                                'tick', clock=self._steady if sim else None)
 
     def _stop_loop(self):
         """Stop ticking: after this returns no tick runs (unless called from the tick)."""
         if self._loop is not None:
             self._loop.stop()
             self._loop = None
-        if self._timer is not None:
-            self.destroy_timer(self._timer)
-            self._timer = None
-
-    @locked
-    def _on_tick_locked(self):
-        """Tick on an rclpy timer (``use_sim_time``)."""
-        self._on_tick()
 
     def _tick_failed(self, exc):
         """Publish zero torque and report the exception that stopped the tick (never silent)."""

@@ -25,7 +25,7 @@ from sensor_msgs.msg import Imu
 from std_srvs.srv import SetBool, Trigger
 
 from . import messages as m
-from .spinning import clock_readers, locked, loop_clock, run
+from .spinning import clock_readers, locked, loop_clock, run, start_loop
 from .params import changes_of, declare, read
 from ..core.euler import euler_rates_to_body, quaternion_from_euler
 from ..core.exceptions import DtdoError, ScenarioError
@@ -36,7 +36,6 @@ from ..sim import build
 from ..sim.disturbances import NoDisturbance
 from ..sim.faults import NoFault
 from ..live.loop import Lockstep, command_segments
-from ..live.periodic import PeriodicThread
 from ..sim.plants import EulerPlant
 
 _NO_NOISE = (0.0, 0.0, 0.0)
@@ -100,20 +99,14 @@ class PlantNode(Node):
             self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
             period = 5e-5
         self.create_timer(1.0, self._on_diagnostics, clock=self._steady)
-        if self.paper or self.lockstep is not None or self.get_parameter('use_sim_time').value:
-            self.create_timer(period, self._on_physics_timer, clock=self._steady)
-        else:
-            self._physics = PeriodicThread(period, self._on_physics, self._lock,
-                                           self._physics_failed, name='physics')
-            self._physics.start()
-
-    @locked
-    def _on_physics_timer(self):
-        """Step the physics on an rclpy timer (paper mode, lockstep, ``use_sim_time``)."""
-        self._on_physics()
+        on_timer = self.paper or self.lockstep is not None or \
+            self.get_parameter('use_sim_time').value
+        self._physics = start_loop(self, period, self._on_physics, self._lock,
+                                   self._physics_failed, 'physics',
+                                   clock=self._steady if on_timer else None)
 
     def _physics_failed(self, exc):
-        """Report the exception that stopped the physics thread (diagnostics: ERROR)."""
+        """Report the exception that stopped the physics loop (diagnostics: ERROR)."""
         if not self.context.ok():  # shut down under the thread (no destroy_node): not a fault
             return
         self.physics_error = f'{type(exc).__name__}: {exc}'

@@ -10,6 +10,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from .entry import received, take_signals
+from ..live.periodic import PeriodicThread
 
 
 def run(node_factory, args=None, on_exit=None):
@@ -73,6 +74,63 @@ def locked(method):
         with self._lock:
             return method(self, *args)
     return call
+
+
+class TimerLoop:
+    """
+    Call ``step()`` on an rclpy timer on ``clock``, holding ``lock``, until :meth:`stop`.
+
+    The loop for simulation time (``/clock``), lockstep and paper mode, which a
+    steady-clock thread cannot follow. It fails as :class:`PeriodicThread` does:
+    a step that raises destroys the timer, ``error`` holds the exception and
+    ``on_error(exc)`` is called once, instead of the exception unwinding the
+    executor and the process.
+    """
+
+    def __init__(self, node, period, step, lock, on_error=None, clock=None):
+        self._node, self._step, self._lock, self._on_error = node, step, lock, on_error
+        self.error = None
+        self._timer = node.create_timer(period, self._call, clock=clock)
+
+    def _call(self):
+        try:
+            with self._lock:
+                self._step()
+        except Exception as exc:  # noqa: B902 - any failure ends the loop, reported
+            self.error = exc
+            self.stop()
+            if self._on_error is not None:
+                self._on_error(exc)
+
+    @property
+    def running(self):
+        """Return whether the timer still calls ``step``."""
+        return self._timer is not None
+
+    def stop(self):
+        """Destroy the timer (also from inside ``step``); no call starts after this."""
+        if self._timer is not None:
+            self._node.destroy_timer(self._timer)
+            self._timer = None
+
+
+def start_loop(node, period, step, lock, on_error, name, clock=None):
+    """
+    Start calling ``step()`` every ``period`` s; return the loop (``stop()``, ``running``).
+
+    With ``clock`` (the ROS clock with ``use_sim_time``, lockstep, paper mode) it is
+    a :class:`TimerLoop` on that clock. Without, a
+    :class:`~dtdo_attitude.live.periodic.PeriodicThread` named ``name``: one thread
+    waking to absolute deadlines on the steady clock, where an rclpy timer under the
+    EventsExecutor wakes rclpy's timer thread and then queues behind the executor's
+    callbacks. Either holds ``lock`` while it steps and reports a step that raises
+    to ``on_error`` once.
+    """
+    if clock is not None:
+        return TimerLoop(node, period, step, lock, on_error, clock)
+    loop = PeriodicThread(period, step, lock, on_error, name=name)
+    loop.start()
+    return loop
 
 
 def set_fifo_priority(priority, tasks_dir='/proc/self/task'):
