@@ -111,13 +111,18 @@ def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
     assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 5)
     feed.imu_on = False
     ros.spin(0.05)  # the feeder's samples in flight arrive
-    accepted, received, superseded = ctrl.gate.accepted, ctrl.imu_received, ctrl.imu_superseded
     now = feed.node.get_clock().now().nanoseconds
     stamps = [now + 1000 * k for k in range(50)]  # 50 samples well inside one tick
-    for ns in stamps:
-        stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
-        msg = m.euler_imu_message(stamp, (0.05, -0.02, 0.01), (0, 0, 0))
-        feed.pub_imu.publish(msg)
+    # Holding the tick's lock: no tick takes a sample in the middle of the burst (one did,
+    # 1 run in 10, when a loaded machine stretched the 50 publishes over a tick).
+    with ctrl._lock:
+        accepted, received = ctrl.gate.accepted, ctrl.imu_received
+        superseded = ctrl.imu_superseded
+        for ns in stamps:
+            stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
+            msg = m.euler_imu_message(stamp, (0.05, -0.02, 0.01), (0, 0, 0))
+            feed.pub_imu.publish(msg)
+        time.sleep(0.05)  # delivered into the reader (DDS's own thread), still not taken
     ros.spin(5.0, until=lambda: ctrl.imu_ns == stamps[-1] and ctrl.gate.accepted > accepted)
     ros.spin(0.03)  # and a tick more: the sample flown is not flown again
     assert ctrl.imu_ns == stamps[-1]
