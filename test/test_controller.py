@@ -97,12 +97,12 @@ def test_zoh_law_on_continuous_double_integrator_keeps_its_poles():
     assert e1[-1] / e1[-2] == pytest.approx(0.6, rel=1e-4)
 
 
-def test_set_gains_keeps_observer_memory():
+def test_set_gains_keeps_the_observer_memory_and_the_commands_flown():
     ctrl = DtdoController(QuadModel(), DtdoGains())
     ctrl.update(AttitudeState(), ReferencePreview.hold((0.1, 0, 0)))
-    mem = ctrl.observer.memory
+    memory, flown = ctrl.observer.last, len(ctrl.timeline)
     ctrl.set_gains(DtdoGains(a1=(0.1, 0.1, 0.1), rho=5.0))
-    assert ctrl.observer.memory[0] == pytest.approx(mem[0])
+    assert ctrl.observer.last == memory and len(ctrl.timeline) == flown
     assert ctrl.gains.a1 == (0.1, 0.1, 0.1)
 
 
@@ -138,46 +138,68 @@ def test_wrong_reference_shape_rejected():
         ReferencePreview.checked(((0, 0, 0), (0, 0, 0)))
 
 
-def _paper_with_holds(holds, on_hold, steps=600):
-    """Fly the paper's loop with its fault at 2 s; ticks in ``holds`` find no new sample."""
-    scen = sc.load('paper', {'fault.onset_time': 2.0})
-    plant, ctrl = build.plant(scen), DtdoController(scen.model, scen.gains)
-    reference, u, worst = build.reference(scen.reference), (0.0, 0.0, 0.0), 0.0
-    for k in range(steps):
-        ref = preview(reference, k * T0, T0)
-        if k in holds:  # the plant flies the last command again
-            on_hold(ctrl, u)
-        else:
-            if k - 1 in holds and on_hold is _reset:
-                ctrl.reset()
-            u = ctrl.update(plant.state, ref)
-        plant.advance(u)
-        if k >= 150:
-            worst = max(worst, float(np.max(np.abs(np.subtract(plant.state.attitude,
-                                                               preview(reference, (k + 1) * T0,
-                                                                       T0).angles[0])))))
-    return worst
+def _double_integrator_run(times_ms, d1, d2, discretization='zoh', tau=0.0):
+    """
+    Fly a double integrator (alpha = 0) with constant disturbances d1 (rad/s), d2 (rad/s^2).
+
+    Ticks every 10 ms; the controller measures at ``times_ms`` (any instants, several or
+    none per tick) and commands on the ticks. The plant is integrated exactly (sympy-free:
+    the double integral of a piecewise-constant, lagged input, as the timeline does, but
+    here in 0.1 ms Euler-Cromer-free closed form per sub-step). Returns the estimates.
+    """
+    from dtdo_attitude.sim.plants import ContinuousPlant
+    from dtdo_attitude.sim.disturbances import SinusoidalDisturbance
+    model = QuadModel(ixx=0.03, iyy=0.03, izz=0.03, motor_time_constant=tau)
+    ctrl = DtdoController(model, DtdoGains(a1=(-0.6,) * 3, zeta=(-0.6,) * 3,
+                                           discretization=discretization))
+    x1, x2, x3 = np.zeros(3), np.zeros(3), np.zeros(3)
+    beta = np.array(model.beta)
+    t, u, events = 0.0, np.zeros(3), sorted({*(float(v) for v in times_ms)})
+    hold = ReferencePreview.hold((0.05, -0.03, 0.02))
+    h = 1e-5
+    for k in range(int(max(events) // 10) + 2):
+        for ms in [e for e in events if k * 10 <= e < (k + 1) * 10] + [None]:
+            target = (k + 1) * 0.01 if ms is None else ms * 1e-3
+            while t < target - 1e-12:  # exact for constant acceleration, the lag stepped exactly
+                dt = min(h, target - t)
+                a = np.exp(-dt / tau) if tau else 0.0
+                x3_next = u + (x3 - u) * a
+                once = u * dt + (x3 - u) * tau * (1 - a) if tau else u * dt
+                twice = (u * dt * dt / 2 + (x3 - u) * tau * (dt - tau * (1 - a))) if tau \
+                    else u * dt * dt / 2
+                x1 = x1 + dt * x2 + beta * twice + dt * d1 + 0.5 * dt * dt * d2
+                x2 = x2 + beta * once + dt * d2
+                x3, t = x3_next, t + dt
+            if ms is not None:
+                ctrl.measure(int(round(ms * 1e6)), tuple(x1), tuple(x2))
+        if ctrl.observer.primed:
+            u = np.array(ctrl.command(int(round((k + 1) * 1e7)), hold))
+    return ctrl.estimate
 
 
-def _reset(ctrl, u):
-    pass  # the return resets the observer (what the node did before coast)
+@pytest.mark.parametrize('tau', [0.0, 0.05])
+def test_measurements_at_any_instants_estimate_a_constant_disturbance_exactly(tau):
+    # Timing is never read as a disturbance: measured on the tick grid, off it, twice a
+    # tick or once every three ticks, the zoh estimate of constant d1, d2 is exact per T0.
+    d1, d2 = np.array([1e-3, -2e-3, 5e-4]), np.array([0.4, -0.2, 0.3])
+    rng = np.random.default_rng(3)
+    grids = {'ticks': np.arange(0, 300, 10.0), 'offset': np.arange(0, 300, 10.0) + 3.7,
+             'jittered 1 kHz': np.sort(rng.uniform(0, 300, 300)),
+             'every 30 ms': np.arange(2.5, 300, 30.0)}
+    for name, times in grids.items():
+        e1, e2 = _double_integrator_run(times, d1, d2, tau=tau)
+        assert np.allclose(e1, T0 * d1, atol=1e-9), name
+        assert np.allclose(e2, T0 * d2, atol=1e-9), name
 
 
-def test_a_held_tick_that_coasts_keeps_the_faults_estimate_and_a_reset_loses_it():
-    clean = _paper_with_holds(set(), None)
-    coasted = _paper_with_holds({300}, DtdoController.coast)  # 1 s into the fault's rise
-    reset = _paper_with_holds({300}, _reset)
-    assert clean < 2e-4
-    assert coasted == pytest.approx(clean, rel=0.05)
-    assert reset > 20 * clean  # 8.0e-3 rad: a period flown without the fault's estimate
-    two = _paper_with_holds({230, 231}, DtdoController.coast)
-    assert two < 0.5 * _paper_with_holds({230, 231}, _reset)
-
-
-def test_coast_predicts_a_constant_disturbance_exactly_on_the_observers_own_model():
-    # X(k+1) = M(X(k), U(k)) + D with D constant: after the observer has it, a period without a
-    # sample predicted from M and D_hat leaves the next estimate exact (1e-12).
-    model, d1, d2 = QuadModel(), (1e-3, -2e-3, 5e-4), (0.02, -0.01, 0.03)
+def test_a_tick_without_a_measurement_flies_the_prediction_and_keeps_the_estimate():
+    # X(k+1) = M(X(k), U(k)) + D with D constant (the paper's Euler model): after the
+    # observer has D, ticks with no new sample fly the state predicted from the model and
+    # D_hat, and the next measurement, two periods later, is estimated exactly again. (With
+    # alpha = 0: over two periods the observer evaluates F at the rate it predicts, not the
+    # one the disturbance made, which is exact only without coupling.)
+    model = QuadModel(ixx=0.03, iyy=0.03, izz=0.03)
+    d1, d2 = (1e-3, -2e-3, 5e-4), (0.02, -0.01, 0.03)
     ctrl = DtdoController(model, DtdoGains(discretization='euler'))
     x1, x2 = (0.05, -0.02, 0.1), (0.3, -0.2, 0.4)
 
@@ -186,21 +208,37 @@ def test_coast_predicts_a_constant_disturbance_exactly_on_the_observers_own_mode
         return (tuple(x1[j] + T0 * x2[j] + d1[j] for j in range(3)),
                 tuple(x2[j] + T0 * f[j] + T0 * model.beta[j] * u[j] + d2[j] for j in range(3)))
     hold = ReferencePreview.hold((0.0, 0.0, 0.0))
-    for _ in range(3):
+    for k in range(3):
         u = ctrl.update(AttitudeState(x1, x2), hold)
         x1, x2 = step(x1, x2, u)
-    for _ in range(2):  # two held periods
-        ctrl.coast(u)
-        x1, x2 = step(x1, x2, u)
-    ctrl.update(AttitudeState(x1, x2), hold)
-    st = ctrl.observer.status
-    assert st.d1_hat == pytest.approx(d1, abs=1e-12) and st.d2_hat == pytest.approx(d2, abs=1e-12)
+    predicted = ctrl.predict(3 * ctrl.period_ns)
+    assert predicted[0] == pytest.approx(x1, abs=1e-12) and predicted[1] == pytest.approx(x2,
+                                                                                         abs=1e-9)
+    u = ctrl.command(3 * ctrl.period_ns, hold)  # no measurement: the law on the prediction
+    x1, x2 = step(x1, x2, u)
+    ctrl.update(AttitudeState(x1, x2), hold, t_ns=4 * ctrl.period_ns)
+    assert ctrl.estimate[0] == pytest.approx(d1, abs=1e-12)
+    assert ctrl.estimate[1] == pytest.approx(d2, abs=1e-9)
 
 
-def test_coast_before_the_first_sample_does_nothing_and_a_bad_command_is_named():
-    ctrl = DtdoController()
-    ctrl.coast((1.0, 2.0, 3.0))
-    assert not ctrl.observer.primed
-    ctrl.update(AttitudeState(), ReferencePreview.hold((0.0, 0.0, 0.0)))
-    with pytest.raises(StateError, match=r'coast: expected 3 finite command values, got \[nan'):
-        ctrl.coast((math.nan, 0.0, 0.0))
+def test_a_command_before_any_measurement_is_refused_with_the_reason():
+    with pytest.raises(StateError, match='no measurement yet'):
+        DtdoController().command(0, ReferencePreview.hold((0.0, 0.0, 0.0)))
+
+
+def test_the_batch_of_runs_is_the_same_law_as_one_vehicle():
+    from dtdo_attitude.sim.plants import ContinuousPlant
+    m = QuadModel(motor_time_constant=0.03)
+    gains = DtdoGains(a1=(-0.8,) * 3, zeta=(-0.6,) * 3, discretization='zoh',
+                      lag_compensation=0.7, observer_bandwidth=5.0, command_limit=(8.0,) * 3)
+    one = DtdoController(m, gains)
+    many = DtdoController.for_runs(m, gains, 4, a1=-0.8, zeta=-0.6, observer_bandwidth=5.0)
+    rng = np.random.default_rng(1)
+    for k in range(50):
+        x1, x2 = rng.normal(0, 0.1, 3), rng.normal(0, 1.0, 3)
+        ref = ReferencePreview(tuple(tuple(v) for v in rng.normal(0, 0.1, (3, 3))))
+        a = one.update(AttitudeState(tuple(x1), tuple(x2)), ref)
+        many.measure(k * one.period_ns, np.tile(x1, (4, 1)), np.tile(x2, (4, 1)))
+        b = many.command(k * one.period_ns, ReferencePreview(np.array(ref.angles)[:, None, :],
+                                                             np.zeros((3, 1, 3))))
+        assert np.allclose(b, np.tile(a, (4, 1)), rtol=1e-12, atol=1e-12)

@@ -30,6 +30,7 @@ from scipy.signal import cont2discrete
 from ..core.controller import DtdoController, DtdoGains
 from ..core.model import QuadModel
 from ..core.types import ZERO3, AttitudeState, ReferencePreview
+from ..core.exceptions import ParameterError
 from ..core.validation import choice, positive
 
 PLANT_SAMPLINGS = ('euler', 'zoh')
@@ -63,13 +64,56 @@ class StabilityReport:
 
 
 def _controller_slots(model, gains):
-    """Name the controller's linear state: measurement, observer, actuator, Q-filter."""
-    slots = ['x1', 'x2', 'm1', 'm2']
+    """
+    Name the controller's linear state: the measurement, then its memory.
+
+    ``x1, x2`` the measurement at tick k; ``x1p, x2p`` the previous one (the
+    observer's memory); ``up`` the command flown since the last tick (and
+    ``upp`` the one before, with a model input delay); ``x3`` the actuator
+    state at the start of the oldest of those, with a model motor lag; ``f1,
+    f2`` the Q-filter states, with an observer bandwidth.
+    """
+    slots = ['x1', 'x2', 'x1p', 'x2p', 'up']
+    if model.input_delay > 0.0:
+        slots.append('upp')
     if model.motor_time_constant > 0.0:
         slots.append('x3')
-    if gains.q_filter(model.sample_period):
+    if gains.observer_bandwidth > 0.0:
         slots += ['f1', 'f2']
     return slots
+
+
+def _probe(ctrl, values, axis):
+    """Put the controller in the memory state ``values`` (one axis) one period after t = 0."""
+    t0_ns = ctrl.period_ns
+    delay = ctrl._delay_ns
+    if delay > t0_ns:
+        raise ParameterError(f'model.input_delay: the analysis covers up to one period '
+                             f'({ctrl.model.sample_period:g} s), got {ctrl.model.input_delay:g}')
+
+    def vec(name):
+        v = [0.0, 0.0, 0.0]
+        v[axis] = values.get(name, 0.0)
+        return tuple(v)
+
+    ctrl.reset()
+    ctrl.observer.update(0, vec('x1p'), vec('x2p'), ctrl.timeline)
+    tl = ctrl.timeline  # the command before the tick (and the one before it, with a delay)
+    tl._starts, tl._commands, tl._lagged = [delay - t0_ns if delay else 0], [], [vec('x3')]
+    tl._commands.append(vec('upp') if delay else vec('up'))
+    if delay:  # the newer command from `delay`, its lag state from the older one
+        x3 = tl.lagged(delay)
+        tl._starts.append(delay)
+        tl._commands.append(vec('up'))
+        tl._lagged.append(x3)
+    ctrl._tick = 0
+    ctrl._filtered = (vec('f1'), vec('f2'))
+    return ctrl.update(AttitudeState(vec('x1'), vec('x2')), _HOLD0, t_ns=t0_ns)
+
+
+def _memory(slots):
+    """The controller's own memory slots (the commands are the loop's input buffer)."""
+    return [s for s in slots[2:] if s not in ('up', 'upp')]
 
 
 @functools.lru_cache(maxsize=64)
@@ -78,9 +122,7 @@ def _controller_rows(model, gains, axis):
     Read the linear law of one axis off the real controller.
 
     Returns ``(slots, rows)``: ``rows['u']`` and one row per memory slot (the
-    next value of M1, M2, the actuator estimate x3_hat, the Q-filter states
-    f1, f2), each over ``slots``; x3_hat exists only with a model motor lag
-    and f1, f2 only with an observer bandwidth.
+    values those slots hold at the next tick), each over ``slots``.
 
     The rows depend on the controller alone, not on the plant, its delay or
     its mismatch, so they are cached (read-only arrays): a live parameter
@@ -90,23 +132,16 @@ def _controller_rows(model, gains, axis):
     # Linear: probe without the saturation (unit states would hit a small command limit).
     ctrl = DtdoController(model, replace(gains, command_limit=ZERO3))
     slots = _controller_slots(model, gains)
-    rows = {name: [] for name in ['u', *slots[2:]]}
-    for i in range(len(slots)):
-        vec = {}
-        for k, name in enumerate(slots):
-            v = [0.0, 0.0, 0.0]
-            v[axis] = 1.0 if k == i else 0.0
-            vec[name] = tuple(v)
-        ctrl.reset()
-        ctrl.observer.memory = (vec['m1'], vec['m2'])
-        if 'x3' in vec:
-            ctrl.actuator_state = vec['x3']
-        if 'f1' in vec:
-            ctrl.filtered_estimate = (vec['f1'], vec['f2'])
-        u = ctrl.update(AttitudeState(vec['x1'], vec['x2']), _HOLD0)
-        m1, m2 = ctrl.observer.memory
-        f1, f2 = ctrl.filtered_estimate
-        after = {'u': u, 'm1': m1, 'm2': m2, 'x3': ctrl.actuator_state, 'f1': f1, 'f2': f2}
+    rows = {name: [] for name in ['u', *_memory(slots)]}
+    delay = ctrl._delay_ns
+    for probe in slots:
+        u = _probe(ctrl, {probe: 1.0}, axis)
+        tl = ctrl.timeline
+        after = {'u': u, 'x1p': ctrl.observer.last[1], 'x2p': ctrl.observer.last[2],
+                 # the lag state at the start of the oldest segment the next tick needs
+                 'x3': tl._lagged[-2] if delay else tl._lagged[-1],
+                 'f1': (ctrl._filtered or (ZERO3, ZERO3))[0],
+                 'f2': (ctrl._filtered or (ZERO3, ZERO3))[1]}
         for name, row in rows.items():
             row.append(after[name][axis])
     out = {k: np.array(v) for k, v in rows.items()}
@@ -160,11 +195,13 @@ def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_
     slots, rows = _controller_rows(model, gains, axis)
     phi, g_new, g_old = _plant_split(t0, model.beta[axis] / scale, frac, plant_sampling, tau)
     npl = phi.shape[0]                       # plant states: x1, x2 (and x3 with a lag)
-    # Full state: the plant's, then the controller's memory slots, then the input buffer.
+    # Full state: the plant's, then the controller's memory, then the input buffer u(k-1)...
+    memory = _memory(slots)
     index = {'x1': 0, 'x2': 1}
-    index.update({name: npl + i for i, name in enumerate(slots[2:])})
-    i_buf = npl + len(slots) - 2
-    nb = d + 1
+    index.update({name: npl + i for i, name in enumerate(memory)})
+    i_buf = npl + len(memory)
+    index.update({'up': i_buf, 'upp': i_buf + 1})
+    nb = max(d + 1, 2 if 'upp' in slots else 1)
     n = i_buf + nb
 
     def row(k):
@@ -181,7 +218,7 @@ def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_
     old_row = np.eye(n)[i_buf + d]
     m[0:npl, 0:npl] = phi
     m[0:npl, :] += np.outer(g_new, new_row) + np.outer(g_old, old_row)
-    for name in slots[2:]:
+    for name in memory:
         m[index[name]] = row(rows[name])
     m[i_buf] = u_row
     for i in range(1, nb):

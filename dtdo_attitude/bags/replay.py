@@ -1,17 +1,15 @@
 """
-Deterministic replay of a recorded bag through the controller core (no DDS).
+Deterministic replay of a recorded bag through the controller's own tick (no DDS).
 
-The controller records, per tick, which inputs it consumed
-(``dtdo_controller/loop_inputs``: tick time, stamp of the imu sample used,
-stamp of the newest reference sample, who flew the tick). Replay feeds the
-recorded ``imu`` and ``attitude_reference`` messages, in stamp order up to
-those stamps, through the same :class:`~dtdo_attitude.runtime.ImuGate`,
-:class:`~dtdo_attitude.runtime.ReferenceBuffer` and
-:class:`~dtdo_attitude.controller.DtdoController` the node uses, recomputes
-every torque and compares it with the recorded ``torque_command``. Ticks the
-recovery mode flew (flag 3) are recomputed by the same
-:class:`~dtdo_attitude.core.recovery.RecoveryController`, with the recorded
-``recovery.*`` parameters (the node's defaults where none were recorded).
+The controller records, per tick, what it consumed
+(``dtdo_controller/loop_inputs``: tick time, the newest imu and reference
+stamps taken, who flew the tick, and how old the newest accepted imu sample and
+reference were). Replay hands the recorded ``imu`` and ``attitude_reference``
+messages to :meth:`~dtdo_attitude.live.control_loop.ControlLoop.step` in the
+same batches, with the same ages, and the recorded parameter changes at their
+times, then compares every torque and flag with what the node published. The
+loop decides again, on the same inputs: flying, predicting, recovering, zero
+torque, restarts and gain swaps are the node's code, not a copy of it.
 """
 
 from dataclasses import dataclass
@@ -19,13 +17,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bags.analyze import ANALYSIS_ROLES, _name, load, node_parameters
-from ..core.controller import DtdoController
-from ..core.euler import quaternion_from_euler
-from ..core.recovery import RecoveryController, RecoveryGains
 from ..core.exceptions import BagError
-from ..params.table import CONTROLLER_PARAMETERS
-from ..live.loop import ImuGate, ReferenceBuffer
+from ..live.control_loop import ControlLoop, LoopOptions
+from ..params.nodes import CONTROLLER_NODE_PARAMETERS, node_defaults
 from ..params.scenario import build_core
+from ..params.table import CONTROLLER_PARAMETERS
 
 NEEDED = ('imu', 'reference', 'torque', 'inputs')
 
@@ -42,17 +38,20 @@ class ReplayResult:
     ticks : int
         Ticks compared.
     flying_ticks : int
-        Ticks on which the law ran.
+        Ticks on which the law ran (a new measurement or the prediction).
+    flag_mismatches : int
+        Ticks the replay flew differently (another Flag) from the node.
 
     """
 
     max_deviation: tuple
     ticks: int
     flying_ticks: int
+    flag_mismatches: int = 0
 
     def within(self, tolerance):
-        """Tell whether every axis deviates by at most ``tolerance``."""
-        return max(self.max_deviation) <= tolerance
+        """Tell whether every axis deviates by at most ``tolerance`` and every flag matches."""
+        return max(self.max_deviation) <= tolerance and self.flag_mismatches == 0
 
 
 def _imu_rows(data):
@@ -64,17 +63,29 @@ def _imu_rows(data):
     return rows
 
 
+def _batch(rows, start, upto):
+    """Return the rows with stamps in (start, upto] and the index after them."""
+    i = start
+    while i < len(rows) and rows[i][0] <= upto:
+        i += 1
+    return i
+
+
 def replay(path, overrides=None, namespace=''):
     """
-    Recompute every recorded torque; return a :class:`ReplayResult`.
+    Recompute every recorded torque through the tick; return a :class:`ReplayResult`.
 
-    ``overrides`` (``{name: value}``) replaces controller parameters, to
-    re-run a recording against a new tuning.
+    ``overrides`` (``{name: value}``) replaces controller parameters, to re-run a
+    recording against a new tuning.
     """
     run = load(path, namespace, ANALYSIS_ROLES + ('imu', 'inputs'))
     missing = [_name(namespace, k) for k in NEEDED if run.series(k) is None]
     if missing:
         raise BagError(f'{path}: replay needs {", ".join(missing)}, which the bag lacks')
+    inputs = run.series('inputs').values
+    if inputs.shape[1] < 6:
+        raise BagError(f'{path}: its loop_inputs have {inputs.shape[1]} fields, recorded by an '
+                       'older controller; replay needs the 6 of this one (record it again)')
     values = run.controller_values()
     specs = {p.name: p for p in CONTROLLER_PARAMETERS}
     for name, value in (overrides or {}).items():
@@ -82,78 +93,50 @@ def replay(path, overrides=None, namespace=''):
             raise BagError(f'--set {name}: not a controller parameter '
                            f'(known: {", ".join(specs)})')
         values[name] = specs[name].coerce(value)
-    model, gains = build_core(values)
-    changes = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))[1:]
-    changes = [(t, {k: v for k, v in ch.items() if k in specs and k not in (overrides or {})})
-               for t, ch in changes]
-    ctrl = DtdoController(model, gains)
-    recovery_values = _recovery_values(run, namespace)
-    rescue = RecoveryController(model, gains.command_limit, recovery_values)
-    gate, refs = ImuGate(), ReferenceBuffer()
+    events = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
+    options = _options(events)
+    known = set(specs) | set(options)
+    changes = [(t, {k: v for k, v in ch.items() if k in known and k not in (overrides or {})})
+               for t, ch in events[1:]]
+    loop = ControlLoop(*build_core(values), LoopOptions.from_values(options))
     imu = _imu_rows(run.series('imu'))
     ref = run.series('reference')
-    ref_rows = sorted(zip(ref.stamp_ns.tolist(), map(tuple, ref.values.tolist())))
+    refs = sorted(zip(ref.stamp_ns.tolist(), map(tuple, ref.values.tolist())))
     torque = run.series('torque')
     recorded = dict(zip(torque.stamp_ns.tolist(), map(tuple, torque.values.tolist())))
-    inputs = run.series('inputs').values
-    i_imu = i_ref = 0
+    i_imu = i_ref = ticks = flying = mismatches = 0
     worst = np.zeros(3)
-    ticks = flying_ticks = 0
-    in_step, out, last_flag = False, (0.0, 0.0, 0.0), 0
-    for tick_ns, imu_ns, ref_ns, flying in inputs.tolist():
-        while changes and changes[0][0] <= tick_ns:
-            values.update(changes.pop(0)[1])
-            new_model, new_gains = build_core(values)
-            if new_model != ctrl.model:
-                ctrl = DtdoController(new_model, new_gains)
-            else:
-                ctrl.set_gains(new_gains)
-            rescue = RecoveryController(new_model, new_gains.command_limit, recovery_values)
-        while i_imu < len(imu) and imu[i_imu][0] <= imu_ns:
-            stamp, quat, rates = imu[i_imu]
-            gate.accept(quat, rates, stamp)
-            i_imu += 1
-        while i_ref < len(ref_rows) and ref_rows[i_ref][0] <= ref_ns:
-            refs.add(ref_rows[i_ref][0], ref_rows[i_ref][1])
-            i_ref += 1
-        # loop_inputs flag: 1 the law ran, 2 the last command held (no new imu), 3 recovery
-        # flew, 0 zero torque.
-        if flying in (1, 3):
-            preview = refs.preview(tick_ns, ctrl.model.sample_period)
-        if flying == 1:
-            state = gate.state
-            if not in_step:
-                ctrl.reset()
-                state = gate.rebase(preview.angles[0])
-            u = ctrl.update(state, preview)
-            out = ctrl.model.torque(u)
-            flying_ticks += 1
-        elif flying == 3:
-            if last_flag != 3:
-                rescue.reset()
-            out = ctrl.model.torque(rescue.update(*gate.sample,
-                                                  quaternion_from_euler(*preview.angles[0])))
-        elif flying == 2:  # the last command held; the observer coasts, as in the node
-            if in_step:
-                ctrl.coast(ctrl.status.command)
-        else:
-            out = (0.0, 0.0, 0.0)
-        in_step = flying == 1 or (flying == 2 and in_step)
-        last_flag = flying
+    for tick_ns, imu_ns, ref_ns, flag, imu_age, ref_age in inputs[:, :6].tolist():
+        while changes and changes[0][0] <= tick_ns:  # accepted between ticks: from this one
+            change = changes.pop(0)[1]
+            if any(k in specs for k in change):
+                values.update({k: v for k, v in change.items() if k in specs})
+                loop.request(*build_core(values))
+            if any(k in options for k in change):
+                options.update({k: v for k, v in change.items() if k in options})
+                loop.set_options(LoopOptions.from_values(options))
+        now = tick_ns * 1e-9
+        end = _batch(imu, i_imu, imu_ns)
+        samples = [(*row, now - imu_age * 1e-9) for row in imu[i_imu:end]]
+        i_imu, stop = end, _batch(refs, i_ref, ref_ns)
+        references = [(*row, now - ref_age * 1e-9) for row in refs[i_ref:stop]]
+        i_ref = stop
+        res = loop.step(now, tick_ns, samples, references)
+        flying += res.flag in (1, 2)
+        mismatches += int(res.flag) != flag
         if tick_ns in recorded:
-            worst = np.maximum(worst, np.abs(np.subtract(out, recorded[tick_ns])))
+            worst = np.maximum(worst, np.abs(np.subtract(res.torque, recorded[tick_ns])))
             ticks += 1
     if ticks == 0:
         raise BagError(f'{path}: no torque_command matches a recorded controller tick')
-    return ReplayResult(tuple(float(v) for v in worst), ticks, flying_ticks)
+    return ReplayResult(tuple(float(v) for v in worst), ticks, flying, mismatches)
 
 
-def _recovery_values(run, namespace):
-    """Return the controller's recorded ``recovery.*`` gains (node defaults where missing)."""
-    from ..params.nodes import node_defaults
-
-    values = dict(node_defaults(('controller',))['controller'])
-    events = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
+def _options(events):
+    """Return the controller's recorded node options (the node's defaults where missing)."""
+    names = {p.name for p in CONTROLLER_NODE_PARAMETERS}
+    values = {k: v for k, v in node_defaults(('controller',))['controller'].items()
+              if k in names}
     if events:
-        values.update({k: v for k, v in events[0][1].items() if k.startswith('recovery.')})
-    return RecoveryGains.from_values(values)
+        values.update({k: v for k, v in events[0][1].items() if k in names})
+    return values

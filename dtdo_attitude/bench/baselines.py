@@ -37,6 +37,7 @@ from typing import Protocol
 import numpy as np
 
 from ..core import defaults as D
+from ..core.controller import DtdoController, DtdoGains
 from ..core.model import QuadModel, coupling_terms
 from ..core.types import AttitudeState, ReferencePreview
 
@@ -66,74 +67,37 @@ def _g(value, n=None):
 
 class BatchDtdo:
     """
-    The paper's law (Table 3) on ``z1 = X1 - (T0/2) X2`` (``zoh``), vectorized.
+    The paper's law (Table 3) for n runs: :class:`~dtdo_attitude.core.controller.DtdoController`
+    itself (:meth:`~dtdo_attitude.core.controller.DtdoController.for_runs`), behind the batch
+    protocol, measuring on the tick grid as the batch engine samples.
 
-    Same equations as :class:`~dtdo_attitude.controller.DtdoController`; a
-    test checks the two agree to 1e-12.
+    ``a1``, ``zeta`` and ``observer_bandwidth`` may be per-run arrays (candidate tunings).
     """
 
     def __init__(self, model: QuadModel, a1=D.NODE_A1[0], zeta=D.NODE_ZETA[0], use_observer=True,
                  discretization='zoh', lag_compensation=D.LAG_COMPENSATION,
                  observer_bandwidth=D.OBSERVER_BANDWIDTH):
-        self.model, self.a1, self.zeta = model, a1, zeta
-        # The Q-filter pole per run: exp(-2 pi f T0), 0 (no filter) where f = 0.
-        f = np.asarray(observer_bandwidth, dtype=float)
-        self.q = np.where(f > 0, np.exp(-2.0 * np.pi * f * model.sample_period), 0.0)
-        self.use_observer = use_observer
-        self.c = 0.5 * model.sample_period if discretization == 'zoh' else 0.0
-        self.t0 = model.sample_period
-        self.beta = np.asarray(model.beta)
-        self.alpha = np.asarray(model.alpha)
-        self.lag, self.gamma = model.actuator_lag(lag_compensation)
+        self.model, self.a1, self.zeta, self.bandwidth = model, a1, zeta, observer_bandwidth
+        self.gains = DtdoGains(use_observer=use_observer, discretization=discretization,
+                               lag_compensation=lag_compensation)
         self.n = None
 
     def reset(self, n):
-        """Empty the observer memory and the actuator-state estimate."""
-        self.n, self.m1, self.m2 = n, None, None
-        self.x3 = np.zeros((n, 3))
-        self.f1 = self.f2 = np.zeros((n, 3))
-
-    def _coupling(self, x2):
-        return np.stack(coupling_terms(self.alpha, x2[:, 0], x2[:, 1], x2[:, 2]), axis=1)
+        """Start afresh for ``n`` runs."""
+        self.n, self._k = n, 0
+        self.ctrl = DtdoController.for_runs(self.model, self.gains, n, a1=self.a1, zeta=self.zeta,
+                                            observer_bandwidth=self.bandwidth)
 
     def update(self, x1, x2, ref, ref_rate):
-        """Return U(k) (paper Table 3)."""
-        t0, c = self.t0, self.c
-        a, zeta = _g(self.a1, self.n), _g(self.zeta, self.n)
-        f = self._coupling(x2)
-        z = x1 - c * x2
-        if self.m1 is None:
-            d1 = d2 = np.zeros_like(x1)
-        else:
-            d1, d2 = z - self.m1, x2 - self.m2       # D_hat = X - M (one-step reconstruction)
-        if np.any(self.q):                            # the Q-filter (observer.bandwidth)
-            q = _g(self.q, self.n)
-            self.f1 = d1 = q * self.f1 + (1.0 - q) * d1
-            self.f2 = d2 = q * self.f2 + (1.0 - q) * d2
-        if not self.use_observer:
-            d1 = d2 = np.zeros_like(x1)
-        zd = ref - c * ref_rate                       # (3, n, 3)
-        e1 = z - zd[0]
-        v1 = -(z + d1 - zd[1] + a * e1) / t0
-        zp = z + t0 * x2 + d1
-        chi = -(zp + d1 - zd[2] + a * (zp - zd[1])) / t0
-        e2 = x2 - v1
-        u = -(t0 * f + x2 + d2 - chi + zeta * e2) / (t0 * self.beta)
-        if self.gamma:  # the third step: invert the modelled actuator lag
-            u = (u - self.gamma * self.x3) / (1.0 - self.gamma)
-        self._z, self._x2, self._f = z, x2, f
-        return u
+        """Return U(k) (paper Table 3) for the measurement at tick k."""
+        t = self._k * self.ctrl.period_ns
+        self._k += 1
+        self.ctrl.measure(t, x1, x2)
+        return self.ctrl.command(t, ReferencePreview(ref, ref_rate))
 
     def applied(self, u):
-        """Form the observer memory from the input the applied command produces."""
-        t0 = self.t0
-        if self.gamma:
-            felt = (1.0 - self.gamma) * u + self.gamma * self.x3
-            self.x3 = self.lag * self.x3 + (1.0 - self.lag) * u
-        else:
-            felt = u
-        self.m1 = self._z + t0 * self._x2
-        self.m2 = t0 * self._f + self._x2 + t0 * self.beta * felt
+        """Record the command the plant got (after the engine's limit) as flown."""
+        self.ctrl.applied(u)
 
 
 class BatchPid:

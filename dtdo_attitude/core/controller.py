@@ -70,12 +70,16 @@ import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
+import numpy as np
+
 from . import defaults as D
 from .exceptions import ParameterError, StateError
 from .model import QuadModel
-from .observer import DisturbanceObserver
+from .observer import DisturbanceObserver, propagate
+from .timeline import InputTimeline
 from .types import ZERO3, AttitudeState, ReferencePreview
 from .validation import choice, positive, positive_vector, vector_in
+from .vector import clip, each
 
 __all__ = ['DISCRETIZATIONS', 'AttitudeController', 'ControllerStatus', 'DtdoController',
            'DtdoGains']
@@ -187,8 +191,20 @@ class AttitudeController(Protocol):
 
 @dataclass
 class DtdoController:
-    """
+    r"""
     DTDO + discrete backstepping attitude controller (the paper's scheme).
+
+    One vehicle (3-tuples of floats) or many runs at once (arrays of runs x 3,
+    :meth:`for_runs`): the same equations, written once
+    (:func:`~dtdo_attitude.core.vector.each`).
+
+    The paper's per-sample call is :meth:`update` (a measurement at the tick,
+    one period after the previous one). A live loop, whose measurements come
+    at the sensor's instants, calls :meth:`measure` for each measurement and
+    :meth:`command` once per tick: the state at the tick is predicted from the
+    newest measurement with the model, the commands actually flown
+    (:class:`~dtdo_attitude.core.timeline.InputTimeline`) and the disturbance
+    estimate, so a tick without a new sample is no special case.
 
     Parameters
     ----------
@@ -196,6 +212,8 @@ class DtdoController:
         The controller's model (its ``sample_period`` is :math:`T_0`).
     gains : DtdoGains
         Gains and options.
+    runs : int
+        0 for one vehicle; n for n runs (:meth:`for_runs`).
 
     Examples
     --------
@@ -206,84 +224,178 @@ class DtdoController:
 
     model: QuadModel = field(default_factory=QuadModel)
     gains: DtdoGains = field(default_factory=DtdoGains)
+    runs: int = 0
 
     def __post_init__(self):
+        self._zero = np.zeros((self.runs, 3)) if self.runs else ZERO3
+        self._beta = self.model.beta_array if self.runs else self.model.beta
         self.observer = DisturbanceObserver(self.model, self.gains.rho, self.gains.rho2)
-        self._lag, self._gamma = self.model.actuator_lag(self.gains.lag_compensation)
-        self._q = self.gains.q_filter(self.model.sample_period)
+        self.timeline = InputTimeline(0.0, self._zero)
+        self.set_gains(self.gains)
         self.reset()
 
+    @classmethod
+    def for_runs(cls, model, gains, runs, **per_run):
+        r"""
+        Return a controller of ``runs`` vehicles; ``per_run`` gains override ``gains``.
+
+        ``a1``, ``zeta`` (a float, (3,), (runs,) or (runs, 3)) and
+        ``observer_bandwidth`` ((runs,)) may differ between runs: one batch
+        then holds many candidate tunings. They are checked as ``gains`` are.
+        """
+        ctrl = cls(model, gains, runs)
+        for name in ('a1', 'zeta'):
+            if name in per_run:
+                value = np.asarray(per_run[name], dtype=float)
+                if value.ndim == 1 and value.shape[0] == runs and runs != 3:
+                    value = value[:, None]  # one value per run, every axis
+                value = np.broadcast_to(value, (runs, 3))
+                for row in value:
+                    vector_in(name, row, -1.0, 1.0)
+                setattr(ctrl, '_' + name, value)
+        if 'observer_bandwidth' in per_run:
+            bw = np.broadcast_to(np.asarray(per_run['observer_bandwidth'], dtype=float), (runs,))
+            for v in bw:
+                positive('observer.bandwidth', v, allow_zero=True)
+            ctrl._bandwidth = bw[:, None]
+        return ctrl
+
     def reset(self):
-        """Reset the observer memory, the Q-filter and the actuator-state estimate."""
+        """Forget the observer memory, the Q-filter, the commands flown and the time."""
         self.observer.reset()
-        self.actuator_state = ZERO3
-        self.filtered_estimate = (ZERO3, ZERO3)
+        self.timeline.reset()
+        self.estimate = (self._zero, self._zero)  # (D1_hat, D2_hat) the law uses (Q-filtered)
+        self._filtered = None
+        self._tick = None
         self.status = ControllerStatus()
 
     def set_gains(self, gains: DtdoGains):
-        """Swap gains on the fly; the observer and Q-filter memory are kept (rho cancels)."""
+        """Swap gains on the fly; the observer memory and the commands flown are kept."""
         self.gains = gains
-        self._lag, self._gamma = self.model.actuator_lag(gains.lag_compensation)
-        self._q = gains.q_filter(self.model.sample_period)
-        self.observer.rho = gains.rho
-        self.observer.rho2 = gains.rho2
+        arrays = self.runs > 0
+        self._a1 = np.array(gains.a1) if arrays else gains.a1
+        self._zeta = np.array(gains.zeta) if arrays else gains.zeta
+        self._bandwidth = gains.observer_bandwidth
+        self._gamma = self.model.actuator_lag(gains.lag_compensation)[1]
+        self.timeline.tau = self.model.motor_time_constant * gains.lag_compensation
+        self.observer.rho, self.observer.rho2 = gains.rho, gains.rho2
+        self.observer.zoh = gains.discretization == 'zoh'
+        self._c = 0.5 * self.model.sample_period if self.observer.zoh else 0.0
+        self._limit = gains.command_limit
+        self._delay_ns = int(round(self.model.input_delay * 1e9))
 
-    def coast(self, command):
+    @property
+    def period_ns(self):
+        """Return :math:`T_0` in integer nanoseconds."""
+        return int(round(self.model.sample_period * 1e9))
+
+    # The observer ----------------------------------------------------------------------
+    def measure(self, t_ns, attitude, rates):
         r"""
-        Advance one period without a measurement, the plant flying ``command``.
+        Take one measurement (:math:`X_1`, :math:`X_2` at ``t_ns``): the DTDO step.
 
-        A tick that finds no new sample repeats the last command; this keeps the
-        observer's memory in step with the plant instead of restarting it. The
-        state the observer would have measured is predicted from its memory and
-        its last estimate, and the memory of the next period is formed from that
-        prediction and the command the plant really got:
+        The estimate is the paper's over the true interval since the previous
+        measurement (:class:`~dtdo_attitude.core.observer.DisturbanceObserver`),
+        low-passed by the Q-filter with its pole over that interval.
 
-        .. math::
-
-            \hat X(k) = M(k) + \hat D(k-1), \qquad
-            M(k+1) = \mathcal{M}(\hat X(k), U(k-1))
-
-        with :math:`\mathcal{M}` the observer's own one-step model (Table 2). The
-        next measured sample is then compared against a two-step prediction, and
-        the disturbance estimate (a fault's, say) carries across the gap: with a
-        constant disturbance it is exact, and a reset would instead fly a period
-        without it. The actuator-state estimate is propagated with ``command``
-        too. Before the first sample there is nothing to carry: a no-op.
-
-        Parameters
-        ----------
-        command : sequence of 3 float
-            The command the plant flew over the period (control units, after
-            saturation): normally the last :meth:`update`'s.
-
-        References
-        ----------
-        Paper, Table 2 (the observer's update), applied to a predicted sample.
+        Raises
+        ------
+        StateError
+            If a value is not finite (nothing reaches the observer).
 
         """
-        memory = self.observer.memory
-        if memory is None:
-            return
-        u = tuple(float(v) for v in command)
-        if len(u) != 3 or not all(math.isfinite(v) for v in u):
-            raise StateError(f'coast: expected 3 finite command values, got {list(command)}')
-        st = self.observer.status
-        z = tuple(memory[0][j] + st.d1_hat[j] for j in range(3))
-        x2 = tuple(memory[1][j] + st.d2_hat[j] for j in range(3))
-        self.observer.advance(z, x2, self._actuate(u))
+        if self.runs:  # the batch engine freezes the runs that diverge
+            x1, x2, finite = np.asarray(attitude, dtype=float), np.asarray(rates, dtype=float), True
+        else:
+            x1, x2 = tuple(map(float, attitude)), tuple(map(float, rates))
+            finite = all(map(math.isfinite, x1 + x2))
+        if not finite:
+            raise StateError(f'controller input: expected finite state, got '
+                             f'attitude={list(np.ravel(attitude))}, rates={list(np.ravel(rates))}')
+        last = self.observer.last
+        d1, d2 = self.observer.update(t_ns, x1, x2, self.timeline)
+        bw = self._bandwidth
+        if last is not None and (np.any(bw) if self.runs else bw):  # the Q-filter
+            span = (int(t_ns) - last[0]) * 1e-9
+            q = np.exp(-2.0 * np.pi * bw * span) if self.runs else \
+                math.exp(-2.0 * math.pi * bw * span)
+            f1, f2 = self._filtered or (self._zero, self._zero)
+            self._filtered = d1, d2 = each(_low_pass, f1, f2, d1, d2, q)
+        self.estimate = (d1, d2)
 
-    def _actuate(self, command):
-        """Return the input the vehicle feels over a period of ``command``; step ``x3`` on."""
-        gamma = self._gamma
-        if not gamma:
-            return command
-        x3, lag = self.actuator_state, self._lag
-        self.actuator_state = tuple(lag * x3[j] + (1.0 - lag) * command[j] for j in range(3))
-        return tuple((1.0 - gamma) * command[j] + gamma * x3[j] for j in range(3))
+    def predict(self, t_ns):
+        r"""
+        Return the state :math:`(X_1, X_2)` at ``t_ns`` predicted from the newest measurement.
 
-    def update(self, state: AttitudeState, reference: ReferencePreview):
+        The model, the commands flown and the disturbance estimate
+        (:func:`~dtdo_attitude.core.observer.propagate`); None before the first
+        measurement.
         """
-        Return U(k) for the measured ``state`` and the reference preview.
+        last = self.observer.last
+        if last is None:
+            return None
+        t_m, x1, x2 = last
+        if int(t_ns) <= t_m:
+            return x1, x2
+        d1, d2 = each(_rates, *self.estimate, 1.0 / self.model.sample_period) \
+            if self.gains.use_observer else (0.0, 0.0)
+        return propagate(self.model, x1, x2, t_m, t_ns, self.timeline, d1, d2,
+                         zoh=self.observer.zoh)
+
+    # The law ---------------------------------------------------------------------------
+    def command(self, t_ns, reference):
+        r"""
+        Return the command :math:`U(k)` for the tick at ``t_ns`` (control units).
+
+        The state is the one predicted for the instant the command starts to act
+        (``t_ns`` plus the model's input delay); the command, after saturation,
+        is recorded as flown from then on.
+
+        Raises
+        ------
+        StateError
+            Before the first measurement, or on a non-finite reference.
+
+        """
+        t_act = int(t_ns) + self._delay_ns
+        state = self.predict(t_act)
+        if state is None:
+            raise StateError('controller: no measurement yet')
+        (r0, r1, r2), (q0, q1, q2) = reference.angles, reference.rates
+        if not self.runs and not all(map(math.isfinite, r0 + r1 + r2 + q0 + q1 + q2)):
+            raise StateError(f'controller input: expected finite state and reference, '
+                             f'got reference={[list(r) for r in reference.angles]}')
+        x1, x2 = state
+        d1, d2 = self.estimate if self.gains.use_observer else (0.0, 0.0)
+        t0 = self.model.sample_period
+        u, e1, e2, v1, chi = each(law, x1, x2, self.model.coupling(x2), d1, d2, r0, r1, r2,
+                                  q0, q1, q2, self._c, t0, self._beta, self._a1, self._zeta)
+        if self._gamma:  # invert the actuator lag: the period average becomes u
+            u = each(_invert_lag, u, self.timeline.lagged(t_act), self._gamma)
+        out = clip(u, self._limit)
+        self.timeline.apply(t_act, out)
+        self._tick = int(t_ns)
+        if self.runs:
+            return out
+        est1, est2 = self.estimate
+        self.status = ControllerStatus(
+            tracking_error=tuple(x1[j] - r0[j] for j in range(3)), e1=e1, e2=e2, v1=v1,
+            chi=chi, d1_hat=est1, d2_hat=est2,
+            d2_hat_command=tuple(est2[j] / (t0 * self._beta[j]) for j in range(3)),
+            command_raw=u, command=out, saturated=tuple(a != b for a, b in zip(out, u)))
+        return out
+
+    def applied(self, command):
+        """Record that the last tick's command was flown as ``command`` (after a limit outside)."""
+        if self._tick is not None:
+            self.timeline.apply(self._tick + self._delay_ns, command)
+
+    def update(self, state: AttitudeState, reference: ReferencePreview, t_ns=None):
+        """
+        Return U(k) for the measured ``state`` and the reference preview (the paper's call).
+
+        The measurement is taken at the tick ``t_ns``, by default one period after
+        the previous tick: the paper's loop, exactly.
 
         Raises
         ------
@@ -291,59 +403,54 @@ class DtdoController:
             If the state or the reference has a non-finite entry.
 
         """
-        x1, x2 = state.attitude, state.rates
-        ref, rref = reference.angles, reference.rates
-        for v in (*x1, *x2, *ref[0], *ref[1], *ref[2]):
-            if not math.isfinite(v):
-                raise StateError(f'controller input: expected finite state and reference, '
-                                 f'got attitude={list(x1)}, rates={list(x2)}, '
-                                 f'reference={[list(r) for r in ref]}')
-        g = self.gains
-        gamma, x3 = self._gamma, self.actuator_state
-        t0 = self.model.sample_period
-        beta = self.model.beta
-        c = 0.5 * t0 if g.discretization == 'zoh' else 0.0
-        f = self.model.coupling(x2)
-        # Position coordinate of the law: X1 (euler) or z1 = X1 - T0/2 X2 (zoh).
-        z = tuple(x1[j] - c * x2[j] for j in range(3))
-        d1_hat, d2_hat = self.observer.estimate(z, x2)
-        q = self._q
-        if q:  # the Q-filter: what the law uses is the low-passed estimate
-            f1, f2 = self.filtered_estimate
-            d1_hat = tuple(q * f1[j] + (1.0 - q) * d1_hat[j] for j in range(3))
-            d2_hat = tuple(q * f2[j] + (1.0 - q) * d2_hat[j] for j in range(3))
-            self.filtered_estimate = (d1_hat, d2_hat)
-        d1, d2 = (d1_hat, d2_hat) if g.use_observer else (ZERO3, ZERO3)
-        e1s, e2s, v1s, chis, raw, out, sat = [], [], [], [], [], [], []
-        for j in range(3):
-            zd0 = ref[0][j] - c * rref[0][j]
-            zd1 = ref[1][j] - c * rref[1][j]
-            zd2 = ref[2][j] - c * rref[2][j]
-            a, zeta = g.a1[j], g.zeta[j]
-            e1 = z[j] - zd0                                       # e1(k)
-            v1 = -(z[j] + d1[j] - zd1 + a * e1) / t0              # v1(k)
-            zp = z[j] + t0 * x2[j] + d1[j]                        # predicted X1(k+1)
-            chi = -(zp + d1[j] - zd2 + a * (zp - zd1)) / t0       # chi(k) = v1_hat(k+1)
-            e2 = x2[j] - v1                                       # e2(k)
-            u = -(t0 * f[j] + x2[j] + d2[j] - chi + zeta * e2) / (t0 * beta[j])  # U_j(k)
-            if gamma:  # invert the actuator lag: the period average becomes u
-                u = (u - gamma * x3[j]) / (1.0 - gamma)
-            lim = g.command_limit[j]
-            ua = min(max(u, -lim), lim) if lim > 0.0 else u
-            e1s.append(e1)
-            e2s.append(e2)
-            v1s.append(v1)
-            chis.append(chi)
-            raw.append(u)
-            out.append(ua)
-            sat.append(ua != u)
-        command = tuple(out)
-        # eta_hat(k+1) from the input the applied command produces (after saturation).
-        self.observer.advance(z, x2, self._actuate(command), f)
-        self.status = ControllerStatus(
-            tracking_error=tuple(x1[j] - ref[0][j] for j in range(3)),
-            e1=tuple(e1s), e2=tuple(e2s), v1=tuple(v1s), chi=tuple(chis),
-            d1_hat=d1_hat, d2_hat=d2_hat,
-            d2_hat_command=tuple(d2_hat[j] / (t0 * beta[j]) for j in range(3)),
-            command_raw=tuple(raw), command=command, saturated=tuple(sat))
-        return command
+        if t_ns is None:
+            t_ns = 0 if self._tick is None else self._tick + self.period_ns
+        self.measure(t_ns, state.attitude, state.rates)
+        return self.command(t_ns, reference)
+
+
+def _low_pass(f1, f2, d1, d2, q):
+    return q * f1 + (1.0 - q) * d1, q * f2 + (1.0 - q) * d2
+
+
+def _rates(d1, d2, per_second):
+    return d1 * per_second, d2 * per_second
+
+
+def _invert_lag(u, x3, gamma):
+    return (u - gamma * x3) / (1.0 - gamma)
+
+
+def law(x1, x2, f, d1, d2, r0, r1, r2, q0, q1, q2, c, t0, beta, a1, zeta):
+    r"""
+    The paper's backstepping law (Table 3) for one axis, or for arrays of runs.
+
+    ``x1, x2`` the state, ``f`` the coupling :math:`F`, ``d1, d2`` the DTDO
+    estimates, ``r0, r1, r2`` the reference at k, k+1, k+2 and ``q0, q1, q2``
+    its rates; ``c`` is :math:`T_0/2` for ``zoh`` (the law runs on
+    :math:`z = X_1 - c X_2`, :math:`z_d = X_{1d} - c \dot X_{1d}`) and 0 for
+    ``euler``. Returns :math:`(U, e_1, e_2, v_1, \chi)`.
+
+    .. math::
+
+        e_1 = z - z_d(k), \quad v_1 = -(z + \hat D_1 - z_d(k+1) + A_1 e_1)/T_0,
+
+        \chi = -(\hat z(k+1) + \hat D_1 - z_d(k+2) + A_1(\hat z(k+1) - z_d(k+1)))/T_0,
+        \quad \hat z(k+1) = z + T_0 X_2 + \hat D_1,
+
+        e_2 = X_2 - v_1, \quad U = -(T_0 F + X_2 + \hat D_2 - \chi + \zeta e_2)/(T_0 \beta)
+
+    References
+    ----------
+    Paper, Table 3 (virtual control, actual control).
+
+    """
+    z = x1 - c * x2
+    zd0, zd1, zd2 = r0 - c * q0, r1 - c * q1, r2 - c * q2
+    e1 = z - zd0                                                # e1(k)
+    v1 = -(z + d1 - zd1 + a1 * e1) / t0                         # v1(k)
+    zp = z + t0 * x2 + d1                                       # predicted X1(k+1)
+    chi = -(zp + d1 - zd2 + a1 * (zp - zd1)) / t0               # chi(k) = v1_hat(k+1)
+    e2 = x2 - v1                                                # e2(k)
+    u = -(t0 * f + x2 + d2 - chi + zeta * e2) / (t0 * beta)     # U_j(k)
+    return u, e1, e2, v1, chi

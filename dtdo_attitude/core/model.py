@@ -23,7 +23,9 @@ continuous model and the Euler discrete model
 """
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+
+import numpy as np
 
 from . import defaults as D
 from .validation import positive
@@ -57,6 +59,10 @@ class QuadModel:
         T_0, the control sampling period (s).
     motor_time_constant : float
         First-order lag of the actuators (s), 0 for the paper's instant ones.
+    input_delay : float
+        Time from a tick to the instant its command starts to act (s): transport,
+        the autopilot's mixer, the ESCs. The law runs on the state predicted for
+        that instant; 0 is the paper's loop.
 
     """
 
@@ -67,24 +73,40 @@ class QuadModel:
     drag_coefficient: float = D.DRAG_COEFFICIENT
     sample_period: float = D.SAMPLE_PERIOD
     motor_time_constant: float = D.MOTOR_TIME_CONSTANT
+    input_delay: float = 0.0
     alpha: tuple = field(init=False, repr=False, compare=False)
     beta: tuple = field(init=False, repr=False, compare=False)
+    alpha_array: np.ndarray = field(init=False, repr=False, compare=False)
+    beta_array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         for name in ('arm_length', 'ixx', 'iyy', 'izz', 'drag_coefficient', 'sample_period'):
             object.__setattr__(self, name, positive(f'model.{name}' if name != 'sample_period'
                                                     else 'sample_period', getattr(self, name)))
-        object.__setattr__(self, 'motor_time_constant', positive(
-            'model.motor_time_constant', self.motor_time_constant, allow_zero=True))
+        for name in ('motor_time_constant', 'input_delay'):
+            object.__setattr__(self, name, positive(f'model.{name}', getattr(self, name),
+                                                    allow_zero=True))
         ixx, iyy, izz = self.ixx, self.iyy, self.izz
         # alpha and beta, paper eq. after the continuous model.
         object.__setattr__(self, 'alpha', ((iyy - izz) / ixx, (izz - ixx) / iyy,
                                            (ixx - iyy) / izz))
         object.__setattr__(self, 'beta', (self.arm_length / ixx, self.arm_length / iyy,
                                           1.0 / izz))
+        for name in ('alpha', 'beta'):
+            arr = np.array(getattr(self, name))
+            arr.setflags(write=False)
+            object.__setattr__(self, f'{name}_array', arr)
 
     def coupling(self, x2):
-        r"""Return :math:`F(X_2) = (\alpha_1 x_4 x_6, \alpha_2 x_2 x_6, \alpha_3 x_2 x_4)`."""
+        r"""
+        Return :math:`F(X_2) = (\alpha_1 x_4 x_6, \alpha_2 x_2 x_6, \alpha_3 x_2 x_4)`.
+
+        ``x2`` is a sequence of 3 rates (a tuple comes back) or an array whose last
+        axis holds them (an array of that shape comes back).
+        """
+        if type(x2) is np.ndarray:
+            return np.stack(coupling_terms(self.alpha, x2[..., 0], x2[..., 1], x2[..., 2]),
+                            axis=-1)
         return coupling_terms(self.alpha, *x2)
 
     def actuator_lag(self, fraction=1.0):
@@ -143,5 +165,4 @@ class QuadModel:
     def scaled(self, inertia_scale):
         """Return a copy whose three inertias are multiplied by ``inertia_scale``."""
         s = positive('inertia_scale', inertia_scale)
-        return QuadModel(self.arm_length, self.ixx * s, self.iyy * s, self.izz * s,
-                         self.drag_coefficient, self.sample_period, self.motor_time_constant)
+        return replace(self, ixx=self.ixx * s, iyy=self.iyy * s, izz=self.izz * s)

@@ -1,5 +1,7 @@
 r"""
-The paper's discrete-time disturbance observer (DTDO).
+The paper's discrete-time disturbance observer (DTDO), on time-stamped measurements.
+
+The paper's observer (Table 2), for measurements one period apart:
 
 .. math::
 
@@ -10,9 +12,33 @@ The paper's discrete-time disturbance observer (DTDO).
     \hat D_2(k) = \hat\eta_2(k)/\rho_2 + X_2(k)
 
 Substituting the update into the estimate gives
-:math:`\hat D_1(k) = X_1(k) - X_1(k-1) - T_0 X_2(k-1)`: the observer is an
-exact one-step-delayed reconstruction and :math:`\rho, \rho_2` cancel. They
+:math:`\hat D(k) = X(k) - M(k)` with the memory :math:`M(k) = -\hat\eta(k)/\rho`,
+the model's one-step prediction of sample k from sample k-1: the observer is
+an exact one-step-delayed reconstruction and :math:`\rho, \rho_2` cancel. They
 are kept because the paper has them, not because they tune anything.
+
+A live loop measures at the Imu's instants, not at its ticks, so here the
+memory is the model's prediction over the *true* interval :math:`H` between
+two measurements, with the input the vehicle felt over exactly that interval
+(:class:`~dtdo_attitude.core.timeline.InputTimeline`):
+
+.. math::
+
+    M_2 = X_2^- + H\,(F(X_2^-) + \beta \bar U), \qquad
+    M_1 = X_1^- + H X_2^- \;\big(+\, \tfrac{H^2}{2}(F + \beta \bar U)\ \text{for}\ \texttt{zoh}\big)
+
+(:func:`propagate`; longer intervals in steps of at most :math:`T_0`), and the
+estimates are returned per period :math:`T_0`, in the coordinates the law runs
+in, so that timing is never read as a disturbance:
+
+.. math::
+
+    \hat D_2 = \tfrac{T_0}{H}\,(X_2 - M_2), \qquad
+    \hat D_1 = \tfrac{T_0}{H}\,(X_1 - M_1) \;\big(-\, \tfrac{T_0}{2}\hat D_2\ \text{for}\ \texttt{zoh}\big)
+
+With :math:`H = T_0` this is the paper's observer exactly (``euler``), or the
+paper's observer on :math:`z_1 = X_1 - \tfrac{T_0}{2} X_2` (``zoh``). Values
+are numpy arrays of shape (3,) or (runs, 3).
 
 References
 ----------
@@ -20,106 +46,127 @@ Paper, "Design of the Discrete-Time Disturbance Observer", Table 2.
 
 """
 
-from dataclasses import dataclass
+import math
 
 from . import defaults as D
 from .model import QuadModel
 from .validation import positive
+from .vector import each
 
-_ZERO3 = (0.0, 0.0, 0.0)
+
+def _euler(x1, x2, f, beta, mean, d1, d2, h):
+    return x1 + h * x2 + h * d1, x2 + h * (f + beta * mean + d2)
 
 
-@dataclass(frozen=True)
-class ObserverStatus:
+def _exact(x1, x2, f, beta, once, twice, d1, d2, h):
+    free = f + d2  # held over the step; the input is integrated exactly
+    return (x1 + h * x2 + h * d1 + beta * twice + 0.5 * h * h * free,
+            x2 + beta * once + h * free)
+
+
+def propagate(model, x1, x2, a_ns, b_ns, timeline, d1=0.0, d2=0.0, zoh=True):
     r"""
-    Estimates of the last :meth:`DisturbanceObserver.estimate` call.
+    Predict :math:`(X_1, X_2)` at ``b_ns`` from the state at ``a_ns``, with the inputs flown.
 
-    Attributes
-    ----------
-    d1_hat : tuple of float
-        :math:`\hat D_1(k)` (rad, per sample).
-    d2_hat : tuple of float
-        :math:`\hat D_2(k)` (rad/s, per sample).
-
+    In steps of at most :math:`T_0`, each with the coupling :math:`F` frozen at
+    its start and the input felt over it (``timeline.mean``):
+    :math:`X_2 \mathrel{+}= h(F + \beta\bar U + d_2)`, :math:`X_1 \mathrel{+}= h X_2
+    + \tfrac{h^2}{2}(F + \beta\bar U + d_2) + h d_1` (the :math:`h^2` term only for
+    ``zoh``: the exact hold of a constant acceleration; without it, the paper's
+    Euler model). ``d1`` (rad/s) and ``d2`` (rad/s²) are disturbance rates,
+    per axis or 0. With one step of :math:`T_0` and ``zoh=False`` this is the
+    paper's Euler model. 3-tuples or arrays of runs x 3.
     """
+    a_ns, b_ns = int(a_ns), int(b_ns)
+    total = b_ns - a_ns
+    if total <= 0:
+        return x1, x2
+    t0_ns = int(round(model.sample_period * 1e9))
+    steps = 1 if total <= t0_ns else -(-total // t0_ns)
+    beta = model.beta if type(x1) is tuple else model.beta_array
+    t = a_ns
+    for i in range(steps):
+        nxt = b_ns if i == steps - 1 else a_ns + total * (i + 1) // steps
+        h = (nxt - t) * 1e-9
+        if zoh:
+            x1, x2 = each(_exact, x1, x2, model.coupling(x2), beta, *timeline.integrals(t, nxt),
+                          d1, d2, h)
+        else:
+            x1, x2 = each(_euler, x1, x2, model.coupling(x2), beta, timeline.mean(t, nxt), d1,
+                          d2, h)
+        t = nxt
+    return x1, x2
 
-    d1_hat: tuple = _ZERO3
-    d2_hat: tuple = _ZERO3
+
+def _estimate(x1, x2, m1, m2, rho, rho2, half_span, ratio):
+    eta1, eta2 = -rho * m1, -rho2 * m2            # the paper's eta_hat (Table 2)
+    d2 = eta2 / rho2 + x2                         # D2_hat over the interval
+    d1 = eta1 / rho + x1 - half_span * d2         # D1_hat (zoh: less the acceleration's share)
+    return d1 * ratio, d2 * ratio                 # per period T0
 
 
 class DisturbanceObserver:
     r"""
-    Paper DTDO for the two subsystems, one call pair per sample.
+    Paper DTDO for the two subsystems, on measurements at arbitrary instants.
 
-    Call :meth:`estimate` with the measured state of sample k, then
-    :meth:`advance` with the same state and the command actually applied
-    (after saturation), which forms :math:`\hat\eta(k+1)`.
+    Call :meth:`update` with each measurement (time, :math:`X_1`, :math:`X_2`)
+    and the :class:`~dtdo_attitude.core.timeline.InputTimeline` of the inputs
+    flown; it returns :math:`(\hat D_1, \hat D_2)` per period :math:`T_0`. The
+    first measurement after :meth:`reset` only primes the memory: its estimate
+    is zero, not a spike of the size of the state.
 
-    Before the first sample the memory is empty; the first :meth:`estimate`
-    initialises :math:`\hat\eta(0) = -\rho X(0)` so that
-    :math:`\hat D(0) = 0` instead of a spike of the size of the state.
+    Parameters
+    ----------
+    model : QuadModel
+    rho, rho2 : float
+        The paper's gains (> 0; they cancel).
+    zoh : bool
+        Predict with the exact hold of a constant acceleration (the ``zoh``
+        discretization) instead of the paper's Euler model.
+
     """
 
-    def __init__(self, model: QuadModel, rho: float = D.RHO, rho2: float = D.RHO2):
+    def __init__(self, model: QuadModel, rho: float = D.RHO, rho2: float = D.RHO2, zoh=False):
         self.model = model
         self.rho = positive('rho', rho)
         self.rho2 = positive('rho2', rho2)
+        self.zoh = bool(zoh)
         self.reset()
 
     def reset(self):
         """Forget the memory: the next estimate is zero."""
-        self._eta1 = None
-        self._eta2 = None
-        self.status = ObserverStatus()
-
-    @property
-    def memory(self):
-        r"""
-        Observer memory :math:`(M_1, M_2)` with :math:`\hat D(k) = X(k) - M(k)`.
-
-        :math:`M_1(k) = X_1(k-1) + T_0 X_2(k-1)` and
-        :math:`M_2(k) = T_0 F(k-1) + X_2(k-1) + T_0 \beta U(k-1)`, that is
-        :math:`-\hat\eta/\rho`; None before the first sample.
-        """
-        if self._eta1 is None:
-            return None
-        return (tuple(-v / self.rho for v in self._eta1),
-                tuple(-v / self.rho2 for v in self._eta2))
-
-    @memory.setter
-    def memory(self, value):
-        m1, m2 = value
-        self._eta1 = tuple(-self.rho * float(v) for v in m1)
-        self._eta2 = tuple(-self.rho2 * float(v) for v in m2)
+        self.last = None  # (t_ns, X1, X2) of the newest measurement
+        self.estimate = None
 
     @property
     def primed(self):
-        r"""Tell whether the observer holds :math:`\hat\eta(k)` from a previous sample."""
-        return self._eta1 is not None
+        """Tell whether a previous measurement is held."""
+        return self.last is not None
 
-    def estimate(self, x1, x2):
-        r"""Return :math:`(\hat D_1(k), \hat D_2(k))` from the stored memory."""
-        rho, rho2 = self.rho, self.rho2
-        if self._eta1 is None:
-            self._eta1 = tuple(-rho * v for v in x1)
-            self._eta2 = tuple(-rho2 * v for v in x2)
-            self.status = ObserverStatus()
-            return _ZERO3, _ZERO3
-        d1 = tuple(self._eta1[j] / rho + x1[j] for j in range(3))
-        d2 = tuple(self._eta2[j] / rho2 + x2[j] for j in range(3))
-        self.status = ObserverStatus(d1, d2)
-        return d1, d2
-
-    def advance(self, x1, x2, u_applied, coupling=None):
+    def update(self, t_ns, x1, x2, timeline):
         r"""
-        Form :math:`\hat\eta_1(k+1), \hat\eta_2(k+1)` from sample k.
+        Take the measurement at ``t_ns``; return :math:`(\hat D_1, \hat D_2)` per :math:`T_0`.
 
-        ``coupling`` is :math:`F(k)` if the caller has it already.
+        A measurement not newer than the last one is ignored (the estimate stays).
         """
-        t0 = self.model.sample_period
-        beta = self.model.beta
-        f = self.model.coupling(x2) if coupling is None else coupling
-        rho, rho2 = self.rho, self.rho2
-        self._eta1 = tuple(-rho * (t0 * x2[j] + x1[j]) for j in range(3))
-        self._eta2 = tuple(-rho2 * (t0 * f[j] + x2[j] + t0 * beta[j] * u_applied[j])
-                           for j in range(3))
+        t_ns = int(t_ns)
+        last = self.last
+        if last is None:
+            self.last = (t_ns, x1, x2)
+            zero = (0.0, 0.0, 0.0) if type(x1) is tuple else x1 * 0.0
+            self.estimate = (zero, zero)
+            return self.estimate
+        t_p, x1p, x2p = last
+        if t_ns <= t_p:
+            return self.estimate
+        m1, m2 = propagate(self.model, x1p, x2p, t_p, t_ns, timeline, zoh=self.zoh)
+        span = t_ns - t_p
+        t0_ns = int(round(self.model.sample_period * 1e9))
+        ratio = 1.0 if span == t0_ns else t0_ns / span  # exactly the paper's on its grid
+        # The share of a constant D2 in the X1 residual (not D1): H^2/2 d2 held exactly, or
+        # (H - h)/2 of the X2 residual in the Euler model's steps h (none in one step).
+        steps = 1 if span <= t0_ns else -(-span // t0_ns)
+        half = 0.5e-9 * (span if self.zoh else span - span / steps)
+        self.last = (t_ns, x1, x2)
+        self.estimate = each(_estimate, x1, x2, m1, m2, self.rho, self.rho2, half, ratio)
+        return self.estimate

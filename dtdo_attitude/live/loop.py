@@ -1,23 +1,26 @@
 """
 ROS-free pieces of the live control loop, so the nodes only convert messages.
 
-- :class:`ImuGate` checks an Imu sample and extracts continuous Euler angles.
+- :class:`ImuGate` checks Imu samples, averages a tick's worth into one
+  :class:`Measurement` and extracts continuous Euler angles.
 - :class:`ReferenceBuffer` turns a stamped reference stream into the preview
   X1d(k), X1d(k+1), X1d(k+2) the law needs.
 - :class:`TickMonitor` measures timer periods and missed ticks.
-- :class:`LoopSupervisor` decides, each tick, whether the law may fly.
 - :func:`check_change` validates a parameter change with the stability analysis.
+
+The tick itself, which decides what flies, is :class:`~.control_loop.ControlLoop`.
 - :class:`Lockstep` is the plant's side of ``use_sim_time``; :func:`command_segments`
   splits a real-time plant's interval at the commands that arrived in it.
 """
 
 import math
 from collections import Counter, deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ..core.euler import body_to_euler_rates, euler_nearest
+from ..core.euler import (body_to_euler_rates, euler_nearest, euler_rates_to_body,
+                          quaternion_from_euler)
 from ..core.exceptions import DtdoError
 from ..params.table import CONTROLLER_PARAMETERS
 from ..params.scenario import build_core
@@ -26,14 +29,64 @@ from ..core.types import ZERO3, AttitudeState, ReferencePreview
 
 
 def off_clock(stamp_ns, now_ns, tolerance_ns):
-    """Tell whether ``stamp_ns`` is further than ``tolerance_ns`` from ``now_ns`` (0: no check)."""
-    return bool(tolerance_ns) and now_ns is not None \
-        and abs(int(stamp_ns) - int(now_ns)) > tolerance_ns
+    """
+    Return why ``stamp_ns`` is further than ``tolerance_ns`` from ``now_ns``, or None.
+
+    ``stamp_in_future`` or ``stamp_too_old`` (another clock, a stale or a future
+    stamp); None within the tolerance, or with no check (a tolerance of 0).
+    """
+    if not tolerance_ns or now_ns is None:
+        return None
+    off = int(stamp_ns) - int(now_ns)
+    if off > tolerance_ns:
+        return 'stamp_in_future'
+    if off < -tolerance_ns:
+        return 'stamp_too_old'
+    return None
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """
+    What the Imu samples of one tick measured: their mean, continuous in Euler angles.
+
+    Attributes
+    ----------
+    stamp_ns : int
+        The samples' mean stamp, the instant the mean stands for.
+    attitude, rates : tuple of float
+        ZYX Euler angles (rad) and their rates (rad/s) at ``stamp_ns``.
+    quaternion, body_rates : tuple of float
+        The newest sample's unit quaternion (x, y, z, w) and body rates (rad/s).
+    newest_ns : int
+        The newest sample's stamp.
+    count : int
+        Samples averaged.
+    spread : float
+        Variance of their stamps (s²): the mean attitude of a vehicle that
+        accelerates by a is off by a·spread/2, which the loop takes out.
+
+    """
+
+    stamp_ns: int
+    attitude: tuple
+    rates: tuple
+    quaternion: tuple
+    body_rates: tuple
+    newest_ns: int
+    count: int = 1
+    spread: float = 0.0
 
 
 class ImuGate:
     """
-    Validate Imu samples and track a continuous ZYX attitude.
+    Validate Imu samples, average a tick's worth, and track a continuous ZYX attitude.
+
+    :meth:`check` refuses a bad sample and counts why; :meth:`measure` turns the
+    samples one tick accepted into one :class:`Measurement`: their mean body
+    rate and sign-aligned mean quaternion at their mean stamp (PX4 integrates
+    its gyro between controller updates the same way), the Euler angles taken
+    nearest a prediction so that a pitch past ±π/2 stays continuous.
 
     Parameters
     ----------
@@ -46,7 +99,7 @@ class ImuGate:
         the sample is dropped (``rate_implausible``).
     stamp_tolerance : float
         Samples stamped further than this (s) from the controller's clock are
-        dropped (``stamp_out_of_tolerance``); 0 disables the check.
+        dropped (``stamp_in_future``, ``stamp_too_old``); 0 disables the check.
 
     """
 
@@ -58,6 +111,7 @@ class ImuGate:
         self._dropped_at_accept = {}
         self.clipped = 0
         self.accepted = 0
+        self.stamp = None
         self.reset()
 
     def refusals(self):
@@ -67,32 +121,18 @@ class ImuGate:
                 if n > before.get(k, 0)}
 
     def reset(self):
-        """Forget the attitude history (the next sample picks the principal solution)."""
-        self.state = None
-        self.stamp = None
-        self.sample = None  # (unit quaternion, body rates) of the last accepted sample
+        """Forget the attitude history (the next measurement picks the principal solution)."""
+        self.last = None  # the newest Measurement
 
-    def rebase(self, target):
+    def check(self, quaternion, rates, stamp_ns, now_ns=None):
         """
-        Re-extract the current attitude as the solution nearest ``target`` (rad).
-
-        After an outage the continuous angles may have wound up turns the vehicle
-        made while nobody flew it; taken nearest the reference, the recovery goes
-        the short way round instead of unwinding them.
-        """
-        if self.sample is None:
-            return self.state
-        q, rates = self.sample
-        attitude = euler_nearest(q, tuple(target))
-        self.state = AttitudeState(attitude, body_to_euler_rates(attitude, rates))
-        return self.state
-
-    def accept(self, quaternion, rates, stamp_ns, now_ns=None):
-        """
-        Return the new :class:`AttitudeState`, or None (and count why) if rejected.
+        Return ``(stamp, unit quaternion, body rates)`` of a good sample, or None (counted).
 
         ``quaternion`` is (x, y, z, w); ``rates`` body rates (rad/s); ``stamp_ns``
-        the header stamp and ``now_ns`` the controller's clock, integer ns.
+        the header stamp and ``now_ns`` the controller's clock, integer ns. A
+        sample not newer than the last accepted one is refused
+        (``stamp_out_of_order``, ``stamp_duplicate``), as is one stamped further than
+        the stamp tolerance from the clock (``stamp_in_future``, ``stamp_too_old``).
         """
         values = (*quaternion, *rates)
         if not all(math.isfinite(v) for v in values):
@@ -106,32 +146,83 @@ class ImuGate:
         if peak > self.implausible:
             self.dropped['rate_implausible'] += 1
             return None
-        if off_clock(stamp_ns, now_ns, self.stamp_tolerance_ns):
-            self.dropped['stamp_out_of_tolerance'] += 1
+        cause = off_clock(stamp_ns, now_ns, self.stamp_tolerance_ns)
+        if cause is not None:
+            self.dropped[cause] += 1
             return None
-        if self.stamp is not None and int(stamp_ns) <= self.stamp:
-            self.dropped['stamp_not_newer'] += 1
+        stamp_ns = int(stamp_ns)
+        if self.stamp is not None and stamp_ns <= self.stamp:
+            self.dropped['stamp_duplicate' if stamp_ns == self.stamp
+                         else 'stamp_out_of_order'] += 1
             return None
         if peak > self.max_rate:
             self.clipped += 1
             lim = self.max_rate
             rates = tuple(min(max(v, -lim), lim) for v in rates)
-        q = tuple(v / norm for v in quaternion)
-        if self.state is None:
-            prediction = ZERO3
-        else:
-            dt = min(max((stamp_ns - self.stamp) * 1e-9, 0.0), 0.1)
-            prediction = tuple(self.state.attitude[j] + dt * self.state.rates[j]
-                               for j in range(3))
-        attitude = euler_nearest(q, prediction)
-        # sensor_msgs/Imu carries body rates; the law needs the rates of its Euler angles.
-        self.state = AttitudeState(attitude, body_to_euler_rates(attitude, rates))
-        self.sample = (q, rates)
-        self.stamp = int(stamp_ns)
+        self.stamp = stamp_ns
         self.accepted += 1
         if self.dropped:
             self._dropped_at_accept = dict(self.dropped)
-        return self.state
+        return stamp_ns, tuple(v / norm for v in quaternion), tuple(float(v) for v in rates)
+
+    def predict(self, stamp_ns):
+        """Return the attitude at ``stamp_ns`` extrapolated from the last measurement (rad)."""
+        last = self.last
+        if last is None:
+            return ZERO3
+        dt = min(max((stamp_ns - last.stamp_ns) * 1e-9, 0.0), 0.1)
+        return tuple(last.attitude[j] + dt * last.rates[j] for j in range(3))
+
+    def measure(self, samples, prediction=None):
+        """
+        Return the :class:`Measurement` of ``samples`` (a non-empty list from :meth:`check`).
+
+        The Euler angles are the solution nearest ``prediction`` (rad), by
+        default :meth:`predict`'s.
+        """
+        n = len(samples)
+        newest, q_new, w_new = samples[-1]
+        if n == 1:
+            stamp, q, w, spread = newest, q_new, w_new, 0.0
+        else:
+            first = samples[0][1]
+            qs, ws, ts = [0.0] * 4, [0.0] * 3, []
+            for t, qi, wi in samples:
+                sign = 1.0 if sum(a * b for a, b in zip(qi, first)) >= 0.0 else -1.0
+                for j in range(4):
+                    qs[j] += sign * qi[j]
+                for j in range(3):
+                    ws[j] += wi[j]
+                ts.append(t - newest)
+            norm = math.sqrt(sum(v * v for v in qs))
+            q = tuple(v / norm for v in qs)
+            w = tuple(v / n for v in ws)
+            mean = sum(ts) / n
+            stamp = newest + int(round(mean))
+            spread = sum((t - mean) ** 2 for t in ts) / n * 1e-18
+        target = self.predict(stamp) if prediction is None else prediction
+        attitude = euler_nearest(q, target)
+        # sensor_msgs/Imu carries body rates; the law needs the rates of its Euler angles.
+        self.last = Measurement(stamp, attitude, body_to_euler_rates(attitude, w), q_new,
+                                w_new, newest, n, spread)
+        return self.last
+
+    def rebase(self, target):
+        """
+        Re-extract the last measurement as the solution nearest ``target`` (rad).
+
+        After an outage the continuous angles may have wound up turns the vehicle
+        made while nobody flew it; taken nearest the reference, the recovery goes
+        the short way round instead of unwinding them.
+        """
+        last = self.last
+        if last is None:
+            return None
+        q = last.quaternion if last.count == 1 else quaternion_from_euler(*last.attitude)
+        attitude = euler_nearest(q, tuple(target))
+        body = euler_rates_to_body(last.attitude, last.rates)
+        self.last = replace(last, attitude=attitude, rates=body_to_euler_rates(attitude, body))
+        return self.last
 
 
 class ReferenceBuffer:
@@ -158,7 +249,7 @@ class ReferenceBuffer:
 
         With a stamp tolerance, a sample stamped further than it from the
         controller's clock ``now_ns`` (a publisher on another clock, a stale or a
-        future stamp) is refused: ``stamp_out_of_tolerance``.
+        future stamp) is refused: ``stamp_in_future`` or ``stamp_too_old``.
         """
         if not all(math.isfinite(v) for v in angles):
             self.dropped['non_finite'] += 1
@@ -166,8 +257,9 @@ class ReferenceBuffer:
         if max(abs(v) for v in angles) > self.max_angle:
             self.dropped['angle_out_of_range'] += 1
             return False
-        if off_clock(stamp_ns, now_ns, self.stamp_tolerance_ns):
-            self.dropped['stamp_out_of_tolerance'] += 1
+        cause = off_clock(stamp_ns, now_ns, self.stamp_tolerance_ns)
+        if cause is not None:
+            self.dropped[cause] += 1
             return False
         stamp_ns = int(stamp_ns)
         if self.samples and stamp_ns <= self.samples[-1][0]:
@@ -274,73 +366,6 @@ class TickMonitor:
         return self.percentile(50), self.percentile(99), self.longest
 
 
-@dataclass
-class LoopSupervisor:
-    """
-    Staleness watchdog of the control loop.
-
-    ``decide(now, state_rx, reference_rx)`` returns ``(fly, reason, reset)``:
-    ``fly`` False means publish zero torque; ``reset`` True means the
-    controller must reset its observer before flying again (after a fault).
-    """
-
-    state_timeout: float = 0.05
-    reference_timeout: float = 0.2
-    max_held_ticks: int = 2
-    faulted: bool = False
-    faults: int = 0
-    held: int = 0
-    held_ticks: int = 0
-    frozen_events: int = 0
-    _last_sample: int = None
-
-    def sample(self, stamp_ns):
-        """
-        Say what a tick may do with the Imu sample stamped ``stamp_ns``.
-
-        Returns ``(mode, reset)``: mode ``'fly'`` (a sample newer than the last
-        one the law used), ``'hold'`` (no new sample: repeat the last command,
-        the observer coasting on its prediction; at most ``max_held_ticks`` in
-        a row) or ``'stop'`` (the input is frozen: zero torque until a new
-        sample comes); ``reset`` is True on the first flying tick after a hold
-        or a stop.
-        """
-        if stamp_ns != self._last_sample:
-            self._last_sample = stamp_ns
-            reset, self.held = self.held > 0, 0
-            return 'fly', reset
-        self.held += 1
-        self.held_ticks += 1
-        if self.held <= self.max_held_ticks:
-            return 'hold', False
-        if self.held == self.max_held_ticks + 1:
-            self.frozen_events += 1
-        return 'stop', False
-
-    def decide(self, now, state_rx, reference_rx):
-        """Decide for the tick at steady time ``now`` given the last receive times."""
-        reason = None
-        if state_rx is None:
-            reason = 'no imu received yet'
-        elif now - state_rx > self.state_timeout:
-            reason = (f'imu stale: {1e3 * (now - state_rx):.1f} ms > '
-                      f'{1e3 * self.state_timeout:g} ms')
-        elif reference_rx is None:
-            reason = 'no attitude_reference received yet'
-        elif now - reference_rx > self.reference_timeout:
-            reason = (f'attitude_reference stale: {1e3 * (now - reference_rx):.1f} ms > '
-                      f'{1e3 * self.reference_timeout:g} ms')
-        if reason is not None:
-            if not self.faulted:
-                self.faults += 1
-            self.faulted = True
-            return False, reason, False
-        reset = self.faulted
-        self.faulted = False
-        return True, None, reset
-
-
-CONTROLLER_NAMES = tuple(p.name for p in CONTROLLER_PARAMETERS)
 _SPECS = {p.name: p for p in CONTROLLER_PARAMETERS}
 
 

@@ -28,8 +28,9 @@ CONTROLLER_NODE_PARAMETERS = (
               '10x it the sample is dropped as a broken sensor (rad/s)', 0.1, 1e4),
     ParamSpec('stamp_tolerance', 'float', 0.5, 'imu and reference stamps further than this from '
               "the controller's clock are dropped (s); 0 = no check", 0.0, 1e6),
-    ParamSpec('max_held_ticks', 'int', 2, 'ticks without a new imu sample that repeat the last '
-              'command (the observer coasting) before zero torque', 0, 100),
+    ParamSpec('imu_window', 'float', 0.01, 'the imu samples of the newest this-many seconds are '
+              'averaged into one measurement per tick (less noise, a little older); 0 = the '
+              'newest sample only', 0.0, 1.0),
     ParamSpec('stability_check.plant', 'str', 'zoh',
               'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
               choices=('zoh', 'euler')),

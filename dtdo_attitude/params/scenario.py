@@ -179,7 +179,8 @@ def build_core(values):
     """Return ``(QuadModel, DtdoGains)`` from flat controller parameter values."""
     model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
                       values['model.izz'], values['model.drag_coefficient'],
-                      values['sample_period'], values['model.motor_time_constant'])
+                      values['sample_period'], values['model.motor_time_constant'],
+                      values['model.input_delay'])
     gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
                       values['use_observer'], values['discretization'],
                       values['command_limit'], values['lag_compensation'],

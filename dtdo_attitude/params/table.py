@@ -126,6 +126,9 @@ CONTROLLER_PARAMETERS = (
               1e-6, 100.0),
     ParamSpec('model.motor_time_constant', 'float', D.MOTOR_TIME_CONSTANT,
               'first-order actuator lag the law and observer model (s); 0 = instant', 0.0, 1.0),
+    ParamSpec('model.input_delay', 'float', 0.0,
+              'tick to the instant its command acts (s): transport, mixer, ESCs; the law flies '
+              'the state predicted for then. 0 = none (the paper)', 0.0, 0.1),
     ParamSpec('a1', 'float[3]', D.A1,
               'A1 diagonal; e1 pole at -a1 per axis (roll, pitch, yaw)', -1.0, 1.0,
               open_range=True),

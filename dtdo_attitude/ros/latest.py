@@ -1,15 +1,17 @@
 """
-A subscription no executor waits on: the loop that flies a sample takes the newest itself.
+A subscription no executor waits on: the loop that flies the samples takes them itself.
 
 PX4's controllers read a gyro the uORB way, copying the latest sample when
 they run. A ROS subscription instead wakes the executor for every message, and
 a 10 kHz Imu flood then kept the executor's thread, and with it the GIL, busy
 enough to make the 100 Hz tick late a few times a minute. :class:`LatestReader`
-is a DDS reader of history depth 1 on the node's own handle, which is why
-``ros2 node info`` and the graph show it as the node's subscription, remappings
-and namespace included. It is not registered with the node's executor-facing
-list, so no callback ever runs for it: DDS's receive thread overwrites the one
-sample, with no Python and no GIL. The tick calls :meth:`LatestReader.take`.
+is a DDS reader of history depth N (keep last N) on the node's own handle, which
+is why ``ros2 node info`` and the graph show it as the node's subscription,
+remappings and namespace included. It is not registered with the node's
+executor-facing list, so no callback ever runs for it: DDS's receive thread
+stores the samples, overwriting the oldest, with no Python and no GIL. The tick
+calls :meth:`LatestReader.take_all` for every sample since the last tick, at
+most N of them whatever the rate: bounded work per tick.
 
 This uses rclpy's pybind handle (``rclpy.impl.implementation_singleton``), the
 same object ``Node.create_subscription`` builds, because rclpy has no public
@@ -22,7 +24,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.type_support import check_is_valid_msg_type
 
-LATEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+WINDOW = 32  # samples kept between ticks: 32 ms of a 1 kHz Imu, a tenth of a 10 kHz flood
+LATEST_QOS = QoSProfile(depth=WINDOW, reliability=ReliabilityPolicy.BEST_EFFORT,
                         history=HistoryPolicy.KEEP_LAST)
 
 
@@ -40,7 +43,7 @@ class Sample:
 
 class LatestReader:
     """
-    Keep only the newest message of ``topic``; :meth:`take` hands it over once.
+    Keep the newest ``qos.depth`` messages of ``topic``; :meth:`take_all` hands them over once.
 
     ``published`` in each :class:`Sample` comes from the publisher's sequence
     numbers, so the messages DDS overwrote before a take are counted without
@@ -68,6 +71,15 @@ class LatestReader:
         published = seq - last if seq is not None and last is not None and seq > last else 1
         self._last_sequence = seq
         return Sample(data, info['received_timestamp'], published)
+
+    def take_all(self):
+        """Return every message kept since the last take, oldest first (at most the depth)."""
+        out = []
+        while True:
+            sample = self.take()
+            if sample is None:
+                return out
+            out.append(sample)
 
     def publisher_count(self):
         """Return how many publishers this reader matched."""

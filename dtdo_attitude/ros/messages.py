@@ -17,32 +17,32 @@ RELIABLE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
 FRAME = 'base_link'
 
 
-def stamp_seconds(stamp):
-    """Return a builtin_interfaces/Time as float seconds."""
-    return stamp.sec + 1e-9 * stamp.nanosec
-
-
 def stamp_nanoseconds(stamp):
     """Return a builtin_interfaces/Time as integer nanoseconds."""
     return stamp.sec * 1_000_000_000 + stamp.nanosec
 
 
-LOOP_INPUT_FIELDS = ('tick_ns', 'imu_stamp_ns', 'reference_stamp_ns', 'flying')
+LOOP_INPUT_FIELDS = ('tick_ns', 'imu_stamp_ns', 'reference_stamp_ns', 'flag', 'imu_age_ns',
+                     'reference_age_ns')
 
 
-def loop_inputs(tick_ns, imu_ns, reference_ns, flying):
+def loop_inputs(*values):
     """
     Return the record of what one controller tick consumed (for exact bag replay).
 
-    ``data`` = (tick time, header stamp of the imu sample used, header stamp of
-    the newest reference sample used, and a flag: 1 the law ran, 2 the last command was
-    held for want of a new imu sample, 3 the recovery mode flew, 0 zero torque),
-    nanoseconds.
+    ``data`` = :data:`LOOP_INPUT_FIELDS` in nanoseconds: the tick time, the
+    header stamps of the newest imu sample and reference taken, who flew the
+    tick (:class:`~dtdo_attitude.live.control_loop.Flag`: 1 the law on a new
+    measurement, 2 the law on the prediction, 3 recovery, 0 zero torque), and
+    how old the newest accepted imu sample and reference were when the tick ran
+    (their arrival, -1 before the first): what
+    :meth:`~dtdo_attitude.live.control_loop.ControlLoop.record` returns.
     """
+    values = list(values) + [0] * (len(LOOP_INPUT_FIELDS) - len(values))
     msg = Int64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label=','.join(LOOP_INPUT_FIELDS),
                                           size=len(LOOP_INPUT_FIELDS), stride=1)]
-    msg.data = [int(tick_ns), int(imu_ns), int(reference_ns), int(flying)]
+    msg.data = [int(v) for v in values]
     return msg
 
 

@@ -1,0 +1,197 @@
+"""
+The live loop offline: the node's own tick against a simulated plant, sensor and clock.
+
+:func:`fly` runs :class:`~dtdo_attitude.live.control_loop.ControlLoop`, the
+object the ROS node ticks, against a scenario's plant with the Imu timing real
+stacks deliver (:class:`~dtdo_attitude.sim.sensor.ImuTiming`: rate, phase,
+jitter, drops, bursts, latency), a tick with its own phase and jitter, a
+transport delay for each command, and Imu gaps. It is event driven: the plant
+is integrated exactly from one event (a measurement, a tick, a command taking
+effect) to the next. Errors are taken from the plant's truth and the reference
+at the plant's time, never from the controller's view of itself.
+
+Deterministic for a seed, and about real time x 20 on one core: it is what
+``dtdo bench timing`` and the tests of sample-time handling fly.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..core.euler import euler_rates_to_body, quaternion_from_euler
+from ..live.control_loop import ControlLoop, Flag, LoopOptions
+from ..sim import build
+from ..sim.plants import EulerPlant
+from ..sim.sensor import ImuTiming, TimingSpec
+
+EPOCH_NS = 1_800_000_000 * 10 ** 9  # stamps look like ROS time (ns since the epoch)
+
+
+@dataclass(frozen=True)
+class LiveResult:
+    """
+    One flight of :func:`fly`, per tick (arrays (ticks,) or (ticks, 3)).
+
+    Attributes
+    ----------
+    t : tick times (s).
+    attitude : the plant's true Euler angles at the tick (rad).
+    reference : the reference at the tick (rad).
+    torque : the torque the tick commanded (N m).
+    flag : the tick's :class:`~dtdo_attitude.live.control_loop.Flag`.
+    samples : Imu samples delivered to the tick.
+    diverged : the plant left its bounds.
+    fault_time : the fault onset (s) or None.
+
+    """
+
+    t: np.ndarray
+    attitude: np.ndarray
+    reference: np.ndarray
+    torque: np.ndarray
+    flag: np.ndarray
+    samples: np.ndarray
+    diverged: bool
+    fault_time: float = None
+    loop: object = field(default=None, repr=False, compare=False)
+
+    @property
+    def error(self):
+        """Return the true tracking error (rad) per tick."""
+        return self.attitude - self.reference
+
+    def rms_after(self, t_from):
+        """Return the per-axis RMS of the true error from ``t_from`` on (inf if diverged)."""
+        if self.diverged:
+            return np.full(3, math.inf)
+        e = self.error[self.t >= t_from]
+        return np.sqrt(np.mean(e * e, axis=0))
+
+    def peak_after(self, t_from):
+        """Return the per-axis largest |true error| from ``t_from`` on (inf if diverged)."""
+        if self.diverged:
+            return np.full(3, math.inf)
+        return np.max(np.abs(self.error[self.t >= t_from]), axis=0)
+
+
+def _truth(plant):
+    """Return (quaternion, body rates, Euler angles) of a one-run plant now."""
+    att = tuple(float(a) for a in plant.attitude[0])
+    if hasattr(plant, 'latest'):
+        q, body = plant.latest()
+    else:
+        q = quaternion_from_euler(*att)
+        body = euler_rates_to_body(att, tuple(float(r) for r in plant.rates[0]))
+    return tuple(q), tuple(body), att
+
+
+def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=None,
+        tick_phase=0.0037, tick_jitter=0.0, transport=0.0005, gaps=(), controller=None):
+    """
+    Fly ``scenario`` through the live tick; return a :class:`LiveResult`.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Plant, model, gains, reference, fault, disturbance and noise.
+    timing : TimingSpec
+        The Imu stream (rate, latency, jitter, drops, bursts).
+    options : LoopOptions
+        The node options of the tick.
+    seed : int
+        Seeds the Imu timing and the tick jitter.
+    duration : float, optional
+        Default: the scenario's.
+    tick_phase : float
+        Offset of the tick grid from the Imu's (s): the two are not synchronised.
+    tick_jitter : float
+        Each tick is late by up to this (s, uniform).
+    transport : float
+        From a tick to its command taking effect on the plant (s).
+    gaps : sequence of (start, length)
+        Imu outages (s): samples measured in them are never delivered.
+    controller : callable, optional
+        ``controller(loop)`` hook run after the loop is built (tests swap parts).
+
+    """
+    model, t0 = scenario.model, scenario.model.sample_period
+    duration = scenario.duration if duration is None else duration
+    plant = build.plant(scenario)
+    paper = isinstance(plant, EulerPlant)
+    loop = ControlLoop(model, scenario.gains, options)
+    if controller is not None:
+        controller(loop)
+    noise = build.noise(scenario)
+    reference = build.reference(scenario.reference)
+    rng = np.random.default_rng(seed + 7919)
+    sensor = ImuTiming(timing, seed)
+    n_ticks = int(round(duration / t0))
+    out = {k: np.zeros((n_ticks, 3)) for k in ('attitude', 'reference', 'torque')}
+    flags, counts = np.zeros(n_ticks, dtype=int), np.zeros(n_ticks, dtype=int)
+    t, u, pending, taken, diverged = 0.0, (0.0, 0.0, 0.0), [], 0, False
+    stepped = []  # the paper's plant: the sample its last step produced
+
+    def in_gap(instant):
+        return any(a <= instant < a + w for a, w in gaps)
+
+    def sample(instant):
+        nonlocal taken
+        q, body, att = _truth(plant)
+        if noise.active:
+            na, nr = (v[0].tolist() for v in noise.sample(taken))
+            q = quaternion_from_euler(*(att[j] + na[j] for j in range(3)))
+            body = tuple(body[j] + nr[j] for j in range(3))
+        taken += 1
+        return None if in_gap(instant) else (EPOCH_NS + int(round(instant * 1e9)), q, body)
+
+    def measure(instant):
+        sensor.capture(instant, sample(instant))
+
+    def advance_to(target):
+        """Integrate the plant to ``target``, measuring and switching inputs on the way."""
+        nonlocal t, u
+        while True:
+            nxt = min(target, pending[0][0] if pending else math.inf,
+                      math.inf if paper else sensor.next_instant())
+            if nxt > t:
+                plant.advance(u, nxt - t)
+                t = nxt
+            if pending and pending[0][0] <= t + 1e-12:
+                u = pending.pop(0)[1]
+                continue
+            if not paper and sensor.next_instant() <= t + 1e-12:
+                measure(sensor.next_instant())
+                continue
+            if t >= target - 1e-12:
+                return
+
+    for k in range(n_ticks):
+        tick = k * t0 + tick_phase + (float(rng.uniform(0.0, tick_jitter)) if tick_jitter else 0.0)
+        if not paper:
+            advance_to(tick)
+        if plant.out_of_bounds()[0]:
+            diverged, n_ticks = True, k
+            break
+        _, _, att = _truth(plant)
+        ref = reference.sample(k * t0 + tick_phase)[0] if paper else reference.sample(tick)[0]
+        now_ns = EPOCH_NS + int(round(tick * 1e9))
+        delivered = [s for s in (stepped if paper else sensor.due(tick)) if s is not None]
+        stepped = []
+        samples = [(st, q, w, tick) for st, q, w in delivered]
+        res = loop.step(tick, now_ns, samples, [(now_ns, ref, tick)])
+        out['attitude'][k], out['reference'][k] = att, ref
+        out['torque'][k], flags[k], counts[k] = res.torque, int(res.flag), len(samples)
+        command = model.command_from_torque(res.torque)
+        if paper:  # the paper's plant steps once per command; its state is X(k+1) at the next tick
+            plant.advance(command)
+            stepped = [sample((k + 1) * t0 + tick_phase)]
+        else:
+            pending.append((tick + transport, command))
+    cut = slice(0, n_ticks)
+    return LiveResult(np.arange(n_ticks) * t0 + tick_phase, out['attitude'][cut],
+                      out['reference'][cut], out['torque'][cut], flags[cut], counts[cut],
+                      diverged, scenario.fault_time, loop)
+
+
+__all__ = ['EPOCH_NS', 'Flag', 'LiveResult', 'fly']
