@@ -9,8 +9,8 @@ from hypothesis import given, settings, strategies as st
 from dtdo_attitude.core.euler import body_to_euler_rates, quaternion_from_euler
 from dtdo_attitude.params.table import CONTROLLER_PARAMETERS
 from dtdo_attitude.sim.references import ErfReference
-from dtdo_attitude.live.loop import (ImuGate, LoopSupervisor, ReferenceBuffer, TickMonitor,
-                                     check_change, command_segments)
+from dtdo_attitude.live.loop import (ImuGate, ReferenceBuffer, TickMonitor, check_change,
+                                     command_segments)
 
 
 def test_reference_buffer_previews_the_paper_profile_to_micro_radians():
@@ -38,20 +38,44 @@ def test_reference_buffer_rejects_bad_samples_and_restarts_on_time_reversal():
     assert len(buf.samples) == 1 and buf.preview(6 * 10 ** 8, 0.01).angles[0] == (0.3, 0, 0)
 
 
+def _accept(gate, q, rates, stamp, now=None):
+    good = gate.check(q, rates, stamp, now)
+    return None if good is None else gate.measure([good])
+
+
 def test_imu_gate_normalizes_and_counts():
     gate = ImuGate(max_rate=10.0)
     q = tuple(1.01 * v for v in quaternion_from_euler(0.1, 0.2, 0.3))
-    s = gate.accept(q, (0.0, 0.0, 0.0), 0)
+    s = _accept(gate, q, (0.0, 0.0, 0.0), 0)
     assert s.attitude == pytest.approx((0.1, 0.2, 0.3))
-    assert gate.accept((0, 0, 0, 0), (0, 0, 0), 1_000_000) is None
-    assert gate.accept(q, (101.0, 0, 0), 2_000_000) is None         # 10x max_rate: broken
+    assert _accept(gate, (0, 0, 0, 0), (0, 0, 0), 1_000_000) is None
+    assert _accept(gate, q, (101.0, 0, 0), 2_000_000) is None         # 10x max_rate: broken
     assert gate.dropped == {'bad_quaternion_norm': 1, 'rate_implausible': 1}
-    s = gate.accept(q, (11.0, 0, 0), 3_000_000)                      # fast: clipped, kept
+    s = _accept(gate, q, (11.0, 0, 0), 3_000_000)                      # fast: clipped, kept
     assert s is not None and gate.clipped == 1
     assert s.rates == pytest.approx(body_to_euler_rates(s.attitude, (10.0, 0, 0)))
-    assert gate.accept(q, (0, 0, 0), 3_000_000) is None              # same stamp again
-    assert gate.dropped['stamp_not_newer'] == 1
-    assert gate.refusals() == {'stamp_not_newer': 1}  # since the last accepted sample
+    assert _accept(gate, q, (0, 0, 0), 3_000_000) is None              # same stamp again
+    assert _accept(gate, q, (0, 0, 0), 2_500_000) is None              # out of order
+    assert gate.dropped['stamp_duplicate'] == 1 and gate.dropped['stamp_out_of_order'] == 1
+    assert gate.refusals() == {'stamp_duplicate': 1, 'stamp_out_of_order': 1}
+
+
+def test_a_window_of_samples_is_measured_as_their_mean_at_their_mean_stamp():
+    gate = ImuGate()
+    rates = (0.5, -0.2, 0.1)
+    samples = []
+    for k in range(10):  # a vehicle turning at constant rates, sampled at 1 kHz
+        t = k * 1e-3
+        att = tuple(0.1 + r * t for r in rates)
+        q = quaternion_from_euler(*att)
+        if k % 2:
+            q = tuple(-v for v in q)  # the same rotations, the other sign
+        samples.append(gate.check(q, rates, k * 1_000_000))
+    m = gate.measure(samples)
+    assert m.count == 10 and m.stamp_ns == 4_500_000 and m.newest_ns == 9_000_000
+    assert m.spread == pytest.approx(np.var(np.arange(10) * 1e-3), rel=1e-12)
+    # body rates = Euler rates to first order here; the mean attitude is that of the mean time
+    assert m.attitude == pytest.approx(tuple(0.1 + r * 4.5e-3 for r in rates), abs=2e-6)
 
 
 def test_refusals_count_the_causes_since_the_last_accepted_sample_only():
@@ -59,28 +83,28 @@ def test_refusals_count_the_causes_since_the_last_accepted_sample_only():
     q = quaternion_from_euler(0.0, 0.0, 0.0)
     assert gate.refusals() == {}
     for k in range(3):
-        assert gate.accept(q, (200.0, 0, 0), k) is None
-    assert gate.accept(q, (math.nan, 0, 0), 3) is None
+        assert gate.check(q, (200.0, 0, 0), k) is None
+    assert gate.check(q, (math.nan, 0, 0), 3) is None
     assert gate.refusals() == {'rate_implausible': 3, 'non_finite': 1}
-    assert gate.accept(q, (0, 0, 0), 4) is not None
+    assert gate.check(q, (0, 0, 0), 4) is not None
     assert gate.refusals() == {}
-    assert gate.accept(q, (200.0, 0, 0), 5) is None
+    assert gate.check(q, (200.0, 0, 0), 5) is None
     assert gate.refusals() == {'rate_implausible': 1}
     assert gate.dropped['rate_implausible'] == 4  # the totals are kept
 
 
-def test_imu_and_reference_stamps_far_from_the_clock_are_refused():
+def test_imu_and_reference_stamps_far_from_the_clock_are_refused_by_cause():
     now = 1_800_000_000 * 10 ** 9
     gate = ImuGate(stamp_tolerance=0.5)
     q = quaternion_from_euler(0, 0, 0)
-    assert gate.accept(q, (0, 0, 0), now - 2 * 10 ** 9, now) is None
-    assert gate.accept(q, (0, 0, 0), now + 3600 * 10 ** 9, now) is None
-    assert gate.accept(q, (0, 0, 0), now - 10 ** 8, now) is not None
-    assert gate.dropped == {'stamp_out_of_tolerance': 2}
+    assert gate.check(q, (0, 0, 0), now - 2 * 10 ** 9, now) is None
+    assert gate.check(q, (0, 0, 0), now + 3600 * 10 ** 9, now) is None
+    assert gate.check(q, (0, 0, 0), now - 10 ** 8, now) is not None
+    assert gate.dropped == {'stamp_too_old': 1, 'stamp_in_future': 1}
     buf = ReferenceBuffer(stamp_tolerance=0.5)
     assert not buf.add(0, (0.1, 0, 0), now)                           # a zero-based sim clock
     assert not buf.add(now - 10 * 10 ** 9, (0.1, 0, 0), now)          # 10 s old
-    assert buf.add(now, (0.1, 0, 0), now) and buf.dropped['stamp_out_of_tolerance'] == 2
+    assert buf.add(now, (0.1, 0, 0), now) and buf.dropped['stamp_too_old'] == 2
 
 
 def test_the_reference_preview_never_extrapolates_past_its_horizon():
@@ -95,26 +119,6 @@ def test_the_reference_preview_never_extrapolates_past_its_horizon():
     for k in range(3):
         steep.add(k * 10 ** 7, (1.0 * k, 0.0, 0.0))
     assert max(abs(a[0]) for a in steep.preview(10 ** 9, 0.01).angles) == 3.0
-
-
-def test_supervisor_holds_a_frozen_sample_briefly_then_stops_and_resets_after():
-    sup = LoopSupervisor(max_held_ticks=2)
-    assert sup.sample(1) == ('fly', False)
-    assert [sup.sample(1)[0] for _ in range(4)] == ['hold', 'hold', 'stop', 'stop']
-    assert sup.frozen_events == 1 and sup.held_ticks == 4
-    assert sup.sample(2) == ('fly', True)                            # observer memory is old
-    assert sup.sample(3) == ('fly', False)
-
-
-def test_supervisor_faults_on_staleness_and_asks_for_reset_on_recovery():
-    sup = LoopSupervisor(0.05, 0.2)
-    assert sup.decide(1.0, None, 1.0)[:2] == (False, 'no imu received yet')
-    assert sup.decide(1.0, 0.99, 0.99) == (True, None, True)
-    fly, reason, _ = sup.decide(2.0, 1.9, 1.99)
-    assert not fly and reason.startswith('imu stale: 100.0 ms > 50 ms')
-    assert sup.decide(2.01, 2.0, 2.0) == (True, None, True)
-    assert sup.decide(2.02, 2.01, 2.0) == (True, None, False)
-    assert sup.faults == 2
 
 
 def test_tick_monitor_counts_missed_ticks():

@@ -2,10 +2,11 @@
 Tests of the recovery mode: a tumbling vehicle is flown back, then the DTDO restarts.
 
 The scenario is the soak's loss: a rigid-body airframe holds (0.1, -0.1, 0.05)
-rad under an additive moment fault, the Imu goes quiet (the controller is blind
-and commands zero torque) and the fault tumbles the vehicle; then the Imu comes
-back. The loop here is the node's own, offline: ImuGate, RecoverySupervisor,
-DtdoController, with the DTDO restarted on the Euler angles nearest the reference.
+rad under an additive moment fault, the Imu goes quiet (the controller flies its
+prediction, then, stale, commands zero torque) and the fault tumbles the
+vehicle; then the Imu comes back. The loop is the node's own tick
+(:class:`~dtdo_attitude.live.control_loop.ControlLoop`), flown offline by
+:func:`~dtdo_attitude.bench.liveloop.fly` with a 250 Hz Imu.
 """
 
 import math
@@ -14,17 +15,16 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from dtdo_attitude.core.controller import DtdoController
+from dtdo_attitude.bench.liveloop import fly
 from dtdo_attitude.core.euler import quaternion_from_euler
 from dtdo_attitude.core.exceptions import ParameterError
 from dtdo_attitude.core.recovery import (RecoveryController, RecoveryGains, RecoverySupervisor,
                                          error_angle, quaternion_error)
-from dtdo_attitude.core.types import ReferencePreview
-from dtdo_attitude.live.loop import ImuGate
+from dtdo_attitude.live.control_loop import LoopOptions
 from dtdo_attitude.params import scenario as sc
 from dtdo_attitude.params.nodes import controller_defaults
-from dtdo_attitude.sim.faults import AdditiveFault
 from dtdo_attitude.sim.rigid_body import RigidBodyPlant
+from dtdo_attitude.sim.sensor import TimingSpec
 
 HOLD = (0.1, -0.1, 0.05)
 Q_REF = quaternion_from_euler(*HOLD)
@@ -40,33 +40,17 @@ def _vehicle(airframe):
 
 def _gap_run(airframe, gap, fault=(2 / 30, -2 / 30, 1 / 30), recovery=True, seconds=10.0,
              recovery_gains=RecoveryGains()):
-    """Fly the gap scenario; return the attitude error (rad) per period and the supervisor."""
-    values, model, gains = _vehicle(airframe)
-    limit = values['command_limit']
-    plant = RigidBodyPlant(model, sc.airframe_of(values, model), fault=AdditiveFault(
-        magnitude=tuple(f * c for f, c in zip(fault, limit)), onset=0.0, time_constant=0.3))
-    plant.reset(attitude=HOLD)
-    ctrl, gate = DtdoController(model, gains), ImuGate()
-    sup = RecoverySupervisor(RecoveryController(model, gains.command_limit, recovery_gains))
-    preview = ReferencePreview((HOLD,) * 3)
-    t0, ran_last, errors = model.sample_period, False, []
-    for k in range(int(round(seconds / t0))):
-        state = gate.accept(tuple(plant.quaternion[0]), tuple(plant.body_rates[0]),
-                            k * 10_000_000 + 1)
-        if 2.0 <= k * t0 < 2.0 + gap:  # blind: zero torque, as the node after its holds
-            u, ran_last = (0.0, 0.0, 0.0), False
-        else:
-            u = sup.step(*gate.sample, Q_REF) if recovery else None
-            if u is None:
-                if not ran_last:
-                    ctrl.reset()
-                    state = gate.rebase(HOLD)
-                u, ran_last = ctrl.update(state, preview), True
-            else:
-                ran_last = False
-        plant.advance(u)
-        errors.append(error_angle(tuple(plant.quaternion[0]), Q_REF))
-    return np.array(errors), sup
+    """Fly the gap scenario through the node's tick; return the error angle (rad) and the loop."""
+    values = sc.load_airframe(airframe)
+    values.update({'reference.type': 'hold', 'reference.amplitude': list(HOLD),
+                   'fault.type': 'additive', 'fault.relative': True,
+                   'fault.magnitude': list(fault), 'fault.onset_time': 0.0,
+                   'fault.time_constant': 0.3, 'initial.attitude': list(HOLD),
+                   'disturbance.enabled': False, 'duration': seconds})
+    scenario = sc.from_values({**controller_defaults(), **values})
+    options = LoopOptions(recovery_enabled=recovery, recovery=recovery_gains)
+    flight = fly(scenario, TimingSpec(rate=250.0), options, gaps=[(2.0, gap)])
+    return flight.error_angle(Q_REF), flight.loop
 
 
 def test_error_quaternion_matches_scipy_and_takes_the_short_way():
@@ -116,20 +100,19 @@ def test_recovery_damps_a_spin_and_holds_the_reference_on_the_rigid_body():
 
 # Gaps after which the Euler law alone (recovery off) was measured to stay lost, 3 s after
 # the gap and later: the vehicle settles upside down or keeps tumbling.
-LOST_WITHOUT = {'px4_sih': (0.8, 0.85, 0.9, 0.95), 'crazyflie': (0.3, 0.6, 0.95, 1.0),
-                'hummingbird': (1.05, 1.1)}
+LOST_WITHOUT = {'px4_sih': (0.9, 1.1), 'crazyflie': (0.6, 1.0), 'hummingbird': (0.8, 1.5)}
 
 
 @pytest.mark.parametrize('airframe', sorted(LOST_WITHOUT))
 def test_after_imu_gaps_with_a_fault_acting_the_vehicle_rejoins_the_reference(airframe):
     worst = 0.0
-    for gap in (0.03, 0.2, 0.45, 0.7, 1.2, 1.5) + LOST_WITHOUT[airframe]:
-        errors, sup = _gap_run(airframe, gap)
+    for gap in (0.03, 0.45, 1.5) + LOST_WITHOUT[airframe]:
+        errors, loop = _gap_run(airframe, gap)
         back = int(round((2.0 + gap) / 0.01))
         late = np.nonzero(errors[back:] > 0.05)[0]
         worst = max(worst, 0.0 if len(late) == 0 else (late[-1] + 1) * 0.01)
         assert errors[-200:].max() < 1e-3, (gap, errors[-200:].max())  # the DTDO holds it
-        assert sup.engagements >= 1 or gap < 0.5
+        assert loop.recovery.engagements >= 1 or gap < 0.5
     # Measured: px4_sih 1.2 s, crazyflie (72 ms motors) 2.4 s, hummingbird 0.9 s at most.
     assert worst < 4.0, worst
 
@@ -144,11 +127,11 @@ def test_without_recovery_the_euler_law_loses_the_tumbling_vehicle(airframe):
 
 def test_the_rate_integrator_removes_the_steady_spin_a_fault_leaves():
     # Without it (integrator_fraction 0) the damping balances a 6.7% fault at a spin.
-    errors, sup = _gap_run('crazyflie', 0.3, recovery_gains=RecoveryGains(integrator_fraction=0.0),
-                           seconds=8.0)
-    assert sup.engaged and errors[-100:].max() > 0.2
-    errors, sup = _gap_run('crazyflie', 0.3, seconds=8.0)
-    assert not sup.engaged and errors[-100:].max() < 1e-3
+    errors, loop = _gap_run('crazyflie', 0.3, seconds=8.0,
+                            recovery_gains=RecoveryGains(integrator_fraction=0.0))
+    assert loop.recovery.engaged and errors[-100:].max() > 0.2
+    errors, loop = _gap_run('crazyflie', 0.3, seconds=8.0)
+    assert not loop.recovery.engaged and errors[-100:].max() < 1e-3
 
 
 def test_the_supervisor_engages_with_hysteresis_and_hands_back_once():

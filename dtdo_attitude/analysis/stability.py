@@ -63,18 +63,19 @@ class StabilityReport:
         return self.spectral_radius < 1.0
 
 
-def _controller_slots(model, gains):
+def _controller_slots(model, gains, lead_ns=0):
     """
     Name the controller's linear state: the measurement, then its memory.
 
-    ``x1, x2`` the measurement at tick k; ``x1p, x2p`` the previous one (the
+    ``x1, x2`` the measurement of tick k; ``x1p, x2p`` the previous one (the
     observer's memory); ``up`` the command flown since the last tick (and
-    ``upp`` the one before, with a model input delay); ``x3`` the actuator
-    state at the start of the oldest of those, with a model motor lag; ``f1,
-    f2`` the Q-filter states, with an observer bandwidth.
+    ``upp`` the one before, when the measurement is older than the tick or the
+    model has an input delay: ``lead_ns`` > 0); ``x3`` the actuator state at
+    the start of the oldest of those, with a model motor lag; ``f1, f2`` the
+    Q-filter states, with an observer bandwidth.
     """
     slots = ['x1', 'x2', 'x1p', 'x2p', 'up']
-    if model.input_delay > 0.0:
+    if lead_ns > 0:
         slots.append('upp')
     if model.motor_time_constant > 0.0:
         slots.append('x3')
@@ -83,13 +84,20 @@ def _controller_slots(model, gains):
     return slots
 
 
-def _probe(ctrl, values, axis):
-    """Put the controller in the memory state ``values`` (one axis) one period after t = 0."""
+def _probe(ctrl, values, axis, age_ns=0):
+    """
+    Put the controller in the memory state ``values`` (one axis); measure at T0, tick later.
+
+    The previous measurement is at 0 and its tick at ``age_ns``; this one is at
+    T0 and its tick at T0 + ``age_ns``. Each command acts from its tick plus the
+    model's input delay.
+    """
     t0_ns = ctrl.period_ns
-    delay = ctrl._delay_ns
+    delay = ctrl._delay_ns + age_ns  # from a measurement to its command acting
     if delay > t0_ns:
-        raise ParameterError(f'model.input_delay: the analysis covers up to one period '
-                             f'({ctrl.model.sample_period:g} s), got {ctrl.model.input_delay:g}')
+        raise ParameterError(f'model.input_delay: the analysis covers the measurement age plus '
+                             f'the model input delay up to one period '
+                             f'({ctrl.model.sample_period:g} s), got {delay * 1e-9:g} s')
 
     def vec(name):
         v = [0.0, 0.0, 0.0]
@@ -106,9 +114,10 @@ def _probe(ctrl, values, axis):
         tl._starts.append(delay)
         tl._commands.append(vec('up'))
         tl._lagged.append(x3)
-    ctrl._tick = 0
+    ctrl._tick = age_ns
     ctrl._filtered = (vec('f1'), vec('f2'))
-    return ctrl.update(AttitudeState(vec('x1'), vec('x2')), _HOLD0, t_ns=t0_ns)
+    ctrl.measure(t0_ns, vec('x1'), vec('x2'))
+    return ctrl.command(t0_ns + age_ns, _HOLD0)
 
 
 def _memory(slots):
@@ -116,10 +125,10 @@ def _memory(slots):
     return [s for s in slots[2:] if s not in ('up', 'upp')]
 
 
-@functools.lru_cache(maxsize=64)
-def _controller_rows(model, gains, axis):
+@functools.lru_cache(maxsize=128)
+def _controller_rows(model, gains, axis, age_ns=0):
     """
-    Read the linear law of one axis off the real controller.
+    Read the linear law of one axis off the real controller (measurements ``age_ns`` old).
 
     Returns ``(slots, rows)``: ``rows['u']`` and one row per memory slot (the
     values those slots hold at the next tick), each over ``slots``.
@@ -131,11 +140,11 @@ def _controller_rows(model, gains, axis):
     """
     # Linear: probe without the saturation (unit states would hit a small command limit).
     ctrl = DtdoController(model, replace(gains, command_limit=ZERO3))
-    slots = _controller_slots(model, gains)
+    delay = ctrl._delay_ns + age_ns
+    slots = _controller_slots(model, gains, delay)
     rows = {name: [] for name in ['u', *_memory(slots)]}
-    delay = ctrl._delay_ns
     for probe in slots:
-        u = _probe(ctrl, {probe: 1.0}, axis)
+        u = _probe(ctrl, {probe: 1.0}, axis, age_ns)
         tl = ctrl.timeline
         after = {'u': u, 'x1p': ctrl.observer.last[1], 'x2p': ctrl.observer.last[2],
                  # the lag state at the start of the oldest segment the next tick needs
@@ -182,17 +191,25 @@ def _plant_split(t0, beta, fraction, sampling, tau=0.0):
 
 
 def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_scale,
-              plant_motor_time_constant):
-    """Return the closed-loop matrix and the plant's own transition (for the noise input)."""
+              plant_motor_time_constant, measurement_age=0.0):
+    """
+    Return the closed-loop matrix and the plant's own transition (for the noise input).
+
+    The state is sampled at the measurement instants: a measurement ``measurement_age``
+    (units of T0) before its tick makes the plant see the command that much later, on
+    top of the true input delay.
+    """
     choice('plant_sampling', plant_sampling, PLANT_SAMPLINGS)
-    delay = positive('input_delay', delay_fraction, allow_zero=True)
+    age = positive('measurement_age', measurement_age, allow_zero=True)
+    delay = positive('input_delay', delay_fraction, allow_zero=True) + age
     scale = positive('plant_inertia_scale', plant_inertia_scale)
     tau = model.motor_time_constant if plant_motor_time_constant is None else \
         positive('plant_motor_time_constant', plant_motor_time_constant, allow_zero=True)
     t0 = model.sample_period
     d = int(math.floor(delay + 1e-12))
     frac = max(0.0, delay - d)
-    slots, rows = _controller_rows(model, gains, axis)
+    slots, rows = _controller_rows(model, gains, axis,
+                                   int(round(age * model.sample_period * 1e9)))
     phi, g_new, g_old = _plant_split(t0, model.beta[axis] / scale, frac, plant_sampling, tau)
     npl = phi.shape[0]                       # plant states: x1, x2 (and x3 with a lag)
     # Full state: the plant's, then the controller's memory, then the input buffer u(k-1)...
@@ -228,7 +245,8 @@ def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_
 
 def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
                        plant_sampling: str = 'zoh', delay_fraction: float = 0.0,
-                       plant_inertia_scale: float = 1.0, plant_motor_time_constant=None):
+                       plant_inertia_scale: float = 1.0, plant_motor_time_constant=None,
+                       measurement_age: float = 0.0):
     """
     Return the per-axis closed-loop transition matrix.
 
@@ -249,7 +267,7 @@ def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
 
     """
     return _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_scale,
-                     plant_motor_time_constant)[0]
+                     plant_motor_time_constant, measurement_age)[0]
 
 
 def _measurement_input(model, gains, axis, plant_sampling, delay_fraction, scale):
@@ -293,11 +311,18 @@ def noise_gain(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
 
 def analyze(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
             delay_fraction: float = 0.0, plant_inertia_scale: float = 1.0,
-            plant_motor_time_constant=None) -> StabilityReport:
-    """Return the spectral radius of the closed loop, per axis and overall."""
+            plant_motor_time_constant=None, measurement_age: float = 0.0) -> StabilityReport:
+    """
+    Return the spectral radius of the closed loop, per axis and overall.
+
+    ``delay_fraction`` is the true input delay the model does not know (units of
+    T0); ``measurement_age`` how much older than its tick a measurement is (T0):
+    the loop predicts across it with its model.
+    """
     radii = tuple(float(np.max(np.abs(np.linalg.eigvals(
         closed_loop_matrix(model, gains, j, plant_sampling, delay_fraction,
-                           plant_inertia_scale, plant_motor_time_constant)))))
+                           plant_inertia_scale, plant_motor_time_constant,
+                           measurement_age)))))
                   for j in range(3))
     return StabilityReport(max(radii), radii, float(delay_fraction))
 

@@ -58,8 +58,20 @@ class LiveResult:
 
     @property
     def error(self):
-        """Return the true tracking error (rad) per tick."""
-        return self.attitude - self.reference
+        """
+        Return the true tracking error (rad) per tick, each angle wrapped to (-pi, pi].
+
+        A whole turn of one Euler angle is the same attitude (the paper's Euler-angle
+        plants count turns; a rigid body's continuous extraction does too).
+        """
+        e = self.attitude - self.reference
+        return e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))
+
+    def error_angle(self, reference):
+        """Return the angle (rad) from ``reference`` (x, y, z, w) to the true attitude, per tick."""
+        from ..core.recovery import error_angle
+        return np.array([error_angle(quaternion_from_euler(*a), reference)
+                         for a in self.attitude])
 
     def rms_after(self, t_from):
         """Return the per-axis RMS of the true error from ``t_from`` on (inf if diverged)."""
@@ -166,6 +178,8 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
             if t >= target - 1e-12:
                 return
 
+    if paper:  # measured at the first tick too
+        stepped = [sample(tick_phase)]
     for k in range(n_ticks):
         tick = k * t0 + tick_phase + (float(rng.uniform(0.0, tick_jitter)) if tick_jitter else 0.0)
         if not paper:

@@ -276,8 +276,10 @@ class DtdoController:
         self._a1 = np.array(gains.a1) if arrays else gains.a1
         self._zeta = np.array(gains.zeta) if arrays else gains.zeta
         self._bandwidth = gains.observer_bandwidth
+        # What the vehicle felt is the model's physics (its whole lag); the law inverts only
+        # lag_compensation of it, the robustness choice (a smaller gamma).
         self._gamma = self.model.actuator_lag(gains.lag_compensation)[1]
-        self.timeline.tau = self.model.motor_time_constant * gains.lag_compensation
+        self.timeline.tau = self.model.motor_time_constant
         self.observer.rho, self.observer.rho2 = gains.rho, gains.rho2
         self.observer.zoh = gains.discretization == 'zoh'
         self._c = 0.5 * self.model.sample_period if self.observer.zoh else 0.0

@@ -98,11 +98,15 @@ def propagate(model, x1, x2, a_ns, b_ns, timeline, d1=0.0, d2=0.0, zoh=True):
     return x1, x2
 
 
-def _estimate(x1, x2, m1, m2, rho, rho2, half_span, ratio):
+def _rates(d1, d2, per_period):
+    return d1 / per_period, d2 / per_period
+
+
+def _estimate(x1, x2, m1, m2, p1, p2, rho, rho2, half_span, ratio):
     eta1, eta2 = -rho * m1, -rho2 * m2            # the paper's eta_hat (Table 2)
-    d2 = eta2 / rho2 + x2                         # D2_hat over the interval
-    d1 = eta1 / rho + x1 - half_span * d2         # D1_hat (zoh: less the acceleration's share)
-    return d1 * ratio, d2 * ratio                 # per period T0
+    r2 = eta2 / rho2 + x2                         # the X2 residual over the interval
+    r1 = eta1 / rho + x1 - half_span * r2         # X1's, less the acceleration's share
+    return p1 + r1 * ratio, p2 + r2 * ratio       # D_hat per period T0
 
 
 class DisturbanceObserver:
@@ -159,14 +163,21 @@ class DisturbanceObserver:
         t_p, x1p, x2p = last
         if t_ns <= t_p:
             return self.estimate
-        m1, m2 = propagate(self.model, x1p, x2p, t_p, t_ns, timeline, zoh=self.zoh)
+        t0 = self.model.sample_period
+        p1, p2 = self.estimate
+        # The prediction carries the previous estimate, so that over several periods the
+        # coupling F is taken at the rates the vehicle had, not at rates a large (cancelled)
+        # fault would have made; what is new is the residual. Over one period F is frozen at
+        # the start and this is the paper's estimate exactly (it is linear in D).
+        m1, m2 = propagate(self.model, x1p, x2p, t_p, t_ns, timeline, *each(_rates, p1, p2, t0),
+                           zoh=self.zoh)
         span = t_ns - t_p
-        t0_ns = int(round(self.model.sample_period * 1e9))
+        t0_ns = int(round(t0 * 1e9))
         ratio = 1.0 if span == t0_ns else t0_ns / span  # exactly the paper's on its grid
         # The share of a constant D2 in the X1 residual (not D1): H^2/2 d2 held exactly, or
         # (H - h)/2 of the X2 residual in the Euler model's steps h (none in one step).
         steps = 1 if span <= t0_ns else -(-span // t0_ns)
         half = 0.5e-9 * (span if self.zoh else span - span / steps)
         self.last = (t_ns, x1, x2)
-        self.estimate = each(_estimate, x1, x2, m1, m2, self.rho, self.rho2, half, ratio)
+        self.estimate = each(_estimate, x1, x2, m1, m2, p1, p2, self.rho, self.rho2, half, ratio)
         return self.estimate

@@ -168,7 +168,7 @@ class ControlLoop:
         if model != old.model:  # a new model: the observer restarts, the past flown stays
             self.controller = DtdoController(model, gains)
             self.controller.timeline = old.timeline
-            self.controller.timeline.tau = model.motor_time_constant * gains.lag_compensation
+            self.controller.timeline.tau = model.motor_time_constant
             self._restart = True
         else:
             old.set_gains(gains)  # observer memory kept

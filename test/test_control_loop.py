@@ -1,0 +1,145 @@
+"""
+Tests of the tick (ControlLoop): what flies, on the inputs real stacks deliver.
+
+Flights go through :func:`dtdo_attitude.bench.liveloop.fly`, which ticks the
+node's own loop against a simulated plant, Imu and clock; errors come from the
+plant's truth.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from dtdo_attitude.bench.liveloop import EPOCH_NS, fly
+from dtdo_attitude.core.euler import quaternion_from_euler
+from dtdo_attitude.live.control_loop import ControlLoop, Flag, LoopOptions
+from dtdo_attitude.live.loop import TickMonitor
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.params.nodes import controller_defaults
+from dtdo_attitude.sim.sensor import TimingSpec
+from dtdo_attitude.sim.simulate import simulate
+
+T0_NS = 10_000_000
+LEVEL = quaternion_from_euler(0.0, 0.0, 0.0)
+
+
+def _loop(**options):
+    values = sc.resolve(controller_defaults())
+    return ControlLoop(*sc.build_core(values), LoopOptions(**options))
+
+
+def _tick(loop, k, samples=True, ref=(0.0, 0.0, 0.0), stamp_lag=0):
+    """Tick k of a loop fed one level sample and one reference per tick (or none)."""
+    now_ns = EPOCH_NS + k * T0_NS
+    imu = [(now_ns - stamp_lag, LEVEL, (0.0, 0.0, 0.0), now_ns * 1e-9)] if samples else []
+    return loop.step(now_ns * 1e-9, now_ns, imu, [(now_ns, ref, now_ns * 1e-9)])
+
+
+def test_the_paper_scenario_through_the_tick_is_the_offline_simulation():
+    # The paper's plant steps once per command and is measured at the next tick: the tick
+    # then runs the paper's loop (the same law, observer and Euler model), with the reference
+    # previewed from its samples (a quadratic through the last three, as the node does)
+    # instead of the profile itself: the start differs (one and two samples are a hold and a
+    # line), the post-fault tracking agrees to 1%.
+    scen = sc.load('paper')
+    live = fly(scen, options=LoopOptions(recovery_enabled=False))
+    offline = simulate(scen)
+    assert not live.diverged and np.all(live.flag == Flag.FLY)
+    assert live.rms_after(10.0) == pytest.approx(offline.metrics().rms_error_post_fault,
+                                                 rel=0.01)
+
+
+@pytest.mark.parametrize('timing', [
+    TimingSpec(rate=1000.0), TimingSpec(rate=100.0), TimingSpec(rate=100.0, jitter=0.01),
+    TimingSpec(rate=250.0, drop=0.05), TimingSpec(rate=250.0, burst=5),
+    TimingSpec(rate=50.0, latency=0.004)])
+def test_the_imu_timing_is_never_read_as_a_disturbance(timing):
+    # A constant moment fault on the continuous plant, a held reference: whatever the Imu's
+    # rate, phase, jitter, drops or bursts, the estimate is the fault and the truth holds.
+    scen = sc.load('paper', {'plant': 'continuous', 'discretization': 'zoh', 'a1': -0.7,
+                             'zeta': -0.7, 'reference.type': 'hold',
+                             'reference.amplitude': [0.2, -0.1, 0.3],
+                             'initial.attitude': [0.2, -0.1, 0.3], 'disturbance.enabled': False,
+                             'fault.onset_time': 0.5, 'fault.time_constant': 0.0,
+                             'fault.magnitude': [2.0, -1.0, 0.5], 'duration': 3.0})
+    flight = fly(scen, timing, LoopOptions(recovery_enabled=False), seed=4)
+    estimate = flight.loop.controller.status.d2_hat_command
+    assert estimate == pytest.approx((2.0, -1.0, 0.5), abs=1e-9)
+    assert np.max(np.abs(flight.error[flight.t > 2.0])) < 1e-12  # measured: 1e-15
+
+
+def test_ticks_without_a_new_sample_fly_the_prediction():
+    loop = _loop()
+    for k in range(5):
+        assert _tick(loop, k).flag in (Flag.FLY, Flag.ZERO)
+    res = _tick(loop, 5, samples=False)
+    assert res.flag is Flag.PREDICT and res.reason is None
+    assert _tick(loop, 6).flag is Flag.FLY and loop.predicted == 1
+
+
+def test_a_stale_imu_gives_zero_torque_with_the_reason_then_a_fresh_observer():
+    loop = _loop(state_timeout=0.05)
+    for k in range(5):
+        _tick(loop, k)
+    flags = [_tick(loop, k, samples=False).flag for k in range(5, 12)]
+    assert flags[:5] == [Flag.PREDICT] * 5 and flags[-1] is Flag.ZERO  # 50 ms, then zero
+    assert loop.last.reason.startswith('imu stale: 70.0 ms > 50 ms')
+    back = _tick(loop, 12)
+    assert back.flag is Flag.FLY and back.restarted and loop.faults == 1
+
+
+def test_samples_stamped_long_before_the_tick_are_stale_by_their_stamps():
+    loop = _loop(state_timeout=0.05)
+    res = _tick(loop, 0, stamp_lag=80_000_000)  # arrived now, measured 80 ms ago
+    assert res.flag is Flag.ZERO and 'imu stamps lag the clock' in res.reason
+
+
+def test_a_requested_change_flies_from_the_next_tick_and_a_new_model_restarts():
+    loop = _loop()
+    for k in range(5):
+        _tick(loop, k)
+    model, gains = loop.controller.model, loop.controller.gains
+    from dataclasses import replace
+    loop.request(model, replace(gains, a1=(-0.6,) * 3))
+    assert loop.controller.gains.a1 == (-0.7,) * 3  # not before a tick
+    assert not _tick(loop, 5).restarted and loop.controller.gains.a1 == (-0.6,) * 3
+    loop.request(replace(model, ixx=0.031), gains)
+    assert _tick(loop, 6).restarted and loop.model.ixx == 0.031
+
+
+def test_the_record_carries_the_ages_replay_needs():
+    loop = _loop()
+    now_ns, steady = EPOCH_NS, 1000.0  # the ROS clock, and the loop's steady clock
+    loop.step(steady + 0.003, now_ns, [(now_ns - 1000, LEVEL, (0.0, 0.0, 0.0), steady + 0.001)],
+              [(now_ns, (0.0, 0.0, 0.0), steady)])
+    tick, imu, ref, flag, imu_age, ref_age = loop.record(steady + 0.003, now_ns)
+    assert (tick, imu, ref) == (now_ns, now_ns - 1000, now_ns) and flag == loop.last.flag
+    assert imu_age == pytest.approx(2_000_000, abs=2) and ref_age == pytest.approx(3_000_000,
+                                                                                 abs=2)
+
+
+def test_a_slow_imu_is_named_in_the_diagnostics():
+    loop = _loop()
+    monitor = TickMonitor(0.01)
+    for k in range(0, 100, 8):  # a sample every 80 ms: 12.5 Hz
+        for j in range(8):
+            _tick(loop, k + j, samples=(j == 0))
+    level, message, values = loop.diagnostics(None, monitor)
+    assert values['imu_rate_hz'] == '12.5'
+    assert level in ('WARN', 'ERROR')
+
+
+@pytest.mark.parametrize('gap', [0.2, 1.0])
+def test_an_imu_gap_in_the_paper_scenario_does_not_lose_the_vehicle(gap):
+    # The paper's Euler-angle plant under its fault (on from 3 s) loses the Imu at 5 s for
+    # `gap`: the loop predicts, then commands zero; back, the Euler angles keep the branch the
+    # model's prediction across the gap says (the paper's plant counts turns), each angle the
+    # whole turns nearest the reference, and the DTDO starts afresh.
+    scen = sc.load('paper', {'fault.onset_time': 3.0, 'duration': 10.0})
+    flight = fly(scen, options=LoopOptions(recovery_enabled=False, max_rate=1000.0),
+                 gaps=[(5.0, gap)])
+    assert not flight.diverged
+    late = flight.error[flight.t > 5.0 + gap + 1.0]
+    assert np.max(np.abs(late)) < 1e-4
+    assert math.isfinite(float(np.max(np.abs(flight.torque))))
