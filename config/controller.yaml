@@ -20,7 +20,7 @@
     reference_timeout: 0.2
     max_rate: 50.0
     stamp_tolerance: 0.5
-    imu_window: 0.01
+    imu_window: 0.0
     stability_check:
       plant: zoh
       delay: 0.2

@@ -17,9 +17,8 @@ class Feeder:
 
     Switches: ``imu_on`` (stop the Imu), ``frozen`` (send the same sample, stamp and
     all, again), ``rates`` (the body rates every sample carries), ``bad`` (a function
-    that corrupts the next sample, which then stays the newest for a tick: the
-    controller checks the newest sample of each tick) and ``ref_offset_ns`` (shift the
-    reference stamps).
+    that corrupts the next sample; the ones after it are good) and ``ref_offset_ns``
+    (shift the reference stamps).
     """
 
     def __init__(self, ros, attitude=(0.05, -0.02, 0.01), ref_offset_ns=0):
@@ -34,7 +33,7 @@ class Feeder:
         self.pub_ref = self.node.create_publisher(Vector3Stamped, 'attitude_reference',
                                                   m.RELIABLE_QOS)
         self.attitude, self.ref_offset_ns, self.rates = attitude, ref_offset_ns, (0.0, 0.0, 0.0)
-        self.imu_on, self.frozen, self.bad, self.pause_until = True, False, None, 0.0
+        self.imu_on, self.frozen, self.bad = True, False, None
         self.msg, self.last_imu, self.torques = None, None, []
         self.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
                                       self.torques.append((time.monotonic(),
@@ -53,7 +52,7 @@ class Feeder:
         return [t for t, tq in self.torques if t > start and tq == (0.0, 0.0, 0.0)]
 
     def _imu(self):
-        if not self.imu_on or time.monotonic() < self.pause_until:
+        if not self.imu_on:
             return
         if not self.frozen or self.msg is None:
             self.msg = self._m.euler_imu_message(self.node.get_clock().now().to_msg(),
@@ -61,7 +60,6 @@ class Feeder:
             if self.bad is not None:
                 self.bad(self.msg)
                 self.bad = None
-                self.pause_until = time.monotonic() + 0.015
         self.pub_imu.publish(self.msg)
         self.last_imu = time.monotonic()
 

@@ -68,14 +68,14 @@ def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
     assert ros.spin(10.0, until=feed.flying)
     feed.imu_on = False
     stop = feed.last_imu
-    ros.spin(5.0, until=lambda: ctrl.supervisor.faulted and feed.zeros_after(stop))
+    ros.spin(5.0, until=lambda: ctrl.loop.faulted and feed.zeros_after(stop))
     zero = feed.zeros_after(stop)
     assert zero, 'no zero torque after the imu stopped'
     assert zero[0] - stop <= 0.05 + 2 * 0.01 + 0.005
-    assert ctrl.supervisor.faulted
+    assert ctrl.loop.faulted
     feed.imu_on = True
     n = len(feed.torques)
-    assert ros.spin(5.0, until=lambda: not ctrl.supervisor.faulted and len(feed.torques) > n
+    assert ros.spin(5.0, until=lambda: not ctrl.loop.faulted and len(feed.torques) > n
                     and feed.flying())
 
 
@@ -89,26 +89,32 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
     feed = Feeder(ros)
-    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20 and feed.flying())
+    assert ros.spin(10.0, until=lambda: ctrl.loop.gate.accepted >= 20 and feed.flying())
     steady = feed.torques[-1][1]
     for _ in range(5):
-        feed.bad = corrupt  # sent once, then the feeder pauses 15 ms: newest for a tick
-        assert ros.spin(5.0, until=lambda: feed.bad is None and
-                        time.monotonic() > feed.pause_until + 0.01)
-    ros.spin(5.0, until=lambda: ctrl.gate.dropped[reason] == 5)
-    assert ctrl.gate.dropped[reason] == 5
+        feed.bad = corrupt  # the next sample is corrupt, the ones after it good again
+        assert ros.spin(5.0, until=lambda: feed.bad is None)
+        ros.spin(0.03)
+    ros.spin(5.0, until=lambda: ctrl.loop.gate.dropped[reason] == 5)
+    assert ctrl.loop.gate.dropped[reason] == 5
     after = np.array([tq for t, tq in feed.torques[-20:]])
     assert np.all(np.isfinite(after))
-    # The steady command, or zero on a tick the machine stalled three ticks long (imu
-    # frozen): never anything a corrupt sample made.
+    # The steady command, or zero on a tick the machine stalled past the state timeout:
+    # never anything a corrupt sample made (the tick flies the good samples beside it). The
+    # feeder's vehicle ignores the torque while the loop predicts across each sample's age
+    # with it, so the command moves by some percent with that age; a NaN, a 1e3 rad/s rate
+    # or a zero quaternion that reached the law would move it by orders of magnitude.
     flown = after[np.any(after != 0.0, axis=1)]
-    assert len(flown) >= 15 and np.max(np.abs(flown - np.array(steady))) < 1e-9
+    assert len(flown) >= 15
+    assert np.all(np.abs(flown - np.array(steady)) <= 0.2 * np.abs(np.array(steady)) + 1e-9)
 
 
-def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
+def test_an_imu_burst_is_taken_up_to_the_readers_depth_and_the_rest_counted(ros):
+    from dtdo_attitude.ros.latest import WINDOW
+
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros)
-    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 5)
+    assert ros.spin(10.0, until=lambda: ctrl.loop.gate.accepted >= 5)
     feed.imu_on = False
     ros.spin(0.05)  # the feeder's samples in flight arrive
     now = feed.node.get_clock().now().nanoseconds
@@ -116,19 +122,19 @@ def test_imu_burst_flies_the_newest_sample_and_counts_the_ones_it_replaced(ros):
     # Holding the tick's lock: no tick takes a sample in the middle of the burst (one did,
     # 1 run in 10, when a loaded machine stretched the 50 publishes over a tick).
     with ctrl._lock:
-        accepted, received = ctrl.gate.accepted, ctrl.imu_received
+        accepted, received = ctrl.loop.gate.accepted, ctrl.imu_received
         superseded = ctrl.imu_superseded
         for ns in stamps:
             stamp = Time(sec=ns // 10 ** 9, nanosec=ns % 10 ** 9)
             msg = m.euler_imu_message(stamp, (0.05, -0.02, 0.01), (0, 0, 0))
             feed.pub_imu.publish(msg)
         time.sleep(0.05)  # delivered into the reader (DDS's own thread), still not taken
-    ros.spin(5.0, until=lambda: ctrl.imu_ns == stamps[-1] and ctrl.gate.accepted > accepted)
-    ros.spin(0.03)  # and a tick more: the sample flown is not flown again
-    assert ctrl.imu_ns == stamps[-1]
-    assert ctrl.gate.accepted - accepted == 1  # one decoded and flown, not 50
+    ros.spin(5.0, until=lambda: ctrl.loop.imu_ns == stamps[-1] and ctrl.loop.gate.accepted > accepted)
+    ros.spin(0.03)  # and a tick more: the samples taken are not taken again
+    assert ctrl.loop.imu_ns == stamps[-1]
+    assert ctrl.loop.gate.accepted - accepted == WINDOW  # the newest 32 decoded, not 50
     assert ctrl.imu_received - received == 50  # counted from the sequence numbers
-    assert ctrl.imu_superseded - superseded == 49
+    assert ctrl.imu_superseded - superseded == 50 - WINDOW
 
 
 def _set(ros, name, values, kind=ParameterType.PARAMETER_DOUBLE_ARRAY):
@@ -153,12 +159,12 @@ def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applie
     assert list(ctrl.get_parameter('zeta').value) == [-0.7, -0.7, -0.7]
     bad = _set(ros, 'discretization', 'tustin', ParameterType.PARAMETER_STRING)
     assert not bad.successful and 'discretization: expected one of euler, zoh' in bad.reason
-    memory = ctrl.controller.observer.memory
+    restarts = ctrl.loop.restarts
     ok = _set(ros, 'a1', [-0.6, -0.6, -0.6])
     assert ok.successful
-    ros.spin(5.0, until=lambda: ctrl.controller.gains.a1 == (-0.6, -0.6, -0.6))
-    assert ctrl.controller.gains.a1 == (-0.6, -0.6, -0.6)
-    assert ctrl.controller.observer.primed and memory is not None  # not reset
+    ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.6, -0.6, -0.6))
+    assert ctrl.loop.controller.gains.a1 == (-0.6, -0.6, -0.6)
+    assert ctrl.loop.controller.observer.primed and ctrl.loop.restarts == restarts  # not reset
     # ... and it flies on with the new gain: a non-zero command after the change (not the
     # newest one alone: a machine stall of three ticks can make that a zero).
     n = len(feed.torques)
@@ -189,16 +195,16 @@ def test_tick_statistics_start_at_the_first_flight_and_survive_a_later_fault(ros
         Parameter('autostart', value=False)]))
     feed = Feeder(ros)
     ctrl.trigger_configure()
-    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 10 and ctrl.ref_rx is not None)
+    assert ros.spin(10.0, until=lambda: ctrl.imu_received >= 10)  # taken, inactive: not flown
     ctrl.trigger_activate()
     assert ros.spin(10.0, until=feed.flying)
-    assert ctrl.supervisor.faults == 0  # flying, with no fault before it
+    assert ctrl.loop.faults == 0  # flying, with no fault before it
     assert ros.spin(10.0, until=lambda: ctrl.monitor.ticks >= 30)
     feed.imu_on = False  # an outage: zero torque, then a recovery
-    assert ros.spin(10.0, until=lambda: ctrl.supervisor.faults == 1)
+    assert ros.spin(10.0, until=lambda: ctrl.loop.faults == 1)
     before = ctrl.monitor.ticks
     feed.imu_on = True
-    assert ros.spin(10.0, until=lambda: not ctrl.supervisor.faulted and feed.flying())
+    assert ros.spin(10.0, until=lambda: not ctrl.loop.faulted and feed.flying())
     assert ctrl.monitor.ticks > before  # counted on, not restarted
 
 
@@ -220,7 +226,7 @@ def test_on_the_steady_clock_the_tick_has_its_own_thread_and_a_tick_that_raises_
     def broken(*args, **kwargs):
         raise ZeroDivisionError('a model the checks let through')
     with ctrl._lock:
-        ctrl.controller.update = broken
+        ctrl.loop.controller.command = broken
     assert ros.spin(10.0, until=lambda: ctrl.tick_error is not None and any(
         s.message.startswith('control loop stopped') for s in diags))
     assert ctrl.tick_error == 'ZeroDivisionError: a model the checks let through'

@@ -27,28 +27,28 @@ HOLD = [Parameter('reference.type', value='hold'),
         Parameter('reference.amplitude', value=[0.1, -0.1, 0.05])]
 
 
-def test_a_frozen_imu_is_held_two_ticks_then_zero_torque_and_recovers_clean(ros):
-    # No plant: the feeder's attitude is fixed, so without the observer the command is too.
+def test_a_frozen_imu_is_flown_on_prediction_to_the_state_timeout_then_zero_torque(ros):
+    # A frozen sensor repeats its last sample, stamp and all: each repeat is refused as a
+    # duplicate, the tick flies the state predicted from the last good one until it is
+    # state_timeout old, then zero torque with the cause named; back, it flies again.
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_observer', value=False)]))
     feed = Feeder(ros)
-    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20 and feed.flying())
-    flying = feed.torques[-1][1]
+    assert ros.spin(10.0, until=lambda: ctrl.loop.gate.accepted >= 20 and feed.flying())
+    flying = np.array(feed.torques[-1][1])
     feed.frozen = True
     start = time.monotonic()
-    ros.spin(5.0, until=lambda: ctrl.supervisor.frozen_events == 1 and
-             len(feed.zeros_after(start)) >= 5 and feed.torques[-1][1] == (0.0, 0.0, 0.0))
-    ros.spin(0.05)
+    ros.spin(5.0, until=lambda: len(feed.zeros_after(start)) >= 5)
     during = np.array([tq for t, tq in feed.torques if t > start])
-    # Before: the law kept running on the frozen sample and the command ramped 0.009 -> 3.49
-    # N m in 5 ticks. Now: at most the last command, then zero.
-    assert np.max(np.abs(during)) <= np.max(np.abs(flying)) + 1e-12
-    assert np.all(during[-5:] == 0.0)
-    assert ctrl.supervisor.frozen_events == 1
+    first_zero = feed.zeros_after(start)[0]
+    # Before the failsafes the law ran on the frozen sample and the command ramped from 0.009
+    # to 3.49 N m in 5 ticks; the prediction moves it by some percent at most.
+    assert np.all(np.abs(during) <= 1.5 * np.abs(flying) + 1e-9)
+    assert first_zero - start <= 0.05 + 2 * 0.01 + 0.01
+    assert ctrl.loop.gate.dropped['stamp_duplicate'] >= 20
     feed.frozen = False
-    ros.spin(5.0, until=lambda: np.allclose(feed.torques[-1][1], flying, atol=1e-6))
-    after = np.array([tq for t, tq in feed.torques[-20:]])
-    assert np.allclose(after[-1], flying, atol=1e-6)   # back to the same steady command
+    assert ros.spin(5.0, until=feed.flying)
+    assert np.allclose(feed.torques[-1][1], flying, rtol=0.2)
 
 
 def test_an_imu_the_gate_refuses_is_reported_with_its_cause_not_as_stale(ros):
@@ -60,7 +60,7 @@ def test_an_imu_the_gate_refuses_is_reported_with_its_cause_not_as_stale(ros):
     ros.node('diag').create_subscription(
         DiagnosticArray, '/diagnostics', lambda msg: statuses.extend(
             s for s in msg.status if s.name.endswith('control loop')), 10)
-    assert ros.spin(10.0, until=lambda: ctrl.gate.accepted >= 20 and feed.flying())
+    assert ros.spin(10.0, until=lambda: ctrl.loop.gate.accepted >= 20 and feed.flying())
     feed.rates = (600.0, 0.0, 0.0)  # beyond 10 x max_rate (50 rad/s): a broken sensor
     start = len(statuses)
     assert ros.spin(10.0, until=lambda: any('imu refused' in s.message
@@ -69,7 +69,7 @@ def test_an_imu_the_gate_refuses_is_reported_with_its_cause_not_as_stale(ros):
     assert 'samples rate_implausible since the last accepted one' in message, message
     assert feed.torques[-1][1] == (0.0, 0.0, 0.0)
     feed.rates = (0.0, 0.0, 0.0)  # the sensor is back: flying again, and no longer refused
-    assert ros.spin(10.0, until=lambda: feed.flying() and not ctrl.gate.refusals())
+    assert ros.spin(10.0, until=lambda: feed.flying() and not ctrl.loop.gate.refusals())
     feed.imu_on = False  # nothing arrives at all: that is stale, and says so
     start = len(statuses)
     assert ros.spin(10.0, until=lambda: any('imu stale' in s.message for s in statuses[start:]))
@@ -78,9 +78,9 @@ def test_an_imu_the_gate_refuses_is_reported_with_its_cause_not_as_stale(ros):
 def test_a_reference_stamped_10_s_in_the_past_is_refused_not_extrapolated(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros, ref_offset_ns=-10 * 10 ** 9)
-    ros.spin(10.0, until=lambda: ctrl.refs.dropped['stamp_out_of_tolerance'] > 50)
+    ros.spin(10.0, until=lambda: ctrl.loop.refs.dropped['stamp_too_old'] > 50)
     # Before: 85 -> 3242 N m. Now: every sample refused with its cause, zero torque.
-    assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
+    assert ctrl.loop.refs.dropped['stamp_too_old'] > 50
     assert all(tq == (0.0, 0.0, 0.0) for _, tq in feed.torques)
 
 
@@ -88,8 +88,8 @@ def test_a_reference_on_a_zero_based_clock_is_refused(ros):
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros, ref_offset_ns=0)
     feed.ref_offset_ns = -feed.node.get_clock().now().nanoseconds  # stamps near t = 0
-    ros.spin(10.0, until=lambda: ctrl.refs.dropped['stamp_out_of_tolerance'] > 50)
-    assert ctrl.refs.dropped['stamp_out_of_tolerance'] > 50
+    ros.spin(10.0, until=lambda: ctrl.loop.refs.dropped['stamp_too_old'] > 50)
+    assert ctrl.loop.refs.dropped['stamp_too_old'] > 50
     assert all(tq == (0.0, 0.0, 0.0) for _, tq in feed.torques)
 
 
@@ -131,25 +131,25 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
         DiagnosticArray, '/diagnostics', lambda msg: names.extend(s.name for s in msg.status), 10)
 
     def rec():
-        return ctrl.recovery.controller.gains
+        return ctrl.loop.recovery.controller.gains
 
-    live = [('state_timeout', 2.0, lambda: ctrl.supervisor.state_timeout == 2.0),
-            ('reference_timeout', 0.5, lambda: ctrl.supervisor.reference_timeout == 0.5),
-            ('max_rate', 20.0, lambda: ctrl.gate.max_rate == 20.0),
-            ('stamp_tolerance', 0.25, lambda: ctrl.gate.stamp_tolerance_ns == 250_000_000),
-            ('max_held_ticks', 4, lambda: ctrl.supervisor.max_held_ticks == 4),
+    live = [('state_timeout', 2.0, lambda: ctrl.loop.options.state_timeout == 2.0),
+            ('reference_timeout', 0.5, lambda: ctrl.loop.options.reference_timeout == 0.5),
+            ('max_rate', 20.0, lambda: ctrl.loop.gate.max_rate == 20.0),
+            ('stamp_tolerance', 0.25, lambda: ctrl.loop.gate.stamp_tolerance_ns == 250_000_000),
+            ('imu_window', 0.004, lambda: ctrl.loop.options.imu_window == 0.004),
             ('stability_check.delay', 0.0, lambda: ctrl.opts['stability_check.delay'] == 0.0),
             ('stability_check.inertia_ratio', [0.8, 1.25],
              lambda: ctrl.opts['stability_check.inertia_ratio'] == (0.8, 1.25)),
             ('stability_check.plant', 'euler',
              lambda: ctrl.opts['stability_check.plant'] == 'euler'),
-            ('recovery.enabled', False, lambda: not ctrl.opts['recovery.enabled']),
+            ('recovery.enabled', False, lambda: not ctrl.loop.options.recovery_enabled),
             ('recovery.enter_angle', 1.2, lambda: rec().enter_angle == 1.2),
             ('recovery.enter_rate', 20.0, lambda: rec().enter_rate == 20.0),
             ('recovery.exit_angle', 0.3, lambda: rec().exit_angle == 0.3),
             ('recovery.exit_rate', 2.0, lambda: rec().exit_rate == 2.0),
             ('recovery.max_rate', 3.0, lambda: rec().max_rate == 3.0),
-            ('recovery.rate_gain', 12.0, lambda: ctrl.recovery.controller.rate_gain == 12.0),
+            ('recovery.rate_gain', 12.0, lambda: ctrl.loop.recovery.controller.rate_gain == 12.0),
             ('recovery.integrator_fraction', 0.5, lambda: rec().integrator_fraction == 0.5)]
     for name, value, check in live:
         result = ctrl.set_parameters([Parameter(name, value=value)])[0]
@@ -159,7 +159,7 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
         'autostart', 'thread_priority'}
     bad = ctrl.set_parameters([Parameter('recovery.exit_angle', value=2.0)])[0]
     assert not bad.successful and 'expected below recovery.enter_angle' in bad.reason
-    assert ctrl.recovery.controller.gains.exit_angle == 0.3
+    assert ctrl.loop.recovery.controller.gains.exit_angle == 0.3
     assert not ctrl.set_parameters([Parameter('autostart', value=False)])[0].successful
     assert not ctrl.set_parameters([Parameter('thread_priority', value=10)])[0].successful
     ros.spin(1.5, until=lambda: names)
@@ -264,8 +264,8 @@ def test_parameters_set_one_by_one_are_checked_together_before_a_tick_applies_th
                                    Parameter('zeta', value=[-0.4] * 3)])
     assert results[0].successful and not results[1].successful
     assert 'spectral radius 1.072 >= 1' in results[1].reason
-    ros.spin(5.0, until=lambda: ctrl.controller.gains.a1 == (-0.4,) * 3)  # a tick applies it
-    assert ctrl.controller.gains.a1 == (-0.4,) * 3 and ctrl.controller.gains.zeta == (-0.7,) * 3
+    ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.4,) * 3)  # a tick applies it
+    assert ctrl.loop.controller.gains.a1 == (-0.4,) * 3 and ctrl.loop.controller.gains.zeta == (-0.7,) * 3
     assert tuple(ctrl.get_parameter('zeta').value) == (-0.7,) * 3
 
 
@@ -279,13 +279,13 @@ def test_a_gain_pair_set_atomically_is_refused_whole(ros):
                                              Parameter('zeta', value=[-0.4] * 3)])
     assert not result.successful and 'spectral radius 1.072 >= 1' in result.reason
     ros.spin(0.05)
-    assert ctrl.controller.gains.a1 == (-0.7,) * 3 and ctrl.controller.gains.zeta == (-0.7,) * 3
+    assert ctrl.loop.controller.gains.a1 == (-0.7,) * 3 and ctrl.loop.controller.gains.zeta == (-0.7,) * 3
     assert tuple(ctrl.get_parameter('a1').value) == (-0.7,) * 3
     ok = ctrl.set_parameters_atomically([Parameter('a1', value=[-0.6] * 3),
                                          Parameter('zeta', value=[-0.6] * 3)])
     assert ok.successful
-    ros.spin(5.0, until=lambda: ctrl.controller.gains.zeta == (-0.6,) * 3)
-    assert ctrl.controller.gains.a1 == (-0.6,) * 3 and ctrl.controller.gains.zeta == (-0.6,) * 3
+    ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.zeta == (-0.6,) * 3)
+    assert ctrl.loop.controller.gains.a1 == (-0.6,) * 3 and ctrl.loop.controller.gains.zeta == (-0.6,) * 3
     # Each check ran on the loop's thread; /diagnostics says how many and the longest.
     count, longest = ctrl.checks
     assert count == 2 and 0.0 < longest < 10.0

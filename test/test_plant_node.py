@@ -152,7 +152,8 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
 
 def test_the_true_attitude_is_broadcast_on_tf_from_world_to_the_namespaced_body_frame(ros):
     # Foxglove's 3D panel and RViz draw the vehicle from /tf: world -> uav7/base_link, with the
-    # rotation of the Imu's (noise-free) orientation at the same stamp, at the truth rate.
+    # rotation of the Imu's (noise-free) orientation at the nearest stamp (the truth is stamped
+    # at the plant's own time, the Imu at each sample's instant: at most 1 ms apart).
     from tf2_msgs.msg import TFMessage
     from geometry_msgs.msg import WrenchStamped
 
@@ -179,24 +180,28 @@ def test_the_true_attitude_is_broadcast_on_tf_from_world_to_the_namespaced_body_
         return len(tfs) >= 50
     assert ros.spin(10.0, push)
     matched = 0
+    stamps = np.array(sorted(imus))
     for msg in tfs:
         (t,) = msg.transforms
         assert (t.header.frame_id, t.child_frame_id) == ('world', 'uav7/base_link')
         q = t.transform.rotation
-        imu = imus.get(m.stamp_nanoseconds(t.header.stamp))
-        if imu is not None:  # best-effort Imu: most stamps, not all
-            o = imu.orientation
-            assert np.allclose([q.x, q.y, q.z, q.w], [o.x, o.y, o.z, o.w], atol=1e-12)
-            assert imu.header.frame_id == 'uav7/base_link'
+        at = m.stamp_nanoseconds(t.header.stamp)
+        near = stamps[np.argmin(np.abs(stamps - at))]
+        if abs(near - at) <= 1_000_000:  # best-effort Imu: most samples, not all
+            o = imus[int(near)].orientation
+            # a slow rotation (0.02 rad/s at most here): the same attitude within 1 ms of it
+            assert np.allclose([q.x, q.y, q.z, q.w], [o.x, o.y, o.z, o.w], atol=1e-5)
+            assert imus[int(near)].header.frame_id == 'uav7/base_link'
             matched += 1
     assert matched >= 20
     last = tfs[-1].transforms[0].transform.rotation
     assert abs(last.w) < 1.0 - 1e-9  # it really rotated
 
 
-def test_a_250_hz_imu_wakes_the_plant_at_250_hz_over_its_1_khz_physics(ros):
-    # imu_rate below physics_rate: the node wakes once per Imu period and integrates the
-    # whole 1 ms steps since, each command from the step it arrived in.
+def test_a_250_hz_imu_is_stamped_at_its_own_instants_and_the_plant_wakes_for_them(ros):
+    # An ideal Imu below physics_rate: the node wakes once per Imu period and integrates to
+    # now, each command from the instant it arrived; every sample is stamped with the
+    # instant it measured, 4 ms apart on the plant's time.
     from geometry_msgs.msg import WrenchStamped
 
     from dtdo_attitude.params.nodes import NODES
@@ -219,10 +224,27 @@ def test_a_250_hz_imu_wakes_the_plant_at_250_hz_over_its_1_khz_physics(ros):
         return len(imus) >= 250
     assert ros.spin(30.0, push)
     gaps = np.diff([m.stamp_nanoseconds(msg.header.stamp) for _, msg in imus]) * 1e-9
-    assert np.median(gaps) == pytest.approx(0.004, abs=5e-4)  # 250 Hz, not 1 kHz
-    ms = plant.plant.time * 1e3
-    assert abs(ms - round(ms)) < 1e-6 and ms > 900  # whole 1 ms physics steps
+    # 250 Hz, not 1 kHz; the instants exactly 4 ms apart, the clocks read beside them to µs
+    assert np.all(np.abs(gaps - 0.004) < 1e-4), gaps
     assert plant.commands > 20 and plant.truth()[1][0] > 1e-3  # the moment acted
+
+
+def test_imu_timing_parameters_shape_the_stream_as_configured(ros):
+    # 100 Hz with 5% drops, bursts of 2 and 3 ms latency (seeded): samples come in pairs,
+    # stamped at their own instants, the stamp behind the arrival by the latency at least.
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('imu_rate', value=100.0), Parameter('imu_drop', value=0.05),
+        Parameter('imu_burst', value=2), Parameter('imu_latency', value=0.003),
+        Parameter('disturbance.enabled', value=False)]))
+    imus = _recorder(ros, 'imu', Imu)
+    assert ros.spin(20.0, until=lambda: len(imus) >= 120)
+    stamps = np.array([m.stamp_nanoseconds(msg.header.stamp) for _, msg in imus]) * 1e-9
+    gaps = np.diff(stamps)
+    assert np.all(gaps > 0.0) and np.all(np.abs(gaps / 0.01 - np.round(gaps / 0.01)) < 0.01)
+    assert np.sum(np.round(gaps / 0.01) >= 2) >= 1  # a drop (5% of 120: a few)
+    arrivals = np.array([t for t, _ in imus])
+    assert np.median(np.diff(arrivals)[::2]) < 0.003  # the second of a pair right after it
+    assert plant.stream.sensor.dropped >= 1
 
 
 def test_a_diverged_vehicle_is_reported_and_the_plant_keeps_running(ros):
@@ -231,7 +253,7 @@ def test_a_diverged_vehicle_is_reported_and_the_plant_keeps_running(ros):
     plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
         Parameter('mode', value='paper')]))
     plant.plant.attitude = np.array([[np.inf, 0.0, 0.0]])
-    plant._publish()
+    plant._publish_paper(0)
     assert plant.diverged
     ros.node('probe')
     reset = ros.nodes[-1].create_client(Trigger, 'quad_plant_sim/reset')

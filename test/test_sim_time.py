@@ -43,7 +43,8 @@ def test_the_controller_ticks_on_the_ros_clock_with_use_sim_time(ros):
     assert torques and max(torques) <= 3_000_000_000 and min(torques) >= 1_000_000_000
     assert 130 <= len(flying) <= 151, (len(flying), elapsed)
     # Only the first samples, before the controller's clock has heard /clock, can be refused.
-    assert ctrl.supervisor.faults <= 1 and ctrl.gate.dropped.get('stamp_out_of_tolerance', 0) <= 3
+    refused = sum(ctrl.loop.gate.dropped.get(k, 0) for k in ('stamp_too_old', 'stamp_in_future'))
+    assert ctrl.loop.faults <= 1 and refused <= 3
 
 
 def test_plant_and_controller_in_lockstep_on_sim_time(ros):

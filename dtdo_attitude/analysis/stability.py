@@ -30,7 +30,6 @@ from scipy.signal import cont2discrete
 from ..core.controller import DtdoController, DtdoGains
 from ..core.model import QuadModel
 from ..core.types import ZERO3, AttitudeState, ReferencePreview
-from ..core.exceptions import ParameterError
 from ..core.validation import choice, positive
 
 PLANT_SAMPLINGS = ('euler', 'zoh')
@@ -63,20 +62,24 @@ class StabilityReport:
         return self.spectral_radius < 1.0
 
 
-def _controller_slots(model, gains, lead_ns=0):
+def _commands(t0_ns, lead_ns):
+    """How many past commands a tick reads: the one in force at the last measurement, and later."""
+    return 1 if lead_ns <= 0 else 1 + -(-lead_ns // t0_ns)
+
+
+def _controller_slots(model, gains, t0_ns, lead_ns=0):
     """
     Name the controller's linear state: the measurement, then its memory.
 
     ``x1, x2`` the measurement of tick k; ``x1p, x2p`` the previous one (the
-    observer's memory); ``up`` the command flown since the last tick (and
-    ``upp`` the one before, when the measurement is older than the tick or the
-    model has an input delay: ``lead_ns`` > 0); ``x3`` the actuator state at
-    the start of the oldest of those, with a model motor lag; ``f1, f2`` the
-    Q-filter states, with an observer bandwidth.
+    observer's memory); ``u1, u2, ...`` the commands of ticks k-1, k-2, ... it
+    still reads (more when the measurement is older than its tick or the model
+    has an input delay: ``lead_ns`` > 0); ``x3`` the actuator state at the start
+    of the oldest of those, with a model motor lag; ``f1, f2`` the Q-filter
+    states, with an observer bandwidth.
     """
-    slots = ['x1', 'x2', 'x1p', 'x2p', 'up']
-    if lead_ns > 0:
-        slots.append('upp')
+    slots = ['x1', 'x2', 'x1p', 'x2p']
+    slots += [f'u{i}' for i in range(1, _commands(t0_ns, lead_ns) + 1)]
     if model.motor_time_constant > 0.0:
         slots.append('x3')
     if gains.observer_bandwidth > 0.0:
@@ -90,14 +93,11 @@ def _probe(ctrl, values, axis, age_ns=0):
 
     The previous measurement is at 0 and its tick at ``age_ns``; this one is at
     T0 and its tick at T0 + ``age_ns``. Each command acts from its tick plus the
-    model's input delay.
+    model's input delay (the lead): command ``u{i}`` from ``lead - (i - 1) T0``.
     """
     t0_ns = ctrl.period_ns
-    delay = ctrl._delay_ns + age_ns  # from a measurement to its command acting
-    if delay > t0_ns:
-        raise ParameterError(f'model.input_delay: the analysis covers the measurement age plus '
-                             f'the model input delay up to one period '
-                             f'({ctrl.model.sample_period:g} s), got {delay * 1e-9:g} s')
+    lead = ctrl._delay_ns + age_ns  # from a measurement to its command acting
+    n = _commands(t0_ns, lead)
 
     def vec(name):
         v = [0.0, 0.0, 0.0]
@@ -106,23 +106,23 @@ def _probe(ctrl, values, axis, age_ns=0):
 
     ctrl.reset()
     ctrl.observer.update(0, vec('x1p'), vec('x2p'), ctrl.timeline)
-    tl = ctrl.timeline  # the command before the tick (and the one before it, with a delay)
-    tl._starts, tl._commands, tl._lagged = [delay - t0_ns if delay else 0], [], [vec('x3')]
-    tl._commands.append(vec('upp') if delay else vec('up'))
-    if delay:  # the newer command from `delay`, its lag state from the older one
-        x3 = tl.lagged(delay)
-        tl._starts.append(delay)
-        tl._commands.append(vec('up'))
+    tl = ctrl.timeline
+    tl._starts, tl._commands, tl._lagged = [], [], []
+    for i in range(n, 0, -1):  # the oldest first; its lag state is the slot's
+        start = lead - (i - 1) * t0_ns if lead else 0
+        x3 = vec('x3') if i == n else tl.lagged(start)
+        tl._starts.append(start)
+        tl._commands.append(vec(f'u{i}'))
         tl._lagged.append(x3)
     ctrl._tick = age_ns
     ctrl._filtered = (vec('f1'), vec('f2'))
     ctrl.measure(t0_ns, vec('x1'), vec('x2'))
-    return ctrl.command(t0_ns + age_ns, _HOLD0)
+    return ctrl.command(t0_ns + age_ns, _HOLD0), n
 
 
 def _memory(slots):
     """The controller's own memory slots (the commands are the loop's input buffer)."""
-    return [s for s in slots[2:] if s not in ('up', 'upp')]
+    return [s for s in slots[2:] if not (s[0] == 'u' and s[1:].isdigit())]
 
 
 @functools.lru_cache(maxsize=128)
@@ -140,15 +140,14 @@ def _controller_rows(model, gains, axis, age_ns=0):
     """
     # Linear: probe without the saturation (unit states would hit a small command limit).
     ctrl = DtdoController(model, replace(gains, command_limit=ZERO3))
-    delay = ctrl._delay_ns + age_ns
-    slots = _controller_slots(model, gains, delay)
+    slots = _controller_slots(model, gains, ctrl.period_ns, ctrl._delay_ns + age_ns)
     rows = {name: [] for name in ['u', *_memory(slots)]}
     for probe in slots:
-        u = _probe(ctrl, {probe: 1.0}, axis, age_ns)
+        u, n = _probe(ctrl, {probe: 1.0}, axis, age_ns)
         tl = ctrl.timeline
         after = {'u': u, 'x1p': ctrl.observer.last[1], 'x2p': ctrl.observer.last[2],
-                 # the lag state at the start of the oldest segment the next tick needs
-                 'x3': tl._lagged[-2] if delay else tl._lagged[-1],
+                 # the lag state at the start of the oldest segment the next tick reads
+                 'x3': tl._lagged[-n],
                  'f1': (ctrl._filtered or (ZERO3, ZERO3))[0],
                  'f2': (ctrl._filtered or (ZERO3, ZERO3))[1]}
         for name, row in rows.items():
@@ -159,6 +158,7 @@ def _controller_rows(model, gains, axis, age_ns=0):
     return tuple(slots), out
 
 
+@functools.lru_cache(maxsize=512)
 def _plant_split(t0, beta, fraction, sampling, tau=0.0):
     """
     Return (Phi, G_new, G_old) for one period with the input switching at f*T0.
@@ -187,7 +187,10 @@ def _plant_split(t0, beta, fraction, sampling, tau=0.0):
 
     phi_old, g_old = zoh(fraction * t0)
     phi_new, g_new = zoh((1.0 - fraction) * t0)
-    return phi_new @ phi_old, g_new, phi_new @ g_old
+    out = (phi_new @ phi_old, g_new, phi_new @ g_old)
+    for a in out:
+        a.setflags(write=False)  # cached: shared by every analysis of this plant
+    return out
 
 
 def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_scale,
@@ -217,8 +220,9 @@ def _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_
     index = {'x1': 0, 'x2': 1}
     index.update({name: npl + i for i, name in enumerate(memory)})
     i_buf = npl + len(memory)
-    index.update({'up': i_buf, 'upp': i_buf + 1})
-    nb = max(d + 1, 2 if 'upp' in slots else 1)
+    commands = [s for s in slots if s not in memory and s not in ('x1', 'x2')]
+    index.update({name: i_buf + i for i, name in enumerate(commands)})  # u1 = u(k-1) ...
+    nb = max(d + 1, len(commands))
     n = i_buf + nb
 
     def row(k):
@@ -307,6 +311,32 @@ def noise_gain(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',
             gains_j.append(math.sqrt(max(p[0, 0], 0.0)))
         out.append(gains_j)
     return max(g[0] for g in out), max(g[1] for g in out)
+
+
+def fault_response(model: QuadModel, gains: DtdoGains, steps: int = 400,
+                   plant_sampling: str = 'zoh'):
+    r"""
+    Return how much attitude error a unit step of additive fault costs, worst axis (rad·√s).
+
+    The linear loop on its own model, :math:`s(k+1) = M s(k) + b\,\mu` with
+    :math:`\mu` = 1 control unit from k = 0 (``b`` its effect on the plant over a
+    period): :math:`\sqrt{T_0 \sum_k x_1(k)^2}` over ``steps`` periods. The DTDO
+    rejects a constant fault; this measures how fast (a slower Q-filter costs
+    more), where the spectral radius only gives the slowest pole.
+    """
+    worst = 0.0
+    for j in range(3):
+        m, _ = _assemble(model, gains, j, plant_sampling, 0.0, 1.0, None)
+        _, g_new, g_old = _plant_split(model.sample_period, model.beta[j], 0.0, plant_sampling,
+                                       model.motor_time_constant)
+        b = np.zeros(m.shape[0])
+        b[:len(g_new)] = g_new + g_old
+        x, total = np.zeros(m.shape[0]), 0.0
+        for _ in range(steps):
+            x = m @ x + b
+            total += x[0] * x[0]
+        worst = max(worst, math.sqrt(total * model.sample_period))
+    return worst
 
 
 def analyze(model: QuadModel, gains: DtdoGains, plant_sampling: str = 'zoh',

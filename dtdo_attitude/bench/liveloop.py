@@ -19,11 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.euler import euler_rates_to_body, quaternion_from_euler
+from ..core.euler import quaternion_from_euler
 from ..live.control_loop import ControlLoop, Flag, LoopOptions
 from ..sim import build
 from ..sim.plants import EulerPlant
-from ..sim.sensor import ImuTiming, TimingSpec
+from ..sim.sensor import TimingSpec
+from ..sim.stream import ImuStream, truth
 
 EPOCH_NS = 1_800_000_000 * 10 ** 9  # stamps look like ROS time (ns since the epoch)
 
@@ -87,17 +88,6 @@ class LiveResult:
         return np.max(np.abs(self.error[self.t >= t_from]), axis=0)
 
 
-def _truth(plant):
-    """Return (quaternion, body rates, Euler angles) of a one-run plant now."""
-    att = tuple(float(a) for a in plant.attitude[0])
-    if hasattr(plant, 'latest'):
-        q, body = plant.latest()
-    else:
-        q = quaternion_from_euler(*att)
-        body = euler_rates_to_body(att, tuple(float(r) for r in plant.rates[0]))
-    return tuple(q), tuple(body), att
-
-
 def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=None,
         tick_phase=0.0037, tick_jitter=0.0, transport=0.0005, gaps=(), controller=None):
     """
@@ -134,74 +124,36 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
     loop = ControlLoop(model, scenario.gains, options)
     if controller is not None:
         controller(loop)
-    noise = build.noise(scenario)
     reference = build.reference(scenario.reference)
     rng = np.random.default_rng(seed + 7919)
-    sensor = ImuTiming(timing, seed)
+    stream = None if paper else ImuStream(plant, timing, build.noise(scenario), seed, gaps)
     n_ticks = int(round(duration / t0))
     out = {k: np.zeros((n_ticks, 3)) for k in ('attitude', 'reference', 'torque')}
     flags, counts = np.zeros(n_ticks, dtype=int), np.zeros(n_ticks, dtype=int)
-    t, u, pending, taken, diverged = 0.0, (0.0, 0.0, 0.0), [], 0, False
-    stepped = []  # the paper's plant: the sample its last step produced
-
-    def in_gap(instant):
-        return any(a <= instant < a + w for a, w in gaps)
-
-    def sample(instant):
-        nonlocal taken
-        q, body, att = _truth(plant)
-        if noise.active:
-            na, nr = (v[0].tolist() for v in noise.sample(taken))
-            q = quaternion_from_euler(*(att[j] + na[j] for j in range(3)))
-            body = tuple(body[j] + nr[j] for j in range(3))
-        taken += 1
-        return None if in_gap(instant) else (EPOCH_NS + int(round(instant * 1e9)), q, body)
-
-    def measure(instant):
-        sensor.capture(instant, sample(instant))
-
-    def advance_to(target):
-        """Integrate the plant to ``target``, measuring and switching inputs on the way."""
-        nonlocal t, u
-        while True:
-            nxt = min(target, pending[0][0] if pending else math.inf,
-                      math.inf if paper else sensor.next_instant())
-            if nxt > t:
-                plant.advance(u, nxt - t)
-                t = nxt
-            if pending and pending[0][0] <= t + 1e-12:
-                u = pending.pop(0)[1]
-                continue
-            if not paper and sensor.next_instant() <= t + 1e-12:
-                measure(sensor.next_instant())
-                continue
-            if t >= target - 1e-12:
-                return
-
-    if paper:  # measured at the first tick too
-        stepped = [sample(tick_phase)]
+    diverged = False
+    stepped = [(tick_phase, *truth(plant)[:2])]  # the paper's plant: measured at each tick
     for k in range(n_ticks):
         tick = k * t0 + tick_phase + (float(rng.uniform(0.0, tick_jitter)) if tick_jitter else 0.0)
-        if not paper:
-            advance_to(tick)
+        if stream is not None:
+            stream.advance_to(tick)
         if plant.out_of_bounds()[0]:
             diverged, n_ticks = True, k
             break
-        _, _, att = _truth(plant)
-        ref = reference.sample(k * t0 + tick_phase)[0] if paper else reference.sample(tick)[0]
+        att = truth(plant)[2]
+        ref = reference.sample(k * t0 + tick_phase if paper else tick)[0]
         now_ns = EPOCH_NS + int(round(tick * 1e9))
-        delivered = [s for s in (stepped if paper else sensor.due(tick)) if s is not None]
-        stepped = []
-        samples = [(st, q, w, tick) for st, q, w in delivered]
+        delivered = stepped if paper else stream.due(tick)
+        samples = [(EPOCH_NS + int(round(t * 1e9)), q, w, tick) for t, q, w in delivered
+                   if not (paper and any(a <= t < a + g for a, g in gaps))]
         res = loop.step(tick, now_ns, samples, [(now_ns, ref, tick)])
         out['attitude'][k], out['reference'][k] = att, ref
         out['torque'][k], flags[k], counts[k] = res.torque, int(res.flag), len(samples)
         command = model.command_from_torque(res.torque)
         if paper:  # the paper's plant steps once per command; its state is X(k+1) at the next tick
             plant.advance(command)
-            stepped = [sample((k + 1) * t0 + tick_phase)]
+            stepped = [((k + 1) * t0 + tick_phase, *truth(plant)[:2])]
         else:
-            pending.append((tick + transport, command))
+            stream.command(tick + transport, command)
     cut = slice(0, n_ticks)
     return LiveResult(np.arange(n_ticks) * t0 + tick_phase, out['attitude'][cut],
                       out['reference'][cut], out['torque'][cut], flags[cut], counts[cut],

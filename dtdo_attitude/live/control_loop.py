@@ -88,7 +88,7 @@ class LoopOptions:
     stamp_tolerance: float = 0.5
     recovery_enabled: bool = True
     recovery: RecoveryGains = field(default_factory=RecoveryGains)
-    imu_window: float = 0.01
+    imu_window: float = 0.0
 
     @classmethod
     def from_values(cls, values):

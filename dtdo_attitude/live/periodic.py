@@ -24,6 +24,8 @@ class PeriodicThread:
     once (the node logs it and reports ERROR), so the failure is not silent.
     ``latest_wake`` and ``longest_step`` (s) tell the two causes of a long
     period apart: a late wake-up, or a call that took long (PX4's perf counters).
+    ``deadline`` is the instant the call in progress is for (on ``clock``): a step
+    that stamps its output with it runs on an exact grid, whatever its wake-up.
 
     Parameters
     ----------
@@ -57,6 +59,7 @@ class PeriodicThread:
         self.rebased = 0
         self.latest_wake = 0.0  # s: the latest a sleep ended after its deadline
         self.longest_step = 0.0  # s: the longest call (lock wait included)
+        self.deadline = None  # the deadline the call in progress serves (clock s)
 
     def start(self):
         """Start calling ``step``; the first call comes one period from now."""
@@ -96,6 +99,7 @@ class PeriodicThread:
             if now - deadline > period:  # more than a period late: no catch-up burst after
                 deadline = now
                 self.rebased += 1
+            self.deadline = deadline
             try:
                 with self._lock:
                     self._step()

@@ -28,9 +28,9 @@ CONTROLLER_NODE_PARAMETERS = (
               '10x it the sample is dropped as a broken sensor (rad/s)', 0.1, 1e4),
     ParamSpec('stamp_tolerance', 'float', 0.5, 'imu and reference stamps further than this from '
               "the controller's clock are dropped (s); 0 = no check", 0.0, 1e6),
-    ParamSpec('imu_window', 'float', 0.01, 'the imu samples of the newest this-many seconds are '
-              'averaged into one measurement per tick (less noise, a little older); 0 = the '
-              'newest sample only', 0.0, 1.0),
+    ParamSpec('imu_window', 'float', 0.0, 'the imu samples of the newest this-many seconds are '
+              'averaged into one measurement per tick: less noise, a staler disturbance '
+              'estimate (README, "Sample times"); 0 = the newest sample only', 0.0, 1.0),
     ParamSpec('stability_check.plant', 'str', 'zoh',
               'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
               choices=('zoh', 'euler')),
@@ -72,12 +72,19 @@ PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
     ParamSpec('mode', 'str', 'realtime', 'realtime (the plant parameter: continuous or '
               'rigid_body, at physics_rate) or paper (Euler model stepped once per command)',
               choices=('realtime', 'paper')),
-    ParamSpec('physics_rate', 'float', 1000.0, 'physics step rate (Hz): simulated time '
-              'advances in whole steps, each command acts from the step it arrived in',
+    ParamSpec('physics_rate', 'float', 1000.0, 'wake rate of the physics (Hz) when the imu is not '
+              'ideal (deliveries are then at most a period late), and the step of lockstep; '
+              'the plant is integrated exactly from event to event, each command from the '
+              'instant it arrived', 1.0, 10000.0),
+    ParamSpec('imu_rate', 'float', 1000.0, 'imu sample rate (Hz); with an ideal imu (no latency, '
+              'jitter, drops or bursts) the node wakes at this rate, else at physics_rate',
               1.0, 10000.0),
-    ParamSpec('imu_rate', 'float', 1000.0, 'imu publish rate (Hz), a whole fraction of '
-              'physics_rate: the node wakes at this rate and integrates the steps since',
-              1.0, 10000.0),
+    ParamSpec('imu_latency', 'float', 0.0, 'from an imu sample\'s measurement (its stamp) to its '
+              'delivery (s)', 0.0, 1.0),
+    ParamSpec('imu_jitter', 'float', 0.0, 'each imu sample falls uniformly in [slot, slot + '
+              'jitter) (s; up to one period keeps the order), seeded by seed', 0.0, 1.0),
+    ParamSpec('imu_drop', 'float', 0.0, 'probability that an imu sample is lost', 0.0, 0.99),
+    ParamSpec('imu_burst', 'int', 1, 'imu samples held and delivered together', 1, 100),
     ParamSpec('truth_rate', 'float', 100.0, 'true attitude/disturbance publish rate (Hz), '
               'a whole number of imu periods', 1.0, 10000.0),
     ParamSpec('command_timeout', 'float', 0.05, 'without a torque_command for this long the '

@@ -2,17 +2,22 @@
 Node ``quad_plant_sim``: the continuous plant in real time, standing in for the vehicle.
 
 ``mode: realtime`` integrates the core's plant (the paper's continuous model, or
-the rigid body) in ``physics_rate`` steps with the last torque held; ``mode:
-paper`` steps the paper's Euler model once per received command, to reproduce
-the paper through the ROS loop.
+the rigid body) exactly from event to event (:class:`~dtdo_attitude.sim.stream.ImuStream`):
+each command from the instant it arrived, each Imu sample at its own instant
+with the configured timing (``imu_rate``, ``imu_latency``, ``imu_jitter``,
+``imu_drop``, ``imu_burst``, seeded by ``seed``), stamped with that instant.
+``mode: paper`` steps the paper's Euler model once per received command, to
+reproduce the paper through the ROS loop; its Imu is stamped one period after
+the command, the instant its state stands for.
 
 Real time on the steady clock runs the physics on a thread of its own
 (:class:`~dtdo_attitude.live.periodic.PeriodicThread`), one wake-up per Imu
-instead of the two an rclpy timer costs under the EventsExecutor; the callbacks
-(commands, services, parameters, diagnostics) share one lock with it. Lockstep
-and ``use_sim_time`` keep an rclpy timer, which follows the ROS clock.
+sample (or per ``physics_rate`` period when the Imu timing needs it); the
+callbacks (commands, services, parameters, diagnostics) share one lock with it.
+Lockstep and ``use_sim_time`` keep an rclpy timer, which follows the ROS clock.
 """
 
+import math
 import threading
 from dataclasses import replace
 
@@ -27,7 +32,7 @@ from std_srvs.srv import SetBool, Trigger
 from . import messages as m
 from .spinning import clock_readers, locked, loop_clock, run, start_loop
 from .params import changes_of, declare, read
-from ..core.euler import euler_rates_to_body, quaternion_from_euler
+from ..core.euler import quaternion_from_euler
 from ..core.exceptions import DtdoError, ScenarioError
 from ..params.nodes import PLANT_NODE_DEFAULTS, PLANT_PARAMETERS
 from ..params.scenario import from_values
@@ -35,10 +40,13 @@ from ..params.table import ALL_PARAMETERS
 from ..sim import build
 from ..sim.disturbances import NoDisturbance
 from ..sim.faults import NoFault
-from ..live.loop import Lockstep, command_segments
+from ..live.loop import Lockstep
 from ..sim.plants import EulerPlant
+from ..sim.sensor import TimingSpec
+from ..sim.stream import ImuStream, truth
 
 _NO_NOISE = (0.0, 0.0, 0.0)
+_TIMING = ('imu_rate', 'imu_latency', 'imu_jitter', 'imu_drop', 'imu_burst')
 
 
 class PlantNode(Node):
@@ -57,8 +65,7 @@ class PlantNode(Node):
         self.paper = self.values['mode'] == 'paper'
         self.plant = EulerPlant(self.scenario.model) if self.paper else \
             build.plant(self.scenario)
-        self.noise = build.noise(self.scenario)
-        self._samples, self._imu = 0, None  # the Imu's serialized template (built on first)
+        self._imu = None  # the Imu's serialized template (built on the first sample)
         ns = self.get_namespace().strip('/')
         self.frame = self.values['frame_id'] or (f'{ns}/base_link' if ns else 'base_link')
         self._command_rx, self.command_timeouts, self._timed_out = None, 0, False
@@ -82,16 +89,15 @@ class PlantNode(Node):
         self.create_service(Trigger, 'quad_plant_sim/clear_fault', self._clear)
         self.create_service(SetBool, 'quad_plant_sim/enable_disturbance', self._enable)
         self.create_service(Trigger, 'quad_plant_sim/reset', self._reset)
-        self._reset(None, Trigger.Response())
-        rate = self._rate = self.values['physics_rate']
-        self._imu_every = max(1, round(rate / self.values['imu_rate']))
-        self._truth_every = max(1, round(rate / self.values['truth_rate']))
-        # Real time wakes once per Imu and integrates the physics steps since, each command
-        # from the step it arrived in (live.loop.command_segments): a 1 kHz plant under a
-        # 250 Hz Imu costs a quarter of the wake-ups and flies the same physics.
-        period = self.scenario.model.sample_period if self.paper else self._imu_every / rate
-        self._wake_truth = max(1, round(self._truth_every / self._imu_every))
         self.lockstep = None
+        self._reset(None, Trigger.Response())
+        rate = self.values['physics_rate']
+        self._truth_period = 1.0 / self.values['truth_rate']
+        # Real time wakes once per Imu sample (an ideal Imu), or at physics_rate to deliver
+        # late, jittered or bursty samples on time; each wake integrates to now.
+        timing = self._timing()
+        period = self.scenario.model.sample_period if self.paper else \
+            1.0 / (timing.rate if timing.ideal else max(rate, timing.rate))
         if self.values['publish_clock'] and not self.paper:
             # The plant is the time source: /clock advances as fast as the controller answers.
             self.lockstep = Lockstep(round(self.scenario.model.sample_period * 1e9),
@@ -104,6 +110,11 @@ class PlantNode(Node):
         self._physics = start_loop(self, period, self._on_physics, self._lock,
                                    self._physics_failed, 'physics',
                                    clock=self._steady if on_timer else None)
+
+    def _timing(self):
+        v = self.values
+        return TimingSpec(v['imu_rate'], v['imu_latency'], v['imu_jitter'], v['imu_drop'],
+                          v['imu_burst'])
 
     def _physics_failed(self, exc):
         """Report the exception that stopped the physics loop (diagnostics: ERROR)."""
@@ -122,13 +133,7 @@ class PlantNode(Node):
         rad/s, body frame FLU, world ENU (DESIGN.md section 6).
         """
         with self._lock:
-            st = self.plant.state
-            if hasattr(self.plant, 'latest'):
-                q, body = self.plant.latest()
-            else:
-                q = quaternion_from_euler(*st.attitude)
-                body = euler_rates_to_body(st.attitude, st.rates)
-            return tuple(q), tuple(body), tuple(float(a) for a in st.attitude)
+            return truth(self.plant)
 
     def destroy_node(self):
         """Stop the physics thread, then destroy the node."""
@@ -159,9 +164,13 @@ class PlantNode(Node):
         return build.disturbance(self.scenario.disturbance, self.plant.beta,
                                  self.scenario.fault.onset_time)
 
-    def _stamp_ns(self):
-        return self._ros_ns() if self.lockstep is None \
-            else self.lockstep.sim_ns
+    def _stamp_ns(self, plant_time=None):
+        """Return the ROS-clock stamp (ns) of a plant time (default: now)."""
+        if plant_time is None:
+            return self._ros_ns() if self.lockstep is None else self.lockstep.sim_ns
+        if self.lockstep is not None:
+            return self._sim_epoch_ns + int(round(plant_time * 1e9))
+        return self._ros_ns() - int(round((self._now() - self._origin - plant_time) * 1e9))
 
     def _stamp(self, stamp_ns=None):
         msg = ClockMsg().clock
@@ -169,47 +178,59 @@ class PlantNode(Node):
                                       10 ** 9)
         return msg
 
-    def _publish(self, truth=True):
-        if self.diverged:  # nothing to publish until quad_plant_sim/reset
-            return
-        try:
-            self._publish_state(truth)
-        except ValueError:  # math.sin(inf) in the Euler angles: the simulated vehicle diverged
+    def _diverge(self):
+        """The simulated vehicle left its bounds: say so once, publish nothing until a reset."""
+        if not self.diverged:
             self.get_logger().error(f'the simulated vehicle diverged at t = '
                                     f'{self.plant.time:.3f} s: no imu published until '
                                     'quad_plant_sim/reset')
-            self.diverged = True
+        self.diverged = True
 
-    def _publish_state(self, truth):
-        stamp_ns = self._stamp_ns()
-        plant = self.plant
-        if self.noise.active:
-            da, dr = (v[0].tolist() for v in self.noise.sample(self._samples))
-        else:
-            da = dr = _NO_NOISE
-        self._samples += 1
-        if hasattr(plant, 'latest'):  # the rigid body: its own quaternion and body rates
-            q, body = plant.latest()
-            if da is not _NO_NOISE:
-                q = quaternion_from_euler(*(plant.attitude[0, j] + da[j] for j in range(3)))
-        else:
-            st = plant.state
-            body = euler_rates_to_body(st.attitude, st.rates)
-            q = quaternion_from_euler(*(st.attitude[j] + da[j] for j in range(3)))
+    def _publish_imu(self, stamp_ns, q, body):
+        if self.diverged:  # nothing to publish until quad_plant_sim/reset
+            return
+        if not all(math.isfinite(v) for v in (*q, *body)):
+            return self._diverge()
         if self._imu is None:  # frame and covariances (from the noise) as configured now
             self._imu = m.ImuWriter(m.imu_message(
                 ClockMsg().clock, (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0),
                 self.scenario.noise_angle_std, self.scenario.noise_rate_std, self.frame))
-        self.pub_imu.publish(self._imu.write(stamp_ns, q, [body[j] + dr[j] for j in range(3)]))
-        if truth:
-            st = plant.state
-            vec, tf = self._truth_writers
-            self.pub_att.publish(vec.write(stamp_ns, st.attitude))
-            self.pub_dist.publish(vec.write(stamp_ns, self.plant.last_disturbance[0].tolist()))
-            if tf is not None:  # the true attitude, for Foxglove's 3D panel and RViz
-                true_q = plant.latest()[0] if hasattr(plant, 'latest') else \
-                    quaternion_from_euler(*st.attitude)
-                self.pub_tf.publish(tf.write(stamp_ns, true_q))
+        self.pub_imu.publish(self._imu.write(stamp_ns, q, body))
+
+    def _publish_truth(self):
+        if self.diverged:
+            return
+        stamp_ns = self._stamp_ns()
+        try:
+            q, _, attitude = truth(self.plant)
+        except ValueError:  # math.sin(inf) in the Euler angles: the vehicle diverged
+            return self._diverge()
+        vec, tf = self._truth_writers
+        self.pub_att.publish(vec.write(stamp_ns, attitude))
+        self.pub_dist.publish(vec.write(stamp_ns, self.plant.last_disturbance[0].tolist()))
+        if tf is not None:  # the true attitude, for Foxglove's 3D panel and RViz
+            self.pub_tf.publish(tf.write(stamp_ns, q))
+
+    def _publish_paper(self, stamp_ns):
+        """Publish the paper plant's state (its Euler state, with the configured noise)."""
+        if self.diverged:
+            return
+        try:
+            q, body, attitude = truth(self.plant)
+        except ValueError:  # math.sin(inf) in the Euler angles: the vehicle diverged
+            return self._diverge()
+        if self._noise.active:
+            da, dr = (v[0].tolist() for v in self._noise.sample(self._paper_samples))
+            q = quaternion_from_euler(*(attitude[j] + da[j] for j in range(3)))
+            body = tuple(body[j] + dr[j] for j in range(3))
+        self._paper_samples += 1
+        self._publish_imu(stamp_ns, q, body)
+        self._publish_truth()
+
+    def _deliver(self, plant_time):
+        """Publish the Imu samples delivered by ``plant_time``, each stamped with its instant."""
+        for instant, q, body in self.stream.due(plant_time):
+            self._publish_imu(self._stamp_ns(instant), q, body)
 
     def _watch_fault(self):
         onset = getattr(self.plant.fault, 'onset', None)
@@ -220,43 +241,34 @@ class PlantNode(Node):
     def _on_physics(self):
         if self.paper:  # heartbeat until commands flow; each command publishes its own state
             if self._now() - self._last_step > 2.0 * self.scenario.model.sample_period:
-                self._publish()
+                self._publish_paper(self._stamp_ns())
             return
         now = self._now()
         if self.lockstep is not None:
             if not self.lockstep.may_step(now, self._command_ns):
                 return
-            dt = self.lockstep.step_ns * 1e-9
             self.lockstep.step(now)
             clock = ClockMsg()
             clock.clock = self._stamp()
             self.pub_clock.publish(clock)
-            self._check_timeout(now)
-            self.plant.advance(self.u, dt)
-            self._watch_fault()
-            self._ticks += 1
-            if self._ticks % self._imu_every == 0:
-                self._publish(truth=self._ticks % self._truth_every == 0)
-            return
-        # Whole physics steps of 1/physics_rate, the remainder carried: the timer's jitter
-        # (a 1.06 ms period) would otherwise cost two RK4 steps, and simulated time keeps
-        # to the steady clock on average.
-        elapsed = min(now - self._last_step, 0.05)
-        start = now - elapsed
-        self._debt += elapsed
-        self._last_step = now
-        steps = int(self._debt * self._rate + 0.5)
-        self._debt -= steps / self._rate
-        inbox, self._inbox = self._inbox, []
-        if self._check_timeout(now):
-            inbox, self._held = [], (0.0, 0.0, 0.0)
-        for u, n in command_segments(self._held, inbox, start, elapsed, steps):
-            self.plant.advance(u, n / self._rate)
-        if inbox:
-            self._held = inbox[-1][1]
-        self._watch_fault()
-        self._ticks += 1
-        self._publish(truth=self._ticks % self._wake_truth == 0)
+            target = (self.lockstep.sim_ns - self._sim_epoch_ns) * 1e-9
+        else:
+            target = now - self._origin
+            if target - self.plant.time > 0.05:  # a stall (a suspended process): no catch-up
+                self._origin += target - self.plant.time - 0.05
+                target = now - self._origin
+        self._check_timeout(now)
+        if not self.diverged:
+            try:
+                self.stream.advance_to(target, lambda _: self._watch_fault())
+            except ValueError:  # a diverged Euler state (math.sin(inf)) in a sample
+                self._diverge()
+            if self.plant.out_of_bounds()[0]:
+                self._diverge()
+        self._deliver(target)
+        if target >= self._next_truth:
+            self._next_truth = target + self._truth_period
+            self._publish_truth()
 
     def _check_timeout(self, now):
         """Zero the input once commands stopped for ``command_timeout``; say whether they did."""
@@ -266,6 +278,8 @@ class PlantNode(Node):
             self._timed_out, self.command_timeouts = True, self.command_timeouts + 1
             self.get_logger().warn(f'no torque_command for {self.values["command_timeout"]:g}'
                                    ' s: input zeroed')
+            if self.stream is not None:
+                self.stream.hold((0.0, 0.0, 0.0))
         self.u = (0.0, 0.0, 0.0)
         return True
 
@@ -281,14 +295,18 @@ class PlantNode(Node):
             return
         self.u, self.commands = u, self.commands + 1
         self._command_rx, self._timed_out = self._now(), False
-        if not self.paper and self.lockstep is None:
-            self._inbox.append((self._command_rx, u))
         self._command_ns = m.stamp_nanoseconds(msg.header.stamp)
         if self.paper:
             self.plant.advance(u)
             self._last_step = self._now()
             self._watch_fault()
-            self._publish()
+            # The state after one step of the paper's model stands for the next tick.
+            self._publish_paper(self._command_ns + int(round(self.plant.model.sample_period
+                                                              * 1e9)))
+        elif self.lockstep is not None:
+            self.stream.command(self.plant.time, u)
+        else:  # from the instant it arrived, on the plant's time
+            self.stream.command(self._command_rx - self._origin, u)
 
     @locked
     def _inject(self, request, response):
@@ -329,9 +347,14 @@ class PlantNode(Node):
         self.plant.disturbance = self._disturbance()
         self.plant.fault = build.fault(self.scenario.fault,
                                        self.plant.model.sample_period if self.paper else None)
-        self.u, self.fault_stamp, self._ticks, self._last_step = (0.0, 0.0, 0.0), None, 0, \
-            self._now()
-        self._debt, self._held, self._inbox, self.diverged = 0.0, (0.0, 0.0, 0.0), [], False
+        self.u, self.fault_stamp, self._last_step = (0.0, 0.0, 0.0), None, self._now()
+        self.diverged = False
+        self._origin = self._now()  # plant time 0 on the loop clock
+        self._sim_epoch_ns = self._stamp_ns()  # and on the ROS clock (lockstep: sim time)
+        self._next_truth = 0.0
+        self._noise, self._paper_samples = build.noise(self.scenario), 0
+        self.stream = None if self.paper else ImuStream(
+            self.plant, self._timing(), self._noise, self.values['seed'])
         response.success, response.message = True, 'plant reset to its initial state, t = 0'
         return response
 
@@ -342,11 +365,21 @@ class PlantNode(Node):
             scenario = self._scenario({**self.values, **changes})
         except DtdoError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        try:
+            timing = TimingSpec(*(changes.get(k, self.values[k]) for k in _TIMING))
+        except DtdoError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
         self.values.update(changes)
         self.scenario = scenario
         self._imu = None  # rebuilt with the covariances of the noise now configured
         if any(n.startswith('disturbance.') for n in changes):
             self.plant.disturbance = self._disturbance()
+        if self.stream is not None and (any(k in changes for k in _TIMING) or
+                                        any(n.startswith('noise.') for n in changes)):
+            old = self.stream  # the next samples on the new schedule, from now
+            self.stream = ImuStream(self.plant, timing, build.noise(self.scenario),
+                                    self.values['seed'])
+            self.stream.hold(old.u)
         return SetParametersResult(successful=True)
 
     @locked

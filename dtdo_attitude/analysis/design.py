@@ -1,0 +1,221 @@
+r"""
+Gains from the vehicle's physics: the most robust DTDO design over what is not known.
+
+Nobody hands a user tuned gains for a new vehicle; they know its inertia, arm,
+motor time constant, perhaps its mass and rotor constants. :func:`design`
+chooses the law's poles (:math:`a_1 = \zeta`), the fraction of the motor lag the
+law inverts and the observer's Q-filter bandwidth by the sampled-data analysis
+(:mod:`~dtdo_attitude.analysis.stability`), which reads the real controller:
+the candidate whose largest spectral radius over the uncertainty box is the
+smallest wins,
+
+.. math::
+
+    \min_{p,\ \kappa,\ f_q}\ \max_{\delta,\ r_\tau,\ r_J,\ a}
+    \rho\big(p, \kappa, f_q;\ \delta, r_\tau, r_J, a\big)
+
+with the true input delay :math:`\delta` (beyond the model's), the motor-lag
+ratio :math:`r_\tau` and the inertia ratio :math:`r_J` (true / model) at the
+ends of their ranges, and the measurement's age :math:`a` (how much older than
+its tick the newest Imu sample is) at 0 and one period. Ties (within
+:data:`TIE`) go to the faster nominal loop. The command limit follows from the
+rotor constants where they are given (the moment each axis can add around
+hover, :meth:`~dtdo_attitude.core.airframe.Airframe.moment_limits`).
+
+The same design runs in the node at configure and on every model change
+(``gains: auto``), and prints with ``dtdo design``; it is cached, so replay and
+the live parameter check find it again for free.
+"""
+
+import functools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from ..core.controller import DtdoGains
+from ..core.model import QuadModel
+from .stability import closed_loop_matrix, fault_response
+
+POLES = (-0.5, -0.6, -0.7, -0.75, -0.8, -0.85, -0.9, -0.93, -0.95)
+LAG_FRACTIONS = (0.3, 0.5, 0.7, 1.0)
+BANDWIDTHS = (0.0, 2.0, 4.0, 8.0)   # Hz
+TIE = 0.005                         # spectral radius: designs this close are equally robust
+LIMIT = 0.98                        # spectral radius a robust design stays below on every plant
+
+
+@dataclass(frozen=True)
+class Box:
+    """The uncertainty a design must be robust to (ends of each range)."""
+
+    delay: tuple = (0.0, 0.5)            # true input delay beyond the model's (units of T0)
+    lag_ratio: tuple = (0.5, 2.0)        # true / model motor time constant
+    inertia_ratio: tuple = (0.67, 1.5)   # true / model inertia
+    age: tuple = (0.0, 1.0)              # measurement age at the tick (units of T0)
+
+
+@dataclass(frozen=True)
+class Design:
+    """
+    The chosen gains and how robust they are.
+
+    Attributes
+    ----------
+    gains : DtdoGains
+        a1 = zeta, lag_compensation, observer bandwidth, command limit.
+    worst_radius : float
+        Largest spectral radius over the box (< 1: stable everywhere in it).
+    nominal_radius : float
+        On the model itself (no delay beyond the model's, fresh measurements).
+    worst_case : str
+        Where in the box the worst radius is.
+    candidates : int
+        Designs compared.
+    joint_radius, joint_case : float, str
+        The same over the joint corners of the box (every uncertainty at its
+        worst at once), reported, not designed for.
+
+    """
+
+    gains: DtdoGains
+    worst_radius: float
+    nominal_radius: float
+    worst_case: str
+    candidates: int
+    box: Box = Box()
+    joint_radius: float = math.nan
+    joint_case: str = ''
+
+
+    @property
+    def robust(self):
+        """Tell whether the design is stable over the whole box."""
+        return self.worst_radius < 1.0
+
+    def summary(self):
+        """Return one line naming the design and its margins."""
+        g = self.gains
+        return (f'a1 = zeta = {g.a1[0]:g}, lag_compensation {g.lag_compensation:g}, '
+                f'observer.bandwidth {g.observer_bandwidth:g} Hz, command_limit '
+                f'{[round(v, 6) for v in g.command_limit]}: spectral radius '
+                f'{self.nominal_radius:.3f} on the model, worst {self.worst_radius:.3f} '
+                f'({self.worst_case}) over delay {list(self.box.delay)} T0, motor lag '
+                f'x{list(self.box.lag_ratio)}, inertia x{list(self.box.inertia_ratio)}, '
+                f'measurement age {list(self.box.age)} T0')
+
+
+def _axes(model):
+    """The axes whose loops differ (roll and pitch alike when Ixx = Iyy)."""
+    return (0, 2) if model.ixx == model.iyy else (0, 1, 2)
+
+
+def _radius(model, gains, axes, delay, inertia, tau, age):
+    return max(float(np.max(np.abs(np.linalg.eigvals(
+        closed_loop_matrix(model, gains, j, 'zoh', delay, inertia, tau, age))))) for j in axes)
+
+
+def corners(model, box=Box()):
+    """
+    Yield the plants a design must be stable on: ``(delay, inertia, motor lag, age)``.
+
+    The timing envelope jointly (each end of the delay and of the measurement age,
+    all four combinations: they come together on a real link), each with the
+    model exact and with one physical constant off, at either end of its range
+    (a wrong motor constant, a heavier or lighter vehicle). The joint corners of
+    everything at once are reported by :func:`evaluate` with ``joint=True``: no
+    fast design survives them on a lagging airframe, and the slow one that does
+    tracks several times worse.
+    """
+    tau = model.motor_time_constant
+    physics = [(1.0, tau)] + [(1.0, tau * r) for r in box.lag_ratio if tau > 0.0] + \
+        [(r, tau) for r in box.inertia_ratio]
+    timing = [(0.0, 0.0)] + [(d, a) for d in box.delay for a in box.age if (d, a) != (0.0, 0.0)]
+    for inertia, lag in physics:
+        for delay, age in timing:
+            yield delay, inertia, lag, age
+
+
+def joint_corners(model, box=Box()):
+    """Yield every joint corner of the box (each range at one end, all at once)."""
+    tau = model.motor_time_constant
+    lags = [tau * r for r in box.lag_ratio] if tau > 0.0 else [0.0]
+    for delay in box.delay:
+        for inertia in box.inertia_ratio:
+            for lag in lags:
+                for age in box.age:
+                    yield delay, inertia, lag, age
+
+
+def evaluate(model, gains, box=Box(), joint=False, stop=math.inf):
+    """
+    Return ``(worst radius, where, nominal radius)`` of ``gains`` on the box's plants.
+
+    :func:`corners` (or every joint corner with ``joint``); the evaluation stops
+    early once the worst passes ``stop`` (a design search needs no more).
+    """
+    axes = _axes(model)
+    worst, where = -1.0, ''
+    nominal = None
+    for delay, inertia, lag, age in (joint_corners if joint else corners)(model, box):
+        r = _radius(model, gains, axes, delay, inertia, lag, age)
+        if nominal is None and not joint:
+            nominal = r
+        if r > worst:
+            worst, where = r, (f'delay {delay:g} T0, inertia x{inertia:g}, motor time constant '
+                               f'{lag:g} s, measurement age {age:g} T0')
+        if worst > stop:
+            break
+    if nominal is None:
+        nominal = _radius(model, gains, axes, 0.0, 1.0, model.motor_time_constant, 0.0)
+    return worst, where, nominal
+
+
+@functools.lru_cache(maxsize=32)
+def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_observer=True):
+    """
+    Return the :class:`Design` for ``model`` (its inertia, arm, lag, delay and T0).
+
+    ``command_limit`` (control units, 0 = none) is the vehicle's authority; the
+    law's ``zoh`` discretization is always used (the sampled physical plant).
+    """
+    base = DtdoGains(discretization='zoh', command_limit=tuple(command_limit),
+                     use_observer=use_observer)
+    fractions = LAG_FRACTIONS if model.motor_time_constant > 0.0 else (1.0,)
+    scored = []
+    for kappa in fractions:
+        for bw in BANDWIDTHS:
+            for p in POLES:
+                g = replace(base, a1=(p,) * 3, zeta=(p,) * 3, lag_compensation=kappa,
+                            observer_bandwidth=bw)
+                worst, where, nominal = evaluate(model, g, box, stop=LIMIT)
+                scored.append((worst, nominal, where, g))
+    robust = [s for s in scored if s[0] <= LIMIT]
+    if robust:  # of the robust designs, the one a fault costs least
+        worst, nominal, where, gains = min(robust, key=lambda s: fault_response(model, s[3]))
+    else:  # none: the most robust
+        best = min(s[0] for s in scored)
+        worst, nominal, where, gains = min((s for s in scored if s[0] <= best + TIE),
+                                           key=lambda s: (s[1], s[0]))
+    joint = evaluate(model, gains, box, joint=True)
+    return Design(gains, worst, nominal, where, len(scored), box, joint[0], joint[1])
+
+
+def command_limit_of(airframe, model):
+    """Return the per-axis limit in control units (l U1, l U2, U3 = the moments) of an airframe."""
+    moments = airframe.moment_limits()
+    return model.command_from_torque(moments)
+
+
+def describe(d):
+    """Return the design's margins as a dict (``dtdo design --json``)."""
+    g = d.gains
+    return {'a1': list(g.a1), 'zeta': list(g.zeta), 'lag_compensation': g.lag_compensation,
+            'observer.bandwidth': g.observer_bandwidth, 'command_limit': list(g.command_limit),
+            'nominal_spectral_radius': d.nominal_radius, 'worst_spectral_radius': d.worst_radius,
+            'worst_case': d.worst_case, 'robust': d.robust, 'candidates': d.candidates,
+            'box': {'delay': list(d.box.delay), 'lag_ratio': list(d.box.lag_ratio),
+                    'inertia_ratio': list(d.box.inertia_ratio), 'age': list(d.box.age)}}
+
+
+__all__ = ['BANDWIDTHS', 'Box', 'Design', 'LAG_FRACTIONS', 'POLES', 'TIE', 'command_limit_of',
+           'describe', 'design', 'evaluate']
