@@ -14,6 +14,9 @@
     lag_compensation: 1.0
     command_limit: [0.0, 0.0, 0.0]
     observer: {bandwidth: 0.0}
+    gains: auto
+    airframe: {mass: 1.0, geometry: x}
+    rotor: {k_f: 0.0, k_m: 1.0e-07, w_min: 0.0, w_max: 1000.0}
     autostart: true
     thread_priority: 0
     state_timeout: 0.05

@@ -8,7 +8,7 @@
       motor_time_constant: 0.0}
     airframe: {mass: 1.0, geometry: x, ixy: 0.0, ixz: 0.0, iyz: 0.0}
     rotor:
-      k_f: 5.0e-06
+      k_f: 0.0
       k_m: 1.0e-07
       w_min: 0.0
       w_max: 1000.0
@@ -40,6 +40,10 @@
     mode: realtime
     physics_rate: 1000.0
     imu_rate: 1000.0
+    imu_latency: 0.0
+    imu_jitter: 0.0
+    imu_drop: 0.0
+    imu_burst: 1
     truth_rate: 100.0
     command_timeout: 0.05
     frame_id: ''

@@ -11,7 +11,7 @@ import json
 import os
 import sys
 
-from .core.controller import DISCRETIZATIONS
+from .core.parameters import DISCRETIZATIONS
 from .core.exceptions import DtdoError
 from .params.table import PLANTS
 

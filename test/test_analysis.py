@@ -7,6 +7,7 @@ import shutil
 import numpy as np
 import pytest
 
+from dtdo_attitude.analysis import metrics
 from dtdo_attitude.bags import analyze as analysis
 from dtdo_attitude.bags.mcap_io import BagWriter
 from dtdo_attitude.cli import main
@@ -26,7 +27,7 @@ def test_analyze_gives_the_metrics_of_the_run_that_recorded_the_bag():
     with open(RECORDED, encoding='utf-8') as fh:
         recorded = json.load(fh)
     got = analysis.compute_metrics(analysis.load(FIXTURE)).to_dict()
-    assert got == recorded
+    assert metrics.differences(got, recorded) == []
     assert got['scenario'] == 'paper' and got['plant'] == 'continuous'
     assert 1.0 < got['fault_time'] < 1.4 and not got['diverged']
 
@@ -41,7 +42,7 @@ def test_analyze_reads_the_mcap_file_directly_too():
 def test_cli_analyze_writes_json_and_all_figures(tmp_path, capsys):
     assert main(['analyze', FIXTURE, '--out', str(tmp_path), '--json', '-']) == 0
     out = json.loads(capsys.readouterr().out)
-    assert out['rms_error_post_fault'] == json.load(open(RECORDED))['rms_error_post_fault']
+    assert metrics.differences(out, json.load(open(RECORDED))) == []
     assert {'attitude.png', 'tracking_error.png', 'disturbance_estimate.png', 'commands.png',
             'tick_period.png', 'metrics.json'} <= set(os.listdir(tmp_path))
 
@@ -137,8 +138,49 @@ def test_missing_bag_path(capsys):
 def test_copy_of_fixture_dir_analyzes_identically(tmp_path):
     dst = tmp_path / 'copy'
     shutil.copytree(FIXTURE, dst)
-    assert analysis.compute_metrics(analysis.load(str(dst))).to_dict() == \
-        json.load(open(RECORDED))
+    assert metrics.differences(analysis.compute_metrics(analysis.load(str(dst))).to_dict(),
+                               json.load(open(RECORDED))) == []
+
+
+def test_recorded_figures_are_compared_to_their_tolerances_never_exactly():
+    with open(RECORDED, encoding='utf-8') as fh:
+        recorded = json.load(fh)
+    blas = dict(recorded, spectral_radius=recorded['spectral_radius'] + 8e-9)  # another BLAS
+    assert metrics.differences(blas, recorded) == []
+    moved = dict(recorded, spectral_radius=recorded['spectral_radius'] + 1e-3)
+    assert [k for k, _, _ in metrics.differences(moved, recorded)] == ['spectral_radius']
+    rms = dict(recorded, rms_error_post_fault=[v * (1 + 1e-6) for v in
+                                               recorded['rms_error_post_fault']])
+    assert [k for k, _, _ in metrics.differences(rms, recorded)] == ['rms_error_post_fault']
+    assert metrics.differences(dict(recorded, diverged=True), recorded)[0][0] == 'diverged'
+
+
+def test_no_test_compares_metrics_or_figures_with_exact_equality():
+    # A recorded figure out of an eigenvalue, a solve or a reduction is compared to a stated
+    # tolerance (metrics.differences, pytest.approx), never with ==: a suite green on one BLAS
+    # build only is red for everyone else.
+    import ast
+    import glob
+
+    def exact(side):
+        if isinstance(side, ast.Call) and isinstance(side.func, ast.Attribute):
+            return side.func.attr in ('to_dict', 'load')  # a metrics dict, a recorded JSON
+        if isinstance(side, ast.Attribute):
+            return side.attr == 'spectral_radius'
+        return isinstance(side, ast.Subscript) and isinstance(side.slice, ast.Constant) and \
+            side.slice.value == 'spectral_radius'
+    offenders = []
+    for path in glob.glob(os.path.join(HERE, 'test_*.py')):
+        tree = ast.parse(open(path, encoding='utf-8').read())
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Compare) and any(isinstance(op, ast.Eq) for op in node.ops):
+                sides = [node.left, *node.comparators]
+                approx = any(isinstance(s, ast.Call) and 'approx' in ast.unparse(s.func)
+                             for s in sides)
+                if not approx and any(exact(side) for side in sides):
+                    offenders.append(f'{os.path.basename(path)}:{node.lineno}: '
+                                     f'{ast.unparse(node)[:80]}')
+    assert offenders == []
 
 
 @pytest.mark.parametrize('target', ['dir', 'file'])

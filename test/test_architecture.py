@@ -2,7 +2,7 @@
 The layering of the package, read from the imports (ast), and the README's module table.
 
 Layers (a subpackage may import only those listed for it):
-core <- params <- analysis <- {sim, live}; live <- bags; bench measures sim and bags;
+core <- analysis <- params <- {sim, live}; live <- bags; bench measures sim and bags;
 ros may import every layer but bench. Only ``ros`` imports rclpy or ROS
 message packages. ``cli`` is the one command and may import anything.
 """
@@ -17,8 +17,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PACKAGE = os.path.join(ROOT, 'dtdo_attitude')
 ALLOWED = {
     'core': set(),
-    'params': {'core'},
-    'analysis': {'core', 'params'},
+    'analysis': {'core'},
+    'params': {'core', 'analysis'},
     'sim': {'core', 'params', 'analysis'},
     'live': {'core', 'params', 'analysis'},
     'bags': {'core', 'params', 'analysis', 'live'},

@@ -56,7 +56,7 @@ def test_controller_yaml_loads_through_rclpy_params_file():
         node = ControllerNode(context=ctx, parameter_overrides=[])
         assert list(node.get_parameter('zeta').value) == [-0.7, -0.7, -0.7]
         assert list(node.get_parameter('a1').value) == [-0.6, -0.6, -0.6]
-        assert node.controller.gains.a1 == (-0.6, -0.6, -0.6)
+        assert node.loop.controller.gains.a1 == (-0.6, -0.6, -0.6)
         assert node.get_parameter('discretization').value == 'zoh'
         node.destroy_node()
     finally:

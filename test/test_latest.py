@@ -27,7 +27,9 @@ def _take(ros, reader, timeout=5.0):
     return got[-1]
 
 
-def test_take_returns_the_newest_sample_once_and_counts_the_ones_overwritten(ros):
+def test_take_all_returns_the_newest_samples_once_and_counts_the_ones_overwritten(ros):
+    from dtdo_attitude.ros.latest import WINDOW
+
     node = ros.node('reader')
     reader = LatestReader(node, Imu, 'imu')
     pub = ros.node('publisher').create_publisher(Imu, 'imu', m.SENSOR_QOS)
@@ -36,14 +38,16 @@ def test_take_returns_the_newest_sample_once_and_counts_the_ones_overwritten(ros
     first = _take(ros, reader)
     assert first is not None and first.published == 1
     assert deserialize_message(first.data, Imu).header.stamp.sec == 1
-    for k in range(2, 52):  # 50 more before the next take
+    for k in range(2, 52):  # 50 more before the next take: the reader keeps the newest 32
         pub.publish(_imu(k))
     ros.spin(0.2)
-    sample = reader.take()
-    assert deserialize_message(sample.data, Imu).header.stamp.sec == 51  # the newest
-    assert sample.published == 50  # from the publisher's sequence numbers
-    assert abs(sample.received_ns - time.time_ns()) < 5e9
-    assert reader.take() is None  # taken once
+    samples = reader.take_all()
+    secs = [deserialize_message(s.data, Imu).header.stamp.sec for s in samples]
+    assert secs == list(range(52 - WINDOW, 52))  # the newest, oldest first
+    # from the publisher's sequence numbers: the first taken stands for the ones lost before it
+    assert samples[0].published == 50 - WINDOW + 1 and all(s.published == 1 for s in samples[1:])
+    assert abs(samples[-1].received_ns - time.time_ns()) < 5e9
+    assert reader.take() is None and reader.take_all() == []  # taken once
 
 
 def test_the_executor_runs_no_callback_but_the_graph_shows_the_node_subscribing(ros):

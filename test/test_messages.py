@@ -68,7 +68,7 @@ def test_the_imu_writer_gives_the_bytes_serialize_message_gives(frame, stamp, qu
 
 @settings(max_examples=100, deadline=None)
 @given(stamp=st.integers(0, 2 ** 31 * 10 ** 9 - 1), v=st.tuples(finite, finite, finite),
-       ints=st.tuples(*[st.integers(-2 ** 63, 2 ** 63 - 1)] * 4))
+       ints=st.tuples(*[st.integers(-2 ** 63, 2 ** 63 - 1)] * 6))
 def test_the_tick_writers_give_the_bytes_serialize_message_gives(stamp, v, ints):
     zero = Imu().header.stamp
     when = Imu().header.stamp
@@ -82,7 +82,7 @@ def test_the_tick_writers_give_the_bytes_serialize_message_gives(stamp, v, ints)
         data = writer.write(stamp, v)
         assert len(data) == len(serialize_message(want))
         assert deserialize_message(data, kind) == want
-    inputs = m.Int64Writer(m.loop_inputs(0, 0, 0, 0))
+    inputs = m.Int64Writer(m.loop_inputs())
     assert deserialize_message(inputs.write(ints), Int64MultiArray) == m.loop_inputs(*ints)
 
 

@@ -42,11 +42,11 @@ def test_replay_needs_the_loop_inputs(tmp_path):
         replay(path)
 
 
-def test_a_live_flight_with_held_ticks_replays_exactly(ros, tmp_path):
-    # A tick with no new Imu sample holds the last command and the node's observer coasts
-    # (DtdoController.coast): replay must coast the same way, or every tick after a hold
-    # differs by the estimate a reset would lose. Recorded live, over DDS, with holds made by
-    # freezing the Imu (the same sample, stamp and all, again) for about a tick at a time.
+def test_a_live_flight_with_predicted_ticks_replays_exactly(ros, tmp_path):
+    # A tick with no new Imu sample flies the state its model predicts: replay must take the
+    # same decisions from the recorded stamps and ages, or every tick after one differs.
+    # Recorded live, over DDS, with such ticks made by freezing the Imu (the same sample, stamp
+    # and all, again: refused as duplicates) for about a tick at a time.
     import numpy as np
     from rclpy.parameter import Parameter
 
@@ -60,7 +60,7 @@ def test_a_live_flight_with_held_ticks_replays_exactly(ros, tmp_path):
         Parameter('output', value=bag)]))
     ctrl = ros.add(ControllerNode(context=ros.context))
     feed = Feeder(ros)
-    assert ros.spin(15.0, until=lambda: ctrl.gate.accepted >= 50 and feed.flying())
+    assert ros.spin(15.0, until=lambda: ctrl.loop.gate.accepted >= 50 and feed.flying())
     for _ in range(10):
         feed.frozen = True
         ros.spin(0.015)
@@ -68,7 +68,7 @@ def test_a_live_flight_with_held_ticks_replays_exactly(ros, tmp_path):
         ros.spin(0.08)
     rec.close()
     flags = load(bag, '', ANALYSIS_ROLES + ('imu', 'inputs')).series('inputs').values[:, 3]
-    coasted = int(np.sum((flags[:-1] == 2) & (flags[1:] == 1)))
-    assert coasted >= 3, flags.tolist()
+    predicted = int(np.sum((flags[:-1] == 2) & (flags[1:] == 1)))
+    assert predicted >= 3, flags.tolist()
     r = replay(bag)
-    assert r.flying_ticks > 50 and max(r.max_deviation) <= 1e-9, r
+    assert r.flying_ticks > 50 and max(r.max_deviation) <= 1e-9 and r.flag_mismatches == 0, r

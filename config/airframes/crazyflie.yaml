@@ -6,8 +6,8 @@
 #  - motor time constant 0.072 s: J. Eschmann, D. Albani, G. Loianno, "Data-Driven System
 #    Identification of Quadrotors Subject to Motor Delays", IROS 2024 (arXiv:2404.07837),
 #    the value RotorPy also uses.
-# command_limit: the moment each axis can add around hover before a rotor hits a limit
-# (Airframe.moment_limits), in control units (l U1, l U2, U3); test_airframes.py checks it.
+# Physics only: the controller designs its gains and command limit from these (gains: auto,
+# the node's default); `dtdo design --airframe crazyflie` prints the design and its margins.
 /**:
   ros__parameters:
     sample_period: 0.01
@@ -17,9 +17,3 @@
     airframe: {mass: 0.03, geometry: x}
     rotor: {k_f: 2.3e-08, k_m: 7.8e-10, w_min: 0.0, w_max: 2500.0,
             directions: [1.0, -1.0, 1.0, -1.0]}
-    # Gains for a lagging airframe, chosen with `dtdo stability` (README, "Flying real airframes").
-    a1: [-0.85, -0.85, -0.85]
-    zeta: [-0.85, -0.85, -0.85]
-    discretization: zoh
-    lag_compensation: 0.6
-    command_limit: [0.19848, 0.19848, 0.0095194]

@@ -3,6 +3,8 @@
 # which cite the UNM thesis at digitalrepository.unm.edu (ece_etds 1189) and IEEE 7991501:
 # mass 0.5 kg, Ixx 3.65e-3, Iyy 3.68e-3, Izz 7.03e-3 kg m^2, arm 0.17 m,
 # k_eta 5.57e-6 N/(rad/s)^2, k_m 1.36e-7 N m/(rad/s)^2, tau_m 0.005 s, 0..1500 rad/s.
+# Physics only: the controller designs its gains and command limit from these (gains: auto,
+# the node's default); `dtdo design --airframe hummingbird` prints the design and its margins.
 /**:
   ros__parameters:
     sample_period: 0.01
@@ -12,9 +14,3 @@
     airframe: {mass: 0.5, geometry: x}
     rotor: {k_f: 5.57e-06, k_m: 1.36e-07, w_min: 0.0, w_max: 1500.0,
             directions: [1.0, -1.0, 1.0, -1.0]}
-    # Gains for a lagging airframe, chosen with `dtdo stability` (README, "Flying real airframes").
-    a1: [-0.85, -0.85, -0.85]
-    zeta: [-0.85, -0.85, -0.85]
-    discretization: zoh
-    lag_compensation: 0.6
-    command_limit: [3.4684, 3.4684, 0.11976]

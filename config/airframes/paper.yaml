@@ -2,6 +2,8 @@
 # T0 = 0.01 s, actuators that act instantly. No rotor model: quad_plant_sim flies it as the
 # continuous model, `dtdo sim --airframe paper` as the paper's Euler model.
 # Usage: ros2 run dtdo_attitude controller --ros-args --params-file paper.yaml (and quad_plant_sim).
+# Physics, and one override with its reason: the paper gives no actuator limit and this vehicle
+# has no rotor model to derive one from (gains: auto takes command_limit as given).
 /**:
   ros__parameters:
     sample_period: 0.01

@@ -6,6 +6,8 @@
 # SIH's thrust is linear in the motor signal; here it is k_f w^2 with w_max = 1000 rad/s, so
 # k_f = SIH_T_MAX / w_max^2 = 5e-6 and k_m = SIH_Q_MAX / w_max^2 = 1e-7 (RotorPy's
 # px4_sihsim_quadx_params makes the same choice).
+# Physics only: the controller designs its gains and command limit from these (gains: auto,
+# the node's default); `dtdo design --airframe px4_sih` prints the design and its margins.
 /**:
   ros__parameters:
     sample_period: 0.01
@@ -15,14 +17,3 @@
     airframe: {mass: 1.0, geometry: x}
     rotor: {k_f: 5.0e-06, k_m: 1.0e-07, w_min: 0.0, w_max: 1000.0,
             directions: [1.0, -1.0, 1.0, -1.0]}
-    # Gains for a lagging airframe, chosen with `dtdo stability` (README, "Flying real airframes").
-    a1: [-0.85, -0.85, -0.85]
-    zeta: [-0.85, -0.85, -0.85]
-    discretization: zoh
-    lag_compensation: 0.6
-    # With 0.1 mrad of gyro noise the exact estimate, amplified by the lag inversion, holds the
-    # 0.196 N m yaw command at its limit in 33% of the periods; a 4 Hz Q-filter brings that
-    # below 1% (0.7% with the motors 2x slower than the model) for 6.2e-4 instead of 1.4e-4 rad
-    # post-fault RMS without noise (README, "Observer bandwidth"; `dtdo bench controllers`).
-    observer: {bandwidth: 4.0}
-    command_limit: [6.9367, 6.9367, 0.1962]

@@ -3,6 +3,7 @@ description: >
   yaw an erf to 0.5 rad; an additive moment fault of 10% of each axis' authority
   (command_limit) rising from 5 s (time constant 0.2 s); 15 s. Combine with --airframe NAME.
 duration: 15.0
+gains: auto
 plant: continuous
 discretization: zoh
 reference: {type: wave, amplitude: [0.2, 0.2, 0.5], frequencies: [0.5, 0.35], rate: 0.3}

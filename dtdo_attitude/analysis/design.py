@@ -39,7 +39,7 @@ from .stability import closed_loop_matrix, fault_response
 
 POLES = (-0.5, -0.6, -0.7, -0.75, -0.8, -0.85, -0.9, -0.93, -0.95)
 LAG_FRACTIONS = (0.3, 0.5, 0.7, 1.0)
-BANDWIDTHS = (0.0, 2.0, 4.0, 8.0)   # Hz
+BANDWIDTHS = (0.0, 2.0, 4.0, 8.0, 16.0)   # Hz
 TIE = 0.005                         # spectral radius: designs this close are equally robust
 LIMIT = 0.98                        # spectral radius a robust design stays below on every plant
 

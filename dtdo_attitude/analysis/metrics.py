@@ -46,6 +46,45 @@ class Metrics:
         return json.dumps(self.to_dict(), indent=indent)
 
 
+# Tolerances of the figures when a recorded set is compared with a recomputed one (rtol, atol).
+# The spectral radius is an eigenvalue, of a repeated pole for the node's gains: its 8th digit
+# differs between BLAS builds and processors (0.7000000124 against 0.7000000047 seen); the
+# rest are reductions over thousands of samples, whose summation order numpy may change.
+TOLERANCES = {'spectral_radius': (0.0, 1e-6), 'duration': (0.0, 1e-9),
+              'fault_time': (0.0, 1e-9)}
+DEFAULT_TOLERANCE = (1e-9, 1e-15)
+
+
+def differences(got, want, tolerances=None):
+    """
+    Return the keys (with both values) where two metrics mappings differ beyond tolerance.
+
+    Strings, booleans and None compare exactly; numbers (and per-axis lists of them)
+    within :data:`TOLERANCES`, else :data:`DEFAULT_TOLERANCE`: never exactly, as a value
+    out of an eigenvalue, a solve or a reduction is not reproducible to the last bit.
+    """
+    tolerances = {**TOLERANCES, **(tolerances or {})}
+    out = []
+    for key in sorted(set(got) | set(want)):
+        a, b = got.get(key), want.get(key)
+        rtol, atol = tolerances.get(key, DEFAULT_TOLERANCE)
+        if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b):
+            same = all(_close(x, y, rtol, atol) for x, y in zip(a, b))
+        else:
+            same = _close(a, b, rtol, atol)
+        if not same:
+            out.append((key, a, b))
+    return out
+
+
+def _close(a, b, rtol, atol):
+    numbers = (int, float)
+    if isinstance(a, bool) or isinstance(b, bool) or not (isinstance(a, numbers) and
+                                                          isinstance(b, numbers)):
+        return a == b
+    return math.isclose(a, b, rel_tol=rtol, abs_tol=atol)
+
+
 def _clean(values):
     """Per-axis list of floats with non-finite entries turned into None."""
     if values is None:

@@ -73,18 +73,23 @@ from typing import Protocol
 import numpy as np
 
 from . import defaults as D
-from .exceptions import ParameterError, StateError
+from .exceptions import StateError
 from .model import QuadModel
 from .observer import DisturbanceObserver, propagate
 from .timeline import InputTimeline
 from .types import ZERO3, AttitudeState, ReferencePreview
-from .validation import choice, positive, positive_vector, vector_in
+from .parameters import DISCRETIZATIONS, checked
 from .vector import clip, each
 
 __all__ = ['DISCRETIZATIONS', 'AttitudeController', 'ControllerStatus', 'DtdoController',
            'DtdoGains']
 
-DISCRETIZATIONS = ('euler', 'zoh')
+
+
+_GAIN_PARAMETERS = (('a1', 'a1'), ('zeta', 'zeta'), ('rho', 'rho'), ('rho2', 'rho2'),
+                    ('use_observer', 'use_observer'), ('discretization', 'discretization'),
+                    ('command_limit', 'command_limit'), ('lag_compensation', 'lag_compensation'),
+                    ('observer_bandwidth', 'observer.bandwidth'))
 
 
 @dataclass(frozen=True)
@@ -128,21 +133,8 @@ class DtdoGains:
     observer_bandwidth: float = D.OBSERVER_BANDWIDTH
 
     def __post_init__(self):
-        object.__setattr__(self, 'a1', vector_in('a1', self.a1, -1.0, 1.0))
-        object.__setattr__(self, 'zeta', vector_in('zeta', self.zeta, -1.0, 1.0))
-        object.__setattr__(self, 'rho', positive('rho', self.rho))
-        object.__setattr__(self, 'rho2', positive('rho2', self.rho2))
-        object.__setattr__(self, 'use_observer', bool(self.use_observer))
-        choice('discretization', self.discretization, DISCRETIZATIONS)
-        object.__setattr__(self, 'command_limit',
-                           positive_vector('command_limit', self.command_limit, allow_zero=True))
-        kappa = positive('lag_compensation', self.lag_compensation)
-        if kappa > 1.0:
-            raise ParameterError(f'lag_compensation: expected a fraction in (0, 1], got {kappa!r}')
-        object.__setattr__(self, 'lag_compensation', kappa)
-        object.__setattr__(self, 'observer_bandwidth',
-                           positive('observer.bandwidth', self.observer_bandwidth,
-                                    allow_zero=True))
+        for name, key in _GAIN_PARAMETERS:  # the parameter table's ranges, nowhere else
+            object.__setattr__(self, name, checked(key, getattr(self, name)))
 
     def q_filter(self, sample_period):
         r"""Return the Q-filter pole :math:`q = e^{-2\pi f_q T_0}` (0: no filter)."""
@@ -251,12 +243,12 @@ class DtdoController:
                     value = value[:, None]  # one value per run, every axis
                 value = np.broadcast_to(value, (runs, 3))
                 for row in value:
-                    vector_in(name, row, -1.0, 1.0)
+                    checked(name, row)
                 setattr(ctrl, '_' + name, value)
         if 'observer_bandwidth' in per_run:
             bw = np.broadcast_to(np.asarray(per_run['observer_bandwidth'], dtype=float), (runs,))
             for v in bw:
-                positive('observer.bandwidth', v, allow_zero=True)
+                checked('observer.bandwidth', v)
             ctrl._bandwidth = bw[:, None]
         return ctrl
 

@@ -49,6 +49,7 @@ NODE_A1 = (-0.7, -0.7, -0.7)
 NODE_ZETA = (-0.7, -0.7, -0.7)
 NODE_DISCRETIZATION = 'zoh'
 
+
 # Simulation.
 INTEGRATION_STEP = 1e-3      # s, largest RK4 step of the continuous plant
 DIVERGENCE_BOUND = 1e3       # rad or rad/s: beyond it a run has diverged

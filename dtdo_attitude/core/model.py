@@ -28,6 +28,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import defaults as D
+from .parameters import checked
 from .validation import positive
 
 
@@ -80,12 +81,10 @@ class QuadModel:
     beta_array: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
-        for name in ('arm_length', 'ixx', 'iyy', 'izz', 'drag_coefficient', 'sample_period'):
-            object.__setattr__(self, name, positive(f'model.{name}' if name != 'sample_period'
-                                                    else 'sample_period', getattr(self, name)))
-        for name in ('motor_time_constant', 'input_delay'):
-            object.__setattr__(self, name, positive(f'model.{name}', getattr(self, name),
-                                                    allow_zero=True))
+        for name in ('arm_length', 'ixx', 'iyy', 'izz', 'drag_coefficient', 'sample_period',
+                     'motor_time_constant', 'input_delay'):  # the parameter table's ranges
+            key = name if name == 'sample_period' else f'model.{name}'
+            object.__setattr__(self, name, checked(key, getattr(self, name)))
         ixx, iyy, izz = self.ixx, self.iyy, self.izz
         # alpha and beta, paper eq. after the continuous model.
         object.__setattr__(self, 'alpha', ((iyy - izz) / ixx, (izz - ixx) / iyy,

@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 from .exceptions import ParameterError
 from .model import QuadModel
 from .types import ZERO3
-from .validation import positive
+from .parameters import checked
 
 # k_w tau_m of the rate loop over a first-order actuator: damping 1 / (2 sqrt(k_w tau_m)) = 0.56.
 LAG_PRODUCT = 0.8
@@ -122,12 +122,9 @@ class RecoveryGains:
         return cls(**{n: float(values[f'recovery.{n}']) for n in names})
 
     def __post_init__(self):
-        for name in ('enter_angle', 'enter_rate', 'exit_angle', 'exit_rate', 'max_rate'):
-            positive(f'recovery.{name}', getattr(self, name))
-        positive('recovery.rate_gain', self.rate_gain, allow_zero=True)
-        if not 0.0 <= self.integrator_fraction <= 1.0:
-            raise ParameterError(f'recovery.integrator_fraction: expected a value in [0, 1], '
-                                 f'got {self.integrator_fraction!r}')
+        for name in ('enter_angle', 'enter_rate', 'exit_angle', 'exit_rate', 'max_rate',
+                     'rate_gain', 'integrator_fraction'):  # the parameter table's ranges
+            object.__setattr__(self, name, checked(f'recovery.{name}', getattr(self, name)))
         if not self.exit_angle < self.enter_angle:
             raise ParameterError(f'recovery.exit_angle: expected below recovery.enter_angle '
                                  f'{self.enter_angle!r}, got {self.exit_angle!r}')

@@ -407,6 +407,11 @@ class ControlLoop:
                   'predicted_ticks': self.predicted, 'imu_rate_clipped': gate.clipped,
                   'recovery_engagements': rec.engagements, 'recovery_ticks': rec.ticks,
                   'discretization': self.controller.gains.discretization,
+                  'a1': list(self.controller.gains.a1), 'zeta': list(self.controller.gains.zeta),
+                  'lag_compensation': self.controller.gains.lag_compensation,
+                  'observer_bandwidth_hz': self.controller.gains.observer_bandwidth,
+                  'command_limit': [round(v, 6) for v in self.controller.gains.command_limit],
+                  'model_input_delay_ms': 1e3 * self.controller.model.input_delay,
                   **{f'imu_dropped.{k}': v for k, v in gate.dropped.items()},
                   **{f'reference_dropped.{k}': v for k, v in self.refs.dropped.items()}}
         return level, message, values

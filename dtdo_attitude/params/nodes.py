@@ -10,53 +10,12 @@ plus its own :data:`CONTROLLER_NODE_PARAMETERS`.
 """
 
 from ..core import defaults as D
-from .table import ALL_PARAMETERS, CONTROLLER_PARAMETERS, ParamSpec
+from .table import (ALL_PARAMETERS, CONTROLLER_NODE_PARAMETERS,  # noqa: F401
+                    CONTROLLER_PARAMETERS, ParamSpec)
 
 # Where the controller node's defaults differ from the paper's (see core.defaults).
 CONTROLLER_NODE_DEFAULTS = {'a1': D.NODE_A1, 'zeta': D.NODE_ZETA,
-                            'discretization': D.NODE_DISCRETIZATION}
-
-CONTROLLER_NODE_PARAMETERS = (
-    ParamSpec('autostart', 'bool', True, 'configure and activate at start (ros2 run flies)'),
-    ParamSpec('thread_priority', 'int', 0, 'SCHED_FIFO priority of the process\'s threads '
-              '(1-99, as ros2_control\'s controller manager sets 50); 0 = normal scheduling. '
-              'Needs root or an rtprio limit; refused, the node warns and runs normally', 0, 99),
-    ParamSpec('state_timeout', 'float', 0.05, 'imu older than this -> zero torque (s)', 1e-3, 10.),
-    ParamSpec('reference_timeout', 'float', 0.2, 'reference older than this -> zero torque (s)',
-              1e-3, 100.0),
-    ParamSpec('max_rate', 'float', 50.0, 'imu body rates beyond this are clipped to it; beyond '
-              '10x it the sample is dropped as a broken sensor (rad/s)', 0.1, 1e4),
-    ParamSpec('stamp_tolerance', 'float', 0.5, 'imu and reference stamps further than this from '
-              "the controller's clock are dropped (s); 0 = no check", 0.0, 1e6),
-    ParamSpec('imu_window', 'float', 0.0, 'the imu samples of the newest this-many seconds are '
-              'averaged into one measurement per tick: less noise, a staler disturbance '
-              'estimate (README, "Sample times"); 0 = the newest sample only', 0.0, 1.0),
-    ParamSpec('stability_check.plant', 'str', 'zoh',
-              'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
-              choices=('zoh', 'euler')),
-    ParamSpec('stability_check.delay', 'float', 0.2,
-              'input delay assumed when validating gains (units of T0)', 0.0, 10.0),
-    ParamSpec('stability_check.inertia_ratio', 'float[2]', (0.67, 1.5),
-              'uncertainty range of (true inertia / model inertia): a live change must be stable '
-              'on every plant in it, and a model change must keep the vehicle in use inside it',
-              0.01, 100.0),
-    ParamSpec('recovery.enabled', 'bool', True, 'fly a tumbling vehicle back with a quaternion '
-              'attitude + body-rate loop (no Euler angles) before the DTDO takes over'),
-    ParamSpec('recovery.enter_angle', 'float', 1.0, 'recovery engages above this attitude '
-              'error from the reference (rad)', 1e-3, 3.2),
-    ParamSpec('recovery.enter_rate', 'float', 10.0, 'recovery engages above this body-rate '
-              'norm (rad/s)', 1e-3, 1e4),
-    ParamSpec('recovery.exit_angle', 'float', 0.2, 'recovery hands back to the DTDO below this '
-              'error (rad) ...', 1e-3, 3.2),
-    ParamSpec('recovery.exit_rate', 'float', 1.0, '... and below this body-rate norm (rad/s)',
-              1e-3, 1e4),
-    ParamSpec('recovery.max_rate', 'float', 5.0, 'largest body-rate set point of the recovery '
-              'attitude loop (rad/s)', 1e-3, 1e3),
-    ParamSpec('recovery.rate_gain', 'float', 0.0, 'recovery body-rate gain (1/s); 0 = '
-              '0.8 / model.motor_time_constant, at most 0.25 / sample_period', 0.0, 1e4),
-    ParamSpec('recovery.integrator_fraction', 'float', 0.3, 'recovery rate-integrator limit, '
-              'a fraction of command_limit per axis (PX4 style)', 0.0, 1.0),
-)
+                            'discretization': D.NODE_DISCRETIZATION, 'gains': 'auto'}
 
 _PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'model.iyy',
                  'model.izz', 'model.drag_coefficient', 'model.motor_time_constant',

@@ -9,8 +9,9 @@ it into plants, faults, disturbances, noise and references.
 
 import os
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
+from ..analysis.design import Box, command_limit_of, design
 from ..core.airframe import Airframe
 from ..core.controller import DtdoGains
 from ..core.exceptions import DtdoError, ScenarioError
@@ -176,16 +177,55 @@ class Scenario:
 
 
 def build_core(values):
-    """Return ``(QuadModel, DtdoGains)`` from flat controller parameter values."""
+    """
+    Return ``(QuadModel, DtdoGains)`` from flat controller parameter values.
+
+    With ``gains: auto`` the gains are the design for the model's physics
+    (:func:`~dtdo_attitude.analysis.design.design`), the command limit from the
+    rotor constants where ``rotor.k_f`` is given (else ``command_limit`` as set).
+    """
     model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
                       values['model.izz'], values['model.drag_coefficient'],
                       values['sample_period'], values['model.motor_time_constant'],
                       values['model.input_delay'])
+    d = design_of(values, model)
+    if d is not None:
+        return model, replace(d.gains, rho=values['rho'], rho2=values['rho2'])
     gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
                       values['use_observer'], values['discretization'],
                       values['command_limit'], values['lag_compensation'],
                       values['observer.bandwidth'])
     return model, gains
+
+
+def design_of(values, model=None):
+    """
+    Return the :class:`~dtdo_attitude.analysis.design.Design` of ``gains: auto``, or None.
+
+    Cached: the node's configure, its live checks and a replay of its bag find the
+    same design without running it again.
+    """
+    if values.get('gains', 'manual') != 'auto':
+        return None
+    if model is None:
+        model = build_core({**values, 'gains': 'manual'})[0]
+    limit = tuple(values['command_limit'])
+    if values.get('rotor.k_f', 0.0) > 0.0:
+        limit = command_limit_of(_rotors(values, model), model)
+    age = min(1.0, 1.0 / (values.get('design.imu_rate', 100.0) * model.sample_period))
+    return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'])
+
+
+def _rotors(values, model):
+    """The vehicle the rotor constants describe (for its authority around hover)."""
+    try:
+        return Airframe(values['airframe.mass'], (model.ixx, model.iyy, model.izz, 0.0, 0.0, 0.0),
+                        model.arm_length, values['airframe.geometry'], values['rotor.k_f'],
+                        values['rotor.k_m'], values['rotor.w_min'], values['rotor.w_max'],
+                        model.motor_time_constant)
+    except DtdoError as exc:
+        raise ScenarioError(f'gains: auto takes the command limit from the rotors: {exc}') \
+            from None
 
 
 def from_values(values, name='custom'):
@@ -196,11 +236,14 @@ def from_values(values, name='custom'):
         raise ScenarioError(f'input_delay: the euler plant has no sub-sample time, got '
                             f'{v["input_delay"]!r} (use plant=continuous)')
     magnitude = v['fault.magnitude']
-    if v['fault.relative']:
-        if not all(v['command_limit']):
-            raise ScenarioError('fault.relative: needs a command_limit on every axis, got '
-                                f'{list(v["command_limit"])}')
-        magnitude = tuple(m * c for m, c in zip(magnitude, v['command_limit']))
+    if v['fault.relative']:  # a fraction of each axis' authority: as flown, or the rotors'
+        limit = gains.command_limit
+        if not all(limit) and v['plant'] == 'rigid_body':
+            limit = command_limit_of(airframe_of(v, model), model)
+        if not all(limit):
+            raise ScenarioError('fault.relative: needs a command_limit on every axis (or the '
+                                f'rotors of a rigid body), got {list(limit)}')
+        magnitude = tuple(m * c for m, c in zip(magnitude, limit))
     fault = FaultSpec(v['fault.type'], magnitude, v['fault.axes'],
                       v['fault.onset_time'], v['fault.time_constant'])
     fractions = all(0.0 <= m <= 1.0 for m in fault.magnitude)

@@ -34,10 +34,11 @@ from ..core.exceptions import DtdoError
 from ..live.control_loop import ControlLoop, Flag, LoopOptions
 from ..live.loop import TickMonitor, check_change
 from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
-from ..params.scenario import build_core
+from ..params.scenario import build_core, design_of
 from ..params.table import CONTROLLER_PARAMETERS
 
 NODE_PARAMETERS = CONTROLLER_NODE_PARAMETERS
+DESIGNED = ('a1', 'zeta', 'lag_compensation', 'observer.bandwidth', 'discretization')
 _SWITCH_INTERVAL = 5e-4  # s: the longest a Python callback keeps the tick from the GIL
 
 
@@ -138,6 +139,9 @@ class ControllerNode(LifecycleNode):
         ok, reason, _, _ = self._check(self.values, {})
         where = (f"({self.opts['stability_check.plant']} plant, delay "
                  f"{self.opts['stability_check.delay']:g} T0)")
+        d = design_of(self.values)
+        if d is not None:
+            self.get_logger().info(f'gains: auto: {d.summary()}')
         if ok:
             self.get_logger().info(f'configured: {reason} {where}')
         else:  # the user's own configuration flies, but not silently
@@ -219,6 +223,13 @@ class ControllerNode(LifecycleNode):
         except DtdoError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
         changes = changes_of(params, CONTROLLER_PARAMETERS)
+        designed = sorted(set(changes) & set(DESIGNED))
+        mode = changes.get('gains', self.values['gains'] if self._pending is None
+                           else self._pending['gains'])
+        if designed and mode == 'auto':
+            return SetParametersResult(successful=False, reason=(
+                f'{", ".join(designed)}: gains is auto (designed from the physics); set gains '
+                'to manual to fly explicit ones'))
         if changes:
             # rclpy calls this once per parameter of a set_parameters call, and a tick may not
             # have taken the last accepted change yet: check against what will be flown.

@@ -89,8 +89,6 @@ class PlantNode(Node):
         self.create_service(Trigger, 'quad_plant_sim/clear_fault', self._clear)
         self.create_service(SetBool, 'quad_plant_sim/enable_disturbance', self._enable)
         self.create_service(Trigger, 'quad_plant_sim/reset', self._reset)
-        self.lockstep = None
-        self._reset(None, Trigger.Response())
         rate = self.values['physics_rate']
         self._truth_period = 1.0 / self.values['truth_rate']
         # Real time wakes once per Imu sample (an ideal Imu), or at physics_rate to deliver
@@ -98,12 +96,14 @@ class PlantNode(Node):
         timing = self._timing()
         period = self.scenario.model.sample_period if self.paper else \
             1.0 / (timing.rate if timing.ideal else max(rate, timing.rate))
+        self.lockstep = None
         if self.values['publish_clock'] and not self.paper:
             # The plant is the time source: /clock advances as fast as the controller answers.
             self.lockstep = Lockstep(round(self.scenario.model.sample_period * 1e9),
                                      round(1e9 / rate), self.values['lockstep_timeout'])
             self.pub_clock = self.create_publisher(ClockMsg, '/clock', 10)
             period = 5e-5
+        self._reset(None, Trigger.Response())
         self.create_timer(1.0, self._on_diagnostics, clock=self._steady)
         on_timer = self.paper or self.lockstep is not None or \
             self.get_parameter('use_sim_time').value
