@@ -1,6 +1,6 @@
 # Two commands do everything from a fresh clone with only Python 3.11:
 #   make demo   the main job: the paper scenario through the ROS 2 nodes, recorded to MCAP
-#   make test   linters + the whole test suite
+#   make test   linters + the whole test suite (make test-fast: no DDS, no subprocess)
 # DEMO_ARGS passes ROS arguments: make demo DEMO_ARGS='-p duration:=12.0 -p fault_time:=4.0'
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
@@ -11,7 +11,7 @@ export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export MPLBACKEND := Agg
 
-.PHONY: demo sim test bench clean
+.PHONY: demo sim test test-fast bench clean
 
 $(STAMP): requirements.txt setup.py tools/build_tf2_msgs.py
 	$(PYTHON) -m venv $(VENV)
@@ -33,6 +33,10 @@ sim: $(STAMP)
 # The ament linters run as tests (test/test_flake8.py, test/test_pep257.py).
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider test
+
+# The edit-test loop: everything that needs no DDS and no subprocess (under a minute).
+test-fast: $(STAMP)
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m 'not dds' test
 
 bench: $(STAMP)
 	$(BIN)/dtdo bench

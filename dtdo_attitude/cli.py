@@ -1,5 +1,10 @@
 """
-The ``dtdo`` command: sim | stability | analyze | replay | bench.
+The ``dtdo`` command.
+
+Subcommands: ``sim`` (a scenario offline), ``stability`` (the linear analysis),
+``design`` (gains from physics), ``analyze`` (metrics and figures from a bag),
+``replay`` (a bag through the tick), ``bag recover``, ``montecarlo``, ``tune``,
+``params`` (every parameter) and ``bench`` (benchmarks).
 
 Errors in what the user gave (a bad ``--set``, an unknown scenario key, a
 gain outside (-1, 1)) print one line ``dtdo: error: ...`` and exit 2; a
@@ -112,6 +117,32 @@ def cmd_stability(args):
               f'{r["spectral_radius_zoh_plant"]:15.4f} '
               f'{r["delay_margin_zoh_plant"]:10.3f} T0 {r["noise_gain_zoh_plant"]:11.3f} '
               f'{lag:>22s}')
+    return 0
+
+
+def cmd_design(args):
+    """Print the ``gains: auto`` design of a vehicle and its margins."""
+    from .params import scenario as sc
+    from .params.nodes import controller_defaults
+    from .params.table import parse_overrides, resolve
+
+    values = controller_defaults()
+    if args.airframe:
+        values.update(sc.load_airframe(args.airframe))
+    values.update(parse_overrides(args.set))
+    values = resolve(values)
+    d = sc.design_of({**values, 'gains': 'auto'})
+    if args.json:
+        from .analysis.design import describe
+        _write_json(json.dumps(describe(d), indent=2), args.json)
+        return 0
+    what = args.airframe or 'the node\'s default model'
+    print(f'{what}: {d.summary()}')
+    print(f'every uncertainty at its worst at once (not designed for): spectral radius '
+          f'{d.joint_radius:.3f} ({d.joint_case})')
+    if not d.robust:
+        print('no candidate is stable on every plant of the box: this is the most robust one',
+              file=sys.stderr)
     return 0
 
 
@@ -303,6 +334,15 @@ def build_parser():
     s.add_argument('--json', help="write the figures as JSON ('-' for stdout)")
     s.set_defaults(func=cmd_stability)
 
+    s = sub.add_parser('design', help="gains from the vehicle's physics (gains: auto) and "
+                       'their margins')
+    s.add_argument('--airframe', help='shipped airframe name or YAML path (default: the '
+                   "node's defaults)")
+    s.add_argument('--set', action='append', metavar='NAME=VALUE', default=[],
+                   help='physics to change, e.g. --set model.motor_time_constant=0.04')
+    s.add_argument('--json', help="write the design as JSON ('-' for stdout)")
+    s.set_defaults(func=cmd_design)
+
     s = sub.add_parser('analyze', help='metrics JSON and figures from a recorded bag')
     s.add_argument('bag', help='bag directory or .mcap file')
     s.add_argument('--out', help='folder for figures and metrics.json')
@@ -389,6 +429,10 @@ def main(argv=None):
     except (ValueError, TypeError) as exc:
         print(f'dtdo: error: {exc}', file=sys.stderr)
         return EXIT_USAGE
+    except BrokenPipeError:  # `dtdo params | head`: the reader has what it wanted
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())  # no second error when Python flushes at exit
+        return 0
 
 
 if __name__ == '__main__':

@@ -128,3 +128,20 @@ def ros():
         yield h
     finally:
         h.close()
+
+
+def pytest_configure(config):
+    config.addinivalue_line('markers', 'dds: runs real DDS or a subprocess (not in make test-fast)')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the tests that need DDS or a subprocess: ``make test-fast`` leaves them out."""
+    slow_modules = {}
+    for item in items:
+        path = str(item.fspath)
+        if path not in slow_modules:
+            text = open(path, encoding='utf-8').read()
+            slow_modules[path] = any(w in text for w in ('subprocess', 'RosHarness', 'rclpy',
+                                                         'ros_bench', 'soak'))
+        if 'ros' in getattr(item, 'fixturenames', ()) or slow_modules[path]:
+            item.add_marker(pytest.mark.dds)

@@ -114,7 +114,8 @@ def test_a_one_run_rigid_body_batch_is_dtdo_sim_on_the_rigid_body(overrides):
     single = simulate(scen)
     g = scen.gains
     ctrl = make('dtdo', scen.model, {'a1': g.a1[0], 'zeta': g.zeta[0],
-                                     'lag_compensation': g.lag_compensation})
+                                     'lag_compensation': g.lag_compensation,
+                                     'observer_bandwidth': g.observer_bandwidth})
     # The batch scales the nominal airframe per run, as the scenario scaled its own.
     nominal = sc.load('airframe', {'duration': 3.0}, 'hummingbird').airframe
     batch = simulate_batch(ctrl, scen.model, Conditions.from_scenario(scen), scen.duration,

@@ -25,7 +25,7 @@ LEVEL = quaternion_from_euler(0.0, 0.0, 0.0)
 
 
 def _loop(**options):
-    values = sc.resolve(controller_defaults())
+    values = sc.resolve(dict(controller_defaults(), gains='manual'))
     return ControlLoop(*sc.build_core(values), LoopOptions(**options))
 
 

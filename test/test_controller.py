@@ -111,11 +111,13 @@ def test_set_gains_keeps_the_observer_memory_and_the_commands_flown():
                                               r'\[0.2, 1.0, 0.2\]'),
     ({'zeta': (-1.5, 0.2, 0.2)}, ParameterError, r'zeta: expected 3 values in \(-1, 1\)'),
     ({'zeta': (0.2, 0.2)}, ParameterTypeError, 'zeta: expected 3 values, got 2'),
-    ({'a1': 'fast'}, ParameterTypeError, "a1: expected 3 numbers, got 'fast'"),
+    ({'a1': 'fast'}, ParameterTypeError, "a1: expected a float, got 'fast'"),
     ({'a1': (math.nan, 0, 0)}, ParameterError, 'a1'),
     ({'discretization': 'tustin'}, ParameterError, 'discretization: expected one of euler, zoh'),
     ({'command_limit': (-1, 0, 0)}, ParameterError, 'command_limit'),
-    ({'rho': 0.0}, ParameterError, 'rho: expected a finite positive'),
+    ({'rho': 0.0}, ParameterError, r'rho: expected a value in \[1e-09, 1e\+09\], got 0.0'),
+    ({'lag_compensation': 0.0}, ParameterError, r'lag_compensation: expected a value in '
+                                                r'\[0.001, 1\]'),
 ])
 def test_bad_gains_are_rejected_with_the_value_named(kwargs, error, match):
     with pytest.raises(error, match=match):

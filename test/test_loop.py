@@ -183,9 +183,9 @@ def test_check_change_requires_stability_over_the_inertia_uncertainty_range(rati
     from dtdo_attitude.params.nodes import controller_defaults
 
     # a1 = zeta = -0.6 at 0.2 T0 delay: stable on the model and within +-50%, not at half
-    ok, reason, _, _ = check_change(controller_defaults(), {'a1': (-0.6,) * 3,
-                                                            'zeta': (-0.6,) * 3}, 'zoh', 0.2,
-                                    inertia_ratio=ratio)
+    manual = dict(controller_defaults(), gains='manual')
+    ok, reason, _, _ = check_change(manual, {'a1': (-0.6,) * 3, 'zeta': (-0.6,) * 3}, 'zoh',
+                                    0.2, inertia_ratio=ratio)
     assert ok == accepted, reason
     if not accepted:
         assert 'spectral radius 1.013 >= 1 on inertia x0.5 of the model' in reason
@@ -198,7 +198,7 @@ def test_check_change_covers_the_motor_time_constant():
     names = {p.name for p in CONTROLLER_PARAMETERS}
     flown = {**{p.name: p.default for p in CONTROLLER_PARAMETERS},
              **{k: ALL_PARAMETERS[k].coerce(v) for k, v in load_airframe('crazyflie').items()
-                if k in names}}
+                if k in names}, 'gains': 'auto'}
     ok, reason, _, _ = check_change(flown, {'model.motor_time_constant': 0.0}, 'zoh', 0.0)
     assert not ok and 'motor time constant 0.072 s' in reason
     ok, _, model, _ = check_change(flown, {'model.motor_time_constant': 0.08}, 'zoh', 0.0)
@@ -211,7 +211,7 @@ def test_check_change_covers_the_observer_bandwidth(bandwidth, accepted):
 
     # a1 = zeta = -0.3 has a delay margin of 0.18 T0 with the exact estimate, below the
     # check's 0.2 T0; a 1 Hz Q-filter raises it to 0.52 T0 (stability.delay_margin).
-    values = dict(controller_defaults(), a1=(-0.3,) * 3, zeta=(-0.3,) * 3)
+    values = dict(controller_defaults(), a1=(-0.3,) * 3, zeta=(-0.3,) * 3, gains='manual')
     ok, reason, _, gains = check_change(values, {'observer.bandwidth': bandwidth}, 'zoh', 0.2,
                                         inertia_ratio=(1.0, 1.0))
     assert ok == accepted, reason

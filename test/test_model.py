@@ -48,9 +48,9 @@ def test_torque_round_trip():
 
 
 @pytest.mark.parametrize('field,value,match', [
-    ('sample_period', 0.0, 'sample_period: expected a finite positive'),
+    ('sample_period', 0.0, r'sample_period: expected a value in \[0.0001, 1\], got 0.0'),
     ('sample_period', -0.01, 'sample_period'),
-    ('ixx', 0.0, 'model.ixx: expected a finite positive'),
+    ('ixx', 0.0, r'model.ixx: expected a value in \[1e-06, 100\], got 0.0'),
     ('izz', -1.0, 'model.izz'),
     ('arm_length', float('nan'), 'model.arm_length'),
     ('iyy', float('inf'), 'model.iyy'),

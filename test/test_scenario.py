@@ -3,7 +3,7 @@
 import pytest
 
 from dtdo_attitude.params import scenario as sc
-from dtdo_attitude.core.exceptions import ParameterError, ScenarioError
+from dtdo_attitude.core.exceptions import ParameterError, ParameterTypeError, ScenarioError
 from dtdo_attitude.params.table import ALL_PARAMETERS, parse_overrides
 
 
@@ -27,14 +27,15 @@ def test_overrides_parse_yaml_values():
 
 @pytest.mark.parametrize('ov,error,match', [
     ({'a_1': 0.1}, ScenarioError, "unknown parameter 'a_1'"),
-    ({'zeta': 1.0}, ScenarioError, r'zeta: expected values in \(-1, 1\), got 1.0'),
-    ({'sample_period': 0.0}, ScenarioError, 'sample_period: expected values in'),
-    ({'model.ixx': -0.03}, ScenarioError, 'model.ixx'),
-    ({'plant': 'gazebo'}, ScenarioError, 'plant: expected one of euler, continuous'),
-    ({'duration': 'long'}, ScenarioError, "duration: expected a float, got 'long'"),
-    ({'use_observer': 'maybe'}, ScenarioError, 'use_observer: expected a bool'),
-    ({'a1': [0.1, 0.2]}, ScenarioError, 'a1: expected 3 values'),
-    ({'duration': float('nan')}, ScenarioError, 'duration: expected a finite number'),
+    ({'zeta': 1.0}, ParameterError, r'zeta: expected 3 values in \(-1, 1\), got '
+                                    r'\[1.0, 1.0, 1.0\]'),
+    ({'sample_period': 0.0}, ParameterError, r'sample_period: expected a value in \[0.0001'),
+    ({'model.ixx': -0.03}, ParameterError, 'model.ixx'),
+    ({'plant': 'gazebo'}, ParameterError, 'plant: expected one of euler, continuous'),
+    ({'duration': 'long'}, ParameterTypeError, "duration: expected a float, got 'long'"),
+    ({'use_observer': 'maybe'}, ParameterTypeError, 'use_observer: expected a bool'),
+    ({'a1': [0.1, 0.2]}, ParameterTypeError, 'a1: expected 3 values, got 2'),
+    ({'duration': float('nan')}, ParameterError, 'duration: expected a finite number'),
     ({'plant': 'euler', 'input_delay': 0.3}, ScenarioError, 'input_delay: the euler plant'),
     ({'fault.type': 'loss_of_effectiveness'}, ScenarioError, 'fractions in'),
 ])

@@ -324,8 +324,7 @@ def load(name_or_path, overrides=None, airframe=None):
 
 AIRFRAME_REQUIRED = ('sample_period', 'model.arm_length', 'model.ixx', 'model.iyy', 'model.izz',
                      'model.motor_time_constant')
-RIGID_BODY_REQUIRED = ('airframe.mass', 'rotor.k_f', 'rotor.k_m', 'rotor.w_min', 'rotor.w_max',
-                       'command_limit')
+RIGID_BODY_REQUIRED = ('airframe.mass', 'rotor.k_f', 'rotor.k_m', 'rotor.w_min', 'rotor.w_max')
 
 
 def airframe_names():

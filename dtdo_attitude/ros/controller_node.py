@@ -344,7 +344,7 @@ def _stop(node):
 
 def main(args=None):
     """Run ``dtdo_controller`` until shut down; publish zero torque on the way out."""
-    run(ControllerNode, args, on_exit=_stop)
+    run(ControllerNode, args, on_exit=_stop, name='controller')
 
 
 if __name__ == '__main__':

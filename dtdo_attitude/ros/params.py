@@ -44,12 +44,26 @@ def descriptor(spec, read_only=False):
 
 
 def declare(node, specs, defaults=None, read_only=()):
-    """Declare ``specs`` on ``node`` (defaults overridable); return their values."""
+    """
+    Declare ``specs`` on ``node`` (defaults overridable); return their values.
+
+    A value from the command line or a parameters file is taken as the table
+    takes it, before rclpy types it: an integer where a double is declared is
+    that number (``-p model.ixx:=1``), one value where a per-axis array is
+    declared sets every axis (``-p a1:=-0.7``). Anything else raises the
+    table's ParameterError, naming the parameter, the value and what was
+    expected (the node's ``main`` prints it as one line and exits 2).
+    """
     defaults = defaults or {}
+    overrides = getattr(node, '_parameter_overrides', {})  # rclpy's: command line and files
     for spec in specs:
         value = defaults.get(spec.name, spec.default)
+        given = overrides.get(spec.name)
+        if given is not None and given.value is not None:
+            value = spec.coerce(tuple(given.value) if isinstance(given.value, (list, tuple))
+                                else given.value)
         node.declare_parameter(spec.name, _ros_value(spec, value),
-                               descriptor(spec, spec.name in read_only))
+                               descriptor(spec, spec.name in read_only), ignore_override=True)
     return read(node, specs)
 
 

@@ -406,7 +406,7 @@ class PlantNode(Node):
 
 def main(args=None):
     """Run ``quad_plant_sim`` until shut down."""
-    run(PlantNode, args)
+    run(PlantNode, args, name='quad_plant_sim')
 
 
 if __name__ == '__main__':

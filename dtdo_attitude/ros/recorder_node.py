@@ -210,7 +210,7 @@ class RecorderNode(Node):
 
 def main(args=None):
     """Run ``mcap_recorder`` until SIGINT/SIGTERM, then close the bag cleanly."""
-    run(RecorderNode, args, on_exit=lambda node: node.close())
+    run(RecorderNode, args, on_exit=lambda node: node.close(), name='recorder')
 
 
 if __name__ == '__main__':

@@ -58,7 +58,7 @@ class ReferenceNode(Node):
 
 def main(args=None):
     """Run ``attitude_reference`` until shut down."""
-    run(ReferenceNode, args)
+    run(ReferenceNode, args, name='reference')
 
 
 if __name__ == '__main__':

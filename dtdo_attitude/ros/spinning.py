@@ -3,17 +3,21 @@
 import functools
 import gc
 import signal
+import sys
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental import EventsExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from rclpy.exceptions import ParameterException
+
 from .entry import received, take_signals
+from ..core.exceptions import DtdoError
 from ..live.periodic import PeriodicThread
 
 
-def run(node_factory, args=None, on_exit=None):
+def run(node_factory, args=None, on_exit=None, name=None):
     """
     Create the node, spin it until SIGINT/SIGTERM, then tidy up (jazzy demo_nodes_py style).
 
@@ -41,7 +45,11 @@ def run(node_factory, args=None, on_exit=None):
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     try:
-        node = node_factory()
+        try:
+            node = node_factory()
+        except (DtdoError, ParameterException) as exc:  # a parameter it cannot fly: one line
+            print(f'{name or "node"}: error: {_reason(exc)}', file=sys.stderr)
+            raise SystemExit(2) from None
         gc.freeze()
         executor = EventsExecutor()
         executor.add_node(node)
@@ -59,6 +67,12 @@ def run(node_factory, args=None, on_exit=None):
         finally:
             rclpy.try_shutdown()
             _restore(previous)
+
+
+def _reason(exc):
+    """The message of a refused parameter without rclpy's repetitions."""
+    text = str(exc)
+    return text.split('Invalid value for parameter: ', 1)[-1]
 
 
 def locked(method):
