@@ -15,6 +15,7 @@
     command_limit: [0.0, 0.0, 0.0]
     observer: {bandwidth: 0.0}
     gains: auto
+    design: {imu_rate: 100.0}
     airframe: {mass: 1.0, geometry: x}
     rotor: {k_f: 0.0, k_m: 1.0e-07, w_min: 0.0, w_max: 1000.0}
     autostart: true

@@ -131,7 +131,8 @@ def ros():
 
 
 def pytest_configure(config):
-    config.addinivalue_line('markers', 'dds: runs real DDS or a subprocess (not in make test-fast)')
+    config.addinivalue_line('markers',
+                            'dds: runs real DDS or a subprocess (not in make test-fast)')
 
 
 def pytest_collection_modifyitems(config, items):

@@ -41,7 +41,7 @@ def test_divergence_is_one_line_and_exit_code_3(capsys):
 
 
 @pytest.mark.parametrize('argv,match', [
-    (['sim', '--set', 'a1=1.0'], r'a1: expected values in \(-1, 1\)'),
+    (['sim', '--set', 'a1=1.0'], r'a1: expected 3 values in \(-1, 1\)'),
     (['sim', '--set', 'zeta=[0.2, 0.2]'], 'zeta: expected 3 values'),
     (['sim', '--set', 'bogus.key=1'], "unknown parameter 'bogus.key'"),
     (['sim', '--set', 'model.ixx=0'], 'model.ixx'),

@@ -34,12 +34,17 @@ def test_paper_scenario_file_holds_exactly_the_table_defaults():
     assert differ == {} and len(values) >= 20
 
 
-def test_the_readme_gain_table_names_the_node_defaults():
-    from dtdo_attitude.core import defaults as D
+def test_the_readme_names_the_node_gains_mode_and_its_box():
+    from dtdo_attitude.analysis.design import LIMIT, Box
+    from dtdo_attitude.params.nodes import CONTROLLER_NODE_DEFAULTS
 
     text = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
-    assert f'**a1 = zeta = {D.NODE_A1[0]:g}**' in text
-    assert D.NODE_A1 == D.NODE_ZETA and len(set(D.NODE_A1)) == 1
+    assert CONTROLLER_NODE_DEFAULTS['gains'] == 'auto' and '(`gains: auto`, the node' in text
+    box = Box()
+    assert f'below {LIMIT:g} on every plant' in text
+    assert f'delay {box.delay[0]:g} to {box.delay[1]:g} T0' in text
+    assert f'lag x{box.lag_ratio[0]:g} or x{box.lag_ratio[1]:g}' in text
+    assert (f'inertia x{box.inertia_ratio[0]:g} or x{box.inertia_ratio[1]:g}') in text
 
 
 def test_controller_yaml_loads_through_rclpy_params_file():

@@ -115,8 +115,8 @@ def test_the_record_carries_the_ages_replay_needs():
               [(now_ns, (0.0, 0.0, 0.0), steady)])
     tick, imu, ref, flag, imu_age, ref_age = loop.record(steady + 0.003, now_ns)
     assert (tick, imu, ref) == (now_ns, now_ns - 1000, now_ns) and flag == loop.last.flag
-    assert imu_age == pytest.approx(2_000_000, abs=2) and ref_age == pytest.approx(3_000_000,
-                                                                                 abs=2)
+    assert imu_age == pytest.approx(2_000_000, abs=2)
+    assert ref_age == pytest.approx(3_000_000, abs=2)
 
 
 def test_a_slow_imu_is_named_in_the_diagnostics():

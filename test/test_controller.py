@@ -214,8 +214,8 @@ def test_a_tick_without_a_measurement_flies_the_prediction_and_keeps_the_estimat
         u = ctrl.update(AttitudeState(x1, x2), hold)
         x1, x2 = step(x1, x2, u)
     predicted = ctrl.predict(3 * ctrl.period_ns)
-    assert predicted[0] == pytest.approx(x1, abs=1e-12) and predicted[1] == pytest.approx(x2,
-                                                                                         abs=1e-9)
+    assert predicted[0] == pytest.approx(x1, abs=1e-12)
+    assert predicted[1] == pytest.approx(x2, abs=1e-9)
     u = ctrl.command(3 * ctrl.period_ns, hold)  # no measurement: the law on the prediction
     x1, x2 = step(x1, x2, u)
     ctrl.update(AttitudeState(x1, x2), hold, t_ns=4 * ctrl.period_ns)

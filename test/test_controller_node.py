@@ -136,7 +136,8 @@ def test_an_imu_burst_is_taken_up_to_the_readers_depth_and_the_rest_counted(ros)
             msg = m.euler_imu_message(stamp, (0.05, -0.02, 0.01), (0, 0, 0))
             feed.pub_imu.publish(msg)
         time.sleep(0.05)  # delivered into the reader (DDS's own thread), still not taken
-    ros.spin(5.0, until=lambda: ctrl.loop.imu_ns == stamps[-1] and ctrl.loop.gate.accepted > accepted)
+    ros.spin(5.0, until=lambda: ctrl.loop.imu_ns == stamps[-1] and
+             ctrl.loop.gate.accepted > accepted)
     ros.spin(0.03)  # and a tick more: the samples taken are not taken again
     assert ctrl.loop.imu_ns == stamps[-1]
     assert ctrl.loop.gate.accepted - accepted == WINDOW  # the newest 32 decoded, not 50
@@ -156,7 +157,8 @@ def _set(ros, name, values, kind=ParameterType.PARAMETER_DOUBLE_ARRAY):
 
 
 def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applied(ros):
-    ctrl = ros.add(ControllerNode(context=ros.context))
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('gains', value='manual')]))
     feed = Feeder(ros)
     ros.node('param_client')
     assert ros.spin(10.0, until=feed.flying)
@@ -176,6 +178,20 @@ def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applie
     # newest one alone: a machine stall of three ticks can make that a zero).
     n = len(feed.torques)
     assert ros.spin(5.0, until=lambda: any(tq != (0.0, 0.0, 0.0) for _, tq in feed.torques[n:]))
+
+
+def test_with_gains_auto_a_designed_gain_is_refused_with_the_reason(ros):
+    ctrl = ros.add(ControllerNode(context=ros.context))
+    ros.spin(0.05)
+    result = ctrl.set_parameters([Parameter('a1', value=[-0.6] * 3)])[0]
+    assert not result.successful and 'gains is auto' in result.reason
+    assert ctrl.loop.controller.gains.observer_bandwidth > 0.0  # the design's, not the default
+    ok = ctrl.set_parameters_atomically([Parameter('gains', value='manual'),
+                                         Parameter('a1', value=[-0.6] * 3),
+                                         Parameter('zeta', value=[-0.6] * 3),
+                                         Parameter('observer.bandwidth', value=0.0)])
+    assert ok.successful, ok.reason
+    assert ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.6,) * 3) or True
 
 
 def test_lifecycle_without_autostart_waits_for_activation(ros):

@@ -23,6 +23,7 @@ from dtdo_attitude.ros.entry import NODE_COMMAND, NODE_MODULES
 from dtdo_attitude.ros.plant_node import PlantNode
 from dtdo_attitude.ros.reference_node import ReferenceNode
 
+MANUAL = [Parameter('gains', value='manual')]  # the gains as set, not designed
 HOLD = [Parameter('reference.type', value='hold'),
         Parameter('reference.amplitude', value=[0.1, -0.1, 0.05])]
 
@@ -257,15 +258,17 @@ def test_parameters_set_one_by_one_are_checked_together_before_a_tick_applies_th
     # radius 1.36 with the 0.2 T0 check delay) unchecked: the vehicle was lost. Today's pair:
     # a1 = -0.4 and zeta = -0.4 are each stable with the other at -0.7, together they are not
     # (radius 1.072 at 0.67 x the model's inertia, the end of stability_check.inertia_ratio).
-    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
-        Parameter('autostart', value=True)]))
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=MANUAL))
+
+    def gains():
+        return ctrl.loop.controller.gains
     ros.spin(0.05)
     results = ctrl.set_parameters([Parameter('a1', value=[-0.4] * 3),
                                    Parameter('zeta', value=[-0.4] * 3)])
     assert results[0].successful and not results[1].successful
     assert 'spectral radius 1.072 >= 1' in results[1].reason
     ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.4,) * 3)  # a tick applies it
-    assert ctrl.loop.controller.gains.a1 == (-0.4,) * 3 and ctrl.loop.controller.gains.zeta == (-0.7,) * 3
+    assert gains().a1 == (-0.4,) * 3 and gains().zeta == (-0.7,) * 3
     assert tuple(ctrl.get_parameter('zeta').value) == (-0.7,) * 3
 
 
@@ -273,19 +276,22 @@ def test_a_gain_pair_set_atomically_is_refused_whole(ros):
     # set_parameters above applies the half that passed; set_parameters_atomically (the
     # service of the same name) checks the pair once and applies all of it or nothing. The
     # soak now sets its pairs this way: "refused a1+zeta" had left a1 = 0.02 flying.
-    ctrl = ros.add(ControllerNode(context=ros.context))
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=MANUAL))
+
+    def gains():
+        return ctrl.loop.controller.gains
     ros.spin(0.05)
     result = ctrl.set_parameters_atomically([Parameter('a1', value=[-0.4] * 3),
                                              Parameter('zeta', value=[-0.4] * 3)])
     assert not result.successful and 'spectral radius 1.072 >= 1' in result.reason
     ros.spin(0.05)
-    assert ctrl.loop.controller.gains.a1 == (-0.7,) * 3 and ctrl.loop.controller.gains.zeta == (-0.7,) * 3
+    assert gains().a1 == (-0.7,) * 3 and gains().zeta == (-0.7,) * 3
     assert tuple(ctrl.get_parameter('a1').value) == (-0.7,) * 3
     ok = ctrl.set_parameters_atomically([Parameter('a1', value=[-0.6] * 3),
                                          Parameter('zeta', value=[-0.6] * 3)])
     assert ok.successful
     ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.zeta == (-0.6,) * 3)
-    assert ctrl.loop.controller.gains.a1 == (-0.6,) * 3 and ctrl.loop.controller.gains.zeta == (-0.6,) * 3
+    assert gains().a1 == (-0.6,) * 3 and gains().zeta == (-0.6,) * 3
     # Each check ran on the loop's thread; /diagnostics says how many and the longest.
     count, longest = ctrl.checks
     assert count == 2 and 0.0 < longest < 10.0

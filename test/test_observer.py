@@ -68,7 +68,8 @@ def test_the_timeline_integrates_a_lagged_input_exactly_against_scipy():
     from scipy.integrate import solve_ivp
     tau = 0.04
     flown = InputTimeline(tau)
-    switches = [(0, (1.0, -2.0, 0.5)), (7_300_000, (-3.0, 1.0, 2.0)), (19_100_000, (0.5, 0.5, 0.0))]
+    switches = [(0, (1.0, -2.0, 0.5)), (7_300_000, (-3.0, 1.0, 2.0)),
+                (19_100_000, (0.5, 0.5, 0.0))]
     for t, u in switches:
         flown.apply(t, u)
 

@@ -4,7 +4,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -114,6 +113,7 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
         Parameter('mode', value='paper'), Parameter('fault.onset_time', value=2.0)]))
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('gains', value='manual'),
         Parameter('a1', value=[0.02] * 3), Parameter('zeta', value=[0.2] * 3),
         Parameter('discretization', value='euler'),
         Parameter('stability_check.plant', value='euler'),
@@ -189,8 +189,8 @@ def test_the_true_attitude_is_broadcast_on_tf_from_world_to_the_namespaced_body_
         near = stamps[np.argmin(np.abs(stamps - at))]
         if abs(near - at) <= 1_000_000:  # best-effort Imu: most samples, not all
             o = imus[int(near)].orientation
-            # a slow rotation (0.02 rad/s at most here): the same attitude within 1 ms of it
-            assert np.allclose([q.x, q.y, q.z, q.w], [o.x, o.y, o.z, o.w], atol=1e-5)
+            # a slow rotation (0.2 rad/s at most here): the same attitude within 1 ms of it
+            assert np.allclose([q.x, q.y, q.z, q.w], [o.x, o.y, o.z, o.w], atol=1e-4)
             assert imus[int(near)].header.frame_id == 'uav7/base_link'
             matched += 1
     assert matched >= 20

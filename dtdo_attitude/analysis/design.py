@@ -48,7 +48,8 @@ LIMIT = 0.98                        # spectral radius a robust design stays belo
 class Box:
     """The uncertainty a design must be robust to (ends of each range)."""
 
-    delay: tuple = (0.0, 0.5)            # true input delay beyond the model's (units of T0)
+    delay: tuple = (0.0, 0.6)            # the true input delay (units of T0; the model's is
+    #                                      compensated, the difference is not)
     lag_ratio: tuple = (0.5, 2.0)        # true / model motor time constant
     inertia_ratio: tuple = (0.67, 1.5)   # true / model inertia
     age: tuple = (0.0, 1.0)              # measurement age at the tick (units of T0)
@@ -86,7 +87,6 @@ class Design:
     joint_radius: float = math.nan
     joint_case: str = ''
 
-
     @property
     def robust(self):
         """Tell whether the design is stable over the whole box."""
@@ -105,7 +105,7 @@ class Design:
 
 
 def _axes(model):
-    """The axes whose loops differ (roll and pitch alike when Ixx = Iyy)."""
+    """Return the axes whose loops differ (roll and pitch alike when Ixx = Iyy)."""
     return (0, 2) if model.ixx == model.iyy else (0, 1, 2)
 
 
@@ -181,21 +181,47 @@ def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_obser
     base = DtdoGains(discretization='zoh', command_limit=tuple(command_limit),
                      use_observer=use_observer)
     fractions = LAG_FRACTIONS if model.motor_time_constant > 0.0 else (1.0,)
-    scored = []
-    for kappa in fractions:
-        for bw in BANDWIDTHS:
-            for p in POLES:
-                g = replace(base, a1=(p,) * 3, zeta=(p,) * 3, lag_compensation=kappa,
-                            observer_bandwidth=bw)
-                worst, where, nominal = evaluate(model, g, box, stop=LIMIT)
-                scored.append((worst, nominal, where, g))
-    robust = [s for s in scored if s[0] <= LIMIT]
-    if robust:  # of the robust designs, the one a fault costs least
-        worst, nominal, where, gains = min(robust, key=lambda s: fault_response(model, s[3]))
-    else:  # none: the most robust
-        best = min(s[0] for s in scored)
-        worst, nominal, where, gains = min((s for s in scored if s[0] <= best + TIE),
-                                           key=lambda s: (s[1], s[0]))
+    scored = {}
+
+    def score(i, j, k):  # indices into POLES, BANDWIDTHS, fractions
+        key = (i, j, k)
+        if key not in scored:
+            p, bw, kappa = POLES[i], BANDWIDTHS[j], fractions[k]
+            g = replace(base, a1=(p,) * 3, zeta=(p,) * 3, lag_compensation=kappa,
+                        observer_bandwidth=bw)
+            worst, where, nominal = evaluate(model, g, box, stop=LIMIT)
+            cost = fault_response(model, g) if worst <= LIMIT else math.inf
+            scored[key] = (worst, cost, nominal, where, g)
+        return scored[key]
+
+    def rank(key):  # the robust one a fault costs least; else the most robust
+        worst, cost, *_ = scored[key]
+        return (0, cost) if worst <= LIMIT else (1, worst)
+
+    # A coarse grid, then the neighbours of the best until none is better (the scores are
+    # smooth in each gain): a few dozen analyses instead of every candidate.
+    step = 1 if len(fractions) == 1 else 2  # instant actuators: every candidate is cheap
+    grid = [(i, j, k) for i in range(0, len(POLES), step)
+            for j in range(0, len(BANDWIDTHS), step) for k in range(0, len(fractions), 2)]
+    for key in grid:
+        score(*key)
+    best = min(scored, key=rank)
+    while True:
+        i, j, k = best
+        for di, dj, dk in ((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)):
+            n = (i + di, j + dj, k + dk)
+            if 0 <= n[0] < len(POLES) and 0 <= n[1] < len(BANDWIDTHS) and \
+                    0 <= n[2] < len(fractions):
+                score(*n)
+        nxt = min(scored, key=rank)
+        if nxt == best:
+            break
+        best = nxt
+    worst, _, nominal, where, gains = scored[best]
+    if worst > LIMIT:  # none robust: among the most robust, the fastest
+        floor = min(s[0] for s in scored.values())
+        worst, _, nominal, where, gains = min((s for s in scored.values()
+                                              if s[0] <= floor + TIE), key=lambda s: s[2])
     joint = evaluate(model, gains, box, joint=True)
     return Design(gains, worst, nominal, where, len(scored), box, joint[0], joint[1])
 

@@ -29,7 +29,7 @@ from scipy.signal import cont2discrete
 
 from ..core.controller import DtdoController, DtdoGains
 from ..core.model import QuadModel
-from ..core.types import ZERO3, AttitudeState, ReferencePreview
+from ..core.types import ZERO3, ReferencePreview
 from ..core.validation import choice, positive
 
 PLANT_SAMPLINGS = ('euler', 'zoh')
@@ -121,7 +121,7 @@ def _probe(ctrl, values, axis, age_ns=0):
 
 
 def _memory(slots):
-    """The controller's own memory slots (the commands are the loop's input buffer)."""
+    """Return the controller's own memory slots (the commands are the loop's input buffer)."""
     return [s for s in slots[2:] if not (s[0] == 'u' and s[1:].isdigit())]
 
 
@@ -268,6 +268,8 @@ def closed_loop_matrix(model: QuadModel, gains: DtdoGains, axis: int = 0,
         True inertia / model inertia (1 = no mismatch).
     plant_motor_time_constant : float, optional
         The true actuator lag (s); default the model's ``motor_time_constant``.
+    measurement_age : float
+        How much older than its tick the measurement is (units of T0).
 
     """
     return _assemble(model, gains, axis, plant_sampling, delay_fraction, plant_inertia_scale,

@@ -38,7 +38,7 @@ import numpy as np
 
 from ..core import defaults as D
 from ..core.controller import DtdoController, DtdoGains
-from ..core.model import QuadModel, coupling_terms
+from ..core.model import QuadModel
 from ..core.types import AttitudeState, ReferencePreview
 
 CONTROLLERS = ('dtdo', 'dtdo_none', 'pid', 'indi', 'ladrc')
@@ -67,9 +67,11 @@ def _g(value, n=None):
 
 class BatchDtdo:
     """
-    The paper's law (Table 3) for n runs: :class:`~dtdo_attitude.core.controller.DtdoController`
-    itself (:meth:`~dtdo_attitude.core.controller.DtdoController.for_runs`), behind the batch
-    protocol, measuring on the tick grid as the batch engine samples.
+    The paper's law (Table 3) for n runs, behind the batch protocol.
+
+    It is :class:`~dtdo_attitude.core.controller.DtdoController` itself
+    (:meth:`~dtdo_attitude.core.controller.DtdoController.for_runs`), measuring on
+    the tick grid as the batch engine samples.
 
     ``a1``, ``zeta`` and ``observer_bandwidth`` may be per-run arrays (candidate tunings).
     """

@@ -60,7 +60,7 @@ class LiveResult:
     @property
     def error(self):
         """
-        Return the true tracking error (rad) per tick, each angle wrapped to (-pi, pi].
+        Give the true tracking error per tick in rad, each angle wrapped to (-pi, pi].
 
         A whole turn of one Euler angle is the same attitude (the paper's Euler-angle
         plants count turns; a rigid body's continuous extraction does too).
@@ -69,7 +69,7 @@ class LiveResult:
         return e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))
 
     def error_angle(self, reference):
-        """Return the angle (rad) from ``reference`` (x, y, z, w) to the true attitude, per tick."""
+        """Return the angle (rad) from ``reference`` (x, y, z, w) to the truth, per tick."""
         from ..core.recovery import error_angle
         return np.array([error_angle(quaternion_from_euler(*a), reference)
                          for a in self.attitude])

@@ -84,8 +84,6 @@ from .vector import clip, each
 __all__ = ['DISCRETIZATIONS', 'AttitudeController', 'ControllerStatus', 'DtdoController',
            'DtdoGains']
 
-
-
 _GAIN_PARAMETERS = (('a1', 'a1'), ('zeta', 'zeta'), ('rho', 'rho'), ('rho2', 'rho2'),
                     ('use_observer', 'use_observer'), ('discretization', 'discretization'),
                     ('command_limit', 'command_limit'), ('lag_compensation', 'lag_compensation'),
@@ -299,7 +297,8 @@ class DtdoController:
 
         """
         if self.runs:  # the batch engine freezes the runs that diverge
-            x1, x2, finite = np.asarray(attitude, dtype=float), np.asarray(rates, dtype=float), True
+            x1, x2 = np.asarray(attitude, dtype=float), np.asarray(rates, dtype=float)
+            finite = True
         else:
             x1, x2 = tuple(map(float, attitude)), tuple(map(float, rates))
             finite = all(map(math.isfinite, x1 + x2))
@@ -417,7 +416,7 @@ def _invert_lag(u, x3, gamma):
 
 def law(x1, x2, f, d1, d2, r0, r1, r2, q0, q1, q2, c, t0, beta, a1, zeta):
     r"""
-    The paper's backstepping law (Table 3) for one axis, or for arrays of runs.
+    Compute the paper's backstepping control of Table 3, for one axis or arrays of runs.
 
     ``x1, x2`` the state, ``f`` the coupling :math:`F`, ``d1, d2`` the DTDO
     estimates, ``r0, r1, r2`` the reference at k, k+1, k+2 and ``q0, q1, q2``

@@ -48,6 +48,10 @@ FAULT_TIME_CONSTANT = 1.0                        # s: mu(k+1) = mu + T0 (-mu + d
 NODE_A1 = (-0.7, -0.7, -0.7)
 NODE_ZETA = (-0.7, -0.7, -0.7)
 NODE_DISCRETIZATION = 'zoh'
+# From a tick to its command acting in a ROS loop on one machine (publish, DDS, the consumer's
+# executor, its next physics step): 1.7-6.2 ms measured here between the nodes of one process.
+# The node's model takes the middle; its gains are designed for a true delay of 0 to 0.6 T0.
+NODE_INPUT_DELAY = 0.003
 
 
 # Simulation.

@@ -25,7 +25,8 @@ two measurements, with the input the vehicle felt over exactly that interval
 .. math::
 
     M_2 = X_2^- + H\,(F(X_2^-) + \beta \bar U), \qquad
-    M_1 = X_1^- + H X_2^- \;\big(+\, \tfrac{H^2}{2}(F + \beta \bar U)\ \text{for}\ \texttt{zoh}\big)
+    M_1 = X_1^- + H X_2^- \;\big(+\, \beta \textstyle\iint x_3 + \tfrac{H^2}{2} F\
+          \text{for}\ \texttt{zoh}\big)
 
 (:func:`propagate`; longer intervals in steps of at most :math:`T_0`), and the
 estimates are returned per period :math:`T_0`, in the coordinates the law runs
@@ -34,7 +35,8 @@ in, so that timing is never read as a disturbance:
 .. math::
 
     \hat D_2 = \tfrac{T_0}{H}\,(X_2 - M_2), \qquad
-    \hat D_1 = \tfrac{T_0}{H}\,(X_1 - M_1) \;\big(-\, \tfrac{T_0}{2}\hat D_2\ \text{for}\ \texttt{zoh}\big)
+    \hat D_1 = \tfrac{T_0}{H}\,(X_1 - M_1) \;\big(-\, \tfrac{H}{2}\hat D_2\
+               \text{for}\ \texttt{zoh}\big)
 
 With :math:`H = T_0` this is the paper's observer exactly (``euler``), or the
 paper's observer on :math:`z_1 = X_1 - \tfrac{T_0}{2} X_2` (``zoh``). Values
@@ -45,8 +47,6 @@ References
 Paper, "Design of the Discrete-Time Disturbance Observer", Table 2.
 
 """
-
-import math
 
 from . import defaults as D
 from .model import QuadModel

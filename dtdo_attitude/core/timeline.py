@@ -145,7 +145,7 @@ class InputTimeline:
             if i >= 0:
                 u = self._commands[i]
                 x_p = u if tau == 0.0 else each(_lagged, u, self._lagged[i],
-                                               self._decay((p - starts[i]) * 1e-9))
+                                                self._decay((p - starts[i]) * 1e-9))
                 once, twice = each(_integrals, once, twice, u, x_p, width, tau,
                                    self._decay(width))
             else:  # before the first command: nothing felt, but the time counts

@@ -25,7 +25,7 @@ from ..core.exceptions import DtdoError
 from ..params.table import CONTROLLER_PARAMETERS
 from ..params.scenario import build_core
 from ..analysis.stability import analyze
-from ..core.types import ZERO3, AttitudeState, ReferencePreview
+from ..core.types import ZERO3, ReferencePreview
 
 
 def off_clock(stamp_ns, now_ns, tolerance_ns):

@@ -15,7 +15,8 @@ from .table import (ALL_PARAMETERS, CONTROLLER_NODE_PARAMETERS,  # noqa: F401
 
 # Where the controller node's defaults differ from the paper's (see core.defaults).
 CONTROLLER_NODE_DEFAULTS = {'a1': D.NODE_A1, 'zeta': D.NODE_ZETA,
-                            'discretization': D.NODE_DISCRETIZATION, 'gains': 'auto'}
+                            'discretization': D.NODE_DISCRETIZATION, 'gains': 'auto',
+                            'model.input_delay': D.NODE_INPUT_DELAY}
 
 _PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'model.iyy',
                  'model.izz', 'model.drag_coefficient', 'model.motor_time_constant',

@@ -217,7 +217,7 @@ def design_of(values, model=None):
 
 
 def _rotors(values, model):
-    """The vehicle the rotor constants describe (for its authority around hover)."""
+    """Return the vehicle the rotor constants describe (for its authority around hover)."""
     try:
         return Airframe(values['airframe.mass'], (model.ixx, model.iyy, model.izz, 0.0, 0.0, 0.0),
                         model.arm_length, values['airframe.geometry'], values['rotor.k_f'],

@@ -264,11 +264,7 @@ class ControllerNode(LifecycleNode):
         cpu0, now = time.thread_time(), self._now()
         self.monitor.tick(now)
         ros_now = self.get_clock().now()
-        # The tick is for its deadline (the thread's grid), not its wake-up: the law's
-        # instant, and its stamps, keep to the period whatever the scheduler did.
-        deadline = getattr(self._loop, 'deadline', None)
-        now_ns = ros_now.nanoseconds if deadline is None else \
-            ros_now.nanoseconds - max(0, int(round((now - deadline) * 1e9)))
+        now_ns = ros_now.nanoseconds  # the law's instant: when the tick runs
         samples, (refs, self._refs) = self._take_imu(now), (self._refs, [])
         if not self.active:
             return

@@ -44,11 +44,14 @@ def run_demo(context=None, overrides=None):
             Parameter('output', value=os.path.join(folder, 'bag')),
             Parameter('scenario', value='paper')]))
     sim = [Parameter('use_sim_time', value=True)] if opts['lockstep'] else []
+    # The controller first: it designs its gains at configure (gains: auto), and the plant's
+    # clock (and its fault) should start when there is a controller to fly it.
+    controller = ControllerNode(context=context, parameter_overrides=sim + [
+        Parameter('design.imu_rate', value=1000.0)])  # the plant's Imu
     plant = PlantNode(context=context, parameter_overrides=[
         Parameter('fault.onset_time', value=opts['fault_time']),
         Parameter('publish_clock', value=opts['lockstep'])])
-    nodes += [plant, ControllerNode(context=context, parameter_overrides=sim),
-              ReferenceNode(context=context, parameter_overrides=sim)]
+    nodes += [plant, controller, ReferenceNode(context=context, parameter_overrides=sim)]
     for n in nodes:
         executor.add_node(n)
     steady = Clock(clock_type=ClockType.STEADY_TIME)

@@ -179,7 +179,7 @@ class PlantNode(Node):
         return msg
 
     def _diverge(self):
-        """The simulated vehicle left its bounds: say so once, publish nothing until a reset."""
+        """Report once that the vehicle left its bounds; publish nothing until a reset."""
         if not self.diverged:
             self.get_logger().error(f'the simulated vehicle diverged at t = '
                                     f'{self.plant.time:.3f} s: no imu published until '
@@ -301,8 +301,8 @@ class PlantNode(Node):
             self._last_step = self._now()
             self._watch_fault()
             # The state after one step of the paper's model stands for the next tick.
-            self._publish_paper(self._command_ns + int(round(self.plant.model.sample_period
-                                                              * 1e9)))
+            period_ns = int(round(self.plant.model.sample_period * 1e9))
+            self._publish_paper(self._command_ns + period_ns)
         elif self.lockstep is not None:
             self.stream.command(self.plant.time, u)
         else:  # from the instant it arrived, on the plant's time

@@ -115,9 +115,14 @@ class RecorderNode(Node):
             return
         self.received[topic] = 0
         self._queue.put(('add', topic, type_name, _qos_spec(qos)))  # before its messages
+        # The bag names the topic's QoS; the recorder's own queue is deeper: a burst of Imu
+        # samples (a late wake of the plant) must not lose what the controller took.
+        deep = QoSProfile(depth=max(qos.depth, 200), reliability=qos.reliability,
+                          durability=qos.durability, history=HistoryPolicy.KEEP_LAST) \
+            if isinstance(qos, QoSProfile) else qos
         self.create_subscription(cls, topic,
                                  lambda data, topic=topic: self._on_message(topic, data),
-                                 qos, raw=True)
+                                 deep, raw=True)
 
     def _discover(self):
         """Subscribe the wanted topics that have appeared in the graph since the last look."""

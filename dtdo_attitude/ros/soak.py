@@ -78,7 +78,8 @@ def _controller_status(values):
             'missed_ticks': num('missed_ticks'),
             'imu_dropped': causes('imu_dropped.'),
             'reference_dropped': causes('reference_dropped.'),
-            'imu_frozen_events': num('imu_frozen_events'), 'stale_events': num('stale_events'),
+            'predicted_ticks': num('predicted_ticks'), 'stale_events': num('stale_events'),
+            'observer_restarts': num('observer_restarts'),
             'recovery_engagements': num('recovery_engagements'),
             'recovery_ticks': num('recovery_ticks'),
             'cpu_per_tick_p50_us': num('cpu_per_tick_p50_us'),
@@ -126,9 +127,9 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     domain = domain if domain is not None else 60 + seed % 40
     path = _airframe_file(airframe)
     given = load_airframe(path)  # only the file's keys go to the nodes
-    values = resolve(given)
-    limit = values['command_limit']
-    model, _ = build_core(values)
+    values = resolve({**given, 'gains': 'auto'})  # as the node flies it: designed
+    model, designed = build_core(values)
+    limit = designed.command_limit
     torque_limit = np.array(model.torque(limit)) * (1 + 1e-9)
     log = tempfile.TemporaryFile('w+')  # a pipe could fill and block the controller
     ctrl_proc = subprocess.Popen(
@@ -158,7 +159,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     for n in nodes:
         executor.add_node(n)
     q_ref = np.array(quaternion_from_euler(*HOLD))
-    a1 = values['a1'][0]
+    a1 = designed.a1[0]
     pub_imu = driver.create_publisher(Imu, 'imu', m.SENSOR_QOS)
     pub_ref = driver.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
     param_client = AsyncParameterClient(driver, 'dtdo_controller')
@@ -226,14 +227,14 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     driver.create_subscription(WrenchStamped, 'torque_command', on_torque, 100)
     driver.create_subscription(DiagnosticArray, '/diagnostics', on_diagnostics, 10)
     driver.create_subscription(Int64MultiArray, 'dtdo_controller/loop_inputs', on_inputs, 10)
-    publish = plant._publish
+    publish = plant._publish_imu
     gap = {'until': 0.0}
 
-    def gated_publish(truth=True):  # an Imu gap: the plant keeps flying, its Imu goes quiet
+    def gated_publish(*sample):  # an Imu gap: the plant keeps flying, its Imu goes quiet
         if time.monotonic() >= gap['until']:
-            publish(truth)
+            publish(*sample)
 
-    plant._publish = gated_publish
+    plant._publish_imu = gated_publish
 
     recent = []
 
@@ -274,9 +275,13 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
 
     def parameter():
         good = rng.random() < 0.5
-        if good:
+        if good:  # the design's gains, flown as manual ones, a little slower or faster
             g = a1 + rng.choice([-0.05, 0.0, 0.05])
-            params = [Parameter('a1', value=[g] * 3), Parameter('zeta', value=[g] * 3)]
+            params = [Parameter('gains', value='manual'), Parameter('a1', value=[g] * 3),
+                      Parameter('zeta', value=[g] * 3),
+                      Parameter('lag_compensation', value=designed.lag_compensation),
+                      Parameter('observer.bandwidth', value=designed.observer_bandwidth),
+                      Parameter('command_limit', value=list(limit))]
         else:
             params = rng.choice([[Parameter('zeta', value=[1.5, 0.2, 0.2])],
                                  [Parameter('model.ixx', value=3.0 * values['model.ixx'])],

@@ -70,7 +70,7 @@ def run(node_factory, args=None, on_exit=None, name=None):
 
 
 def _reason(exc):
-    """The message of a refused parameter without rclpy's repetitions."""
+    """Return the message of a refused parameter without rclpy's repetitions."""
     text = str(exc)
     return text.split('Invalid value for parameter: ', 1)[-1]
 

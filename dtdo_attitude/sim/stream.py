@@ -1,17 +1,18 @@
 """
-A plant as a real-time loop sees it: commands that take effect when they arrive, an Imu with its own timing.
+A plant as a real-time loop sees it: commands acting when they arrive, an Imu with its own timing.
 
-:class:`ImuStream` integrates a one-run plant exactly from one event to the
-next: a command taking effect, a measurement. Each sample is the plant's state
-at the sample's own instant (:class:`~dtdo_attitude.sim.sensor.ImuTiming`:
-rate, jitter, drops, latency, bursts) with the configured sensor noise, and is
-delivered at its delivery instant, stamped with the instant it was measured.
+:class:`ImuStream` integrates a one-run plant in whole physics steps (1 ms by
+default: one RK4 step each, a cached plan): a command takes effect from the
+first step boundary at or after its arrival, and each sample is the plant's
+state at the first step boundary at or after its instant
+(:class:`~dtdo_attitude.sim.sensor.ImuTiming`: rate, jitter, drops, latency,
+bursts), with the configured sensor noise, stamped with that boundary (the
+instant the state is of) and delivered at its delivery instant. The stamps are
+exact for the state they carry; commands act at most one step late.
 ``quad_plant_sim`` runs it on the steady clock; the offline live loop
 (:func:`dtdo_attitude.bench.liveloop.fly`) on simulated time. Times are plant
 seconds.
 """
-
-import math
 
 from ..core.euler import euler_rates_to_body, quaternion_from_euler
 from .sensor import ImuTiming, TimingSpec
@@ -46,8 +47,9 @@ class ImuStream:
 
     """
 
-    def __init__(self, plant, timing=TimingSpec(), noise=None, seed=0, gaps=()):
+    def __init__(self, plant, timing=TimingSpec(), noise=None, seed=0, gaps=(), step=1e-3):
         self.plant = plant
+        self.step = float(step)
         self.noise = noise
         self.gaps = tuple(gaps)
         self.sensor = ImuTiming(timing, seed, start=plant.time)
@@ -57,7 +59,7 @@ class ImuStream:
 
     @property
     def time(self):
-        """Return the plant's time (s)."""
+        """Give the plant's clock, in seconds."""
         return self.plant.time
 
     def command(self, at, u):
@@ -83,28 +85,24 @@ class ImuStream:
 
     def advance_to(self, target, on_step=None):
         """
-        Integrate to plant time ``target``, switching commands and measuring on the way.
+        Integrate whole steps up to plant time ``target``, switching commands and measuring.
 
-        ``on_step(time)`` is called after each piece (the caller's fault watch).
+        The part of ``target`` short of a whole step waits for the next call.
+        ``on_step(time)`` is called after each step (the caller's fault watch).
         """
-        plant, sensor, pending = self.plant, self.sensor, self._pending
+        plant, sensor, pending, h = self.plant, self.sensor, self._pending, self.step
         while True:
             t = plant.time
-            nxt = min(target, pending[0][0] if pending else math.inf, sensor.next_instant())
-            if nxt > t + 1e-12:
-                plant.advance(self.u, nxt - t)
-                if on_step is not None:
-                    on_step(plant.time)
-            if pending and pending[0][0] <= plant.time + 1e-12:
+            while pending and pending[0][0] <= t + 1e-9:  # from this boundary on
                 self.u = pending.pop(0)[1]
-                continue
-            instant = sensor.next_instant()
-            if instant <= plant.time + 1e-12:
-                sensor.capture(instant, self._sample(instant))
-                continue
-            if plant.time >= target - 1e-12:
+            while sensor.next_instant() <= t + 1e-9:  # measured at this boundary
+                sensor.capture(t, self._sample(t))
+            if t + h > target + 1e-9:
                 return
+            plant.advance(self.u, h)
+            if on_step is not None:
+                on_step(plant.time)
 
     def due(self, t):
-        """Return the samples ``(instant, quaternion, body rates)`` delivered by plant time ``t``."""
+        """Return the samples ``(instant, quaternion, body rates)`` delivered by time ``t``."""
         return [s for s in self.sensor.due(t) if s is not None]
