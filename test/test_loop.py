@@ -26,6 +26,22 @@ def test_reference_buffer_previews_the_paper_profile_to_micro_radians():
         assert p.rates[i] == pytest.approx(r, abs=2e-4)
 
 
+def test_an_aged_reference_previews_every_point_on_the_profile():
+    # A reference that arrived 9 ms late, previewed 3 ms ahead (the modelled input delay):
+    # t + 2 T0 lies 32 ms past the newest sample, beyond a 3-period horizon on the first
+    # point, and must not be bent onto it (that kink cost the demo 8 mrad of tracking).
+    ref, buf = ErfReference(), ReferenceBuffer(horizon=3)
+    epoch = 1_797_000_000 * 10 ** 9
+    for k in range(100):
+        buf.add(epoch + k * 10_000_000 + 5_000_000, ref.sample(k * 0.01 + 0.005)[0])
+    t = 0.995 + 0.009 + 0.003
+    p = buf.preview(epoch + int(round(t * 1e9)), 0.01)
+    for i in range(3):
+        a, r = ref.sample(t + 0.01 * i)
+        assert p.angles[i] == pytest.approx(a, abs=5e-6)
+        assert p.rates[i] == pytest.approx(r, abs=5e-4)
+
+
 def test_reference_buffer_rejects_bad_samples_and_restarts_on_time_reversal():
     buf = ReferenceBuffer()
     assert not buf.add(0.0, (math.nan, 0, 0))
@@ -112,7 +128,8 @@ def test_the_reference_preview_never_extrapolates_past_its_horizon():
     for k in range(3):  # a ramp of 1 rad/s, sampled at 100 Hz
         buf.add(k * 10 ** 7, (0.01 * k, 0.0, 0.0))
     late = buf.preview(10 * 10 ** 9, 0.01)                           # 10 s after the last
-    assert late.angles[2][0] == pytest.approx(0.02 + 0.03, abs=1e-12)  # 3 periods, no more
+    for i in range(3):  # the first point 3 periods ahead, no more; the next ones T0 apart
+        assert late.angles[i][0] == pytest.approx(0.02 + 0.03 + 0.01 * i, abs=1e-12)
     early = buf.preview(-3600 * 10 ** 9, 0.01)                       # an hour before
     assert early.angles[0][0] == pytest.approx(0.0, abs=1e-12)
     steep = ReferenceBuffer(max_angle=3.0, horizon=1000)
@@ -183,7 +200,7 @@ def test_check_change_requires_stability_over_the_inertia_uncertainty_range(rati
     from dtdo_attitude.params.nodes import controller_defaults
 
     # a1 = zeta = -0.6 at 0.2 T0 delay: stable on the model and within +-50%, not at half
-    manual = dict(controller_defaults(), gains='manual')
+    manual = dict(controller_defaults(), gains='manual', **{'model.input_delay': 0.0})
     ok, reason, _, _ = check_change(manual, {'a1': (-0.6,) * 3, 'zeta': (-0.6,) * 3}, 'zoh',
                                     0.2, inertia_ratio=ratio)
     assert ok == accepted, reason

@@ -17,7 +17,7 @@ def test_current_controller_reproduces_the_recorded_torques_to_1e9():
     assert max(r.max_deviation) <= 1e-9
 
 
-@pytest.mark.parametrize('change', [{'zeta': (-0.6, -0.6, -0.6)}, {'use_observer': False},
+@pytest.mark.parametrize('change', [{'zeta': (-0.5, -0.5, -0.5)}, {'use_observer': False},
                                     {'model.izz': 0.041}])
 def test_changing_a_gain_or_the_model_makes_replay_fail(change):
     r = replay(FIXTURE, change)
@@ -28,7 +28,7 @@ def test_changing_a_gain_or_the_model_makes_replay_fail(change):
 def test_cli_replay_exit_codes(capsys):
     assert main(['replay', FIXTURE]) == 0
     assert 'max |torque deviation| roll 0.000e+00' in capsys.readouterr().out
-    assert main(['replay', FIXTURE, '--set', 'a1=-0.6']) == 1
+    assert main(['replay', FIXTURE, '--set', 'a1=-0.5']) == 1
     assert 'FAILED' in capsys.readouterr().err
     assert main(['replay', FIXTURE, '--set', 'a1=2']) == 2
     assert main(['replay', FIXTURE, '--set', 'fault.type=none']) == 2
@@ -72,3 +72,16 @@ def test_a_live_flight_with_predicted_ticks_replays_exactly(ros, tmp_path):
     assert predicted >= 3, flags.tolist()
     r = replay(bag)
     assert r.flying_ticks > 50 and max(r.max_deviation) <= 1e-9 and r.flag_mismatches == 0, r
+
+
+def test_a_gain_set_on_a_gains_auto_bag_starts_from_the_design():
+    # The bag flew gains: auto. Setting one gain to the value the design gave it changes
+    # nothing: the others stay the design's, not the table's defaults.
+    from dtdo_attitude.bags.analyze import load
+    from dtdo_attitude.params.scenario import design_of
+
+    values = load(FIXTURE).controller_values()
+    assert values['gains'] == 'auto'
+    designed = design_of(values).gains
+    assert replay(FIXTURE, {'zeta': designed.zeta}).within(1e-9)
+    assert not replay(FIXTURE, {'zeta': tuple(z + 0.1 for z in designed.zeta)}).within(1e-3)

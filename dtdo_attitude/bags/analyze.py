@@ -50,16 +50,24 @@ def parameter_value(value):
 
 
 def node_parameters(events, node):
-    """Return ``[(log_ns, {name: value})]`` for ``node`` from /parameter_events, in order."""
-    out = []
+    """
+    Return ``[(log_ns, {name: value})]`` for ``node`` from /parameter_events, in order.
+
+    Only what changes is kept: the recorder's snapshot of a node's parameters
+    (:mod:`dtdo_attitude.ros.param_snapshot`) repeats the values its own events
+    already gave, and is then no change at all.
+    """
+    out, state = [], {}
     if events is None:
         return out
-    for log, ev in zip(events.log_ns, events.raw):
+    for log, ev in sorted(zip(events.log_ns, events.raw), key=lambda pair: int(pair[0])):
         if ev.node != node:
             continue
         changes = {p.name: parameter_value(p.value)
                    for p in list(ev.new_parameters) + list(ev.changed_parameters)}
+        changes = {k: v for k, v in changes.items() if k not in state or state[k] != v}
         if changes:
+            state.update(changes)
             out.append((int(log), changes))
     return out
 

@@ -20,7 +20,7 @@ from ..bags.analyze import ANALYSIS_ROLES, _name, load, node_parameters
 from ..core.exceptions import BagError
 from ..live.control_loop import ControlLoop, LoopOptions
 from ..params.nodes import CONTROLLER_NODE_PARAMETERS, node_defaults
-from ..params.scenario import build_core
+from ..params.scenario import DESIGNED, as_manual, build_core, with_changes
 from ..params.table import CONTROLLER_PARAMETERS
 
 NEEDED = ('imu', 'reference', 'torque', 'inputs')
@@ -88,6 +88,8 @@ def replay(path, overrides=None, namespace=''):
                        'older controller; replay needs the 6 of this one (record it again)')
     values = run.controller_values()
     specs = {p.name: p for p in CONTROLLER_PARAMETERS}
+    if set(overrides or {}) & set(DESIGNED) and 'gains' not in (overrides or {}):
+        values = as_manual(values)  # a gain set on a gains: auto bag: the design, then it
     for name, value in (overrides or {}).items():
         if name not in specs:
             raise BagError(f'--set {name}: not a controller parameter '
@@ -110,7 +112,7 @@ def replay(path, overrides=None, namespace=''):
         while changes and changes[0][0] <= tick_ns:  # accepted between ticks: from this one
             change = changes.pop(0)[1]
             if any(k in specs for k in change):
-                values.update({k: v for k, v in change.items() if k in specs})
+                values = with_changes(values, {k: v for k, v in change.items() if k in specs})
                 loop.request(*build_core(values))
             if any(k in options for k in change):
                 options.update({k: v for k, v in change.items() if k in options})

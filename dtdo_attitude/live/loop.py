@@ -274,9 +274,10 @@ class ReferenceBuffer:
         """
         Return the :class:`ReferencePreview` at ``t_ns`` for period ``period`` (s).
 
-        The quadratic is never extrapolated further than ``horizon`` periods
-        past the newest sample (nor before the oldest): a reference that stops
-        or is stamped oddly holds its last trend briefly, then its last value.
+        The preview's first point is never extrapolated further than ``horizon``
+        periods past the newest sample (nor before the oldest), the next two
+        one and two periods past it: a reference that stops or is stamped
+        oddly holds its last trend for ``horizon`` periods, then that preview.
         Angles are clipped to ``max_angle``.
         """
         n = len(self.samples)
@@ -289,7 +290,9 @@ class ReferenceBuffer:
         oldest = (self.samples[0][0] - newest) * 1e-9
         lead = self.horizon * period
         # Plain floats: this runs every tick, and numpy is slower on 3-vectors.
-        taus = [min(max((int(t_ns) - newest) * 1e-9 + period * i, oldest), lead)
+        # Each point clipped on its own horizon: the preview at t + T0 and t + 2 T0 of a
+        # sample 12 ms old is exact, not bent onto the first point's limit.
+        taus = [min(max((int(t_ns) - newest) * 1e-9 + period * i, oldest), lead + period * i)
                 for i in range(3)]
         y2 = self.samples[-1][1]
         t1 = (self.samples[-2][0] - newest) * 1e-9

@@ -216,6 +216,34 @@ def design_of(values, model=None):
     return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'])
 
 
+DESIGNED = ('a1', 'zeta', 'lag_compensation', 'observer.bandwidth', 'discretization',
+            'command_limit')
+
+
+def as_manual(values):
+    """
+    Return ``values`` with ``gains: manual`` and the designed gains written out.
+
+    Switching a ``gains: auto`` controller (or a replay of its bag) to manual
+    keeps flying the design until another gain is set: the table's defaults
+    are not what the vehicle flew.
+    """
+    d = design_of(values)
+    if d is None:
+        return dict(values)
+    g = d.gains
+    return {**values, 'gains': 'manual', 'a1': tuple(g.a1), 'zeta': tuple(g.zeta),
+            'lag_compensation': g.lag_compensation, 'observer.bandwidth': g.observer_bandwidth,
+            'discretization': g.discretization, 'command_limit': tuple(g.command_limit)}
+
+
+def with_changes(values, changes):
+    """Return ``values`` after ``changes``, as the node applies them (auto to manual keeps the design)."""
+    if changes.get('gains') == 'manual' and values.get('gains') == 'auto':
+        values = as_manual(values)
+    return {**values, **changes}
+
+
 def _rotors(values, model):
     """Return the vehicle the rotor constants describe (for its authority around hover)."""
     try:

@@ -34,11 +34,10 @@ from ..core.exceptions import DtdoError
 from ..live.control_loop import ControlLoop, Flag, LoopOptions
 from ..live.loop import TickMonitor, check_change
 from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
-from ..params.scenario import build_core, design_of
+from ..params.scenario import DESIGNED, as_manual, build_core, design_of, with_changes
 from ..params.table import CONTROLLER_PARAMETERS
 
 NODE_PARAMETERS = CONTROLLER_NODE_PARAMETERS
-DESIGNED = ('a1', 'zeta', 'lag_compensation', 'observer.bandwidth', 'discretization')
 _SWITCH_INTERVAL = 5e-4  # s: the longest a Python callback keeps the tick from the GIL
 
 
@@ -235,6 +234,8 @@ class ControllerNode(LifecycleNode):
             # have taken the last accepted change yet: check against what will be flown.
             with self._lock:
                 base = self._pending if self._pending is not None else self.values
+            if changes.get('gains') == 'manual':  # keep flying the design until told otherwise
+                base = as_manual(base)
             t0 = time.perf_counter()
             ok, reason, model, gains = self._check(base, changes)
             # The check runs on the executor's thread, beside the tick: its time is reported.
@@ -242,8 +243,8 @@ class ControllerNode(LifecycleNode):
             if not ok:
                 return SetParametersResult(successful=False, reason=reason)
             with self._lock:
-                self._pending = {**base, **{k: self._specs[k].coerce(v)
-                                            for k, v in changes.items()}}
+                self._pending = with_changes(base, {k: self._specs[k].coerce(v)
+                                                    for k, v in changes.items()})
                 if self.loop is not None:
                     self.loop.request(model, gains)
         if options:

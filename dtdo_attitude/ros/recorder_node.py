@@ -14,7 +14,9 @@ and QoS are known), any other name (its type is resolved from the ROS graph
 once a publisher appears, and its QoS follows the publishers': best effort if
 any is), or ``all`` for every topic discovered, as ``ros2 bag record --all``.
 Discovery runs once a second; a type whose Python package is not installed is
-reported once and skipped.
+reported once and skipped. Every node's parameters are snapshotted into
+``/parameter_events`` as it appears (:mod:`.param_snapshot`), so a node started
+before the recorder is recorded with its parameters too.
 """
 
 import importlib
@@ -27,8 +29,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 
 from . import messages as m
+from .param_snapshot import ParameterSnapshots
 from .spinning import run
 from .params import declare
 from ..bags.mcap_io import BagWriter, QosSpec
@@ -98,6 +102,10 @@ class RecorderNode(Node):
         if self._all or self._discovered:
             self._discover()
             self.create_timer(1.0, self._discover, clock=self._steady)
+        if '/parameter_events' in self.received:  # parameters declared before we matched
+            snapshots = ParameterSnapshots(self, lambda event: self._on_message(
+                '/parameter_events', serialize_message(event)))
+            self.create_timer(0.2, snapshots.poll, clock=self._steady)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         if self.writer is not None:
             self.get_logger().info(f'recording {len(self.received)} topics to '
