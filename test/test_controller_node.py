@@ -93,8 +93,10 @@ def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
     (lambda msg: setattr(msg.angular_velocity, 'x', 1e3), 'rate_implausible'),
 ])
 def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, reason):
+    # No modelled input delay: the feeder's vehicle ignores the torque, and predicting it
+    # 3 ms ahead would move the command with each tick's phase more than the check allows.
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
-        Parameter('use_observer', value=False)]))
+        Parameter('use_observer', value=False), Parameter('model.input_delay', value=0.0)]))
     feed = Feeder(ros)
     assert ros.spin(10.0, until=lambda: ctrl.loop.gate.accepted >= 20 and feed.flying())
     steady = feed.torques[-1][1]
@@ -169,10 +171,10 @@ def test_unstable_gain_is_rejected_with_spectral_radius_and_stable_change_applie
     bad = _set(ros, 'discretization', 'tustin', ParameterType.PARAMETER_STRING)
     assert not bad.successful and 'discretization: expected one of euler, zoh' in bad.reason
     restarts = ctrl.loop.restarts
-    ok = _set(ros, 'a1', [-0.6, -0.6, -0.6])
-    assert ok.successful
-    ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.6, -0.6, -0.6))
-    assert ctrl.loop.controller.gains.a1 == (-0.6, -0.6, -0.6)
+    ok = _set(ros, 'a1', [-0.8, -0.8, -0.8])  # radius 0.88 over inertia x[0.67, 1.5]
+    assert ok.successful, ok.reason
+    ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.8, -0.8, -0.8))
+    assert ctrl.loop.controller.gains.a1 == (-0.8, -0.8, -0.8)
     assert ctrl.loop.controller.observer.primed and ctrl.loop.restarts == restarts  # not reset
     # ... and it flies on with the new gain: a non-zero command after the change (not the
     # newest one alone: a machine stall of three ticks can make that a zero).
@@ -186,12 +188,18 @@ def test_with_gains_auto_a_designed_gain_is_refused_with_the_reason(ros):
     result = ctrl.set_parameters([Parameter('a1', value=[-0.6] * 3)])[0]
     assert not result.successful and 'gains is auto' in result.reason
     assert ctrl.loop.controller.gains.observer_bandwidth > 0.0  # the design's, not the default
+    designed = ctrl.loop.controller.gains
     ok = ctrl.set_parameters_atomically([Parameter('gains', value='manual'),
                                          Parameter('a1', value=[-0.6] * 3),
-                                         Parameter('zeta', value=[-0.6] * 3),
-                                         Parameter('observer.bandwidth', value=0.0)])
+                                         Parameter('zeta', value=[-0.6] * 3)])
     assert ok.successful, ok.reason
-    assert ros.spin(5.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.6,) * 3) or True
+    feed = Feeder(ros)  # the swap happens on a tick
+    assert ros.spin(10.0, until=lambda: ctrl.loop.controller.gains.a1 == (-0.6,) * 3)
+    flown = ctrl.loop.controller.gains
+    assert flown.zeta == (-0.6,) * 3
+    assert ros.spin(10.0, until=lambda: feed.flying())  # and it flies them
+    # to manual, the rest of the design stays: not the table's unfiltered observer
+    assert flown.observer_bandwidth == designed.observer_bandwidth > 0.0
 
 
 def test_lifecycle_without_autostart_waits_for_activation(ros):

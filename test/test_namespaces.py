@@ -1,6 +1,8 @@
 """Two vehicles in namespaces uav1 and uav2 on one domain fly independently."""
 
 import os
+import signal
+import subprocess
 
 import numpy as np
 import pytest
@@ -9,51 +11,81 @@ from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from dtdo_attitude.ros import messages as m
-from dtdo_attitude.ros.controller_node import ControllerNode
-from dtdo_attitude.ros.plant_node import PlantNode
-from dtdo_attitude.ros.reference_node import ReferenceNode
+from dtdo_attitude.ros.entry import NODE_COMMAND
+
+
+def _vehicle(ns, target, env):
+    """Start one vehicle's plant, controller and reference, each its own process, in ``ns``."""
+    args = {'quad_plant_sim': ['-p', 'fault.time_constant:=0.0',
+                               '-p', 'fault.magnitude:=[1.0, 1.0, 1.0]'],
+            'controller': [],
+            'reference': ['-p', 'reference.type:=hold',
+                          '-p', f'reference.amplitude:={target}']}
+    return [subprocess.Popen([*NODE_COMMAND, exe, '--ros-args', '-r', f'__ns:=/{ns}', *extra],
+                             env=env, text=True, stdout=subprocess.PIPE,
+                             stderr=subprocess.STDOUT)
+            for exe, extra in args.items()]
 
 
 def test_two_namespaced_vehicles_do_not_cross_talk(ros):
+    # One process per node, as `ros2 run` starts them: six nodes and two 1 kHz plants in
+    # one Python process share one GIL (a core's worth, measured), not a vehicle's stack.
     targets = {'uav1': [0.2, -0.1, 0.0], 'uav2': [-0.3, 0.15, 0.1]}
-    plants = {}
-    for ns, target in targets.items():
-        plants[ns] = ros.add(PlantNode(context=ros.context, namespace=ns, parameter_overrides=[
-            Parameter('fault.time_constant', value=0.0),
-            Parameter('fault.magnitude', value=[1.0, 1.0, 1.0])]))
-        ros.add(ControllerNode(context=ros.context, namespace=ns))
-        ros.add(ReferenceNode(context=ros.context, namespace=ns, parameter_overrides=[
-            Parameter('reference.type', value='hold'),
-            Parameter('reference.amplitude', value=target)]))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain),
+               ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    procs = [p for ns, target in targets.items() for p in _vehicle(ns, target, env)]
+    try:
+        _fly_and_fault(ros, targets)
+    finally:
+        outs = []
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        for p in procs:
+            try:
+                outs.append(p.communicate(timeout=20)[0])
+            except subprocess.TimeoutExpired:
+                p.kill()
+                outs.append(p.communicate()[0])
+    for out in outs:
+        assert 'Traceback' not in out, out
+
+
+def _fly_and_fault(ros, targets):
     probe = ros.node('probe')
     est = {ns: [] for ns in targets}
+    att = {ns: [] for ns in targets}
+    truth = {ns: [] for ns in targets}
     for ns in targets:
         probe.create_subscription(Vector3Stamped, f'/{ns}/dtdo_controller/disturbance_estimate',
                                   lambda msg, ns=ns: est[ns].append(m.vector3_values(msg)), 100)
+        probe.create_subscription(Vector3Stamped, f'/{ns}/quad_plant_sim/attitude',
+                                  lambda msg, ns=ns: att[ns].append(m.vector3_values(msg)), 100)
+        probe.create_subscription(Vector3Stamped, f'/{ns}/quad_plant_sim/true_disturbance',
+                                  lambda msg, ns=ns: truth[ns].append(m.vector3_values(msg)),
+                                  100)
+
+    def held(ns):  # the plant's own attitude, over its last 0.2 s
+        return len(att[ns]) >= 20 and np.allclose(att[ns][-20:], [targets[ns]] * 20, atol=2e-3)
 
     def at_targets():  # the attitudes held and both observers' start-up transients over
-        return all(np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3) and
-                   len(est[ns]) >= 20 and np.max(np.abs(est[ns][-20:])) < 0.02
-                   for ns, target in targets.items())
-    assert ros.spin(30.0, until=at_targets)
-    for ns, target in targets.items():
-        assert np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3), ns
+        return all(held(ns) and len(est[ns]) >= 20 and np.max(np.abs(est[ns][-20:])) < 0.02
+                   for ns in targets)
+    assert ros.spin(90.0, until=at_targets), {ns: att[ns][-1:] for ns in targets}
     client = probe.create_client(Trigger, '/uav1/quad_plant_sim/inject_fault')
-    assert ros.call(client, Trigger.Request()).success
-    n1, n2 = len(est['uav1']), len(est['uav2'])
+    assert ros.call(client, Trigger.Request(), timeout=20.0).success
+    n1, n2, t2 = len(est['uav1']), len(est['uav2']), len(truth['uav2'])
     assert ros.spin(30.0, until=lambda: len(est['uav1']) >= n1 + 150 and  # 1.5 s at 100 Hz
                     len(est['uav2']) >= n2 + 150)
     uav1 = np.array(est['uav1'][n1 + 50:])
     uav2 = np.array(est['uav2'][n2:])
-    # The fault, seen by uav1's observer only. A tick late by a fraction of a period (six nodes
-    # in one process beside a busy core) spikes one estimate now and then: nearly all hold.
+    # The fault, seen by uav1's observer only; a tick late by a fraction of a period spikes
+    # one estimate now and then: nearly all hold.
     inside = np.all(np.abs(uav1 - 1.0) <= 0.05, axis=1)
     assert len(uav1) > 50 and inside.mean() > 0.97, uav1[~inside]
     assert np.allclose(np.median(uav1, axis=0), 1.0, atol=0.01)
     assert np.max(np.abs(uav2)) < 0.1  # cross-talk would put uav1's 1.0 fault here
-    assert type(plants['uav2'].plant.fault).__name__ == 'NoFault'
-    for ns, target in targets.items():
-        assert np.allclose(plants[ns].plant.state.attitude, target, atol=2e-3), ns
+    assert np.max(np.abs(truth['uav2'][t2:])) < 0.01  # and uav2's plant has no fault
+    assert all(held(ns) for ns in targets), {ns: att[ns][-1] for ns in targets}
     names = dict(probe.get_topic_names_and_types())
     assert '/uav1/imu' in names and '/uav2/torque_command' in names and '/imu' not in names
 

@@ -116,6 +116,7 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
         Parameter('gains', value='manual'),
         Parameter('a1', value=[0.02] * 3), Parameter('zeta', value=[0.2] * 3),
         Parameter('discretization', value='euler'),
+        Parameter('model.input_delay', value=0.0),  # the paper's loop: U(k) acts at k
         Parameter('stability_check.plant', value='euler'),
         Parameter('stability_check.delay', value=0.0),
         # Recovery is a rigid-body law (body moments); the paper's model takes moments as
@@ -133,9 +134,7 @@ def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     flown = ros.spin(120.0, until=lambda: plant.plant.time > 6.0 and sum(
         1 for row in err if row[0] > 3.0) > 200)
     assert flown, (f'plant t {plant.plant.time:.2f} s, {len(err)} flown, imu dropped '
-                   f'{dict(ctrl.gate.dropped)}, clipped {ctrl.gate.clipped}, held '
-                   f'{ctrl.supervisor.held_ticks}, frozen {ctrl.supervisor.frozen_events}, '
-                   f'missed ticks {ctrl.monitor.missed}')
+                   f'{dict(ctrl.loop.gate.dropped)}, missed ticks {ctrl.loop.monitor.missed}')
     e = np.array(err)
     e = e[e[:, 0] > 3.0]
     # The plant steps T0 per command, the reference follows the wall clock: a tick the loaded

@@ -70,7 +70,10 @@ def test_plant_and_controller_in_lockstep_on_sim_time(ros):
     post = [e for t, e in errors if t - start_ns >= 3_000_000_000]
     import numpy as np
     rms = np.sqrt(np.mean(np.square(post), axis=0))
-    assert len(post) >= 190 and np.all(rms <= 5e-4), rms          # every period flown
+    # The designed 4 Hz Q-filter (gains: auto) leaves the fault's 1 s ramp ~1.5 mrad RMS on
+    # yaw (0.4 on roll and pitch); the unfiltered observer's 0.2 came with a radius > 1 at
+    # 0.6 T0 of unmodelled delay.
+    assert len(post) >= 190 and np.all(rms <= 2e-3), rms          # every period flown
     assert plant.lockstep.timeouts <= 3                              # only while starting
     assert ctrl.monitor.missed == 0
     print(f'lockstep: 5 s of sim time in {elapsed:.2f} s wall')
