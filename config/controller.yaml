@@ -4,7 +4,7 @@
   ros__parameters:
     sample_period: 0.01
     model: {arm_length: 0.2, ixx: 0.03, iyy: 0.03, izz: 0.04, drag_coefficient: 0.4,
-      motor_time_constant: 0.0, input_delay: 0.0}
+      motor_time_constant: 0.0, input_delay: 0.003}
     a1: [-0.7, -0.7, -0.7]
     zeta: [-0.7, -0.7, -0.7]
     rho: 0.1

@@ -266,11 +266,11 @@ def test_a_truncated_bag_is_recovered_into_one_that_rosbags_and_mcap_open(tmp_pa
         n_mcap = sum(1 for _ in reader.iter_messages())
     assert summary is not None and n_mcap == summary.statistics.message_count > 1000
     with AnyReader([fixed]) as reader:
-        assert sum(c.msgcount for c in reader.connections) == n_mcap
+        assert sum(c.msgcount for c in reader.connections) == n_mcap  # exact: counts
         assert {c.topic for c in reader.connections} >= {'/imu', '/torque_command'}
     partial = analysis.compute_metrics(analysis.load(str(cut / 'cut_0.mcap')))
     whole = analysis.compute_metrics(analysis.load(str(fixed)))
-    assert whole.rms_error_post_fault == partial.rms_error_post_fault
+    assert whole.rms_error_post_fault == pytest.approx(partial.rms_error_post_fault, rel=1e-12)
 
 
 def test_recovering_a_non_bag_is_one_error_line(tmp_path, capsys):

@@ -58,7 +58,7 @@ def test_recorded_training_objective_is_the_worst_case_over_the_training_set(res
 
 def test_every_controller_gets_the_same_budget(results):
     budgets = {results['tuned'][n]['evaluations'] for n in bm.CONTROLLERS}
-    assert budgets == {sum(results['protocol']['budget'])}
+    assert budgets == {sum(results['protocol']['budget'])}  # exact: counts of evaluations
 
 
 def test_the_test_set_is_held_out_from_tuning():

@@ -149,8 +149,6 @@ def _double_integrator_run(times_ms, d1, d2, discretization='zoh', tau=0.0):
     the double integral of a piecewise-constant, lagged input, as the timeline does, but
     here in 0.1 ms Euler-Cromer-free closed form per sub-step). Returns the estimates.
     """
-    from dtdo_attitude.sim.plants import ContinuousPlant
-    from dtdo_attitude.sim.disturbances import SinusoidalDisturbance
     model = QuadModel(ixx=0.03, iyy=0.03, izz=0.03, motor_time_constant=tau)
     ctrl = DtdoController(model, DtdoGains(a1=(-0.6,) * 3, zeta=(-0.6,) * 3,
                                            discretization=discretization))
@@ -229,7 +227,6 @@ def test_a_command_before_any_measurement_is_refused_with_the_reason():
 
 
 def test_the_batch_of_runs_is_the_same_law_as_one_vehicle():
-    from dtdo_attitude.sim.plants import ContinuousPlant
     m = QuadModel(motor_time_constant=0.03)
     gains = DtdoGains(a1=(-0.8,) * 3, zeta=(-0.6,) * 3, discretization='zoh',
                       lag_compensation=0.7, observer_bandwidth=5.0, command_limit=(8.0,) * 3)

@@ -23,7 +23,9 @@ from dtdo_attitude.ros.entry import NODE_COMMAND, NODE_MODULES
 from dtdo_attitude.ros.plant_node import PlantNode
 from dtdo_attitude.ros.reference_node import ReferenceNode
 
-MANUAL = [Parameter('gains', value='manual')]  # the gains as set, not designed
+# The gains as set, not designed, on the law of the paper (no modelled input delay): the pairs
+# below were found with it.
+MANUAL = [Parameter('gains', value='manual'), Parameter('model.input_delay', value=0.0)]
 HOLD = [Parameter('reference.type', value='hold'),
         Parameter('reference.amplitude', value=[0.1, -0.1, 0.05])]
 
@@ -31,9 +33,10 @@ HOLD = [Parameter('reference.type', value='hold'),
 def test_a_frozen_imu_is_flown_on_prediction_to_the_state_timeout_then_zero_torque(ros):
     # A frozen sensor repeats its last sample, stamp and all: each repeat is refused as a
     # duplicate, the tick flies the state predicted from the last good one until it is
-    # state_timeout old, then zero torque with the cause named; back, it flies again.
+    # state_timeout old, then zero torque with the cause named; back, it flies again. No
+    # modelled input delay: the feeder's vehicle ignores the torque it would predict with.
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
-        Parameter('use_observer', value=False)]))
+        Parameter('use_observer', value=False), Parameter('model.input_delay', value=0.0)]))
     feed = Feeder(ros)
     assert ros.spin(10.0, until=lambda: ctrl.loop.gate.accepted >= 20 and feed.flying())
     flying = np.array(feed.torques[-1][1])
@@ -119,9 +122,13 @@ def test_the_plant_zeroes_its_input_when_commands_stop(ros):
     ros.executor.remove_node(ctrl)  # the controller dies without a word (SIGKILL):
     ctrl._stop_loop()  # no callback and no tick of it runs any more
     start = time.monotonic()
-    ros.spin(5.0, until=lambda: plant.command_timeouts == 1)
-    assert plant.u == (0.0, 0.0, 0.0) and plant.command_timeouts == 1
+    # The commands it published last may still be in the plant's queue (the executor was
+    # not spinning): taken late, they fly once more, and the timeout comes again after them.
+    ros.spin(5.0, until=lambda: plant.command_timeouts >= 1 and plant.u == (0.0, 0.0, 0.0))
     assert time.monotonic() - start < 0.5
+    n = plant.commands
+    ros.spin(0.2)
+    assert plant.u == (0.0, 0.0, 0.0) and plant.commands == n and plant.command_timeouts >= 1
     ros.executor.add_node(ctrl)
 
 

@@ -42,6 +42,22 @@ def test_an_aged_reference_previews_every_point_on_the_profile():
         assert p.rates[i] == pytest.approx(r, abs=5e-4)
 
 
+def test_a_step_in_the_reference_starts_the_fit_afresh_and_a_smooth_profile_never_does():
+    # A quadratic through (0, 0, 0.2) extrapolated 32 ms reads 2.4 rad; the law asked for
+    # 125 N m. From the step on, the preview holds the new value, then fits anew.
+    buf = ReferenceBuffer()
+    for k in range(10):
+        buf.add(k * 10 ** 7, (0.0, 0.0, 0.0))
+    buf.add(10 ** 8, (0.2, -0.1, 0.0))
+    p = buf.preview(10 ** 8 + 12 * 10 ** 6, 0.01)
+    assert buf.discontinuities == 1
+    assert p.angles == ((0.2, -0.1, 0.0),) * 3 and p.rates == ((0.0, 0.0, 0.0),) * 3
+    ref, smooth = ErfReference(), ReferenceBuffer()
+    for k in range(1000):
+        smooth.add(k * 10 ** 7, ref.sample(k * 0.01)[0])
+    assert smooth.discontinuities == 0
+
+
 def test_reference_buffer_rejects_bad_samples_and_restarts_on_time_reversal():
     buf = ReferenceBuffer()
     assert not buf.add(0.0, (math.nan, 0, 0))

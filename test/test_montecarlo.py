@@ -63,10 +63,12 @@ def test_draws_without_authority_are_counted_apart_from_the_success_rate():
     res = {'controller': 'x', 'rms_post': np.where(alive, 1e-4, np.inf), 'diverged': ~alive,
            'conditions': cond, 'wall_s': 1.0, 'integration_steps': 1}
     s = mc.summary(res)
-    assert s['success_rate'] == 1.0 and s['survivable_runs'] == alive.sum()
-    assert s['unsurvivable_runs'] == (~alive).sum() > 0 and s['unsurvivable_bounded'] == 0
+    assert s['success_rate'] == 1.0 and s['survivable_runs'] == alive.sum()  # exact: counts
+    assert s['unsurvivable_runs'] == (~alive).sum() > 0  # exact: counts
+    assert s['unsurvivable_bounded'] == 0
     assert s['success_rate_all_draws'] == pytest.approx(alive.mean())
     assert s['no_event_in_window'] == 0
+    # exact: the same function on the same counts
     assert s['success_interval_95'] == list(mc.wilson(int(alive.sum()), int(alive.sum())))
     assert 0.98 < s['success_interval_95'][0] < 1.0 == s['success_interval_95'][1]
 
@@ -78,8 +80,8 @@ def test_draws_whose_fault_falls_after_the_run_are_left_out():
            'diverged': np.zeros(40, dtype=bool), 'conditions': cond, 'wall_s': 1.0,
            'integration_steps': 1}
     s = mc.summary(res)
-    assert s['no_event_in_window'] == late.sum() > 0
-    assert s['survivable_runs'] + s['unsurvivable_runs'] == (~late).sum()
+    assert s['no_event_in_window'] == late.sum() > 0  # exact: counts
+    assert s['survivable_runs'] + s['unsurvivable_runs'] == (~late).sum()  # exact: counts
     assert s['success_rate'] == 1.0
 
 

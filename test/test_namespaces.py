@@ -7,24 +7,27 @@ import subprocess
 import numpy as np
 import pytest
 from geometry_msgs.msg import Vector3Stamped
-from rclpy.parameter import Parameter
 from std_srvs.srv import Trigger
 
 from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.entry import NODE_COMMAND
 
 
+def _start(exe, ns, env, *extra):
+    return subprocess.Popen([*NODE_COMMAND, exe, '--ros-args', '-r', f'__ns:=/{ns}', *extra],
+                            env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+
+
 def _vehicle(ns, target, env):
     """Start one vehicle's plant, controller and reference, each its own process, in ``ns``."""
-    args = {'quad_plant_sim': ['-p', 'fault.time_constant:=0.0',
-                               '-p', 'fault.magnitude:=[1.0, 1.0, 1.0]'],
-            'controller': [],
-            'reference': ['-p', 'reference.type:=hold',
-                          '-p', f'reference.amplitude:={target}']}
-    return [subprocess.Popen([*NODE_COMMAND, exe, '--ros-args', '-r', f'__ns:=/{ns}', *extra],
-                             env=env, text=True, stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT)
-            for exe, extra in args.items()]
+    # The setpoint steps 8 s after the reference starts, on a quiet machine: six processes
+    # importing and two controllers designing their gains load both cores for seconds, and
+    # commands that reach the plant 15 ms late or more lose the loop (offline,
+    # bench.liveloop.fly: fine at 10 ms of transport, 0.3 rad off at 15, lost at 30).
+    return [_start('quad_plant_sim', ns, env, '-p', 'fault.time_constant:=0.0',
+                   '-p', 'fault.magnitude:=[1.0, 1.0, 1.0]'), _start('controller', ns, env),
+            _start('reference', ns, env, '-p', 'reference.type:=step',
+                   '-p', 'reference.start:=8.0', '-p', f'reference.amplitude:={target}')]
 
 
 def test_two_namespaced_vehicles_do_not_cross_talk(ros):

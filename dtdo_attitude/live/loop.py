@@ -234,14 +234,23 @@ class ReferenceBuffer:
     Stamps are integer nanoseconds: times since the epoch in float seconds
     carry only ~0.2 µs of resolution, so every difference is taken in
     integers before it becomes a float.
+
+    A sample further than ``jump`` (rad) from where the samples before it
+    pointed (a step, a setpoint source that jumps, a reference resumed after
+    a pause) starts the fit afresh from it (``discontinuities`` counts them):
+    a quadratic through a 0.2 rad step, extrapolated 32 ms, asked the law for
+    125 N m on the paper's vehicle. From a fresh start the law flies the step
+    as a step. A smooth profile at 100 Hz misses its fit by micro-radians.
     """
 
-    def __init__(self, max_angle=10.0, stamp_tolerance=0.0, horizon=3):
+    def __init__(self, max_angle=10.0, stamp_tolerance=0.0, horizon=3, jump=2e-3):
         self.max_angle = float(max_angle)
         self.stamp_tolerance_ns = int(float(stamp_tolerance) * 1e9)
         self.horizon = int(horizon)
+        self.jump = float(jump)
         self.samples = deque(maxlen=3)
         self.dropped = Counter()
+        self.discontinuities = 0
 
     def add(self, stamp_ns, angles, now_ns=None):
         """
@@ -267,8 +276,29 @@ class ReferenceBuffer:
                 self.samples[-1] = (stamp_ns, tuple(angles))
                 return True
             self.samples.clear()  # time went backwards (a restart): start over
-        self.samples.append((stamp_ns, tuple(float(v) for v in angles)))
+        angles = tuple(float(v) for v in angles)
+        if len(self.samples) >= 2:
+            fit = self._fit((stamp_ns - self.samples[-1][0]) * 1e-9)[0]
+            if max(abs(a - b) for a, b in zip(angles, fit)) > self.jump:
+                self.samples.clear()
+                self.discontinuities += 1
+        self.samples.append((stamp_ns, angles))
         return True
+
+    def _fit(self, tau):
+        """Return the fit's ``(angles, rates)`` ``tau`` s after the newest sample (2+ samples)."""
+        newest, y2 = self.samples[-1]
+        t1 = (self.samples[-2][0] - newest) * 1e-9
+        y1 = self.samples[-2][1]
+        d1 = [(y2[j] - y1[j]) / -t1 for j in range(3)]  # slope of the newest interval
+        if len(self.samples) == 2:
+            return tuple(y2[j] + tau * d1[j] for j in range(3)), tuple(d1)
+        # Newton form around the newest sample (at 0), quadratic through three samples.
+        t0 = (self.samples[0][0] - newest) * 1e-9
+        y0 = self.samples[0][1]
+        c2 = [(d1[j] - (y1[j] - y0[j]) / (t1 - t0)) / -t0 for j in range(3)]
+        return (tuple(y2[j] + tau * d1[j] + tau * (tau - t1) * c2[j] for j in range(3)),
+                tuple(d1[j] + (2.0 * tau - t1) * c2[j] for j in range(3)))
 
     def preview(self, t_ns, period):
         """
@@ -294,24 +324,10 @@ class ReferenceBuffer:
         # sample 12 ms old is exact, not bent onto the first point's limit.
         taus = [min(max((int(t_ns) - newest) * 1e-9 + period * i, oldest), lead + period * i)
                 for i in range(3)]
-        y2 = self.samples[-1][1]
-        t1 = (self.samples[-2][0] - newest) * 1e-9
-        y1 = self.samples[-2][1]
-        d1 = [(y2[j] - y1[j]) / -t1 for j in range(3)]  # slope of the newest interval
         m = self.max_angle
-        if n == 2:
-            return ReferencePreview(
-                tuple(tuple(min(max(y2[j] + tau * d1[j], -m), m) for j in range(3))
-                      for tau in taus),
-                (tuple(d1),) * 3)
-        # Newton form around the newest sample (at 0), quadratic through three samples.
-        t0 = (self.samples[0][0] - newest) * 1e-9
-        y0 = self.samples[0][1]
-        c2 = [(d1[j] - (y1[j] - y0[j]) / (t1 - t0)) / -t0 for j in range(3)]
-        return ReferencePreview(
-            tuple(tuple(min(max(y2[j] + tau * d1[j] + tau * (tau - t1) * c2[j], -m), m)
-                        for j in range(3)) for tau in taus),
-            tuple(tuple(d1[j] + (2.0 * tau - t1) * c2[j] for j in range(3)) for tau in taus))
+        fits = [self._fit(tau) for tau in taus]
+        return ReferencePreview(tuple(tuple(min(max(v, -m), m) for v in a) for a, _ in fits),
+                                tuple(r for _, r in fits))
 
 
 class TickMonitor:
