@@ -11,11 +11,12 @@ from std_srvs.srv import Trigger
 
 from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.entry import NODE_COMMAND
+from dtdo_attitude.ros.ros_bench import popen
 
 
 def _start(exe, ns, env, *extra):
-    return subprocess.Popen([*NODE_COMMAND, exe, '--ros-args', '-r', f'__ns:=/{ns}', *extra],
-                            env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    return popen([*NODE_COMMAND, exe, '--ros-args', '-r', f'__ns:=/{ns}', *extra],
+                 env=env, text=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
 
 
 def _vehicle(ns, target, env):

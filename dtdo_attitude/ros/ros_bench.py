@@ -9,6 +9,7 @@ Imu-stamp-to-publish latency, CPU per tick) after ``seconds``.
 and drops. These print measurements; nothing asserts them.
 """
 
+import ctypes
 import json
 import os
 import random
@@ -32,11 +33,28 @@ def _env(domain):
     return env
 
 
-def _spawn(executable, domain, *ros_args, **popen):
+def die_with_parent():
+    """``preexec_fn``: the child gets SIGTERM when this process dies (Linux), even by SIGKILL.
+
+    A benchmark or soak stopped by a timeout left its nodes flying on their domain,
+    and a later run on that domain counted their torques as its own.
+    """
+    try:
+        ctypes.CDLL('libc.so.6', use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def popen(args, **kwargs):
+    """``subprocess.Popen`` of a child that does not outlive this process."""
+    return subprocess.Popen(args, preexec_fn=die_with_parent, **kwargs)
+
+
+def _spawn(executable, domain, *ros_args, **popen_args):
     """Start a node executable as ``ros2 run`` does (``entry``: signals taken first)."""
-    return subprocess.Popen([*NODE_COMMAND, executable, '--ros-args', *ros_args],
+    return popen([*NODE_COMMAND, executable, '--ros-args', *ros_args],
                             env=_env(domain),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen)
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen_args)
 
 
 def _cpu_seconds(pid):
@@ -63,7 +81,7 @@ def _plant_and_reference(domain):
             '    pass\n'
             'finally:\n'
             '    [n.destroy_node() for n in nodes]\n')
-    return subprocess.Popen([sys.executable, '-c', code, '--ros-args', '-p',
+    return popen([sys.executable, '-c', code, '--ros-args', '-p',
                              'fault.onset_time:=10.0'], env=_env(domain),
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
@@ -137,7 +155,7 @@ def run_ros_bench(seconds=60.0):
 
 def _floor_process(seconds, domain):
     """Start the machine's timing floor (a bare 100 Hz sleep loop) in its own process."""
-    return subprocess.Popen([sys.executable, '-c', _FLOOR, str(seconds)], env=_env(domain),
+    return popen([sys.executable, '-c', _FLOOR, str(seconds)], env=_env(domain),
                             stdout=subprocess.PIPE, text=True)
 
 
@@ -216,7 +234,7 @@ def run_plant_cpu_bench(airframe='crazyflie', seconds=10.0, imu_rates=(1000.0, 5
             finally:
                 _stop(proc)
         # Measured after the same warm-up: its imports (numpy) are no part of a wake-up's cost.
-        sleeper = subprocess.Popen([sys.executable, '-c', _SLEEP_1KHZ,
+        sleeper = popen([sys.executable, '-c', _SLEEP_1KHZ,
                                     str(warmup + seconds + 1.0)], env=_env(0))
         time.sleep(warmup)
         c0, t0 = _cpu_seconds(sleeper.pid), time.monotonic()
@@ -250,7 +268,7 @@ def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie
     for k, name in enumerate(airframes):
         domain = 140 + random.randrange(40) + k
         path = os.path.join(ROOT, 'config', 'airframes', f'{name}.yaml')
-        procs = [subprocess.Popen([*NODE_COMMAND, executable, '--ros-args', *args],
+        procs = [popen([*NODE_COMMAND, executable, '--ros-args', *args],
                                   env=_env(domain), stdout=subprocess.DEVNULL,
                                   stderr=subprocess.DEVNULL)
                  for executable, args in (
@@ -349,7 +367,7 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0, thread_priority=0):
     domain = random.randint(150, 220)
     ctrl = _spawn('controller', domain, '-p', f'thread_priority:={int(thread_priority)}')
     time.sleep(3.0)  # imports and discovery
-    flood = subprocess.Popen([sys.executable, '-c', _FLOOD, str(rate_hz), str(seconds + 4.0)],
+    flood = popen([sys.executable, '-c', _FLOOD, str(rate_hz), str(seconds + 4.0)],
                              env=_env(domain), stdout=subprocess.PIPE,
                              stderr=subprocess.STDOUT, text=True)
     floor_proc = None

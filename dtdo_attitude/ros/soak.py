@@ -110,7 +110,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     from std_srvs.srv import SetBool, Trigger
 
     from . import messages as m
-    from .ros_bench import _env, _floor, _floor_process
+    from .ros_bench import _env, _floor, _floor_process, popen
     from ..core.euler import quaternion_from_euler
     from ..params.nodes import NODES
     from ..params.scenario import build_core, load_airframe, resolve
@@ -132,7 +132,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     limit = designed.command_limit
     torque_limit = np.array(model.torque(limit)) * (1 + 1e-9)
     log = tempfile.TemporaryFile('w+')  # a pipe could fill and block the controller
-    ctrl_proc = subprocess.Popen(
+    ctrl_proc = popen(
         [*NODE_COMMAND, 'controller', '--ros-args',
          '--params-file', path, '-p', f'thread_priority:={thread_priority}'],
         env=_env(domain), stdout=log, stderr=subprocess.STDOUT,
