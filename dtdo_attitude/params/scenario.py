@@ -238,7 +238,7 @@ def as_manual(values):
 
 
 def with_changes(values, changes):
-    """Return ``values`` after ``changes`` as the node applies them (to manual: the design kept)."""
+    """Return ``values`` after ``changes`` as the node applies them (to manual: design kept)."""
     if changes.get('gains') == 'manual' and values.get('gains') == 'auto':
         values = as_manual(values)
     return {**values, **changes}

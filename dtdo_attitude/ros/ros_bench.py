@@ -53,8 +53,8 @@ def popen(args, **kwargs):
 def _spawn(executable, domain, *ros_args, **popen_args):
     """Start a node executable as ``ros2 run`` does (``entry``: signals taken first)."""
     return popen([*NODE_COMMAND, executable, '--ros-args', *ros_args],
-                            env=_env(domain),
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen_args)
+                 env=_env(domain),
+                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen_args)
 
 
 def _cpu_seconds(pid):
@@ -81,9 +81,8 @@ def _plant_and_reference(domain):
             '    pass\n'
             'finally:\n'
             '    [n.destroy_node() for n in nodes]\n')
-    return popen([sys.executable, '-c', code, '--ros-args', '-p',
-                             'fault.onset_time:=10.0'], env=_env(domain),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    return popen([sys.executable, '-c', code, '--ros-args', '-p', 'fault.onset_time:=10.0'],
+                 env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def _last_status(seconds, domain, name):
@@ -156,7 +155,7 @@ def run_ros_bench(seconds=60.0):
 def _floor_process(seconds, domain):
     """Start the machine's timing floor (a bare 100 Hz sleep loop) in its own process."""
     return popen([sys.executable, '-c', _FLOOR, str(seconds)], env=_env(domain),
-                            stdout=subprocess.PIPE, text=True)
+                 stdout=subprocess.PIPE, text=True)
 
 
 def _floor(proc):
@@ -235,7 +234,7 @@ def run_plant_cpu_bench(airframe='crazyflie', seconds=10.0, imu_rates=(1000.0, 5
                 _stop(proc)
         # Measured after the same warm-up: its imports (numpy) are no part of a wake-up's cost.
         sleeper = popen([sys.executable, '-c', _SLEEP_1KHZ,
-                                    str(warmup + seconds + 1.0)], env=_env(0))
+                        str(warmup + seconds + 1.0)], env=_env(0))
         time.sleep(warmup)
         c0, t0 = _cpu_seconds(sleeper.pid), time.monotonic()
         time.sleep(seconds)
@@ -269,8 +268,8 @@ def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie
         domain = 140 + random.randrange(40) + k
         path = os.path.join(ROOT, 'config', 'airframes', f'{name}.yaml')
         procs = [popen([*NODE_COMMAND, executable, '--ros-args', *args],
-                                  env=_env(domain), stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.DEVNULL)
+                       env=_env(domain), stdout=subprocess.DEVNULL,
+                       stderr=subprocess.DEVNULL)
                  for executable, args in (
                      ('quad_plant_sim', ('--params-file', path, *AIRFRAME_FAULT)),
                      ('controller', ('--params-file', path)),
@@ -368,8 +367,8 @@ def run_flood_bench(rate_hz=10000.0, seconds=60.0, thread_priority=0):
     ctrl = _spawn('controller', domain, '-p', f'thread_priority:={int(thread_priority)}')
     time.sleep(3.0)  # imports and discovery
     flood = popen([sys.executable, '-c', _FLOOD, str(rate_hz), str(seconds + 4.0)],
-                             env=_env(domain), stdout=subprocess.PIPE,
-                             stderr=subprocess.STDOUT, text=True)
+                  env=_env(domain), stdout=subprocess.PIPE,
+                  stderr=subprocess.STDOUT, text=True)
     floor_proc = None
     try:
         time.sleep(2.0)
