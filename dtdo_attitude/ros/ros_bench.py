@@ -34,7 +34,8 @@ def _env(domain):
 
 
 def die_with_parent():
-    """``preexec_fn``: the child gets SIGTERM when this process dies (Linux), even by SIGKILL.
+    """
+    ``preexec_fn``: the child gets SIGTERM when this process dies (Linux), even by SIGKILL.
 
     A benchmark or soak stopped by a timeout left its nodes flying on their domain,
     and a later run on that domain counted their torques as its own.
