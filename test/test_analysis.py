@@ -252,7 +252,7 @@ def test_a_truncated_bag_is_recovered_into_one_that_rosbags_and_mcap_open(tmp_pa
     data = open(os.path.join(FIXTURE, 'bag_0.mcap'), 'rb').read()
     cut = tmp_path / 'cut'
     cut.mkdir()
-    (cut / 'cut_0.mcap').write_bytes(data[:len(data) * 2 // 3])   # SIGKILL mid-chunk
+    (cut / 'cut_0.mcap').write_bytes(data[:len(data) * 4 // 5])   # SIGKILL mid-chunk, after the fault
     assert main(['analyze', str(cut / 'cut_0.mcap'), '--json', str(tmp_path / 'm.json')]) == 0
     assert 'dtdo bag recover' in capsys.readouterr().err
     with pytest.raises(Exception):                                  # the default reader fails
@@ -270,6 +270,7 @@ def test_a_truncated_bag_is_recovered_into_one_that_rosbags_and_mcap_open(tmp_pa
         assert {c.topic for c in reader.connections} >= {'/imu', '/torque_command'}
     partial = analysis.compute_metrics(analysis.load(str(cut / 'cut_0.mcap')))
     whole = analysis.compute_metrics(analysis.load(str(fixed)))
+    assert partial.fault_time is not None and partial.duration > partial.fault_time + 0.5
     assert whole.rms_error_post_fault == pytest.approx(partial.rms_error_post_fault, rel=1e-12)
 
 

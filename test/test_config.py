@@ -47,7 +47,8 @@ def test_the_readme_names_the_node_gains_mode_and_its_box():
     assert (f'inertia x{box.inertia_ratio[0]:g} or x{box.inertia_ratio[1]:g}') in text
 
 
-def test_controller_yaml_loads_through_rclpy_params_file():
+@pytest.mark.parametrize('mode', ['manual', 'auto'])
+def test_controller_yaml_loads_through_rclpy_params_file(mode, capfd):
     import rclpy
     from rclpy.context import Context
 
@@ -56,12 +57,18 @@ def test_controller_yaml_loads_through_rclpy_params_file():
     path = os.path.join(ROOT, 'config', 'controller.yaml')
     ctx = Context()
     rclpy.init(context=ctx, domain_id=231,
-               args=['--ros-args', '--params-file', path, '-p', 'a1:=[-0.6, -0.6, -0.6]'])
+               args=['--ros-args', '--params-file', path, '-p', 'a1:=[-0.6, -0.6, -0.6]',
+                     '-p', f'gains:={mode}'])
     try:
         node = ControllerNode(context=ctx, parameter_overrides=[])
         assert list(node.get_parameter('zeta').value) == [-0.7, -0.7, -0.7]
         assert list(node.get_parameter('a1').value) == [-0.6, -0.6, -0.6]
-        assert node.loop.controller.gains.a1 == (-0.6, -0.6, -0.6)
+        flown = node.loop.controller.gains.a1
+        if mode == 'manual':
+            assert flown == (-0.6, -0.6, -0.6)  # exact: the typed parameter, not computed
+        else:  # the design flies, and the log says the typed a1 does not
+            assert flown != pytest.approx((-0.6, -0.6, -0.6), abs=1e-6)
+            assert 'a1 set but gains is auto' in capfd.readouterr().err
         assert node.get_parameter('discretization').value == 'zoh'
         node.destroy_node()
     finally:

@@ -33,12 +33,21 @@ from .spinning import locked, loop_clock, run, start_loop
 from ..core.exceptions import DtdoError
 from ..live.control_loop import ControlLoop, Flag, LoopOptions
 from ..live.loop import TickMonitor, check_change
-from ..params.nodes import CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS
+from ..params.nodes import (CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS,
+                            controller_defaults)
 from ..params.scenario import DESIGNED, as_manual, build_core, design_of, with_changes
 from ..params.table import CONTROLLER_PARAMETERS
 
 NODE_PARAMETERS = CONTROLLER_NODE_PARAMETERS
 _SWITCH_INTERVAL = 5e-4  # s: the longest a Python callback keeps the tick from the GIL
+
+
+def _given_designed(values):
+    """Return the designed parameters whose values differ from the node's defaults."""
+    def norm(v):
+        return tuple(v) if isinstance(v, (list, tuple)) else v
+    defaults = controller_defaults()
+    return [k for k in DESIGNED if norm(values[k]) != norm(defaults[k])]
 
 
 class ControllerNode(LifecycleNode):
@@ -141,6 +150,11 @@ class ControllerNode(LifecycleNode):
         d = design_of(self.values)
         if d is not None:
             self.get_logger().info(f'gains: auto: {d.summary()}')
+            given = _given_designed(self.values)
+            if given:  # the user typed them, the design flies: say so
+                self.get_logger().warn(
+                    f'{", ".join(given)} set but gains is auto: the designed values fly; '
+                    'add -p gains:=manual to fly yours')
         if ok:
             self.get_logger().info(f'configured: {reason} {where}')
         else:  # the user's own configuration flies, but not silently
