@@ -245,6 +245,16 @@ def cmd_bench(args):
         from .bench.benchmark import goals
         result = {'goals': [{'goal': g, 'met': ok} for g, ok in goals(results)],
                   'written': os.path.join(args.root or root, 'BENCHMARKS.md')}
+    elif args.what == 'timing':
+        from .bench.timing import regenerate, summary_line
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        results = regenerate(args.root or root, seed=args.seed)
+        result = {'summary': summary_line(results), 'seconds': results['seconds'],
+                  'written': os.path.join(args.root or root, 'docs', 'timing.md')}
+    elif args.what == 'twins':
+        from .bench.benchmark import record_twins
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        result = record_twins(args.root or root)
     elif args.what == 'ros':
         from .ros.ros_bench import run_ros_bench
         result = run_ros_bench(args.seconds)
@@ -395,12 +405,15 @@ def build_parser():
     s.set_defaults(func=cmd_params)
 
     s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
-                       '| airframes | soak | flood | observer | bagwriter | rigid | plant')
+                       '| airframes | soak | flood | observer | bagwriter | rigid | plant '
+                       '| twins | timing')
     s.add_argument('what', nargs='?', default='core',
                    choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes',
-                            'soak', 'flood', 'observer', 'bagwriter', 'rigid', 'plant'))
-    s.add_argument('--root', help='controllers: where BENCHMARKS.md and benchmarks/ go')
-    s.add_argument('--seed', type=int, default=1, help='controllers: tuning and noise seed')
+                            'soak', 'flood', 'observer', 'bagwriter', 'rigid', 'plant',
+                            'twins', 'timing'))
+    s.add_argument('--root', help='controllers, twins, timing: where the generated files go')
+    s.add_argument('--seed', type=int, default=1,
+                   help='controllers: tuning and noise seed; timing: the Imu timing draws')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')
     s.add_argument('--seconds', type=float, default=60.0,
                    help='ros/recorder/flood: run length; plant: each measurement (at most 20)')

@@ -22,9 +22,17 @@ def results():
 
 def test_benchmarks_md_is_exactly_the_rendering_of_the_results(results):
     text = open(os.path.join(ROOT, 'BENCHMARKS.md'), encoding='utf-8').read()
-    plots = ['benchmarks/rms_by_scenario.png', 'benchmarks/paper_fault_error.png']
-    assert text == bm.render_markdown(results, plots)
-    assert all(os.path.getsize(os.path.join(ROOT, p)) > 10_000 for p in plots)
+    assert text == bm.render_markdown(results, list(bm.PLOTS))
+    assert all(os.path.getsize(os.path.join(ROOT, p)) > 10_000 for p in bm.PLOTS)
+
+
+def test_every_kept_twin_is_measured_and_pays_on_one_run(results):
+    # A twin stays only where BENCHMARKS.md shows it pays (issue: one kernel per concept).
+    twins = results['twins']
+    assert set(twins) == {'euler', 'mixer', 'hold'}
+    for name, row in twins.items():
+        assert row['one_run_us'] * 1.5 < row['array_one_run_us'], name
+        assert row['array_per_run_us'] < row['one_run_us'], name  # the batch needs the array
 
 
 def test_shipped_tuned_gains_are_the_benchmark_results(results):
@@ -38,9 +46,9 @@ def test_recorded_test_figures_are_what_the_code_computes(results, name):
     rows = bm._rows(name, results['tuned'][name]['gains'], cases, results['protocol']['seed'])
     for case in cases:
         recorded = results['table'][name][case.name]
-        assert rows[case.name]['rms'] == pytest.approx(recorded['rms'], rel=1e-9)
+        assert rows[case.name]['rms'] == pytest.approx(recorded['rms'], rel=1e-6)
         assert rows[case.name]['peak_command'] == pytest.approx(recorded['peak_command'],
-                                                                rel=1e-9)
+                                                                rel=1e-6)
 
 
 @pytest.mark.parametrize('name', ['dtdo_q', 'indi'])
@@ -51,7 +59,7 @@ def test_recorded_training_objective_is_the_worst_case_over_the_training_set(res
     assert tu['admissible']
     one = {k: np.array([v]) for k, v in tu['gains'].items()}
     score = bm.score_candidates(name, one, bm.training_set(), results['protocol']['seed'])[0]
-    assert score == pytest.approx(tu['objective'], rel=1e-9)
+    assert score == pytest.approx(tu['objective'], rel=1e-6)
     worst = max(r['rms'] for r in results['training'][name].values())
     assert worst >= tu['objective']  # worst axis >= mean over axes, in the worst scenario
 

@@ -5,11 +5,14 @@ import math
 import numpy as np
 import pytest
 
-from dtdo_attitude.core.euler import body_to_euler_rates, euler_rates_to_body
+from hypothesis import given, settings, strategies as st
+
+from dtdo_attitude.core.euler import (body_to_euler_rates, euler_nearest, euler_rates_to_body,
+                                      quaternion_from_euler)
 from dtdo_attitude.core.exceptions import ParameterError
 from dtdo_attitude.core.model import QuadModel
 from dtdo_attitude.core.airframe import GRAVITY, Airframe
-from dtdo_attitude.sim.rigid_body import RigidBodyPlant, RotorFault
+from dtdo_attitude.sim.rigid_body import RigidBodyPlant, RotorFault, euler_nearest_array
 
 # RotorPy's hummingbird_params (mass, inertia, arm, k_eta, k_m, tau_m, speed limits).
 HUMMINGBIRD = dict(mass=0.5, inertia=(3.65e-3, 3.68e-3, 7.03e-3, 0.0, 0.0, 0.0),
@@ -25,7 +28,7 @@ def _plant(**changes):
 
 
 def test_attitude_and_body_rates_agree_with_rotorpy_to_1e6_over_2s():
-    rotorpy = pytest.importorskip('rotorpy.vehicles.multirotor')  # pinned test dependency
+    import rotorpy.vehicles.multirotor as rotorpy  # pinned in requirements.txt: never skipped
     from rotorpy.vehicles.hummingbird_params import quad_params
 
     params = dict(quad_params)
@@ -204,3 +207,26 @@ def test_a_full_collective_demand_keeps_roll_authority_by_lowering_thrust():
     assert delivered[1] == pytest.approx(0.5 * lx, rel=1e-9)        # the roll moment, whole
     assert delivered[0] < af.mass * GRAVITY / 0.3                    # the collective, lowered
     assert np.max(f[0]) == pytest.approx(af.k_f * af.w_max ** 2, rel=1e-12)
+
+
+_ANGLE = st.floats(-7.0, 7.0)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
+    lambda v: sum(c * c for c in v) > 1e-3), st.tuples(_ANGLE, _ANGLE, _ANGLE))
+def test_euler_extraction_for_runs_is_the_one_run_rule(v, prediction):
+    q = np.array(v) / np.linalg.norm(v)
+    got = euler_nearest_array(q[None], np.array([prediction]))[0]
+    assert got == pytest.approx(euler_nearest(tuple(q.tolist()), prediction), abs=1e-9)
+
+
+@pytest.mark.parametrize('pitch', [math.pi / 2, -math.pi / 2])
+def test_euler_extraction_for_runs_keeps_the_prediction_split_at_gimbal_lock(pitch):
+    true = [(0.4, pitch, -0.3), (-1.0, pitch, 2.0), (6.5, pitch, 0.1)]
+    q = np.array([quaternion_from_euler(*t) for t in true])
+    q[:, :] = q / np.linalg.norm(q, axis=1, keepdims=True)
+    got = euler_nearest_array(q, np.array(true))
+    for row, one, t in zip(got, q, true):
+        assert row == pytest.approx(euler_nearest(tuple(one.tolist()), t), abs=1e-9)
+        assert row == pytest.approx(t, abs=1e-6)

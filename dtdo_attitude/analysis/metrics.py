@@ -122,3 +122,31 @@ def compute(*, scenario, plant, discretization, observer, duration, fault_time, 
                    max_error_post_fault=_max_abs(err[post]),
                    rms_estimation_error_post_fault=est,
                    max_abs_command=_max_abs(np.asarray(command, dtype=float).reshape(-1, 3)))
+
+
+def truth_error(t_truth, attitude, t_reference, reference):
+    """
+    Return ``(t, error)``: the plant's true attitude minus the reference at the plant's time.
+
+    The reference (its own stamps) is interpolated linearly at each truth stamp
+    it brackets; each angle's error is wrapped to (-pi, pi]. This, not the
+    controller's ``tracking_error``, is the figure of record: a controller that
+    misjudges its own state cannot hide it here.
+
+    Parameters
+    ----------
+    t_truth, t_reference : array (n,), (m,)
+        Stamps (s, one clock), increasing.
+    attitude, reference : array (n, 3), (m, 3)
+        ZYX Euler angles (rad).
+
+    """
+    t_truth, t_reference = np.asarray(t_truth, float), np.asarray(t_reference, float)
+    attitude, reference = np.asarray(attitude, float), np.asarray(reference, float)
+    if len(t_reference) < 2:
+        return np.zeros(0), np.zeros((0, 3))
+    keep = (t_truth >= t_reference[0]) & (t_truth <= t_reference[-1])
+    t = t_truth[keep]
+    ref = np.column_stack([np.interp(t, t_reference, reference[:, j]) for j in range(3)])
+    e = attitude[keep] - ref
+    return t, e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))

@@ -519,9 +519,11 @@ def render_markdown(results, plots=()):
              'feedback (Smeur et al. 2016).',
              '- DTDO variants: `dtdo` (the paper\'s exact estimate), `dtdo_q` (with the '
              '`observer.bandwidth` Q-filter, tuned), `dtdo_none` (no observer), '
-             '`dtdo_default` (not tuned: the ROS configuration, node defaults a1 = zeta = '
-             f'{D.NODE_A1[0]:g}, and each lagging airframe file\'s own gains). On lagging '
-             'airframes every DTDO variant uses the file\'s `lag_compensation`.',
+             '`dtdo_default` (not tuned: a1 = zeta = '
+             f'{D.NODE_A1[0]:g}, the `gains: manual` node values, on the paper\'s model; on '
+             'each lagging airframe the `gains: auto` design from the file\'s physics, as '
+             'the node flies it). On lagging airframes every '
+             'DTDO variant uses that design\'s `lag_compensation`.',
              f'- Test figures over t >= the event ({p["fault_time"]:g} s on the paper model, '
              '5 s on airframes): RMS and peak of the worst axis (rad), recovery time (s until '
              'the error stays within 1 mrad), peak |U| as a fraction of the limit, diverged '
@@ -582,6 +584,9 @@ def render_markdown(results, plots=()):
         lines.append(f'| {s} | ' + ' | '.join(
             'diverged' if t[v][s]['diverged'] else f'{ref / t[v][s]["rms"]:.2f}'
             for v in variants) + ' |')
+    if 'twins' in results:
+        from .twins import render
+        lines += [''] + render(results['twins'])
     if plots:
         lines += ['', '## Plots', ''] + [f'![{os.path.basename(q)}]({q})' for q in plots]
     return '\n'.join(lines) + '\n'
@@ -634,18 +639,40 @@ def plots(results, folder, seed=1):
 
 def regenerate(root, seed=1, budget=BUDGET):
     """Run everything and write ``benchmarks/results.json``, the plots and BENCHMARKS.md."""
+    from .twins import measure
+
     results = run(seed, budget)
+    results['twins'] = measure()
     folder = os.path.join(root, 'benchmarks')
     os.makedirs(folder, exist_ok=True)
-    with open(os.path.join(folder, 'results.json'), 'w', encoding='utf-8') as fh:
-        json.dump(results, fh, indent=1, sort_keys=True)
-    paths = [os.path.relpath(q, root) for q in plots(results, folder, seed)]
-    with open(os.path.join(root, 'BENCHMARKS.md'), 'w', encoding='utf-8') as fh:
-        fh.write(render_markdown(results, paths))
+    _write_results(results, root, [os.path.relpath(q, root)
+                                   for q in plots(results, folder, seed)])
     package = os.path.join(root, 'dtdo_attitude', 'bench')
     if os.path.isdir(package):  # the source tree: refresh the gains the CLI ships
         write_tuned_gains(results, os.path.join(package, TUNED_GAINS_FILE))
     return results
+
+
+def _write_results(results, root, plot_paths):
+    """Write ``benchmarks/results.json`` and render BENCHMARKS.md from it."""
+    with open(os.path.join(root, 'benchmarks', 'results.json'), 'w', encoding='utf-8') as fh:
+        json.dump(results, fh, indent=1, sort_keys=True)
+    with open(os.path.join(root, 'BENCHMARKS.md'), 'w', encoding='utf-8') as fh:
+        fh.write(render_markdown(results, plot_paths))
+
+
+PLOTS = ('benchmarks/rms_by_scenario.png', 'benchmarks/paper_fault_error.png')
+
+
+def record_twins(root, repeats=2000):
+    """Time the kernels kept twice into the recorded results; re-render BENCHMARKS.md."""
+    from .twins import measure
+
+    with open(os.path.join(root, 'benchmarks', 'results.json'), encoding='utf-8') as fh:
+        results = json.load(fh)
+    results['twins'] = measure(repeats)
+    _write_results(results, root, list(PLOTS))
+    return results['twins']
 
 
 TUNED_GAINS_FILE = 'tuned_gains.json'

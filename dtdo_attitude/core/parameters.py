@@ -102,8 +102,8 @@ class ParamSpec:
 
     def _choice(self, value):
         if self.choices and value not in self.choices:
-            raise ParameterError(f'{self.name}: expected one of {", ".join(self.choices)}, '
-                                 f'got {value!r}')
+            names = ', '.join(c if c else "'' (empty)" for c in self.choices)
+            raise ParameterError(f'{self.name}: expected one of {names}, got {value!r}')
         return value
 
     def _inside(self, number):
@@ -141,7 +141,7 @@ class ParamSpec:
         return number
 
 
-PLANTS = ('euler', 'continuous', 'rigid_body')
+PLANTS = ('euler', 'continuous', 'rigid_body', 'rotorpy')
 REFERENCE_TYPES = ('erf', 'step', 'sine', 'hold', 'wave')
 FAULT_TYPES = ('none', 'additive', 'loss_of_effectiveness', 'stuck')
 CONTROLLER_PARAMETERS = (
@@ -195,8 +195,13 @@ CONTROLLER_PARAMETERS = (
 
 SCENARIO_PARAMETERS = (
     ParamSpec('duration', 'float', D.DURATION, 'simulated time (s)', 0.0, 1e6),
-    ParamSpec('plant', 'str', 'euler', 'euler (the paper model), continuous (RK4, ZOH input) or '
-              'rigid_body (quaternion, body rates, lagging rotors, mixer)', choices=PLANTS),
+    ParamSpec('plant', 'str', 'euler', 'euler (the paper model), continuous (RK4, ZOH input), '
+              'rigid_body (quaternion, body rates, lagging rotors, mixer) or rotorpy '
+              "(RotorPy 3.0.0's Multirotor: its dynamics, drag and allocation; one run)",
+              choices=PLANTS),
+    ParamSpec('rotorpy.vehicle', 'str', '', "plant rotorpy: RotorPy's own parameter set "
+              "(crazyflie, hummingbird: drag included), or '' for the airframe's physics "
+              'without drag', choices=('', 'crazyflie', 'hummingbird')),
     ParamSpec('integration_step', 'float', D.INTEGRATION_STEP,
               'largest RK4 step of the continuous plant (s)',
               1e-6, 1.0),

@@ -23,6 +23,7 @@ _PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'mod
                  'airframe.mass', 'airframe.geometry', 'airframe.ixy', 'airframe.ixz',
                  'airframe.iyz', 'rotor.k_f', 'rotor.k_m', 'rotor.w_min', 'rotor.w_max',
                  'rotor.directions', 'rotor.time_constant_scale', 'rotor_fault.loss',
+                 'rotorpy.vehicle',
                  'command_limit', 'fault.relative', 'integration_step', 'disturbance.enabled',
                  'disturbance.d1', 'disturbance.d2', 'disturbance.amplitudes',
                  'disturbance.omegas', 'disturbance.step', 'fault.type', 'fault.magnitude',

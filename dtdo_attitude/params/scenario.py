@@ -148,6 +148,8 @@ class Scenario:
         Lost thrust fraction per rotor from the fault onset (rigid body).
     motor_time_constant_scale : float
         True motor time constant / the model's (rigid body).
+    rotorpy_vehicle : str
+        ``plant: rotorpy``: RotorPy's own vehicle, or '' for the airframe's physics.
 
     """
 
@@ -169,6 +171,7 @@ class Scenario:
     airframe: object = None
     rotor_loss: tuple = (0.0, 0.0, 0.0, 0.0)
     motor_time_constant_scale: float = 1.0
+    rotorpy_vehicle: str = ''
 
     @property
     def fault_time(self):
@@ -216,6 +219,7 @@ def design_of(values, model=None):
     return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'])
 
 
+RIGID_PLANTS = ('rigid_body', 'rotorpy')  # plants of a vehicle with rotors (an Airframe)
 DESIGNED = ('a1', 'zeta', 'lag_compensation', 'observer.bandwidth', 'discretization',
             'command_limit')
 
@@ -266,7 +270,7 @@ def from_values(values, name='custom'):
     magnitude = v['fault.magnitude']
     if v['fault.relative']:  # a fraction of each axis' authority: as flown, or the rotors'
         limit = gains.command_limit
-        if not all(limit) and v['plant'] == 'rigid_body':
+        if not all(limit) and v['plant'] in RIGID_PLANTS:
             limit = command_limit_of(airframe_of(v, model), model)
         if not all(limit):
             raise ScenarioError('fault.relative: needs a command_limit on every axis (or the '
@@ -284,12 +288,13 @@ def from_values(values, name='custom'):
     reference = ReferenceSpec(v['reference.type'], v['reference.amplitude'],
                               v['reference.rate'], v['reference.frequency'],
                               v['reference.start'], v['reference.frequencies'])
-    airframe = airframe_of(v, model) if v['plant'] == 'rigid_body' else None
+    airframe = airframe_of(v, model) if v['plant'] in RIGID_PLANTS else None
     return Scenario(name, model, gains, v['plant'], v['duration'], v['integration_step'],
                     v['input_delay'], v['plant.inertia_scale'], reference, disturbance, fault,
                     v['noise.angle_std'], v['noise.rate_std'], v['seed'],
                     AttitudeState.checked(v['initial.attitude'], v['initial.rates']),
-                    airframe, v['rotor_fault.loss'], v['rotor.time_constant_scale'])
+                    airframe, v['rotor_fault.loss'], v['rotor.time_constant_scale'],
+                    v['rotorpy.vehicle'])
 
 
 def airframe_of(values, model):
@@ -378,14 +383,14 @@ def load_airframe(name_or_path):
     unknown = sorted(set(values) - set(ALL_PARAMETERS))
     if unknown:
         raise ScenarioError(f'airframe {path}: unknown parameter {unknown[0]!r}')
-    required = AIRFRAME_REQUIRED + (RIGID_BODY_REQUIRED if values.get('plant') == 'rigid_body'
+    required = AIRFRAME_REQUIRED + (RIGID_BODY_REQUIRED if values.get('plant') in RIGID_PLANTS
                                     else ())
     missing = [k for k in required if k not in values]
     if missing:
         raise ScenarioError(f'airframe {path}: missing {", ".join(missing)}')
     resolved = resolve(values)
     model, _ = build_core(resolved)
-    if resolved['plant'] == 'rigid_body':
+    if resolved['plant'] in RIGID_PLANTS:
         try:
             airframe_of(resolved, model)
         except DtdoError as exc:

@@ -247,15 +247,21 @@ def run_plant_cpu_bench(airframe='crazyflie', seconds=10.0, imu_rates=(1000.0, 5
             'sleep_loop_1khz_cpu_percent': pct(floor)}
 
 
-def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie'),
-                        seconds=12.0):
+def fly_stack(domain, plant_args, controller_args, reference_args=AIRFRAME_WAVE,
+              seconds=12.0, sim_time=False, after_fault=None):
     """
-    Fly each airframe with controller, ``quad_plant_sim`` and reference in separate processes.
+    Fly ``quad_plant_sim``, ``controller`` and ``reference``, each its own process, in real time.
 
-    Both vehicle nodes read ``config/airframes/<name>.yaml`` through ``--params-file``;
-    the plant's additive moment fault of 10% of each axis' authority rises from 5 s.
-    Returns the post-fault RMS tracking error (plant time >= 6 s, from the plant's
-    diagnostics clock) per airframe, the rotor saturations and the exit codes on SIGINT.
+    A probe records the plant's true attitude (``quad_plant_sim/attitude``), the
+    reference and the plant's diagnostics. Returns ``since_fault`` (s from the
+    fault's onset stamp, which the plant's diagnostics give; from the first
+    reference without a fault) and ``error`` (the true tracking error at each truth
+    stamp: :func:`~dtdo_attitude.analysis.metrics.truth_error`), the rotor
+    saturations and the exit codes on SIGINT.
+
+    ``sim_time``: the plant is the time source (``publish_clock``, lockstep), the
+    controller and the reference run on ``use_sim_time``. The flight ends after
+    ``seconds`` of wall time, or once the truth is ``after_fault`` s past the onset.
     """
     import numpy as np
     import rclpy
@@ -264,56 +270,92 @@ def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
 
+    from . import messages as m
+    from ..analysis.metrics import truth_error
+
+    sim = ('-p', 'use_sim_time:=true') if sim_time else ()
+    procs = [popen([*NODE_COMMAND, executable, '--ros-args', *args], env=_env(domain),
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for executable, args in (
+                 ('quad_plant_sim', (*plant_args, '-p', 'publish_clock:=true') if sim_time
+                  else plant_args),
+                 ('controller', (*controller_args, *sim)),
+                 ('reference', (*reference_args, *sim)))]
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('truth_probe', context=ctx)
+    truth, refs, plant = [], [], {'onset': None, 'saturations': 0}
+
+    def stamp(msg):
+        return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+    def on_diag(msg):
+        for st in msg.status:
+            if st.name.endswith('quad_plant_sim: plant'):
+                values = {kv.key: kv.value for kv in st.values}
+                if values.get('fault.onset_stamp', 'n/a') != 'n/a':
+                    plant['onset'] = float(values['fault.onset_stamp'])
+                plant['saturations'] = int(values.get('rotor_saturations', 0))
+
+    node.create_subscription(Vector3Stamped, 'quad_plant_sim/attitude', lambda msg: truth.append(
+        (stamp(msg), *m.vector3_values(msg))), 100)
+    node.create_subscription(Vector3Stamped, 'attitude_reference', lambda msg: refs.append(
+        (stamp(msg), *m.vector3_values(msg))), 100)
+    node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
+    executor = EventsExecutor(context=ctx)
+    executor.add_node(node)
+    end = time.monotonic() + seconds
+
+    def done():
+        return (after_fault is not None and plant['onset'] is not None and truth
+                and truth[-1][0] >= plant['onset'] + after_fault)
+
+    try:
+        while time.monotonic() < end and not done():
+            executor.spin_once(timeout_sec=0.01)
+    finally:
+        for p in procs:
+            p.send_signal(signal.SIGINT)
+        codes = []
+        for p in procs:
+            try:
+                codes.append(p.wait(10))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes.append('killed')
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    tr, rf = np.array(truth).reshape(-1, 4), np.array(refs).reshape(-1, 4)
+    t, error = truth_error(tr[:, 0], tr[:, 1:], rf[:, 0], rf[:, 1:])
+    origin = plant['onset'] if plant['onset'] is not None else (rf[0, 0] if len(rf) else 0.0)
+    return {'since_fault': t - origin, 'error': error, 'fault_seen': plant['onset'] is not None,
+            'rotor_saturations': plant['saturations'], 'exit_codes': codes}
+
+
+def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie'),
+                        seconds=12.0):
+    """
+    Fly each airframe with controller, ``quad_plant_sim`` and reference in separate processes.
+
+    Both vehicle nodes read ``config/airframes/<name>.yaml`` through ``--params-file``;
+    the plant's additive moment fault of 10% of each axis' authority rises from 5 s.
+    Returns the post-fault RMS of the true tracking error (the plant's attitude against
+    the reference, from 1 s after the fault's onset) per airframe, the rotor
+    saturations and the exit codes on SIGINT.
+    """
+    import numpy as np
+
     out = {}
     for k, name in enumerate(airframes):
-        domain = 140 + random.randrange(40) + k
         path = os.path.join(ROOT, 'config', 'airframes', f'{name}.yaml')
-        procs = [popen([*NODE_COMMAND, executable, '--ros-args', *args],
-                       env=_env(domain), stdout=subprocess.DEVNULL,
-                       stderr=subprocess.DEVNULL)
-                 for executable, args in (
-                     ('quad_plant_sim', ('--params-file', path, *AIRFRAME_FAULT)),
-                     ('controller', ('--params-file', path)),
-                     ('reference', AIRFRAME_WAVE))]
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=domain)
-        node = rclpy.create_node('airframe_probe', context=ctx)
-        errors, plant = [], {'t': 0.0, 'saturations': 0}
-
-        def on_diag(msg):
-            for st in msg.status:
-                if st.name.endswith('quad_plant_sim: plant'):
-                    values = {kv.key: kv.value for kv in st.values}
-                    plant['t'] = float(values.get('sim_time', 0.0))
-                    plant['saturations'] = int(values.get('rotor_saturations', 0))
-
-        node.create_subscription(Vector3Stamped, 'dtdo_controller/tracking_error',
-                                 lambda m: errors.append((plant['t'], m.vector.x, m.vector.y,
-                                                          m.vector.z)), 100)
-        node.create_subscription(DiagnosticArray, '/diagnostics', on_diag, 10)
-        executor = EventsExecutor(context=ctx)
-        executor.add_node(node)
-        end = time.monotonic() + seconds
-        try:
-            while time.monotonic() < end:
-                executor.spin_once(timeout_sec=0.01)
-        finally:
-            for p in procs:
-                p.send_signal(signal.SIGINT)
-            codes = []
-            for p in procs:
-                try:
-                    codes.append(p.wait(10))
-                except subprocess.TimeoutExpired:
-                    p.kill()
-                    codes.append('killed')
-            executor.shutdown()
-            node.destroy_node()
-            rclpy.try_shutdown(context=ctx)
-        e = np.array([r[1:] for r in errors if r[0] >= 6.0])
+        res = fly_stack(140 + random.randrange(40) + k, ('--params-file', path, *AIRFRAME_FAULT),
+                        ('--params-file', path), seconds=seconds)
+        e = res['error'][res['since_fault'] >= 1.0] if res['fault_seen'] else np.zeros((0, 3))
         out[name] = {'post_fault_rms': np.sqrt(np.mean(e * e, axis=0)).tolist() if len(e)
                      else None, 'samples': int(len(e)),
-                     'rotor_saturations': plant['saturations'], 'exit_codes': codes}
+                     'rotor_saturations': res['rotor_saturations'],
+                     'exit_codes': res['exit_codes']}
     return out
 
 

@@ -8,6 +8,7 @@ fault, disturbance, noise and reference that the simulator runs.
 import numpy as np
 
 from ..analysis.stability import analyze
+from ..core.exceptions import ScenarioError
 from .disturbances import NoDisturbance, SinusoidalDisturbance, StepTorqueDisturbance
 from .faults import AdditiveFault, LossOfEffectiveness, NoFault, StuckActuator
 from .noise import SensorNoise
@@ -53,6 +54,17 @@ def plant(scenario):
             if any(loss) and scenario.fault.onset_time >= 0.0 else None
         out = RigidBodyPlant(model, scenario.airframe, None, fault(scenario.fault), rotor,
                              scenario.integration_step)
+        out.disturbance = disturbance(scenario.disturbance, out.beta, scenario.fault.onset_time)
+        out.reset(scenario.initial)
+        return out
+    if scenario.plant == 'rotorpy':
+        from .rotorpy_plant import RotorPyPlant
+        if scenario.disturbance.enabled and scenario.disturbance.d1:
+            raise ScenarioError('disturbance.d1: plant rotorpy takes d2 (an angular '
+                                'acceleration) only; set disturbance.d1 false')
+        out = RotorPyPlant(model, scenario.airframe, scenario.rotorpy_vehicle, None,
+                           fault(scenario.fault), scenario.integration_step,
+                           scenario.motor_time_constant_scale)
         out.disturbance = disturbance(scenario.disturbance, out.beta, scenario.fault.onset_time)
         out.reset(scenario.initial)
         return out

@@ -203,25 +203,35 @@ def euler_nearest_array(q, prediction):
     """
     Vectorised :func:`~dtdo_attitude.core.euler.euler_nearest` for n runs, q (n, 4) x, y, z, w.
 
-    Of the two ZYX solutions and their 2 pi wraps, the one nearest ``prediction``
-    (n, 3); exactly at pitch +-pi/2 it keeps the principal split (the scalar
-    version keeps the prediction's).
+    The same rule (tested equal, gimbal lock included): of the two ZYX solutions
+    and their 2 pi wraps, the one nearest ``prediction`` (n, 3); at pitch +-pi/2,
+    where only roll -+ yaw is defined, the prediction's split. A twin kept for
+    speed: BENCHMARKS.md, "Kernels kept twice".
     """
     x, y, z, w = q.T
-    pitch = np.arcsin(np.clip(2.0 * (w * y - z * x), -1.0, 1.0))
+    s = np.clip(2.0 * (w * y - z * x), -1.0, 1.0)
+    pitch = np.arcsin(s)
     roll = np.arctan2(2.0 * (w * x + y * z), 1.0 - 2.0 * (x * x + y * y))
     yaw = np.arctan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
     two_pi = 2.0 * np.pi
+    pr, pp, py = prediction.T
 
     def near(angle, target):
         return angle + two_pi * np.round((target - angle) / two_pi)
 
-    a = np.stack([near(roll, prediction[:, 0]), near(pitch, prediction[:, 1]),
-                  near(yaw, prediction[:, 2])], axis=1)
-    b = np.stack([near(roll + np.pi, prediction[:, 0]), near(np.pi - pitch, prediction[:, 1]),
-                  near(yaw + np.pi, prediction[:, 2])], axis=1)
+    a = np.stack([near(roll, pr), near(pitch, pp), near(yaw, py)], axis=1)
+    b = np.stack([near(roll + np.pi, pr), near(np.pi - pitch, pp), near(yaw + np.pi, py)],
+                 axis=1)
     pick_b = np.sum((b - prediction) ** 2, 1) < np.sum((a - prediction) ** 2, 1)
-    return np.where(pick_b[:, None], b, a)
+    out = np.where(pick_b[:, None], b, a)
+    lock = 1.0 - np.abs(s) < 1e-12
+    if lock.any():
+        sign = np.where(s > 0, 1.0, -1.0)
+        target = pr - sign * py
+        delta = near(2.0 * np.arctan2(x, w), target) - target
+        split = np.stack([pr + 0.5 * delta, near(pitch, pp), py - sign * 0.5 * delta], axis=1)
+        out = np.where(lock[:, None], split, out)
+    return out
 
 
 def body_to_euler_rates_array(attitude, body_rates):

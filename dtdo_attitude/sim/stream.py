@@ -44,12 +44,15 @@ class ImuStream:
         Seeds the timing's draws.
     gaps : sequence of (start, length)
         Outages (s): samples measured in them are never delivered.
+    step : float, optional
+        The whole physics step (s): the plant's ``whole_step`` where it has one
+        (a plant too costly to step every millisecond), else 1 ms.
 
     """
 
-    def __init__(self, plant, timing=TimingSpec(), noise=None, seed=0, gaps=(), step=1e-3):
+    def __init__(self, plant, timing=TimingSpec(), noise=None, seed=0, gaps=(), step=None):
         self.plant = plant
-        self.step = float(step)
+        self.step = float(getattr(plant, 'whole_step', 1e-3) if step is None else step)
         self.noise = noise
         self.gaps = tuple(gaps)
         self.sensor = ImuTiming(timing, seed, start=plant.time)

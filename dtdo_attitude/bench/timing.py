@@ -1,0 +1,183 @@
+"""
+``dtdo bench timing``: every airframe on the Imu streams real stacks deliver, through the tick.
+
+Each shipped lagging airframe flies the airframe scenario (0.2 rad waves, yaw erf,
+10% moment fault at 5 s) through :func:`~dtdo_attitude.bench.liveloop.fly`: the
+node's own :class:`~dtdo_attitude.live.control_loop.ControlLoop` against the
+rigid body, its Imu at 1000, 250, 100 and 50 Hz, each clean, with a jitter of
+one Imu period, with 5% of the samples dropped, and in bursts of 5; the tick's
+grid offset from the Imu's and 0.5 ms of command transport. The gains are the
+node's as shipped (``gains: auto`` from the file's physics, ``design.imu_rate``
+left at its default). The figures come from the plant's truth: post-fault RMS
+from 1 s after the fault's onset (the fault settled, as ``test/test_airframes.py``
+takes it) and the peak from the onset on (the transient). Then the model's motor time constant at
+0.5x and 2x the plant's (the design from the wrong value), at 1 kHz and 100 Hz.
+
+The results go to ``benchmarks/timing.json`` and ``docs/timing.md``
+(:func:`render`, re-rendered and re-simulated by ``test/test_timing.py``).
+"""
+
+import json
+import os
+import time
+
+from ..live.control_loop import LoopOptions
+from ..sim.sensor import TimingSpec
+
+RATES = (1000.0, 250.0, 100.0, 50.0)
+CONDITIONS = ('clean', 'jitter', 'drops', 'bursts')
+AIRFRAMES = ('crazyflie', 'hummingbird', 'px4_sih')
+LAG_RATIOS = (0.5, 2.0)
+SETTLE = 1.0  # s after the fault onset: the RMS is of the flight with the fault, settled
+GOALS = {'fast': (1e-3, 2e-3), 'slow': (3e-3, 3e-3)}  # roll/pitch, yaw (rad): >= / < 100 Hz
+
+
+def timing(rate, condition):
+    """Return the :class:`TimingSpec` of ``condition`` at ``rate`` Hz."""
+    return {'clean': TimingSpec(rate=rate),
+            'jitter': TimingSpec(rate=rate, jitter=1.0 / rate),
+            'drops': TimingSpec(rate=rate, drop=0.05),
+            'bursts': TimingSpec(rate=rate, burst=5)}[condition]
+
+
+def scenario(airframe, lag_ratio=1.0):
+    """Return the airframe scenario; the model's motor time constant ``lag_ratio`` x the true."""
+    from ..params.scenario import load, load_airframe
+
+    if lag_ratio == 1.0:
+        return load('airframe', {}, airframe)
+    tau = load_airframe(airframe)['model.motor_time_constant']
+    return load('airframe', {'model.motor_time_constant': tau * lag_ratio,
+                             'rotor.time_constant_scale': 1.0 / lag_ratio}, airframe)
+
+
+def flight(airframe, rate, condition, lag_ratio=1.0, seed=0):
+    """Fly one case; return ``{rms: [3], peak: [3], diverged, samples_per_tick}`` (rad)."""
+    from .liveloop import fly
+
+    s = scenario(airframe, lag_ratio)
+    res = fly(s, timing(rate, condition), LoopOptions(), seed=seed)
+    ft = s.fault_time
+    rms, peak = res.rms_after(ft + SETTLE), res.peak_after(ft)
+    return {'rms': [float(v) for v in rms], 'peak': [float(v) for v in peak],
+            'diverged': bool(res.diverged),
+            'samples_per_tick': float(res.samples.mean()) if len(res.samples) else 0.0}
+
+
+def cases():
+    """Return every ``(airframe, rate, condition, lag_ratio)`` the benchmark flies."""
+    out = [(a, r, c, 1.0) for a in AIRFRAMES for r in RATES for c in CONDITIONS]
+    out += [(a, r, 'clean', k) for a in AIRFRAMES for r in (1000.0, 100.0) for k in LAG_RATIOS]
+    return out
+
+
+def key(airframe, rate, condition, lag_ratio=1.0):
+    """Return the results key of a case."""
+    return f'{airframe}/{rate:g}/{condition}/{lag_ratio:g}'
+
+
+def _flight(args):
+    return flight(*args[:4], seed=args[4])
+
+
+def run(seed=0, workers=2):
+    """Fly every case (``workers`` processes); return the results dict and the seconds taken."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    t0 = time.perf_counter()
+    todo = cases()
+    with ProcessPoolExecutor(max_workers=workers) as pool:
+        rows = list(pool.map(_flight, [(*c, seed) for c in todo]))
+    table = {key(*c): row for c, row in zip(todo, rows)}
+    return {'seed': seed, 'rates': list(RATES), 'conditions': list(CONDITIONS),
+            'airframes': list(AIRFRAMES), 'lag_ratios': list(LAG_RATIOS), 'table': table,
+            'seconds': round(time.perf_counter() - t0, 1)}
+
+
+def goal_of(rate):
+    """Return the (roll/pitch, yaw) RMS bounds (rad) the issue sets at ``rate``."""
+    return GOALS['fast' if rate >= 100.0 else 'slow']
+
+
+def met(row, rate):
+    """Tell whether a flight meets the goal at its rate."""
+    rp, yaw = goal_of(rate)
+    return (not row['diverged'] and max(row['rms'][:2]) <= rp and row['rms'][2] <= yaw)
+
+
+def _fmt(row):
+    if row['diverged']:
+        return 'diverged'
+    return ' / '.join(f'{v:.2g}' for v in row['rms'])
+
+
+def render(results, command='dtdo bench timing'):
+    """Return docs/timing.md for ``results`` (deterministic: a test re-renders it)."""
+    t = results['table']
+    lines = ['# Sensor timing: every airframe on the Imu streams real stacks deliver', '',
+             f'Generated by `{command}` from `benchmarks/timing.json` (seed '
+             f'{results["seed"]}); do not edit by hand.', '',
+             'The node\'s own tick (`ControlLoop`, through `bench/liveloop.py`) flies the '
+             'rigid body of each airframe file in the airframe scenario (0.2 rad waves, yaw '
+             'erf to 0.5 rad, a 10% moment fault at 5 s), with the gains the node ships '
+             '(`gains: auto` from the file\'s physics, `design.imu_rate` at its default). '
+             'The Imu is asynchronous with the tick; jitter is one Imu period; drops are 5% '
+             'of the samples; bursts deliver 5 samples at once. Figures from the plant\'s '
+             'truth: RMS roll / pitch / yaw (rad) from 1 s after the fault\'s onset (the '
+             'fault settled), and below each table the worst peak from the onset on (the '
+             'transient). Goal: <= 1e-3 roll and pitch and <= 2e-3 yaw at >= 100 Hz; no '
+             'divergence and <= 3e-3 at 50 Hz.', '']
+    for a in results['airframes']:
+        lines += [f'## {a}', '', '| Imu | ' + ' | '.join(results['conditions']) + ' |',
+                  '|---|' + '---|' * len(results['conditions'])]
+        for r in results['rates']:
+            cells = []
+            for c in results['conditions']:
+                row = t[key(a, r, c)]
+                cells.append(_fmt(row) + ('' if met(row, r) else ' (goal not met)'))
+            lines.append(f'| {r:g} Hz | ' + ' | '.join(cells) + ' |')
+        peaks = [max(t[key(a, r, c)]['peak']) for r in results['rates']
+                 for c in results['conditions'] if not t[key(a, r, c)]['diverged']]
+        lines += ['', f'Transient: the worst peak error from the onset on, {max(peaks):.2g} rad '
+                  f'(the best case {min(peaks):.2g}).' if peaks else '', '']
+    lines += ['## The model\'s motor time constant wrong', '',
+              'The design from a motor time constant 0.5x or 2x the plant\'s (clean Imu); '
+              'goal: stable and within 3x of the matched figure (worst axis).', '',
+              '| airframe | Imu | matched | x0.5 | ratio | x2 | ratio |',
+              '|---|---|---|---|---|---|---|']
+    for a in results['airframes']:
+        for r in (1000.0, 100.0):
+            base = t[key(a, r, 'clean')]
+            cells = [_fmt(base)]
+            for k in results['lag_ratios']:
+                row = t[key(a, r, 'clean', k)]
+                ratio = (max(row['rms']) / max(base['rms'])
+                         if not (row['diverged'] or base['diverged']) else float('inf'))
+                cells += [_fmt(row), f'{ratio:.1f}']
+            lines.append(f'| {a} | {r:g} Hz | ' + ' | '.join(cells) + ' |')
+    lines += ['', summary_line(results), '']
+    return '\n'.join(lines)
+
+
+def summary_line(results):
+    """Return one sentence: how many cases meet the goal, and which do not."""
+    t = results['table']
+    timed = [c for c in cases() if c[3] == 1.0]
+    missed = [key(*c) for c in timed if not met(t[key(*c)], c[1])]
+    return (f'{len(timed) - len(missed)} of {len(timed)} timing cases meet the goal'
+            + ('.' if not missed else '; not met: ' + ', '.join(f'`{m}`' for m in missed) + '.'))
+
+
+def regenerate(root, seed=0):
+    """Fly everything; write ``benchmarks/timing.json`` and ``docs/timing.md``."""
+    results = run(seed)
+    os.makedirs(os.path.join(root, 'benchmarks'), exist_ok=True)
+    os.makedirs(os.path.join(root, 'docs'), exist_ok=True)
+    with open(os.path.join(root, 'benchmarks', 'timing.json'), 'w', encoding='utf-8') as fh:
+        json.dump(results, fh, indent=1, sort_keys=True)
+    with open(os.path.join(root, 'docs', 'timing.md'), 'w', encoding='utf-8') as fh:
+        fh.write(render(results))
+    return results
+
+
+__all__ = ['cases', 'flight', 'regenerate', 'render', 'run', 'timing']
