@@ -7,7 +7,8 @@ node flies the airframe scenario's waves; the plant's additive moment fault of
 10% of each axis' authority rises from 5 s of plant time. The loop runs on
 simulation time in lockstep (the plant publishes /clock and waits for each
 period's command), so every period is flown whatever the machine's load: the
-figures are the loop's, not the scheduler's. The real-time figures across
+figures are the loop's, not the scheduler's. Errors are the plant's true attitude
+against the reference at the truth's stamps. The real-time figures across
 processes are ``dtdo bench airframes`` (README).
 """
 
@@ -19,6 +20,7 @@ from geometry_msgs.msg import Vector3Stamped
 from rclpy.parameter import Parameter
 
 from conftest import RosHarness
+from dtdo_attitude.analysis.metrics import truth_error
 from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.controller_node import ControllerNode
 from dtdo_attitude.ros.plant_node import PlantNode
@@ -37,8 +39,12 @@ FAULT = [Parameter('fault.type', value='additive'), Parameter('fault.relative', 
 SIM = [Parameter('use_sim_time', value=True)]
 
 
+def _stamp(msg):
+    return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+
+
 def fly(airframe, plant_overrides=(), seconds=9.0):
-    """Fly ``airframe``; return (tracking errors (n, 3) from 1 s after the fault, the plant)."""
+    """Fly ``airframe``; return (true tracking errors (n, 3) from 1 s after the fault, the plant)."""
     path = os.path.join(ROOT, 'config', 'airframes', f'{airframe}.yaml')
     ros = RosHarness(args=['--ros-args', '--params-file', path])
     try:
@@ -47,14 +53,18 @@ def fly(airframe, plant_overrides=(), seconds=9.0):
         ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=SIM))
         ros.add(ReferenceNode(context=ros.context, parameter_overrides=WAVE + SIM))
         probe = ros.node('probe')
-        errors = []
-        probe.create_subscription(Vector3Stamped, 'dtdo_controller/tracking_error',
-                                  lambda msg: errors.append((plant.plant.time,
-                                                             m.vector3_values(msg))), 100)
+        truth, refs = [], []  # the plant's true attitude and the reference, by their stamps
+        probe.create_subscription(Vector3Stamped, 'quad_plant_sim/attitude', lambda msg:
+                                  truth.append((_stamp(msg), plant.plant.time,
+                                                *m.vector3_values(msg))), 100)
+        probe.create_subscription(Vector3Stamped, 'attitude_reference', lambda msg:
+                                  refs.append((_stamp(msg), *m.vector3_values(msg))), 100)
         ros.spin(120.0, until=lambda: plant.plant.time > seconds)
         assert plant.plant.time > seconds, 'the plant did not run'
         assert plant.lockstep.timeouts <= 3 and ctrl.monitor.missed == 0  # every period
-        e = np.array([v for t, v in errors if t >= 6.0])
+        tr, rf = np.array(truth), np.array(refs)
+        t, error = truth_error(tr[:, 0], tr[:, 2:], rf[:, 0], rf[:, 1:])
+        e = error[np.interp(t, tr[:, 0], tr[:, 1]) >= 6.0]
         return e, plant
     finally:
         ros.close()

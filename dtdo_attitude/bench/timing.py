@@ -8,10 +8,12 @@ rigid body, its Imu at 1000, 250, 100 and 50 Hz, each clean, with a jitter of
 one Imu period, with 5% of the samples dropped, and in bursts of 5; the tick's
 grid offset from the Imu's and 0.5 ms of command transport. The gains are the
 node's as shipped (``gains: auto`` from the file's physics, ``design.imu_rate``
-left at its default). The figures come from the plant's truth: post-fault RMS
-from 1 s after the fault's onset (the fault settled, as ``test/test_airframes.py``
-takes it) and the peak from the onset on (the transient). Then the model's motor time constant at
-0.5x and 2x the plant's (the design from the wrong value), at 1 kHz and 100 Hz.
+left at its default); ``state_timeout`` is four delivery intervals
+(:func:`options`). The figures come from the plant's truth: the RMS from 1 s
+after the fault's onset (the fault settled, as ``test/test_airframes.py`` takes
+it) and the peak from the onset on (the transient). Then the model's motor time
+constant at 0.5x and 2x the plant's (the design from the wrong value), at 1 kHz
+and 100 Hz.
 
 The results go to ``benchmarks/timing.json`` and ``docs/timing.md``
 (:func:`render`, re-rendered and re-simulated by ``test/test_timing.py``).
@@ -40,6 +42,18 @@ def timing(rate, condition):
             'bursts': TimingSpec(rate=rate, burst=5)}[condition]
 
 
+def options(spec):
+    """
+    Return the node options for a stream: ``state_timeout`` four delivery intervals, >= 50 ms.
+
+    The default (50 ms) zeroes the torque when no sample has come for 50 ms: right
+    for a 1 kHz Imu, and what a user raises for a stack that delivers every 100 ms
+    (bursts of 5 at 50 Hz); the bench sets it as such a user would.
+    """
+    interval = spec.burst / spec.rate
+    return LoopOptions(state_timeout=max(LoopOptions().state_timeout, 4.0 * interval))
+
+
 def scenario(airframe, lag_ratio=1.0):
     """Return the airframe scenario; the model's motor time constant ``lag_ratio`` x the true."""
     from ..params.scenario import load, load_airframe
@@ -56,7 +70,8 @@ def flight(airframe, rate, condition, lag_ratio=1.0, seed=0):
     from .liveloop import fly
 
     s = scenario(airframe, lag_ratio)
-    res = fly(s, timing(rate, condition), LoopOptions(), seed=seed)
+    spec = timing(rate, condition)
+    res = fly(s, spec, options(spec), seed=seed)
     ft = s.fault_time
     rms, peak = res.rms_after(ft + SETTLE), res.peak_after(ft)
     return {'rms': [float(v) for v in rms], 'peak': [float(v) for v in peak],
@@ -120,7 +135,9 @@ def render(results, command='dtdo bench timing'):
              'The node\'s own tick (`ControlLoop`, through `bench/liveloop.py`) flies the '
              'rigid body of each airframe file in the airframe scenario (0.2 rad waves, yaw '
              'erf to 0.5 rad, a 10% moment fault at 5 s), with the gains the node ships '
-             '(`gains: auto` from the file\'s physics, `design.imu_rate` at its default). '
+             '(`gains: auto` from the file\'s physics, `design.imu_rate` at its default), '
+             '`state_timeout` four delivery intervals (at least its default 50 ms: a stack '
+             'that delivers every 100 ms needs it raised). '
              'The Imu is asynchronous with the tick; jitter is one Imu period; drops are 5% '
              'of the samples; bursts deliver 5 samples at once. Figures from the plant\'s '
              'truth: RMS roll / pitch / yaw (rad) from 1 s after the fault\'s onset (the '
@@ -168,6 +185,31 @@ def summary_line(results):
             + ('.' if not missed else '; not met: ' + ', '.join(f'`{m}`' for m in missed) + '.'))
 
 
+def readme_table(results):
+    """
+    Return the README's short table: per airframe and Imu rate, the worst case of each kind.
+
+    A cell is the largest roll/pitch RMS / the largest yaw RMS (rad): over clean,
+    jitter and drops on the airframe's first row, in bursts of 5 on its second
+    (``diverged`` if the vehicle was lost).
+    """
+    t = results['table']
+    lines = ['| airframe, Imu | ' + ' | '.join(f'{r:g} Hz' for r in results['rates']) + ' |',
+             '|---|' + '---|' * len(results['rates'])]
+    groups = (('clean, jitter, drops', [c for c in results['conditions'] if c != 'bursts']),
+              ('bursts of 5', ['bursts']))
+    for a in results['airframes']:
+        for label, conditions in groups:
+            cells = []
+            for r in results['rates']:
+                rows = [t[key(a, r, c)] for c in conditions]
+                cells.append('diverged' if any(row['diverged'] for row in rows) else
+                             f'{max(max(row["rms"][:2]) for row in rows):.1e} / '
+                             f'{max(row["rms"][2] for row in rows):.1e}')
+            lines.append(f'| {a}, {label} | ' + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
 def regenerate(root, seed=0):
     """Fly everything; write ``benchmarks/timing.json`` and ``docs/timing.md``."""
     results = run(seed)
@@ -180,4 +222,4 @@ def regenerate(root, seed=0):
     return results
 
 
-__all__ = ['cases', 'flight', 'regenerate', 'render', 'run', 'timing']
+__all__ = ['cases', 'flight', 'readme_table', 'regenerate', 'render', 'run', 'timing']

@@ -1,0 +1,52 @@
+"""docs/timing.md is generated from the code: re-render and re-simulate checks, the case matrix."""
+
+import json
+import os
+
+import pytest
+
+from dtdo_attitude.bench import timing as tm
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@pytest.fixture(scope='module')
+def results():
+    with open(os.path.join(ROOT, 'benchmarks', 'timing.json'), encoding='utf-8') as fh:
+        return json.load(fh)
+
+
+def test_timing_md_is_exactly_the_rendering_of_the_results(results):
+    text = open(os.path.join(ROOT, 'docs', 'timing.md'), encoding='utf-8').read()
+    assert text == tm.render(results)
+
+
+def test_the_readme_table_is_the_rendering_of_the_results(results):
+    readme = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
+    assert tm.readme_table(results) in readme
+    assert tm.summary_line(results) in readme
+
+
+def test_every_airframe_rate_and_condition_was_flown(results):
+    assert set(results['table']) == {tm.key(*c) for c in tm.cases()}
+    assert len(tm.cases()) == 3 * 4 * 4 + 3 * 2 * 2
+    for row in results['table'].values():
+        assert len(row['rms']) == len(row['peak']) == 3
+
+
+@pytest.mark.parametrize('case', [('px4_sih', 100.0, 'jitter', 1.0),
+                                  ('crazyflie', 50.0, 'bursts', 1.0)])
+def test_a_recorded_figure_is_what_the_code_computes(results, case):
+    row = tm.flight(*case, seed=results['seed'])
+    recorded = results['table'][tm.key(*case)]
+    assert row['diverged'] == recorded['diverged']
+    assert row['rms'] == pytest.approx(recorded['rms'], rel=1e-6)
+    assert row['peak'] == pytest.approx(recorded['peak'], rel=1e-6)
+
+
+@pytest.mark.parametrize('condition, field, value', [
+    ('jitter', 'jitter', 0.01), ('drops', 'drop', 0.05), ('bursts', 'burst', 5),
+    ('clean', 'jitter', 0.0)])
+def test_each_condition_is_the_stream_it_names(condition, field, value):
+    spec = tm.timing(100.0, condition)
+    assert spec.rate == 100.0 and getattr(spec, field) == pytest.approx(value, abs=1e-12)
