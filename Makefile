@@ -34,9 +34,10 @@ sim: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q -p no:cacheprovider test
 
-# The edit-test loop: everything that needs no DDS and no subprocess (under a minute).
+# The edit-test loop: everything that needs no DDS, no subprocess and no whole flight
+# (under a minute; `make test` runs them all).
 test-fast: $(STAMP)
-	$(BIN)/python -m pytest -q -p no:cacheprovider -m 'not dds' test
+	$(BIN)/python -m pytest -q -p no:cacheprovider -m 'not dds and not slow' test
 
 bench: $(STAMP)
 	$(BIN)/dtdo bench

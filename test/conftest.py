@@ -133,6 +133,9 @@ def ros():
 def pytest_configure(config):
     config.addinivalue_line('markers',
                             'dds: runs real DDS or a subprocess (not in make test-fast)')
+    config.addinivalue_line('markers',
+                            'slow: a whole flight or tuning run, seconds each (not in make '
+                            'test-fast)')
 
 
 def pytest_collection_modifyitems(config, items):

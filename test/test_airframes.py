@@ -16,6 +16,8 @@ from dtdo_attitude.core.exceptions import DtdoError
 from dtdo_attitude.params import scenario as sc
 from dtdo_attitude.sim.simulate import simulate
 
+pytestmark = pytest.mark.slow  # whole flights and tuning runs: make test, not test-fast
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 LAGGING = ['crazyflie', 'px4_sih', 'hummingbird']
 

@@ -30,6 +30,7 @@ def test_q_filter_is_the_stated_first_order_low_pass_of_the_estimate():
         assert np.allclose(low.status.d2_hat, f, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_q_filter_trades_noise_for_fault_tracking():
     from dtdo_attitude.sim.batch import ADDITIVE
 
@@ -89,6 +90,7 @@ def test_pid_anti_windup_stops_integrating_into_saturation():
     assert pid.integ[0, 0] == frozen  # no further growth while saturated
 
 
+@pytest.mark.slow
 def test_gains_can_differ_per_run_in_one_batch():
     m = QuadModel()
     ctrl = make('ladrc', m, {'omega_c': np.array([5.0, 20.0]), 'omega_o': np.array([30., 30.])})

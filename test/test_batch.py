@@ -14,6 +14,7 @@ from dtdo_attitude.sim.simulate import simulate
 M = QuadModel()
 
 
+@pytest.mark.slow
 def test_batch_run_matches_the_scalar_simulator_on_the_paper_scenario():
     r = simulate_batch(make('dtdo', M, {'a1': 0.02, 'zeta': 0.2}), M,
                        Conditions.nominal(1, fault_type=ADDITIVE, fault_magnitude=[[5, 5, 5]]),
@@ -24,6 +25,7 @@ def test_batch_run_matches_the_scalar_simulator_on_the_paper_scenario():
     assert np.allclose(r.rms_pre[0], scalar.rms_error_pre_fault, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_runs_in_one_batch_are_independent():
     cond = Conditions.nominal(3, fault_type=[0, ADDITIVE, LOSS],
                               fault_magnitude=[[0, 0, 0], [5, 5, 5], [0.5, 0, 0]],
@@ -33,6 +35,7 @@ def test_runs_in_one_batch_are_independent():
     assert np.allclose(both.rms_post[1], alone.rms_post[0], rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_delay_beyond_the_margin_and_stuck_actuator_are_reported():
     cond = Conditions.nominal(2, delay=[0.0, 0.3], fault_onset=np.inf)
     r = simulate_batch(make('dtdo', M, {'a1': 0.02, 'zeta': 0.2}), M, cond, 3.0)
@@ -51,6 +54,7 @@ def test_recovery_time_after_a_step_fault():
     assert 0.0 < r.recovery_time[0] < 0.5
 
 
+@pytest.mark.slow
 def test_inertia_mismatch_changes_the_plant_not_the_controller():
     cond = Conditions.nominal(2, inertia_scale=[1.0, 1.2], fault_onset=np.inf)
     r = simulate_batch(make('dtdo', M), M, cond, 5.0)
@@ -126,6 +130,7 @@ def test_a_one_run_rigid_body_batch_is_dtdo_sim_on_the_rigid_body(overrides):
     assert np.max(np.abs(err - single.tracking_error)) < 1e-12
 
 
+@pytest.mark.slow
 def test_rigid_body_runs_in_one_batch_equal_the_runs_alone():
     scen = sc.load('airframe', {'duration': 2.0, 'fault.onset_time': 1.0}, 'crazyflie')
     cond = Conditions.nominal(3, delay=[0.0, 0.2, 0.35], inertia_scale=[1.0, 0.9, 1.15],

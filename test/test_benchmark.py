@@ -11,6 +11,8 @@ import pytest
 from dtdo_attitude.bench import benchmark as bm
 from dtdo_attitude.sim.batch import Conditions
 
+pytestmark = pytest.mark.slow  # whole flights and tuning runs: make test, not test-fast
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 

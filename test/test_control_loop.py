@@ -36,6 +36,7 @@ def _tick(loop, k, samples=True, ref=(0.0, 0.0, 0.0), stamp_lag=0):
     return loop.step(now_ns * 1e-9, now_ns, imu, [(now_ns, ref, now_ns * 1e-9)])
 
 
+@pytest.mark.slow
 def test_the_paper_scenario_through_the_tick_is_the_offline_simulation():
     # The paper's plant steps once per command and is measured at the next tick: the tick
     # then runs the paper's loop (the same law, observer and Euler model), with the reference

@@ -29,6 +29,7 @@ def _run_paper(steps=3000, **overrides):
     return scen, log
 
 
+@pytest.mark.slow
 def test_paper_error_equations_hold_step_by_step():
     scen, log = _run_paper()
     a1, zeta = np.array(scen.gains.a1), np.array(scen.gains.zeta)
@@ -177,6 +178,7 @@ def _double_integrator_run(times_ms, d1, d2, discretization='zoh', tau=0.0):
     return ctrl.estimate
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize('tau', [0.0, 0.05])
 def test_measurements_at_any_instants_estimate_a_constant_disturbance_exactly(tau):
     # Timing is never read as a disturbance: measured on the tick grid, off it, twice a

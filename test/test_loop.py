@@ -199,6 +199,7 @@ def test_check_change_rejects_unstable_with_the_radius_and_accepts_stable():
     assert not ok and 'model.izz' in reason
 
 
+@pytest.mark.slow
 def test_check_change_rejects_a_model_the_vehicle_in_use_does_not_match():
     from dtdo_attitude.params.nodes import controller_defaults
 
@@ -224,6 +225,7 @@ def test_check_change_requires_stability_over_the_inertia_uncertainty_range(rati
         assert 'spectral radius 1.013 >= 1 on inertia x0.5 of the model' in reason
 
 
+@pytest.mark.slow
 def test_check_change_covers_the_motor_time_constant():
     from dtdo_attitude.params.scenario import load_airframe
     from dtdo_attitude.params.table import ALL_PARAMETERS, CONTROLLER_PARAMETERS

@@ -5,6 +5,8 @@ import pytest
 
 from dtdo_attitude.bench import montecarlo as mc
 
+pytestmark = pytest.mark.slow  # whole flights and tuning runs: make test, not test-fast
+
 
 def test_draws_are_seeded_and_cover_the_fault_types():
     a, b, c = mc.draw(400, 5), mc.draw(400, 5), mc.draw(400, 6)

@@ -36,6 +36,7 @@ def test_rho_cancels_estimate_is_one_step_reconstruction(rho, rho2):
                                       abs=1e-13)
 
 
+@pytest.mark.slow
 def test_on_the_paper_plant_d_hat_equals_previous_true_d_to_1e12():
     scen = sc.load('paper', {'duration': 30.0})
     plant = build.plant(scen)

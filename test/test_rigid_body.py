@@ -27,6 +27,7 @@ def _plant(**changes):
     return RigidBodyPlant(model, af, max_step=2.5e-4), af
 
 
+@pytest.mark.slow
 def test_attitude_and_body_rates_agree_with_rotorpy_to_1e6_over_2s():
     import rotorpy.vehicles.multirotor as rotorpy  # pinned in requirements.txt: never skipped
     from rotorpy.vehicles.hummingbird_params import quad_params

@@ -85,6 +85,7 @@ gain = st.floats(-0.98, 0.98)
 @settings(max_examples=25, deadline=None)
 @given(a=gain, z=gain, disc=st.sampled_from(['euler', 'zoh']),
        plant=st.sampled_from(['euler', 'continuous']), observer=st.booleans())
+@pytest.mark.slow
 def test_analysis_and_long_simulation_agree_on_stability(a, z, disc, plant, observer):
     g = DtdoGains(a1=(a,) * 3, zeta=(z,) * 3, discretization=disc, use_observer=observer)
     radius = analyze(M, g, 'euler' if plant == 'euler' else 'zoh').spectral_radius

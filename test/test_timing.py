@@ -7,6 +7,8 @@ import pytest
 
 from dtdo_attitude.bench import timing as tm
 
+pytestmark = pytest.mark.slow  # whole flights and tuning runs: make test, not test-fast
+
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
