@@ -44,7 +44,7 @@ def _stamp(msg):
 
 
 def fly(airframe, plant_overrides=(), seconds=9.0):
-    """Fly ``airframe``; return (true tracking errors (n, 3) from 1 s after the fault, the plant)."""
+    """Fly ``airframe``; return (true tracking errors (n, 3) 1 s after the fault on, the plant)."""
     path = os.path.join(ROOT, 'config', 'airframes', f'{airframe}.yaml')
     ros = RosHarness(args=['--ros-args', '--params-file', path])
     try:
