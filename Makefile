@@ -5,23 +5,24 @@
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
-EXECUTABLES := dtdo controller quad_plant_sim reference recorder demo
-STAMP  := $(VENV)/.installed-$(shell cat requirements.txt setup.py tools/build_tf2_msgs.py third_party/tf2_msgs/CMakeLists.txt third_party/tf2_msgs/package.xml third_party/tf2_msgs/msg/*.msg | sha1sum | cut -c1-12)
+EXECUTABLES := dtdo controller quad_plant_sim reference recorder demo px4_bridge
+STAMP  := $(VENV)/.installed-$(shell cat requirements.txt setup.py tools/build_msgs.py third_party/*/CMakeLists.txt third_party/*/package.xml third_party/*/msg/*.msg | sha1sum | cut -c1-12)
 export AMENT_PREFIX_PATH := $(abspath $(VENV))
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export MPLBACKEND := Agg
 
 .PHONY: demo sim test test-fast bench clean
 
-$(STAMP): requirements.txt setup.py tools/build_tf2_msgs.py
+$(STAMP): requirements.txt setup.py tools/build_msgs.py
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --disable-pip-version-check -q -r requirements.txt
 	$(BIN)/pip install --disable-pip-version-check -q --no-deps --no-build-isolation -e .
 	# setup.cfg puts the executables in lib/dtdo_attitude (where ros2 run looks); link them
 	# onto the venv's PATH too, so .venv/bin/dtdo works as the README shows.
 	for exe in $(EXECUTABLES); do ln -sf ../lib/dtdo_attitude/$$exe $(BIN)/$$exe; done
-	# The wheels carry no tf2_msgs (quad_plant_sim broadcasts /tf): build the one message.
-	$(BIN)/python tools/build_tf2_msgs.py
+	# The wheels carry no tf2_msgs (quad_plant_sim broadcasts /tf) and no px4_msgs
+	# (px4_bridge): build them from third_party/.
+	$(BIN)/python tools/build_msgs.py
 	rm -f $(VENV)/.installed-* && touch $@
 
 demo: $(STAMP)

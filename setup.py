@@ -34,6 +34,7 @@ setup(
             'quad_plant_sim = dtdo_attitude.ros.entry:quad_plant_sim',
             'reference = dtdo_attitude.ros.entry:reference',
             'recorder = dtdo_attitude.ros.entry:recorder',
+            'px4_bridge = dtdo_attitude.ros.entry:px4_bridge',
             'demo = dtdo_attitude.ros.demo:main',
         ],
     },

@@ -94,6 +94,44 @@ DEMO_PARAMETERS = (
               'waits for each command (faster than real time, independent of the load)'),
 )
 
+_SIH = {'allocation.px': (1.0, -1.0, 1.0, -1.0), 'allocation.py': (1.0, -1.0, -1.0, 1.0),
+        'allocation.km': (0.05, 0.05, -0.05, -0.05), 'vehicle.px': (0.2, -0.2, 0.2, -0.2),
+        'vehicle.py': (0.2, -0.2, -0.2, 0.2)}
+BRIDGE_PARAMETERS = (
+    ParamSpec('px4_prefix', 'str', '/fmu', "PX4's topic prefix (a second vehicle: /px4_1/fmu)"),
+    ParamSpec('command_timeout', 'float', 0.1, 'a torque_command older than this (s) is never '
+              'forwarded, and the offboard heartbeat stops: PX4\'s own failsafe takes over',
+              1e-3, 10.0),
+    ParamSpec('offboard_rate', 'float', 20.0, 'OffboardControlMode and thrust setpoint rate '
+              '(Hz; PX4 needs >= 2)', 2.0, 1000.0),
+    ParamSpec('hover_thrust', 'float', 0.5, 'normalized collective thrust without a '
+              'thrust_command (SIH quadx hovers at 0.5)', 0.0, 1.0),
+    ParamSpec('altitude_hold', 'bool', False, 'fly the collective by a PD on PX4\'s odometry '
+              'to altitude_hold.target above the start (bench tests without a position '
+              'controller)'),
+    ParamSpec('altitude_hold.target', 'float', 2.0, 'altitude above the start (m)', -100.0,
+              1000.0),
+    ParamSpec('altitude_hold.kp', 'float', 0.1, 'normalized thrust per m', 0.0, 10.0),
+    ParamSpec('altitude_hold.kd', 'float', 0.15, 'normalized thrust per m/s', 0.0, 10.0),
+    ParamSpec('allocation.px', 'float[4]', _SIH['allocation.px'], "PX4's CA_ROTORi_PX",
+              -100.0, 100.0),
+    ParamSpec('allocation.py', 'float[4]', _SIH['allocation.py'], "PX4's CA_ROTORi_PY",
+              -100.0, 100.0),
+    ParamSpec('allocation.km', 'float[4]', _SIH['allocation.km'], "PX4's CA_ROTORi_KM",
+              -10.0, 10.0),
+    ParamSpec('allocation.ct', 'float[4]', (6.5,) * 4, "PX4's CA_ROTORi_CT", 1e-6, 1e4),
+    ParamSpec('vehicle.px', 'float[4]', _SIH['vehicle.px'], 'true rotor x (m, FRD, PX4\'s '
+              'rotor order; SIH: SIH_L_PITCH)', -100.0, 100.0),
+    ParamSpec('vehicle.py', 'float[4]', _SIH['vehicle.py'], 'true rotor y (m, FRD; SIH: '
+              'SIH_L_ROLL)', -100.0, 100.0),
+    ParamSpec('vehicle.thrust_max', 'float', 5.0, 'thrust of one rotor at full actuator (N; '
+              'SIH_T_MAX)', 1e-6, 1e5),
+    ParamSpec('vehicle.moment_max', 'float', 0.1, 'drag moment of one rotor at full actuator '
+              '(N m; SIH_Q_MAX)', 1e-9, 1e4),
+    ParamSpec('ack_timeout', 'float', 1.0, 'how long a service waits for PX4\'s '
+              'vehicle_command_ack (s)', 0.01, 30.0),
+)
+
 # node executable -> (node name, table, defaults that differ from the table's)
 NODES = {
     'controller': ('dtdo_controller', CONTROLLER_PARAMETERS + CONTROLLER_NODE_PARAMETERS,
@@ -102,6 +140,7 @@ NODES = {
     'reference': ('attitude_reference', REFERENCE_PARAMETERS, {}),
     'recorder': ('mcap_recorder', RECORDER_PARAMETERS, {}),
     'demo': ('dtdo_demo', DEMO_PARAMETERS, {}),
+    'px4_bridge': ('px4_bridge', BRIDGE_PARAMETERS, {}),
 }
 CONFIG_FILES = ('controller', 'quad_plant_sim', 'reference', 'recorder')
 

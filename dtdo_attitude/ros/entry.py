@@ -36,7 +36,8 @@ import sys
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 BLAS_THREADS = ('OPENBLAS_NUM_THREADS', 'OMP_NUM_THREADS', 'MKL_NUM_THREADS')
 NODE_MODULES = {'controller': 'controller_node', 'quad_plant_sim': 'plant_node',
-                'reference': 'reference_node', 'recorder': 'recorder_node'}
+                'reference': 'reference_node', 'recorder': 'recorder_node',
+                'px4_bridge': 'px4_bridge'}
 
 NODE_COMMAND = (sys.executable, '-m', 'dtdo_attitude.ros.entry')
 """The command line before an executable's name: ``ros2 run``'s executable, in this Python."""
@@ -87,6 +88,11 @@ def reference():
 def recorder():
     """Run ``mcap_recorder`` (the ``recorder`` executable)."""
     launch('recorder')
+
+
+def px4_bridge():
+    """Run ``px4_bridge`` (the ``px4_bridge`` executable)."""
+    launch('px4_bridge')
 
 
 if __name__ == '__main__':

@@ -154,9 +154,9 @@ class PlantNode(Node):
         """Return the /tf publisher (world -> frame_id), or None without tf2_msgs."""
         try:
             from tf2_msgs.msg import TFMessage
-        except ImportError:  # a venv of the PyPI wheels before tools/build_tf2_msgs.py ran
+        except ImportError:  # a venv of the PyPI wheels before tools/build_msgs.py ran
             self.get_logger().warn('tf2_msgs does not import: no /tf broadcast (build it into '
-                                   'the venv with tools/build_tf2_msgs.py)')
+                                   'the venv with tools/build_msgs.py)')
             return None
         return self.create_publisher(TFMessage, '/tf', m.TF_QOS)
 

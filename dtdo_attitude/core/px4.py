@@ -1,0 +1,232 @@
+r"""
+PX4's frames, clock and torque normalization, ROS-free (``px4_bridge`` converts with these).
+
+Frames. PX4 attitudes rotate body FRD to world NED (``q`` = w, x, y, z); ROS
+(REP-103) rotates body FLU to world ENU (x, y, z, w). With
+:math:`q_{ENU\leftarrow NED}` the half turn about :math:`(1, 1, 0)/\sqrt 2` and
+:math:`q_{FRD\leftarrow FLU}` the half turn about x,
+
+.. math::
+
+    q_{ENU\leftarrow FLU} = q_{ENU\leftarrow NED} \otimes q_{NED\leftarrow FRD}
+    \otimes q_{FRD\leftarrow FLU},
+
+and body vectors (rates, moments) map as :math:`(x, -y, -z)` both ways.
+
+Normalization. PX4's allocator (``ControlAllocationPseudoInverse``) flies a
+normalized torque :math:`\tau_n \in [-1, 1]^3`: the actuators are
+:math:`u = M_n \tau_n + M_n^T T_n` with :math:`M_n` the pseudo-inverse of the
+effectiveness :math:`E` built from the ``CA_ROTORi_*`` parameters
+(``ActuatorEffectivenessRotors``: moment :math:`c_T\, p \times a - c_T k_M a`,
+thrust :math:`c_T a`), its roll and pitch columns divided by the larger of their
+norms over :math:`\sqrt{n/2}`, its yaw column by its largest entry. The moment the
+vehicle makes is its own effectiveness :math:`E_v` (true rotor positions, thrust
+and drag moment per unit actuator) times :math:`u`, so the torque PX4 must be sent
+for a moment :math:`m` is the solution of :math:`E_v M_n \tau_n = m - E_v M_n^T T_n`.
+
+References
+----------
+PX4-Autopilot main 02e73e3b6f: ``src/lib/control_allocation/control_allocation/
+ControlAllocationPseudoInverse.cpp``, ``src/modules/control_allocator/
+VehicleActuatorEffectiveness/ActuatorEffectivenessRotors.cpp``,
+``ROMFS/px4fmu_common/init.d-posix/airframes/10040_sihsim_quadx``,
+``src/modules/simulation/simulator_sih/sih.cpp``.
+
+"""
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .exceptions import ParameterError
+
+_H = math.sqrt(0.5)
+_Q_ENU_NED = (0.0, _H, _H, 0.0)  # w, x, y, z
+_Q_FRD_FLU = (0.0, 1.0, 0.0, 0.0)
+
+
+def _mul(a, b):
+    """Hamilton product of quaternions (w, x, y, z)."""
+    aw, ax, ay, az = a
+    bw, bx, by, bz = b
+    return (aw * bw - ax * bx - ay * by - az * bz, aw * bx + ax * bw + ay * bz - az * by,
+            aw * by - ax * bz + ay * bw + az * bx, aw * bz + ax * by - ay * bx + az * bw)
+
+
+def _conj(q):
+    return (q[0], -q[1], -q[2], -q[3])
+
+
+def ned_frd_to_enu_flu(q_wxyz):
+    """Return ROS's quaternion (x, y, z, w: FLU to ENU) of PX4's ``q`` (w, x, y, z: FRD to NED)."""
+    w, x, y, z = _mul(_mul(_Q_ENU_NED, tuple(float(v) for v in q_wxyz)), _Q_FRD_FLU)
+    return (x, y, z, w) if w >= 0.0 else (-x, -y, -z, -w)
+
+
+def enu_flu_to_ned_frd(q_xyzw):
+    """Return PX4's quaternion (w, x, y, z: FRD to NED) of ROS's ``q`` (x, y, z, w: FLU to ENU)."""
+    x, y, z, w = (float(v) for v in q_xyzw)
+    q = _mul(_mul(_conj(_Q_ENU_NED), (w, x, y, z)), _conj(_Q_FRD_FLU))
+    return q if q[0] >= 0.0 else tuple(-v for v in q)
+
+
+def frd_flu(v):
+    """Map a body vector FRD <-> FLU (the same map both ways): (x, -y, -z)."""
+    return (float(v[0]), -float(v[1]), -float(v[2]))
+
+
+@dataclass(frozen=True)
+class RotorSet:
+    """
+    Rotors as PX4's ``CA_ROTORi_*`` describe them (FRD, axis -z), or the vehicle's true ones.
+
+    Attributes
+    ----------
+    px, py : tuple of n float
+        Positions (m; PX4's airframe files may give any common scale).
+    km : tuple of n float
+        Drag moment / thrust (N m per N); its sign is the spin direction.
+    ct : tuple of n float
+        Thrust per unit actuator (N).
+
+    """
+
+    px: tuple
+    py: tuple
+    km: tuple
+    ct: tuple
+
+    def __post_init__(self):
+        n = len(self.px)
+        for name in ('py', 'km', 'ct'):
+            values = getattr(self, name)
+            if len(values) != n or not all(math.isfinite(v) for v in values):
+                raise ParameterError(f'{name}: expected {n} finite values, got {list(values)}')
+        if n < 4 or not all(c > 0.0 for c in self.ct):
+            raise ParameterError(f'ct: expected >= 4 positive thrust coefficients, got '
+                                 f'{list(self.ct)}')
+
+    def effectiveness(self):
+        """Return E (6, n): moment rows (roll, pitch, yaw; N m) over thrust rows (N), FRD."""
+        axis = np.array([0.0, 0.0, -1.0])
+        cols = []
+        for x, y, km, ct in zip(self.px, self.py, self.km, self.ct):
+            moment = ct * np.cross([x, y, 0.0], axis) - ct * km * axis
+            cols.append(np.concatenate([moment, ct * axis]))
+        return np.array(cols).T
+
+
+# PX4's SIH quadrotor X: 10040_sihsim_quadx's CA_ROTORi_* (CT at its default 6.5) ...
+SIH_QUADX_ALLOCATION = RotorSet(px=(1.0, -1.0, 1.0, -1.0), py=(1.0, -1.0, -1.0, 1.0),
+                                km=(0.05, 0.05, -0.05, -0.05), ct=(6.5,) * 4)
+# ... and the vehicle SIH simulates (sih.cpp: SIH_L_ROLL = SIH_L_PITCH 0.2 m, SIH_T_MAX 5 N,
+# SIH_Q_MAX 0.1 N m per rotor, linear in the actuator signal).
+SIH_QUADX_VEHICLE = RotorSet(px=(0.2, -0.2, 0.2, -0.2), py=(0.2, -0.2, -0.2, 0.2),
+                             km=(0.02, 0.02, -0.02, -0.02), ct=(5.0,) * 4)
+
+
+def normalized_mix(allocation):
+    """
+    Return PX4's normalized mix (n, 6): ``geninv(E)`` with its torque columns scaled.
+
+    As ``ControlAllocationPseudoInverse::updateControlAllocationMatrixScale`` and
+    ``normalizeControlAllocationMatrix`` (``_normalize_rpy`` true, as for multicopters).
+    """
+    mix = np.linalg.pinv(allocation.effectiveness())
+    n = mix.shape[0]
+    roll_n = int(np.sum(np.abs(mix[:, 0]) > 1e-3))
+    pitch_n = int(np.sum(np.abs(mix[:, 1]) > 1e-3))
+    roll = math.sqrt(np.sum(mix[:, 0] ** 2) / (roll_n / 2.0)) if roll_n else 1.0
+    pitch = math.sqrt(np.sum(mix[:, 1] ** 2) / (pitch_n / 2.0)) if pitch_n else 1.0
+    scale = np.ones(6)
+    scale[0] = scale[1] = max(roll, pitch)
+    scale[2] = float(np.max(mix[:, 2]))
+    for axis in (2, 1, 0):  # thrust: the mean |entry| of the non-zero ones
+        col = np.abs(mix[:, 3 + axis])
+        nz = int(np.sum(col > np.finfo(np.float32).eps))
+        scale[3 + axis] = float(np.sum(col)) / nz if nz else scale[5]
+    out = mix / np.where(scale > np.finfo(np.float32).eps, scale, 1.0)
+    out[np.abs(out) < 1e-3] = 0.0
+    assert out.shape == (n, 6)
+    return out
+
+
+class TorqueNormalizer:
+    """
+    Turn a body moment (N m, FRD) into the normalized torque PX4's allocator will make it.
+
+    Parameters
+    ----------
+    allocation : RotorSet
+        What PX4 is configured with (its ``CA_ROTORi_*``).
+    vehicle : RotorSet
+        The true rotors: positions (m), thrust (N) and drag moment per unit actuator.
+
+    """
+
+    def __init__(self, allocation=SIH_QUADX_ALLOCATION, vehicle=SIH_QUADX_VEHICLE):
+        if len(allocation.px) != len(vehicle.px):
+            raise ParameterError(f'rotors: PX4 has {len(allocation.px)}, the vehicle '
+                                 f'{len(vehicle.px)}')
+        self.mix = normalized_mix(allocation)
+        e = vehicle.effectiveness()[:3]
+        self._a = e @ self.mix[:, :3]        # moment per unit normalized torque (N m)
+        self._b = e @ self.mix[:, 3:]        # moment per unit normalized thrust
+        if np.linalg.cond(self._a) > 1e6:
+            raise ParameterError('rotors: the vehicle cannot make every moment PX4 allocates '
+                                 f'(condition number {np.linalg.cond(self._a):.3g})')
+        self._a_inv = np.linalg.inv(self._a)
+
+    @property
+    def full_scale(self):
+        """Give the moment (N m, FRD) of a normalized torque of 1 on each axis alone."""
+        return tuple(float(v) for v in np.diag(self._a))
+
+    def normalize(self, moment_frd, thrust_frd=(0.0, 0.0, 0.0)):
+        """Return the normalized torque (3,) for a moment (N m, FRD) at a normalized thrust."""
+        rhs = np.asarray(moment_frd, float) - self._b @ np.asarray(thrust_frd, float)
+        return tuple(float(v) for v in self._a_inv @ rhs)
+
+    def moment(self, torque_n, thrust_frd=(0.0, 0.0, 0.0)):
+        """Give what the vehicle makes of a normalized torque: N m, FRD, at a normalized thrust."""
+        return tuple(float(v) for v in self._a @ np.asarray(torque_n, float)
+                     + self._b @ np.asarray(thrust_frd, float))
+
+
+class ClockMap:
+    """
+    Map PX4's timestamps (µs since its boot) onto the local clock (ns).
+
+    The offset is the smallest ``received - sampled`` over the last ``window``
+    samples: the sample that crossed fastest, so the mapped stamps are late by
+    that crossing's time only (the fastest of PX4's 100 Hz odometry: about 1 ms
+    over uXRCE-DDS and the agent). A jump of PX4's clock (a reboot: stamps going
+    back by more than ``reset``) starts the estimate afresh.
+    """
+
+    def __init__(self, window=500, reset=1.0):
+        self._offsets = deque(maxlen=int(window))
+        self._last_us = None
+        self.reset_s = float(reset)
+        self.resets = 0
+
+    def observe(self, sample_us, received_ns):
+        """Take one sample's PX4 stamp (µs) and the local time it arrived (ns)."""
+        if self._last_us is not None and sample_us < self._last_us - self.reset_s * 1e6:
+            self._offsets.clear()
+            self.resets += 1
+        self._last_us = sample_us
+        self._offsets.append(int(received_ns) - int(sample_us) * 1000)
+
+    def to_local_ns(self, sample_us):
+        """Return the local stamp (ns) of a PX4 stamp (µs); None before any sample."""
+        if not self._offsets:
+            return None
+        return int(sample_us) * 1000 + min(self._offsets)
+
+
+__all__ = ['ClockMap', 'RotorSet', 'SIH_QUADX_ALLOCATION', 'SIH_QUADX_VEHICLE',
+           'TorqueNormalizer', 'enu_flu_to_ned_frd', 'frd_flu', 'ned_frd_to_enu_flu',
+           'normalized_mix']

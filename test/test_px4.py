@@ -1,0 +1,116 @@
+"""PX4's frames, clock and torque normalization (core/px4.py), against independent oracles."""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings, strategies as st
+from scipy.spatial.transform import Rotation
+
+from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.core.px4 import (SIH_QUADX_ALLOCATION, ClockMap, RotorSet, TorqueNormalizer,
+                                    enu_flu_to_ned_frd, frd_flu, ned_frd_to_enu_flu,
+                                    normalized_mix)
+
+ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+FRD_FLU = np.diag([1.0, -1.0, -1.0])
+_UNIT = st.lists(st.floats(-1.0, 1.0), min_size=4, max_size=4).filter(
+    lambda v: sum(c * c for c in v) > 1e-2)
+
+# PX4's own quad X mixer (the legacy multi_tables quad_x: roll, pitch, yaw, thrust per rotor,
+# rotors 0-3 front-right, rear-left, front-left, rear-right): what its allocation normalizes to.
+QUAD_X_TABLE = np.array([[-0.707107, 0.707107, 1.0, 1.0], [0.707107, -0.707107, 1.0, 1.0],
+                         [0.707107, 0.707107, -1.0, 1.0], [-0.707107, -0.707107, -1.0, 1.0]])
+
+
+def _sih_effectiveness(l_roll=0.2, l_pitch=0.2, t_max=5.0, q_max=0.1):
+    """Return SIH's moment per actuator, from sih.cpp's quadrotor X (not from core/px4.py)."""
+    return np.array([[-l_roll * t_max, l_roll * t_max, l_roll * t_max, -l_roll * t_max],
+                     [l_pitch * t_max, -l_pitch * t_max, l_pitch * t_max, -l_pitch * t_max],
+                     [q_max, q_max, -q_max, -q_max]])
+
+
+@settings(max_examples=200, deadline=None)
+@given(_UNIT)
+def test_an_attitude_from_ned_frd_is_the_same_rotation_in_enu_flu(v):
+    q_wxyz = np.array(v) / np.linalg.norm(v)
+    r_ned_frd = Rotation.from_quat([*q_wxyz[1:], q_wxyz[0]]).as_matrix()
+    expected = ENU_NED @ r_ned_frd @ FRD_FLU
+    got = Rotation.from_quat(ned_frd_to_enu_flu(q_wxyz)).as_matrix()
+    assert got == pytest.approx(expected, abs=1e-12)
+    back = enu_flu_to_ned_frd(ned_frd_to_enu_flu(q_wxyz))
+    assert abs(np.dot(back, q_wxyz)) == pytest.approx(1.0, abs=1e-12)  # same rotation, +-q
+
+
+def test_a_vehicle_level_and_heading_north_yaws_90_degrees_in_enu():
+    q = ned_frd_to_enu_flu((1.0, 0.0, 0.0, 0.0))
+    yaw_pitch_roll = Rotation.from_quat(q).as_euler('ZYX')
+    assert yaw_pitch_roll == pytest.approx([math.pi / 2, 0.0, 0.0], abs=1e-12)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.tuples(*[st.floats(-10.0, 10.0)] * 3))
+def test_body_vectors_map_frd_to_flu_as_the_rotation_between_them(w):
+    assert frd_flu(w) == pytest.approx(tuple(FRD_FLU @ np.array(w)), abs=1e-15)
+    assert frd_flu(frd_flu(w)) == pytest.approx(w, abs=0.0)
+
+
+def test_sih_quadx_normalizes_to_px4s_quad_x_mixer_table():
+    mix = normalized_mix(SIH_QUADX_ALLOCATION)
+    assert mix[:, :3] == pytest.approx(QUAD_X_TABLE[:, :3], abs=1e-6)
+    assert -mix[:, 5] == pytest.approx(QUAD_X_TABLE[:, 3], abs=1e-6)  # thrust along -z
+    assert np.all(mix[:, 3:5] == 0.0)  # exact: entries below 1e-3 are zeroed, as PX4 does
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.tuples(st.floats(-2.0, 2.0), st.floats(-2.0, 2.0), st.floats(-0.3, 0.3)),
+       st.floats(0.0, 0.9))
+def test_the_normalized_torque_makes_the_moment_on_sihs_rotors(moment, thrust):
+    # PX4 mixes the normalized torque with its table; SIH turns the actuators into a moment.
+    tau = TorqueNormalizer().normalize(moment, (0.0, 0.0, -thrust))
+    u = QUAD_X_TABLE[:, :3] @ np.array(tau) + QUAD_X_TABLE[:, 3] * thrust
+    assert _sih_effectiveness() @ u == pytest.approx(np.array(moment), abs=1e-6)
+
+
+def test_full_scale_is_the_moment_of_the_rotors_at_their_limits():
+    roll, pitch, yaw = TorqueNormalizer().full_scale
+    assert roll == pytest.approx(4 * 0.707107 * 0.2 * 5.0, rel=1e-6)
+    assert pitch == pytest.approx(roll, rel=1e-9) and yaw == pytest.approx(0.4, rel=1e-9)
+
+
+def test_another_geometry_is_normalized_for_its_own_rotors():
+    # A + frame configured as such: the same moment comes out of its own mixer.
+    plus = RotorSet(px=(1.0, -1.0, 0.0, 0.0), py=(0.0, 0.0, 1.0, -1.0),
+                    km=(0.05, 0.05, -0.05, -0.05), ct=(6.5,) * 4)
+    vehicle = RotorSet(px=(0.25, -0.25, 0.0, 0.0), py=(0.0, 0.0, 0.25, -0.25),
+                       km=(0.02, 0.02, -0.02, -0.02), ct=(8.0,) * 4)
+    n = TorqueNormalizer(plus, vehicle)
+    tau = n.normalize((0.3, -0.2, 0.05))
+    assert n.moment(tau) == pytest.approx((0.3, -0.2, 0.05), abs=1e-12)
+    assert max(abs(t) for t in tau) < 1.0
+
+
+@pytest.mark.parametrize('changes, match', [
+    ({'py': (1.0, -1.0, -1.0)}, r'py: expected 4 finite values, got \[1.0, -1.0, -1.0\]'),
+    ({'ct': (6.5, 6.5, 0.0, 6.5)}, 'ct: expected >= 4 positive thrust coefficients'),
+    ({'km': (0.05, math.nan, 0.05, 0.05)}, 'km: expected 4 finite values'),
+])
+def test_a_bad_rotor_set_is_refused_with_the_field_named(changes, match):
+    base = dict(px=(1.0, -1.0, 1.0, -1.0), py=(1.0, -1.0, -1.0, 1.0),
+                km=(0.05, 0.05, -0.05, -0.05), ct=(6.5,) * 4)
+    with pytest.raises(ParameterError, match=match):
+        RotorSet(**{**base, **changes})
+
+
+def test_the_clock_offset_is_the_fastest_crossing_and_a_reboot_starts_afresh():
+    c = ClockMap(window=50)
+    assert c.to_local_ns(1000) is None
+    delays_ms = [3.0, 1.2, 5.0, 2.5, 1.0, 4.0]
+    for k, d in enumerate(delays_ms):  # PX4 boot 2 s ago on the local clock
+        sample_us = 1_000_000 + 10_000 * k
+        c.observe(sample_us, 2_000_000_000 + sample_us * 1000 - 1_000_000_000
+                  + int(d * 1e6))
+    # local = px4 + 1 s, led by the fastest crossing (1.0 ms)
+    assert c.to_local_ns(1_500_000) == 1_500_000 * 1000 + 1_000_000_000 + 1_000_000
+    c.observe(5_000, 3_000_000_000)  # PX4 rebooted: its clock starts over
+    assert c.resets == 1 and c.to_local_ns(5_000) == 3_000_000_000
