@@ -128,6 +128,11 @@ BRIDGE_PARAMETERS = (
               'SIH_T_MAX)', 1e-6, 1e5),
     ParamSpec('vehicle.moment_max', 'float', 0.1, 'drag moment of one rotor at full actuator '
               '(N m; SIH_Q_MAX)', 1e-9, 1e4),
+    ParamSpec('fault.moment', 'float[3]', (0.0, 0.0, 0.0), 'a moment fault (N m, FLU) the bridge '
+              'adds to every forwarded torque from fault.onset_time on (benchmarks on PX4)',
+              -1e4, 1e4),
+    ParamSpec('fault.onset_time', 'float', -1.0, 'seconds after the heartbeat first went on; '
+              'negative: never', -1.0, 1e6),
     ParamSpec('ack_timeout', 'float', 1.0, 'how long a service waits for PX4\'s '
               'vehicle_command_ack (s)', 0.01, 30.0),
 )

@@ -75,6 +75,7 @@ class Px4Bridge(Node):
         self._lock = threading.Lock()
         self.torque_rx = self.thrust = self.odom = self.status = None
         self.z0, self.heartbeat, self.forwarded, self.refused = None, False, 0, {}
+        self.first_beat, self.fault_on = None, False
         self._acks, self._ack_event = {}, threading.Condition()
         pre = v['px4_prefix'].rstrip('/')
         pub = self.create_publisher
@@ -137,13 +138,23 @@ class Px4Bridge(Node):
             self._refuse('torque_non_finite')
             return
         thrust = self._thrust_frd()
-        tau = self.normalizer.normalize(frd_flu(torque), thrust)
+        tau = self.normalizer.normalize(frd_flu(self._with_fault(torque)), thrust)
         out = VehicleTorqueSetpoint(timestamp=self._px4_us())
         out.xyz = [max(-1.0, min(1.0, x)) for x in tau]
         with self._lock:
             self.torque_rx = self._now_ns()
         self.pub_torque.publish(out)
         self.forwarded += 1
+
+    def _with_fault(self, torque):
+        """Add ``fault.moment`` from ``fault.onset_time`` s after the first heartbeat on."""
+        onset, first = self.values['fault.onset_time'], self.first_beat
+        if onset < 0.0 or first is None or (self._now_ns() - first) * 1e-9 < onset:
+            return torque
+        if not self.fault_on:
+            self.fault_on = True
+            self.get_logger().warn(f'fault on: {list(self.values["fault.moment"])} N m added')
+        return tuple(t + f for t, f in zip(torque, self.values['fault.moment']))
 
     def _on_thrust(self, msg):
         if not (math.isfinite(msg.data) and 0.0 <= msg.data <= 1.0):
@@ -175,6 +186,8 @@ class Px4Bridge(Node):
         if fresh != self.heartbeat:  # one call site per severity (rclpy caches it per line)
             if fresh:
                 self.get_logger().info('torque commands fresh: offboard heartbeat on')
+                if self.first_beat is None:
+                    self.first_beat = self._now_ns()
             else:
                 self.get_logger().warn(
                     f'no torque command for {self.values["command_timeout"]:g} s: offboard '
@@ -211,6 +224,7 @@ class Px4Bridge(Node):
     def _on_diagnostics(self):
         s = self.status
         values = {'heartbeat': self.heartbeat, 'torques_forwarded': self.forwarded,
+                  'fault_on': self.fault_on,
                   'clock_resets': self.clock.resets,
                   **{f'refused.{k}': n for k, n in self.refused.items()}}
         if s is not None:
