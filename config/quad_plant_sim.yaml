@@ -16,6 +16,7 @@
       time_constant_scale: 1.0
     rotor_fault:
       loss: [0.0, 0.0, 0.0, 0.0]
+    rotorpy: {vehicle: ''}
     command_limit: [0.0, 0.0, 0.0]
     fault:
       relative: false

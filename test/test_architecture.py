@@ -117,7 +117,7 @@ def test_readme_module_table_matches_the_tree():
     text = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
     section = text.split('## Layout', 1)[1].split('\n## ', 1)[0]
     layers = '|'.join(ALLOWED)
-    listed = set(re.findall(rf'`((?:{layers})/[a-z_]+\.py)`', section))
+    listed = set(re.findall(rf'`((?:{layers})/[a-z0-9_]+\.py)`', section))
     actual = {os.path.relpath(os.path.join(folder, f), PACKAGE)
               for folder, _, files in os.walk(PACKAGE) for f in files
               if f.endswith('.py') and f != '__init__.py' and folder != PACKAGE}

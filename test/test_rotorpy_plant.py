@@ -91,7 +91,8 @@ def _fly_topics(plant_args, **kwargs):
     from dtdo_attitude.ros.ros_bench import AIRFRAME_FAULT, fly_stack
 
     path = os.path.join(ROOT, 'config', 'airframes', 'crazyflie.yaml')
-    plant = ('--params-file', path, *AIRFRAME_FAULT, '-p', 'plant:=rotorpy',
+    plant = ('--params-file', path, *AIRFRAME_FAULT, '-p', 'plant:=rotorpy', '-p',
+             'lockstep_timeout:=10.0',  # every period waits for its command, whatever the load
              '-p', 'rotorpy.vehicle:=crazyflie', *plant_args)
     res = fly_stack(190 + os.getpid() % 20, plant, ('--params-file', path), **kwargs)
     assert res['fault_seen'], 'the plant never reached its fault'
