@@ -97,7 +97,7 @@ def _fly_topics(plant_args, **kwargs):
     res = fly_stack(190 + os.getpid() % 20, plant, ('--params-file', path), **kwargs)
     assert res['fault_seen'], 'the plant never reached its fault'
     e = res['error'][res['since_fault'] >= 1.0]
-    assert len(e) >= 280 and np.all(np.isfinite(e))  # 3 s of 100 Hz truth after the fault
+    assert len(e) >= 450 and np.all(np.isfinite(e))  # 5 s of 100 Hz truth after the fault
     assert res['exit_codes'] == [0, 0, 0]
     return np.sqrt(np.mean(e * e, axis=0))
 
@@ -110,5 +110,5 @@ def test_rotorpy_behind_the_topics_in_lockstep_at_1_khz_and_100_hz(rate):
     # RotorPy steps every 1 ms however long its derivative takes (0.35-0.45 ms a call here,
     # 1.6 ms a step: RotorPy in Python cannot be a 1 kHz real-time plant on this machine).
     rms = _fly_topics(('-p', f'imu_rate:={rate}'), seconds=90.0, sim_time=True,
-                      after_fault=4.0)
+                      after_fault=6.0)
     assert np.all(rms[:2] <= GOAL[0]) and rms[2] <= GOAL[1], rms
