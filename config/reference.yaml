@@ -8,4 +8,5 @@
       rate: 0.3
       frequency: 0.5
       start: 0.0
+      frequencies: [0.5, 0.35]
     publish_rate: 100.0

@@ -17,7 +17,7 @@ import os
 import sys
 
 from .core.parameters import DISCRETIZATIONS
-from .core.exceptions import DtdoError
+from .core.exceptions import DtdoError, ParameterError
 from .params.table import PLANTS
 
 EXIT_USAGE = 2
@@ -251,6 +251,12 @@ def cmd_bench(args):
         results = regenerate(args.root or root, seed=args.seed)
         result = {'summary': summary_line(results), 'seconds': results['seconds'],
                   'written': os.path.join(args.root or root, 'docs', 'timing.md')}
+    elif args.what == 'px4':
+        from .ros.px4_sitl import run_px4_bench
+        if not args.px4:
+            raise ParameterError('bench px4: --px4 DIR is required (a PX4 SITL build and '
+                                 'agent, docs/px4.md)')
+        result = run_px4_bench(args.px4)
     elif args.what == 'twins':
         from .bench.benchmark import record_twins
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -406,12 +412,13 @@ def build_parser():
 
     s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
                        '| airframes | soak | flood | observer | bagwriter | rigid | plant '
-                       '| twins | timing')
+                       '| twins | timing | px4')
     s.add_argument('what', nargs='?', default='core',
                    choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes',
                             'soak', 'flood', 'observer', 'bagwriter', 'rigid', 'plant',
-                            'twins', 'timing'))
+                            'twins', 'timing', 'px4'))
     s.add_argument('--root', help='controllers, twins, timing: where the generated files go')
+    s.add_argument('--px4', help='px4: the folder of a PX4 SITL build and agent (docs/px4.md)')
     s.add_argument('--seed', type=int, default=1,
                    help='controllers: tuning and noise seed; timing: the Imu timing draws')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')

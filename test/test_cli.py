@@ -50,6 +50,8 @@ def test_divergence_is_one_line_and_exit_code_3(capsys):
     (['sim', '--set', 'noequals'], '--set: expected name=value'),
     (['stability', '--set', 'zeta=-1'], 'zeta'),
     (['sim', '--scenario', 'nope'], "no file or shipped scenario named 'nope'"),
+    (['bench', 'px4'], 'bench px4: --px4 DIR is required'),
+    (['bench', 'px4', '--px4', '/nonexistent'], '--px4: no /nonexistent/PX4-Autopilot/build'),
 ])
 def test_bad_input_gets_one_clear_line_and_exit_2(capsys, argv, match):
     import re

@@ -102,15 +102,24 @@ def test_a_bad_rotor_set_is_refused_with_the_field_named(changes, match):
         RotorSet(**{**base, **changes})
 
 
-def test_the_clock_offset_is_the_fastest_crossing_and_a_reboot_starts_afresh():
-    c = ClockMap(window=50)
+def test_the_clock_map_follows_a_px4_clock_at_another_rate_within_the_fastest_crossing():
+    rng = np.random.default_rng(1)
+    c = ClockMap()
     assert c.to_local_ns(1000) is None
-    delays_ms = [3.0, 1.2, 5.0, 2.5, 1.0, 4.0]
-    for k, d in enumerate(delays_ms):  # PX4 boot 2 s ago on the local clock
-        sample_us = 1_000_000 + 10_000 * k
-        c.observe(sample_us, 2_000_000_000 + sample_us * 1000 - 1_000_000_000
-                  + int(d * 1e6))
-    # local = px4 + 1 s, led by the fastest crossing (1.0 ms)
-    assert c.to_local_ns(1_500_000) == 1_500_000 * 1000 + 1_000_000_000 + 1_000_000
-    c.observe(5_000, 3_000_000_000)  # PX4 rebooted: its clock starts over
-    assert c.resets == 1 and c.to_local_ns(5_000) == 3_000_000_000
+    rate = 0.99  # PX4 seconds per local second (SIH lockstep measured 0.99 here)
+    for k in range(1000):  # 10 s of 100 Hz odometry
+        local_ns = 5 * 10 ** 9 + k * 10 ** 7
+        sample_us = int((local_ns - 5 * 10 ** 9) * rate / 1000) + 2_000_000
+        delay_ns = int(1e6 + rng.exponential(3e6))  # >= 1 ms crossing, 3 ms mean extra
+        c.observe(sample_us, local_ns + delay_ns)
+    truth_ns = local_ns  # the newest sample's true local instant
+    late = c.to_local_ns(sample_us) - truth_ns
+    assert 0.5e6 <= late <= 2.5e6, late  # the fastest crossing (1 ms), not 10 ms/s of drift
+
+
+def test_a_px4_reboot_starts_the_clock_map_afresh():
+    c = ClockMap()
+    for k in range(50):
+        c.observe(10_000_000 + 10_000 * k, 3 * 10 ** 9 + 10 ** 7 * k)
+    c.observe(5_000, 4 * 10 ** 9)  # PX4 rebooted: its clock starts over
+    assert c.resets == 1 and c.to_local_ns(5_000) == 4 * 10 ** 9

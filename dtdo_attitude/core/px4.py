@@ -197,34 +197,54 @@ class TorqueNormalizer:
 
 class ClockMap:
     """
-    Map PX4's timestamps (µs since its boot) onto the local clock (ns).
+    Map PX4's timestamps (µs since its boot) onto the local clock (ns), its rate included.
 
-    The offset is the smallest ``received - sampled`` over the last ``window``
-    samples: the sample that crossed fastest, so the mapped stamps are late by
-    that crossing's time only (the fastest of PX4's 100 Hz odometry: about 1 ms
-    over uXRCE-DDS and the agent). A jump of PX4's clock (a reboot: stamps going
-    back by more than ``reset``) starts the estimate afresh.
+    Each sample gives an upper bound on the offset, ``received - sampled`` (the
+    crossing's delay on top). The estimate is the line through the smallest bound
+    of each half of the last ``window`` samples: the samples that crossed fastest,
+    so a mapped stamp is late by about the fastest crossing only (about 1 ms for
+    PX4's 100 Hz odometry over uXRCE-DDS), and the slope follows a PX4 clock that
+    runs at another rate than ours (SIH's lockstep ran at 0.99 of real time here:
+    10 ms a second, which a plain minimum over 5 s read as 50 ms of age). A jump of
+    PX4's clock (a reboot: stamps going back by more than ``reset`` s) starts the
+    estimate afresh.
     """
 
-    def __init__(self, window=500, reset=1.0):
-        self._offsets = deque(maxlen=int(window))
+    def __init__(self, window=200, reset=1.0):
+        self._samples = deque(maxlen=int(window))
         self._last_us = None
         self.reset_s = float(reset)
         self.resets = 0
+        self._line = None
 
     def observe(self, sample_us, received_ns):
         """Take one sample's PX4 stamp (µs) and the local time it arrived (ns)."""
+        sample_us = int(sample_us)
         if self._last_us is not None and sample_us < self._last_us - self.reset_s * 1e6:
-            self._offsets.clear()
+            self._samples.clear()
             self.resets += 1
         self._last_us = sample_us
-        self._offsets.append(int(received_ns) - int(sample_us) * 1000)
+        self._samples.append((sample_us, int(received_ns) - sample_us * 1000))
+        self._line = None
+
+    def _fit(self):
+        pts = list(self._samples)
+        half = len(pts) // 2
+        if half < 5:
+            x, o = min(pts, key=lambda p: p[1])
+            return x, o, 0.0
+        (x1, o1), (x2, o2) = (min(part, key=lambda p: p[1]) for part in (pts[:half], pts[half:]))
+        skew = (o2 - o1) / (x2 - x1) if x2 != x1 else 0.0  # ns of offset per µs of PX4 time
+        return x2, o2, skew
 
     def to_local_ns(self, sample_us):
         """Return the local stamp (ns) of a PX4 stamp (µs); None before any sample."""
-        if not self._offsets:
+        if not self._samples:
             return None
-        return int(sample_us) * 1000 + min(self._offsets)
+        if self._line is None:
+            self._line = self._fit()
+        x, o, skew = self._line
+        return int(sample_us) * 1000 + int(round(o + skew * (int(sample_us) - x)))
 
 
 __all__ = ['ClockMap', 'RotorSet', 'SIH_QUADX_ALLOCATION', 'SIH_QUADX_VEHICLE',

@@ -63,7 +63,8 @@ PLANT_PARAMETERS = tuple(ALL_PARAMETERS[n] for n in _PLANT_SHARED) + (
 PLANT_NODE_DEFAULTS = {'fault.onset_time': -1.0, 'plant': 'continuous'}
 
 REFERENCE_PARAMETERS = tuple(ALL_PARAMETERS[f'reference.{n}'] for n in
-                             ('type', 'amplitude', 'rate', 'frequency', 'start')) + (
+                             ('type', 'amplitude', 'rate', 'frequency', 'start',
+                              'frequencies')) + (
     ParamSpec('publish_rate', 'float', 100.0, 'publish rate (Hz)', 0.1, 10000.0),)
 
 CONTRACT_TOPICS = ('imu', 'attitude_reference', 'torque_command',

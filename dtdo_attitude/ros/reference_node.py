@@ -15,7 +15,7 @@ from ..sim.references import make_reference
 def _build(values):
     return make_reference(values['reference.type'], values['reference.amplitude'],
                           values['reference.rate'], values['reference.frequency'],
-                          values['reference.start'])
+                          values['reference.start'], values['reference.frequencies'])
 
 
 class ReferenceNode(Node):

@@ -1,0 +1,199 @@
+"""
+``dtdo bench px4 --px4 DIR``: the controller flies PX4 SITL's SIH quadrotor through ``px4_bridge``.
+
+``DIR`` holds a PX4 SITL build and a Micro XRCE-DDS Agent as ``docs/px4.md``
+describes (``PX4-Autopilot/build/px4_sitl_sihlite/bin/px4``,
+``agent-build/MicroXRCEAgent``). This starts the agent, PX4 (``sihsim_quadx``,
+its parameters for arming without RC), ``px4_bridge`` (``altitude_hold`` to 2 m)
+and ``controller`` (``config/airframes/px4_sih.yaml``), each its own process; it
+sends offboard, then arm, through the bridge's services; it holds level while
+climbing, then publishes the airframe scenario's reference (0.2 rad waves, yaw
+erf to 0.5 rad, around the heading PX4 started with) and, 5 s later, the
+bridge adds a moment fault of 10% of each axis' authority. Figures: RMS and peak
+of PX4's own attitude estimate (``vehicle_odometry``) against the reference,
+from 1 s after the fault; the odometry's rate and gaps; exit codes on SIGINT.
+"""
+
+import math
+import os
+import shutil
+import signal
+import subprocess
+import time
+
+from ..core.exceptions import ParameterError
+
+ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+PX4_PARAMS = {'COM_RC_IN_MODE': '4', 'NAV_DLL_ACT': '0', 'NAV_RCL_ACT': '0',
+              'COM_RCL_EXCEPT': '4', 'COM_DISARM_PRFLT': '-1', 'COM_OF_LOSS_T': '1.0',
+              'UXRCE_DDS_PTCFG': '2'}
+SCHEDULE = {'offboard': 1.5, 'arm': 2.5, 'wave': 10.0, 'fault': 15.0, 'end': 26.0}  # s
+
+
+def _env(domain):
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST',
+               FASTDDS_BUILTIN_TRANSPORTS='UDPv4', RMW_IMPLEMENTATION='rmw_fastrtps_cpp')
+    env['PYTHONPATH'] = ROOT + os.pathsep + env.get('PYTHONPATH', '')
+    return env
+
+
+def _start_px4(px4_dir, run_dir, env):
+    """Start the agent and PX4 SIH; return their processes."""
+    from .ros_bench import popen
+
+    board = os.path.join(px4_dir, 'PX4-Autopilot', 'build', 'px4_sitl_sihlite')
+    agent = os.path.join(px4_dir, 'agent-build', 'MicroXRCEAgent')
+    for path in (os.path.join(board, 'bin', 'px4'), agent):
+        if not os.path.exists(path):
+            raise ParameterError(f'--px4: no {path} (build it as docs/px4.md says)')
+    shutil.rmtree(run_dir, ignore_errors=True)
+    shutil.copytree(os.path.join(board, 'rootfs'), os.path.join(run_dir, 'rootfs'))
+    agent_env = dict(env, FASTRTPS_DEFAULT_PROFILES_FILE=os.path.join(
+        ROOT, 'config', 'px4', 'agent_profile.xml'))
+    procs = [popen([agent, 'udp4', '-p', '8888'], env=agent_env,
+                   stdout=open(os.path.join(run_dir, 'agent.log'), 'w'),
+                   stderr=subprocess.STDOUT)]
+    px4_env = dict(env, PX4_SIMULATOR='sihsim', PX4_SIM_MODEL='sihsim_quadx',
+                   **{f'PX4_PARAM_{k}': v for k, v in PX4_PARAMS.items()})
+    procs.append(popen([os.path.join(board, 'bin', 'px4'), '-d', os.path.join(board, 'etc')],
+                       cwd=os.path.join(run_dir, 'rootfs'), env=px4_env,
+                       stdout=open(os.path.join(run_dir, 'px4.log'), 'w'),
+                       stderr=subprocess.STDOUT))
+    return procs
+
+
+def _fault_moment():
+    """Return the 10% moment fault (N m, FLU) of the airframe scenario on px4_sih."""
+    from ..params.scenario import load
+
+    s = load('airframe', {}, 'px4_sih')
+    return tuple(float(v) for v in s.model.torque(tuple(0.1 * c for c in s.gains.command_limit)))
+
+
+def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
+    """Fly the schedule above; return the figures (see the module docstring)."""
+    import numpy as np
+    import rclpy
+    from geometry_msgs.msg import Vector3Stamped
+    from px4_msgs.msg import OffboardControlMode, VehicleOdometry
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from std_srvs.srv import Trigger
+
+    from . import messages as m
+    from .entry import NODE_COMMAND
+    from .px4_bridge import PX4_IN_QOS, PX4_OUT_QOS
+    from .ros_bench import popen
+    from ..core.euler import euler_nearest
+    from ..core.px4 import ned_frd_to_enu_flu
+    from ..sim.references import make_reference
+
+    env = _env(domain)
+    run_dir = os.path.join(ROOT, 'runs', 'px4_sitl')
+    stack = _start_px4(px4_dir, run_dir, env)
+    time.sleep(boot)
+    path = os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml')
+    fault = _fault_moment()
+    nodes = [popen([*NODE_COMMAND, exe, '--ros-args', *args], env=env,
+                   stdout=open(os.path.join(run_dir, f'{exe}.log'), 'w'),
+                   stderr=subprocess.STDOUT)
+             for exe, args in (
+                 ('px4_bridge', ('-p', 'altitude_hold:=true', '-p',
+                                 f'fault.moment:=[{fault[0]!r}, {fault[1]!r}, {fault[2]!r}]',
+                                 '-p', f'fault.onset_time:={SCHEDULE["fault"]!r}')),
+                 ('controller', ('--params-file', path, *controller_args)))]
+    os.environ.update({k: env[k] for k in ('FASTDDS_BUILTIN_TRANSPORTS', 'RMW_IMPLEMENTATION')})
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('px4_bench', context=ctx)
+    odom, beats, answers = [], [], {}
+    node.create_subscription(VehicleOdometry, '/fmu/out/vehicle_odometry', lambda msg: odom.append(
+        (time.monotonic(), tuple(msg.q), tuple(msg.position))), PX4_OUT_QOS)
+    node.create_subscription(OffboardControlMode, '/fmu/in/offboard_control_mode',
+                             lambda msg: beats.append(time.monotonic()), PX4_IN_QOS)
+    pub = node.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
+    clients = {n: node.create_client(Trigger, f'px4_bridge/{n}') for n in ('offboard', 'arm')}
+    wave = make_reference('wave', (0.2, 0.2, 0.5), 0.3, 0.5, 0.0, (0.5, 0.35))
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    refs, calls, yaw0 = [], {}, None
+    deadline = time.monotonic() + 60.0
+    try:
+        while time.monotonic() < deadline:
+            executor.spin_once(timeout_sec=0.002)
+            now = time.monotonic()
+            if odom and yaw0 is None:
+                yaw0 = euler_nearest(ned_frd_to_enu_flu(odom[-1][1]))[2]
+            if yaw0 is None:
+                continue
+            t = now - beats[0] if beats else -1.0
+            if not refs or now - refs[-1][0] >= 0.01:  # the reference, 100 Hz
+                angles = (0.0, 0.0, 0.0) if t < SCHEDULE['wave'] else \
+                    tuple(wave.sample(t - SCHEDULE['wave'])[0])
+                angles = (angles[0], angles[1], angles[2] + yaw0)
+                pub.publish(m.vector3_stamped(node.get_clock().now().to_msg(), angles))
+                refs.append((now, *angles))
+            for name in ('offboard', 'arm'):
+                if t >= SCHEDULE[name] and name not in calls:
+                    calls[name] = clients[name].call_async(Trigger.Request())
+            for name, future in calls.items():
+                if future.done() and name not in answers:
+                    answers[name] = future.result().message
+            if t >= SCHEDULE['end']:
+                break
+    finally:
+        codes = []
+        for p in nodes + stack[::-1]:
+            p.send_signal(signal.SIGINT)
+            try:
+                codes.append(p.wait(10))
+            except subprocess.TimeoutExpired:
+                p.kill()
+                codes.append('killed')
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+    return _figures(np, odom, refs, beats, answers, codes[:2], euler_nearest, ned_frd_to_enu_flu)
+
+
+def _rms(np, e):
+    return np.sqrt(np.mean(e ** 2, axis=0)).tolist() if len(e) else None
+
+
+def _figures(np, odom, refs, beats, answers, codes, euler_nearest, convert):
+    """Return the bench's figures from what the probe recorded."""
+    if not beats or len(odom) < 100:
+        return {'flown': False, 'answers': answers, 'exit_codes': codes,
+                'odometry': len(odom), 'heartbeats': len(beats)}
+    t0 = beats[0]
+    t_o = np.array([o[0] for o in odom]) - t0
+    prev, att = (0.0, 0.0, 0.0), []
+    for o in odom:
+        prev = euler_nearest(convert(o[1]), prev)
+        att.append(prev)
+    att = np.array(att)
+    r = np.array(refs)
+    ref = np.column_stack([np.interp(t_o, r[:, 0] - t0, r[:, 1 + j]) for j in range(3)])
+    e = att - ref
+    e = e - 2 * math.pi * np.round(e / (2 * math.pi))
+    post = (t_o >= SCHEDULE['fault'] + 1.0) & (t_o <= SCHEDULE['end'])
+    if not post.any():  # a schedule without a fault: the whole flight after the climb
+        post = t_o >= SCHEDULE['arm'] + 5.0
+    gaps = np.diff([o[0] for o in odom]) * 1e3
+    alt = -(np.array([o[2][2] for o in odom]) - odom[0][2][2])
+    return {'flown': True, 'answers': answers, 'exit_codes': codes,
+            'post_fault_rms': np.sqrt(np.mean(e[post] ** 2, axis=0)).tolist(),
+            'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
+            'wave_rms_before_fault': _rms(np, e[(t_o >= SCHEDULE['wave'] + 1.0)
+                                                & (t_o < SCHEDULE['fault'])]),
+            'altitude_max': float(np.max(alt)),
+            'error_each_second': [[round(float(v), 4) for v in e[np.argmin(np.abs(t_o - k))]]
+                                  + [round(float(alt[np.argmin(np.abs(t_o - k))]), 2)]
+                                  for k in range(int(SCHEDULE['end']) + 1)],
+            'odometry_hz': float(1e3 / np.mean(gaps)),
+            'odometry_gap_ms': {'p50': float(np.percentile(gaps, 50)),
+                                'p95': float(np.percentile(gaps, 95)),
+                                'max': float(np.max(gaps))}}
+
+
+__all__ = ['run_px4_bench']
