@@ -17,7 +17,6 @@ from 1 s after the fault; the odometry's rate and gaps; exit codes on SIGINT.
 import math
 import os
 import shutil
-import signal
 import subprocess
 import time
 
@@ -83,7 +82,7 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
     from . import messages as m
     from .entry import NODE_COMMAND
     from .px4_bridge import PX4_IN_QOS, PX4_OUT_QOS
-    from .ros_bench import popen
+    from .ros_bench import interrupt, popen
     from ..core.euler import euler_nearest
     from ..core.px4 import ned_frd_to_enu_flu
     from ..sim.references import make_reference
@@ -141,15 +140,8 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
                     answers[name] = future.result().message
             if t >= SCHEDULE['end']:
                 break
-    finally:
-        codes = []
-        for p in nodes + stack[::-1]:
-            p.send_signal(signal.SIGINT)
-            try:
-                codes.append(p.wait(10))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes.append('killed')
+    finally:  # our nodes first (PX4 then sees the heartbeat stop), then PX4, then the agent
+        codes = [interrupt([p])[0] for p in nodes + stack[::-1]]
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)

@@ -113,6 +113,20 @@ def _last_status(seconds, domain, name):
     return latest
 
 
+def interrupt(procs, timeout=10.0):
+    """SIGINT each process, then wait for it (SIGKILL after ``timeout``); return the exit codes."""
+    for p in procs:
+        p.send_signal(signal.SIGINT)
+    codes = []
+    for p in procs:
+        try:
+            codes.append(p.wait(timeout))
+        except subprocess.TimeoutExpired:
+            p.kill()
+            codes.append('killed')
+    return codes
+
+
 def _stop(*procs):
     for p in procs:
         if p.poll() is None:
@@ -314,15 +328,7 @@ def fly_stack(domain, plant_args, controller_args, reference_args=AIRFRAME_WAVE,
         while time.monotonic() < end and not done():
             executor.spin_once(timeout_sec=0.01)
     finally:
-        for p in procs:
-            p.send_signal(signal.SIGINT)
-        codes = []
-        for p in procs:
-            try:
-                codes.append(p.wait(10))
-            except subprocess.TimeoutExpired:
-                p.kill()
-                codes.append('killed')
+        codes = interrupt(procs)
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
