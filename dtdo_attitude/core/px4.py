@@ -201,7 +201,8 @@ class ClockMap:
 
     Each sample gives an upper bound on the offset, ``received - sampled`` (the
     crossing's delay on top). The estimate is the line through the smallest bound
-    of each half of the last ``window`` samples: the samples that crossed fastest,
+    of the first and of the last third of the last ``window`` samples (a constant
+    offset until they span a second): the samples that crossed fastest,
     so a mapped stamp is late by about the fastest crossing only (about 1 ms for
     PX4's 100 Hz odometry over uXRCE-DDS), and the slope follows a PX4 clock that
     runs at another rate than ours (SIH's lockstep ran at 0.99 of real time here:
@@ -209,6 +210,9 @@ class ClockMap:
     PX4's clock (a reboot: stamps going back by more than ``reset`` s) starts the
     estimate afresh.
     """
+
+    MIN_SKEW_SPAN = 1.0  # s of samples before a rate is fitted
+    MAX_SKEW = 50.0      # ns per us: 5% (a PX4 clock off by more is a broken one)
 
     def __init__(self, window=200, reset=1.0):
         self._samples = deque(maxlen=int(window))
@@ -228,13 +232,17 @@ class ClockMap:
         self._line = None
 
     def _fit(self):
+        """Return ``(x, offset, skew)``: the lower envelope's line (skew 0 on a short window)."""
         pts = list(self._samples)
-        half = len(pts) // 2
-        if half < 5:
+        third = len(pts) // 3
+        span_us = pts[-1][0] - pts[0][0]
+        if third < 5 or span_us < self.MIN_SKEW_SPAN * 1e6:
             x, o = min(pts, key=lambda p: p[1])
             return x, o, 0.0
-        (x1, o1), (x2, o2) = (min(part, key=lambda p: p[1]) for part in (pts[:half], pts[half:]))
-        skew = (o2 - o1) / (x2 - x1) if x2 != x1 else 0.0  # ns of offset per µs of PX4 time
+        (x1, o1), (x2, o2) = (min(part, key=lambda p: p[1]) for part in (pts[:third],
+                                                                           pts[-third:]))
+        skew = (o2 - o1) / (x2 - x1)  # ns of offset per us of PX4 time; x2 - x1 > span / 3
+        skew = max(-self.MAX_SKEW, min(self.MAX_SKEW, skew))
         return x2, o2, skew
 
     def to_local_ns(self, sample_us):
