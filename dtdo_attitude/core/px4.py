@@ -239,8 +239,8 @@ class ClockMap:
         if third < 5 or span_us < self.MIN_SKEW_SPAN * 1e6:
             x, o = min(pts, key=lambda p: p[1])
             return x, o, 0.0
-        (x1, o1), (x2, o2) = (min(part, key=lambda p: p[1]) for part in (pts[:third],
-                                                                           pts[-third:]))
+        first, last = pts[:third], pts[-third:]
+        (x1, o1), (x2, o2) = (min(part, key=lambda p: p[1]) for part in (first, last))
         skew = (o2 - o1) / (x2 - x1)  # ns of offset per us of PX4 time; x2 - x1 > span / 3
         skew = max(-self.MAX_SKEW, min(self.MAX_SKEW, skew))
         return x2, o2, skew
