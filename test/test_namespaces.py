@@ -87,7 +87,10 @@ def _fly_and_fault(ros, targets):
     inside = np.all(np.abs(uav1 - 1.0) <= 0.05, axis=1)
     assert len(uav1) > 50 and inside.mean() > 0.97, uav1[~inside]
     assert np.allclose(np.median(uav1, axis=0), 1.0, atol=0.01)
-    assert np.max(np.abs(uav2)) < 0.1  # cross-talk would put uav1's 1.0 fault here
+    # Cross-talk would put uav1's 1.0 fault here, in every estimate. A late tick spikes one
+    # estimate on uav2 as on uav1 (0.2 seen once in a fresh-clone run, both cores busy).
+    quiet = np.all(np.abs(uav2) < 0.1, axis=1)
+    assert quiet.mean() > 0.97 and np.all(np.abs(np.median(uav2, axis=0)) < 0.01), uav2[~quiet]
     assert np.max(np.abs(truth['uav2'][t2:])) < 0.01  # and uav2's plant has no fault
     assert all(held(ns) for ns in targets), {ns: att[ns][-1] for ns in targets}
     names = dict(probe.get_topic_names_and_types())
