@@ -21,14 +21,15 @@ def _start(exe, ns, env, *extra):
 
 def _vehicle(ns, target, env):
     """Start one vehicle's plant, controller and reference, each its own process, in ``ns``."""
-    # The setpoint steps 8 s after the reference starts, on a quiet machine: six processes
-    # importing and two controllers designing their gains load both cores for seconds, and
-    # commands that reach the plant 15 ms late or more lose the loop (offline,
-    # bench.liveloop.fly: fine at 10 ms of transport, 0.3 rad off at 15, lost at 30).
+    # The setpoint rises smoothly (erf, 84% at 2 s, 99.5% at 4 s), and each controller is
+    # designed for the link six processes on two cores give (model.input_delay 10 ms): with
+    # the 3 ms default, commands 15 ms late or more lost both vehicles in 4 of 7 runs here
+    # (offline, bench.liveloop.fly: fine at 10 ms of transport, 0.3 rad off at 15, lost at 30).
     return [_start('quad_plant_sim', ns, env, '-p', 'fault.time_constant:=0.0',
-                   '-p', 'fault.magnitude:=[1.0, 1.0, 1.0]'), _start('controller', ns, env),
-            _start('reference', ns, env, '-p', 'reference.type:=step',
-                   '-p', 'reference.start:=8.0', '-p', f'reference.amplitude:={target}')]
+                   '-p', 'fault.magnitude:=[1.0, 1.0, 1.0]'),
+            _start('controller', ns, env, '-p', 'model.input_delay:=0.01'),
+            _start('reference', ns, env, '-p', 'reference.type:=erf',
+                   '-p', 'reference.rate:=0.5', '-p', f'reference.amplitude:={target}')]
 
 
 def test_two_namespaced_vehicles_do_not_cross_talk(ros):
