@@ -71,7 +71,6 @@ def _fault_moment():
 
 def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
     """Fly the schedule above; return the figures (see the module docstring)."""
-    import numpy as np
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
     from px4_msgs.msg import OffboardControlMode, VehicleOdometry
@@ -145,15 +144,22 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    return _figures(np, odom, refs, beats, answers, codes[:2], euler_nearest, ned_frd_to_enu_flu)
+    return _figures(odom, refs, beats, answers, codes[:2])
 
 
-def _rms(np, e):
+def _rms(e):
+    import numpy as np
+
     return np.sqrt(np.mean(e ** 2, axis=0)).tolist() if len(e) else None
 
 
-def _figures(np, odom, refs, beats, answers, codes, euler_nearest, convert):
+def _figures(odom, refs, beats, answers, codes):
     """Return the bench's figures from what the probe recorded."""
+    import numpy as np
+
+    from ..core.euler import euler_nearest
+    from ..core.px4 import ned_frd_to_enu_flu as convert
+
     if not beats or len(odom) < 100:
         return {'flown': False, 'answers': answers, 'exit_codes': codes,
                 'odometry': len(odom), 'heartbeats': len(beats)}
@@ -176,8 +182,8 @@ def _figures(np, odom, refs, beats, answers, codes, euler_nearest, convert):
     return {'flown': True, 'answers': answers, 'exit_codes': codes,
             'post_fault_rms': np.sqrt(np.mean(e[post] ** 2, axis=0)).tolist(),
             'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
-            'wave_rms_before_fault': _rms(np, e[(t_o >= SCHEDULE['wave'] + 1.0)
-                                                & (t_o < SCHEDULE['fault'])]),
+            'wave_rms_before_fault': _rms(e[(t_o >= SCHEDULE['wave'] + 1.0)
+                                            & (t_o < SCHEDULE['fault'])]),
             'altitude_max': float(np.max(alt)),
             'error_each_second': [[round(float(v), 4) for v in e[np.argmin(np.abs(t_o - k))]]
                                   + [round(float(alt[np.argmin(np.abs(t_o - k))]), 2)]

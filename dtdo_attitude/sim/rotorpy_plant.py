@@ -113,7 +113,6 @@ class RotorPyPlant(_PlantBase):
                               'w': np.array(body), 'wind': np.zeros(3),
                               'rotor_speeds': np.full(4, self._hover)})
         self.saturated = np.zeros(1, dtype=int)
-        self._u_key = None
 
     def latest(self):
         """Return ``(quaternion xyzw, body rates)`` as tuples (RotorPy's state)."""
@@ -136,18 +135,17 @@ class RotorPyPlant(_PlantBase):
             self._hold(u, duration)
 
     def _speeds(self, eff):
-        """Allocate as RotorPy's cmd_ctbm does: U ``eff``'s moment and the tilted hover thrust."""
-        key = (eff.tobytes(), self.attitude[0, :2].tobytes())
-        if key != self._u_key:
-            roll, pitch = self.attitude[0, :2].tolist()
-            thrust = self.mass * self._g / max(math.cos(roll) * math.cos(pitch), 0.3)
-            moment = np.array(self.model.torque(tuple(eff[0].tolist())))
-            raw = self.peer.get_cmd_motor_speeds(None, {'cmd_thrust': thrust,
-                                                        'cmd_moment': moment})
-            cmd = np.clip(raw, *self._w_lim)
-            self._cmd, self._clipped = cmd, bool(np.any(cmd != raw))
-            self._u_key = key
-        return self._cmd
+        """
+        Allocate as RotorPy's cmd_ctbm does: U ``eff``'s moment and the tilted hover thrust.
+
+        Returns the rotor speed commands and whether the rotor limits cut them.
+        """
+        roll, pitch = self.attitude[0, :2].tolist()
+        thrust = self.mass * self._g / max(math.cos(roll) * math.cos(pitch), 0.3)
+        moment = np.array(self.model.torque(tuple(eff[0].tolist())))
+        raw = self.peer.get_cmd_motor_speeds(None, {'cmd_thrust': thrust, 'cmd_moment': moment})
+        cmd = np.clip(raw, *self._w_lim)
+        return cmd, bool(np.any(cmd != raw))
 
     def _hold(self, u, duration):
         if duration <= 0.0:
@@ -158,8 +156,8 @@ class RotorPyPlant(_PlantBase):
         if np.any(d1):
             raise ScenarioError('disturbance: plant rotorpy takes d2 (an angular '
                                 'acceleration) only; disable d1')
-        cmd = self._speeds(eff)
-        self.saturated += int(self._clipped)
+        cmd, clipped = self._speeds(eff)
+        self.saturated += int(clipped)
         extra = np.zeros(20)
         extra[10:13] = np.broadcast_to(d2, (1, 3))[0]
         f = self.peer._s_dot_fn
