@@ -334,8 +334,16 @@ def test_thread_priority_puts_every_controller_thread_under_fifo_or_says_why_not
         end = time.monotonic() + 60.0
         while 'dtdo_controller' not in probe.get_node_names() and time.monotonic() < end:
             time.sleep(0.1)
-        time.sleep(1.0)  # spinning: the priority is set once the executor exists
-        threads = [(t, _policy(proc.pid, t)) for t in os.listdir(f'/proc/{proc.pid}/task')]
+        # Spinning: the priority is set once the executor exists (seconds on a busy machine).
+        wanted = (1, 10) if _fifo_allowed() else (0, 0)
+        end = time.monotonic() + 30.0
+        while True:
+            threads = [(t, _policy(proc.pid, t)) for t in os.listdir(f'/proc/{proc.pid}/task')]
+            if all(p == wanted for _, p in threads) or time.monotonic() > end:
+                break
+            time.sleep(0.2)
+        if wanted == (0, 0):
+            time.sleep(2.0)  # and the refusal logged
         proc.send_signal(signal.SIGINT)
         out, _ = proc.communicate(timeout=20)
     finally:

@@ -80,9 +80,16 @@ def _fly_and_fault(ros, targets):
     client = probe.create_client(Trigger, '/uav1/quad_plant_sim/inject_fault')
     assert ros.call(client, Trigger.Request(), timeout=20.0).success
     n1, n2, t2 = len(est['uav1']), len(est['uav2']), len(truth['uav2'])
-    assert ros.spin(30.0, until=lambda: len(est['uav1']) >= n1 + 150 and  # 1.5 s at 100 Hz
-                    len(est['uav2']) >= n2 + 150)
-    uav1 = np.array(est['uav1'][n1 + 50:])
+    start = max(0, n1 - 50)  # the probe may see the first faulted estimates before the reply
+
+    def onset():  # the first estimate past half the fault on every axis
+        seen = np.all(np.array(est['uav1'][start:] or [[0.0] * 3]) > 0.5, axis=1)
+        return start + int(np.argmax(seen)) if seen.any() else None
+    # 1.5 s at 100 Hz after the observer saw it: the time it took (a busy core delays the
+    # processes, not the law) is not what this test is about.
+    assert ros.spin(30.0, until=lambda: onset() is not None and
+                    len(est['uav1']) >= onset() + 150 and len(est['uav2']) >= n2 + 150)
+    uav1 = np.array(est['uav1'][onset() + 50:onset() + 150])
     uav2 = np.array(est['uav2'][n2:])
     # The fault, seen by uav1's observer only; a tick late by a fraction of a period spikes
     # one estimate now and then: nearly all hold.

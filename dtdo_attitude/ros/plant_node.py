@@ -197,10 +197,12 @@ class PlantNode(Node):
                 self.scenario.noise_angle_std, self.scenario.noise_rate_std, self.frame))
         self.pub_imu.publish(self._imu.write(stamp_ns, q, body))
 
-    def _publish_truth(self):
+    def _publish_truth(self, stamp_ns=None):
+        """Publish the true attitude, disturbance and /tf, stamped at the plant's own instant."""
         if self.diverged:
             return
-        stamp_ns = self._stamp_ns()
+        if stamp_ns is None:  # the state is the plant's at plant.time, not at the wall's now
+            stamp_ns = self._stamp_ns(self.plant.time)
         try:
             q, _, attitude = truth(self.plant)
         except ValueError:  # math.sin(inf) in the Euler angles: the vehicle diverged
@@ -225,7 +227,7 @@ class PlantNode(Node):
             body = tuple(body[j] + dr[j] for j in range(3))
         self._paper_samples += 1
         self._publish_imu(stamp_ns, q, body)
-        self._publish_truth()
+        self._publish_truth(stamp_ns)
 
     def _deliver(self, plant_time):
         """Publish the Imu samples delivered by ``plant_time``, each stamped with its instant."""
