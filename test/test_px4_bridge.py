@@ -80,7 +80,6 @@ class FakePx4:
         return now
 
 
-@pytest.mark.flaky(reruns=1)  # failed once in a fresh-clone suite: see CHANGELOG
 @pytest.mark.parametrize('q_wxyz', [(0.9, 0.1, -0.2, 0.3), (0.2, -0.7, 0.5, 0.4)])
 def test_odometry_becomes_imu_in_enu_flu_stamped_at_the_sample_on_the_ros_clock(ros, q_wxyz):
     fake = FakePx4(ros)
@@ -89,8 +88,8 @@ def test_odometry_becomes_imu_in_enu_flu_stamped_at_the_sample_on_the_ros_clock(
         assert ros.spin(15.0, until=lambda: fake.odom.get_subscription_count() > 0)
         q = np.array(q_wxyz) / np.linalg.norm(q_wxyz)
         sent = []
-        for _ in range(100):  # 1 s at 100 Hz
-            sent.append(fake.publish_odometry(q, (0.3, -0.2, 0.1)))
+        for i in range(100):  # 1 s at 100 Hz; the yaw rate names the sample (best effort drops)
+            sent.append(fake.publish_odometry(q, (0.3, -0.2, 0.1 + 1e-3 * i)))
             ros.spin(0.01)
         ros.spin(0.2)
         assert len(fake.imu) > 50  # 100 sent; best effort, the first before discovery
@@ -99,10 +98,13 @@ def test_odometry_becomes_imu_in_enu_flu_stamped_at_the_sample_on_the_ros_clock(
         got = (o.x, o.y, o.z, o.w)
         want = ned_frd_to_enu_flu(q.astype(np.float32))
         assert abs(np.dot(got, want)) == pytest.approx(1.0, abs=1e-6)
-        assert (w.x, w.y, w.z) == pytest.approx(frd_flu((0.3, -0.2, 0.1)), abs=1e-6)
+        last = int(round((-w.z - 0.1) / 1e-3))
+        assert (w.x, w.y, w.z) == pytest.approx(frd_flu((0.3, -0.2, 0.1 + 1e-3 * last)),
+                                                abs=1e-6)
         # Stamped with the measurement instant, late by the fastest crossing so far only.
-        stamps = [mm.header.stamp.sec * 10 ** 9 + mm.header.stamp.nanosec for _, mm in fake.imu]
-        lags = (np.array(stamps) - np.array(sent[-len(stamps):]))[-40:]  # the last 0.4 s
+        pairs = [(mm.header.stamp.sec * 10 ** 9 + mm.header.stamp.nanosec,
+                  sent[int(round((-mm.angular_velocity.z - 0.1) / 1e-3))]) for _, mm in fake.imu]
+        lags = np.array([got - want for got, want in pairs])[-40:]  # the last 0.4 s
         assert np.all(lags >= -1_000) and np.all(lags <= 5e6), lags
     finally:
         code, out = _stop(proc)
