@@ -3,7 +3,9 @@ The ``dtdo`` command.
 
 Subcommands: ``sim`` (a scenario offline), ``stability`` (the linear analysis),
 ``design`` (gains from physics), ``analyze`` (metrics and figures from a bag),
-``replay`` (a bag through the tick), ``bag recover``, ``montecarlo``, ``tune``,
+``replay`` (a bag through the tick), ``bag recover``, ``identify`` (inertia,
+motor lag and delay from a bag), ``tune`` (identify, design, check, write the
+airframe), ``montecarlo``, ``search`` (gains over a Monte Carlo draw),
 ``params`` (every parameter) and ``bench`` (benchmarks).
 
 Errors in what the user gave (a bad ``--set``, an unknown scenario key, a
@@ -212,7 +214,70 @@ def cmd_montecarlo(args):
     return 0
 
 
+def _print_identification(res, source):
+    print(f'{source}: imu at {res.imu_rate:.0f} Hz')
+    for i, key in enumerate(('ixx', 'iyy', 'izz')):
+        if res.identified[i]:
+            lo, hi = res.inertia_ci[i]
+            print(f'  {key:<20} {res.inertia[i]:.5g} kg m^2   95% [{lo:.5g}, {hi:.5g}]  '
+                  f'({res.rows[i]} samples, residual {res.residual_rms[i]:.2g} rad/s)')
+        else:
+            print(f'  {key:<20} not identified: {res.notes[i]}')
+    for name, value, ci, unit in (('motor_time_constant', res.motor_time_constant,
+                                   res.motor_time_constant_ci, 's'),
+                                  ('input_delay', res.input_delay, res.input_delay_ci, 's')):
+        print(f'  {name:<20} {1e3 * value:.2f} ms   95% [{1e3 * ci[0]:.2f}, '
+              f'{1e3 * ci[1]:.2f}] ms')
+    if res.extra.get('note'):
+        print(f'  note: {res.extra["note"]}')
+
+
+def _write_text(text, path):
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    with open(path, 'w', encoding='utf-8') as fh:
+        fh.write(text)
+
+
+def cmd_identify(args):
+    """Identify inertia, motor time constant and input delay from a bag."""
+    from .bags.identify import airframe_text, identify_bag
+
+    res, flight = identify_bag(args.bag, args.namespace)
+    if args.json != '-':
+        _print_identification(res, args.bag)
+    if args.json:
+        _write_json(json.dumps(res.as_json(), indent=2), args.json)
+    if args.out_airframe:
+        _write_text(airframe_text(res, flight.values, args.bag), args.out_airframe)
+        if args.json != '-':
+            print(f'airframe written: {args.out_airframe}')
+    return 0
+
+
 def cmd_tune(args):
+    """Identify a bag's vehicle, design its gains, check them; write the airframe file."""
+    from .bags.identify import airframe_text, identify_bag, tune
+
+    res, flight = identify_bag(args.bag, args.namespace)
+    check = tune(res, flight)
+    if args.json != '-':
+        _print_identification(res, args.bag)
+        print(check.summary())
+    if args.json:
+        _write_json(json.dumps({**res.as_json(), 'check': check.as_json()}, indent=2),
+                    args.json)
+    if not check.passed:
+        print(f'dtdo: error: tune: {check.reason}; no airframe written', file=sys.stderr)
+        return 1
+    if args.out:
+        _write_text(airframe_text(res, flight.values, args.bag, check), args.out)
+        if args.json != '-':
+            print(f'airframe written: {args.out} (fly it: controller --ros-args '
+                  f'--params-file {args.out})')
+    return 0
+
+
+def cmd_search(args):
     """Search one controller's gains over a Monte Carlo scenario distribution."""
     from .bench import montecarlo as mc
 
@@ -397,7 +462,23 @@ def build_parser():
     s.add_argument('--json', default='-')
     s.set_defaults(func=cmd_montecarlo)
 
-    s = sub.add_parser('tune', help='search gains over a Monte Carlo scenario distribution')
+    s = sub.add_parser('identify', help='inertia, motor time constant and input delay from a '
+                       'bag (fly with sysid.amplitude > 0)')
+    s.add_argument('bag', help='bag directory or .mcap file')
+    s.add_argument('--json', help="write the estimates as JSON ('-' for stdout only)")
+    s.add_argument('--out-airframe', help='write an airframe file with the identified physics')
+    s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
+    s.set_defaults(func=cmd_identify)
+
+    s = sub.add_parser('tune', help='identify a bag, design the gains, check them before they '
+                       'fly, write the airframe file')
+    s.add_argument('bag', help='bag directory or .mcap file')
+    s.add_argument('--out', help='airframe file to write when the check passes')
+    s.add_argument('--json', help="write estimates and check as JSON ('-' for stdout only)")
+    s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
+    s.set_defaults(func=cmd_tune)
+
+    s = sub.add_parser('search', help='search gains over a Monte Carlo scenario distribution')
     s.add_argument('--controller', default='dtdo', choices=('dtdo', 'dtdo_q', 'dtdo_none',
                                                             'pid', 'indi', 'ladrc'))
     s.add_argument('--runs', type=int, default=64, help='draws every candidate flies')
@@ -405,7 +486,7 @@ def build_parser():
     s.add_argument('--seed', type=int, default=0)
     s.add_argument('--duration', type=float, default=20.0)
     s.add_argument('--json', default='-')
-    s.set_defaults(func=cmd_tune)
+    s.set_defaults(func=cmd_search)
 
     s = sub.add_parser('params', help='list parameter names, defaults and descriptions')
     s.set_defaults(func=cmd_params)

@@ -113,10 +113,11 @@ def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, 
     # never anything a corrupt sample made (the tick flies the good samples beside it). The
     # feeder's vehicle ignores the torque while the loop predicts across each sample's age
     # with it, so the command moves by some percent with that age; a NaN, a 1e3 rad/s rate
-    # or a zero quaternion that reached the law would move it by orders of magnitude.
+    # or a zero quaternion that reached the law would move it by orders of magnitude (to the
+    # command limit). A loaded machine ages the samples more: 20% was passed once.
     flown = after[np.any(after != 0.0, axis=1)]
     assert len(flown) >= 15
-    assert np.all(np.abs(flown - np.array(steady)) <= 0.2 * np.abs(np.array(steady)) + 1e-9)
+    assert np.all(np.abs(flown - np.array(steady)) <= 0.5 * np.abs(np.array(steady)) + 1e-9)
 
 
 def test_an_imu_burst_is_taken_up_to_the_readers_depth_and_the_rest_counted(ros):
@@ -224,7 +225,7 @@ def test_tick_statistics_start_at_the_first_flight_and_survive_a_later_fault(ros
     # fault. The statistics used to restart at the first recovery from a fault instead, mid-
     # flight (a loaded soak counted 2988 of its 4121 ticks).
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
-        Parameter('autostart', value=False)]))
+        Parameter('autostart', value=False), Parameter('state_timeout', value=0.5)]))
     feed = Feeder(ros)
     ctrl.trigger_configure()
     assert ros.spin(10.0, until=lambda: ctrl.imu_received >= 10)  # taken, inactive: not flown

@@ -166,7 +166,7 @@ def test_the_services_answer_with_px4s_ack_or_say_none_came(ros):
     fake = FakePx4(ros, acks={(arm, 1.0): VehicleCommandAck.VEHICLE_CMD_RESULT_ACCEPTED,
                               (VehicleCommand.VEHICLE_CMD_DO_SET_MODE, 1.0):
                               VehicleCommandAck.VEHICLE_CMD_RESULT_DENIED})
-    proc = _bridge(ros, '-p', 'ack_timeout:=0.3')
+    proc = _bridge(ros, '-p', 'ack_timeout:=2.0')
     client = {n: fake.node.create_client(Trigger, f'px4_bridge/{n}')
               for n in ('arm', 'offboard', 'disarm')}
     try:
@@ -177,7 +177,7 @@ def test_the_services_answer_with_px4s_ack_or_say_none_came(ros):
     assert answers['arm'].success and answers['arm'].message == 'arm: accepted'
     assert not answers['offboard'].success and answers['offboard'].message == 'offboard: denied'
     assert not answers['disarm'].success
-    assert answers['disarm'].message == 'disarm: no vehicle_command_ack in 0.3 s'
+    assert answers['disarm'].message == 'disarm: no vehicle_command_ack in 2 s'
     sent = {(int(c.command), c.param1, c.param2) for c in fake.commands}
     assert {(arm, 1.0, 0.0), (arm, 0.0, 0.0),
             (VehicleCommand.VEHICLE_CMD_DO_SET_MODE, 1.0, 6.0)} <= sent

@@ -25,10 +25,12 @@ TOPICS = {
     'estimate': 'dtdo_controller/disturbance_estimate', 'torque': 'torque_command',
     'truth': 'quad_plant_sim/true_disturbance', 'attitude': 'quad_plant_sim/attitude',
     'inputs': 'dtdo_controller/loop_inputs', 'imu': 'imu',
+    'sysid': 'dtdo_controller/sysid_excitation',
     'diagnostics': '/diagnostics', 'parameters': '/parameter_events'}
 REQUIRED = ('error',)
 _V3 = 'geometry_msgs/msg/Vector3Stamped'
 TYPES = {'reference': _V3, 'error': _V3, 'estimate': _V3, 'truth': _V3, 'attitude': _V3,
+         'sysid': _V3,
          'torque': 'geometry_msgs/msg/WrenchStamped', 'inputs': 'std_msgs/msg/Int64MultiArray',
          'imu': 'sensor_msgs/msg/Imu',
          'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
@@ -140,8 +142,8 @@ ANALYSIS_ROLES = ('reference', 'error', 'estimate', 'torque', 'truth', 'attitude
                   'diagnostics', 'parameters')
 
 
-def load(path, namespace='', roles=ANALYSIS_ROLES):
-    """Read a bag for analysis; raise BagError if it lacks the tracking error."""
+def load(path, namespace='', roles=ANALYSIS_ROLES, required=REQUIRED):
+    """Read a bag for analysis; raise BagError if it lacks a ``required`` role."""
     wanted = {_name(namespace, TOPICS[k]): k for k in roles}
     bag = read_topics(path, set(wanted))
     topics = bag.topics
@@ -152,12 +154,12 @@ def load(path, namespace='', roles=ANALYSIS_ROLES):
     run = BagRun(bag.path, topics, 0, namespace, custom_data=bag.custom_data,
                  truncated=bag.truncated)
     run.missing = [TOPICS[k] for k in roles if run.series(k) is None]
-    for key in REQUIRED:
+    for key in required:
         if run.series(key) is None:
             raise BagError(f'{path}: no {_name(namespace, TOPICS[key])} topic; the bag has '
                            f'{", ".join(bag.available) or "no topics"}')
     ref = run.series('reference')
-    origin = ref.stamp_ns if ref is not None else run.series('error').stamp_ns
+    origin = ref.stamp_ns if ref is not None else run.series(required[0]).stamp_ns
     run.t0_ns = int(origin.min())
     return run
 

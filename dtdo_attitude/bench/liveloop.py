@@ -44,6 +44,8 @@ class LiveResult:
     samples : Imu samples delivered to the tick.
     diverged : the plant left its bounds.
     fault_time : the fault onset (s) or None.
+    imu_t, imu_w : every Imu sample delivered: its stamp (s) and body rates (rad/s).
+    excitation : the identification signal inside each tick's torque (N m; zeros without).
 
     """
 
@@ -56,6 +58,9 @@ class LiveResult:
     diverged: bool
     fault_time: float = None
     loop: object = field(default=None, repr=False, compare=False)
+    imu_t: np.ndarray = field(default=None, repr=False, compare=False)
+    imu_w: np.ndarray = field(default=None, repr=False, compare=False)
+    excitation: np.ndarray = field(default=None, repr=False, compare=False)
 
     @property
     def error(self):
@@ -89,7 +94,8 @@ class LiveResult:
 
 
 def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=None,
-        tick_phase=0.0037, tick_jitter=0.0, transport=0.0005, gaps=(), controller=None):
+        tick_phase=0.0037, tick_jitter=0.0, transport=0.0005, gaps=(), controller=None,
+        reference=None):
     """
     Fly ``scenario`` through the live tick; return a :class:`LiveResult`.
 
@@ -115,6 +121,8 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
         Imu outages (s): samples measured in them are never delivered.
     controller : callable, optional
         ``controller(loop)`` hook run after the loop is built (tests swap parts).
+    reference : Reference, optional
+        Flown instead of the scenario's (a recorded one, say).
 
     """
     model, t0 = scenario.model, scenario.model.sample_period
@@ -124,11 +132,12 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
     loop = ControlLoop(model, scenario.gains, options)
     if controller is not None:
         controller(loop)
-    reference = build.reference(scenario.reference)
+    reference = build.reference(scenario.reference) if reference is None else reference
     rng = np.random.default_rng(seed + 7919)
     stream = None if paper else ImuStream(plant, timing, build.noise(scenario), seed, gaps)
     n_ticks = int(round(duration / t0))
-    out = {k: np.zeros((n_ticks, 3)) for k in ('attitude', 'reference', 'torque')}
+    out = {k: np.zeros((n_ticks, 3)) for k in ('attitude', 'reference', 'torque', 'excitation')}
+    imu = []
     flags, counts = np.zeros(n_ticks, dtype=int), np.zeros(n_ticks, dtype=int)
     diverged = False
     stepped = [(tick_phase, *truth(plant)[:2])]  # the paper's plant: measured at each tick
@@ -146,6 +155,9 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
         samples = [(EPOCH_NS + int(round(t * 1e9)), q, w, tick) for t, q, w in delivered
                    if not (paper and any(a <= t < a + g for a, g in gaps))]
         res = loop.step(tick, now_ns, samples, [(now_ns, ref, tick)])
+        imu.extend((t, *w) for t, _, w in delivered)
+        if res.excitation is not None:
+            out['excitation'][k] = res.excitation
         out['attitude'][k], out['reference'][k] = att, ref
         out['torque'][k], flags[k], counts[k] = res.torque, int(res.flag), len(samples)
         command = model.command_from_torque(res.torque)
@@ -155,9 +167,11 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
         else:
             stream.command(tick + transport, command)
     cut = slice(0, n_ticks)
+    imu = np.array(imu).reshape(-1, 4)
     return LiveResult(np.arange(n_ticks) * t0 + tick_phase, out['attitude'][cut],
                       out['reference'][cut], out['torque'][cut], flags[cut], counts[cut],
-                      diverged, scenario.fault_time, loop)
+                      diverged, scenario.fault_time, loop, imu[:, 0], imu[:, 1:],
+                      out['excitation'][cut])
 
 
 __all__ = ['EPOCH_NS', 'Flag', 'LiveResult', 'fly']

@@ -33,3 +33,7 @@ class DivergenceError(DtdoError, ArithmeticError):
 
 class BagError(DtdoError, ValueError):
     """A bag file cannot be read or lacks what an analysis needs."""
+
+
+class IdentificationError(DtdoError, ValueError):
+    """A flight cannot identify what was asked (too little excitation, too few samples)."""

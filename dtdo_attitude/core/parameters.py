@@ -303,6 +303,20 @@ CONTROLLER_NODE_PARAMETERS = (
               '0.8 / model.motor_time_constant, at most 0.25 / sample_period', 0.0, 1e4),
     ParamSpec('recovery.integrator_fraction', 'float', 0.3, 'recovery rate-integrator limit, '
               'a fraction of command_limit per axis (PX4 style)', 0.0, 1.0),
+    ParamSpec('sysid.amplitude', 'float', 0.0, 'identification: a PRBS test signal of this '
+              'fraction of each axis\' command limit is added to the torque, axis by axis, then '
+              'ends by itself (dtdo identify reads the bag); 0 = off. Setting it again starts '
+              'a new run', 0.0, 0.5),
+    ParamSpec('sysid.duration', 'float', 10.0, 'identification: seconds of excitation per axis',
+              0.5, 600.0),
+    ParamSpec('sysid.axes', 'bool[3]', (True, True, True), 'identification: roll, pitch, yaw '
+              'excited (one after the other)'),
+    ParamSpec('sysid.bit_time', 'float', 0.01, 'identification: seconds per half of each PRBS '
+              'doublet (band about 0.1 to 0.9 / bit_time)', 1e-3, 1.0),
+    ParamSpec('sysid.start_delay', 'float', 2.0, 'identification: seconds of flight before the '
+              'first bit', 0.0, 600.0),
+    ParamSpec('sysid.abort_error', 'float', 0.2, 'identification: the excitation ends early '
+              'when a tracking error passes this (rad)', 1e-3, 3.2),
 )
 
 

@@ -33,6 +33,7 @@ from enum import IntEnum
 from ..core.controller import DtdoController
 from ..core.euler import quaternion_from_euler
 from ..core.exceptions import StateError
+from ..core.excitation import Excitation, ExcitationSpec
 from ..core.recovery import RecoveryController, RecoveryGains, RecoverySupervisor
 from ..core.types import ZERO3
 from .loop import ImuGate, ReferenceBuffer
@@ -69,6 +70,8 @@ class TickResult:
         Why the torque is zero (None when something flew).
     restarted : bool
         The DTDO started with a fresh observer this tick.
+    excitation : tuple of float or None
+        The identification signal inside ``torque`` (N m), while one runs.
 
     """
 
@@ -76,6 +79,7 @@ class TickResult:
     flag: Flag
     reason: str = None
     restarted: bool = False
+    excitation: tuple = None
 
 
 @dataclass(frozen=True)
@@ -89,6 +93,7 @@ class LoopOptions:
     recovery_enabled: bool = True
     recovery: RecoveryGains = field(default_factory=RecoveryGains)
     imu_window: float = 0.0
+    sysid: ExcitationSpec = field(default_factory=ExcitationSpec)
 
     @classmethod
     def from_values(cls, values):
@@ -96,7 +101,7 @@ class LoopOptions:
         return cls(float(values['state_timeout']), float(values['reference_timeout']),
                    float(values['max_rate']), float(values['stamp_tolerance']),
                    bool(values['recovery.enabled']), RecoveryGains.from_values(values),
-                   float(values['imu_window']))
+                   float(values['imu_window']), ExcitationSpec.from_values(values))
 
 
 def _rewrap(attitude, target):
@@ -122,6 +127,7 @@ class ControlLoop:
         self.gate = ImuGate(options.max_rate, stamp_tolerance=options.stamp_tolerance)
         self.refs = ReferenceBuffer(stamp_tolerance=options.stamp_tolerance)
         self.recovery = self._recovery()
+        self.excitation = Excitation(options.sysid, self.controller.gains.command_limit)
         self.pending = None
         self.state_rx = self.ref_rx = None  # arrival (loop clock, s) of the newest accepted
         self.imu_ns = self.ref_ns = 0       # newest stamps taken (accepted or not)
@@ -156,6 +162,8 @@ class ControlLoop:
         tol = int(options.stamp_tolerance * 1e9)
         self.gate.stamp_tolerance_ns = self.refs.stamp_tolerance_ns = tol
         self.recovery = self._recovery(self.recovery)
+        if options.sysid != self.excitation.spec:  # set again: a new identification run
+            self.excitation = Excitation(options.sysid, self.controller.gains.command_limit)
 
     def activate(self):
         """Start afresh at the next flying tick (activation, after a deactivation)."""
@@ -268,6 +276,7 @@ class ControlLoop:
             u = self.recovery.step(last.quaternion, last.body_rates,
                                    quaternion_from_euler(*preview.angles[0]))
             if u is not None:  # tumbling: the quaternion/body-rate loop flies it back
+                self.excitation.abort('recovery engaged')
                 ctrl.timeline.apply(now_ns + ctrl._delay_ns, u)
                 return self._done(ctrl.model.torque(u), Flag.RECOVERY, restarted)
             if self.recovery.handed_back:  # back near the reference: the DTDO afresh
@@ -280,7 +289,22 @@ class ControlLoop:
         flag = Flag.FLY if fresh else Flag.PREDICT
         if flag is Flag.PREDICT:
             self.predicted += 1
-        return self._done(ctrl.model.torque(u), flag, restarted)
+        u, excitation = self._excite(now_ns, u)
+        return self._done(ctrl.model.torque(u), flag, restarted, excitation)
+
+    def _excite(self, now_ns, u):
+        """Add the identification signal (if one runs) to ``u``; record the sum as flown."""
+        exc = self.excitation
+        if not exc.active or exc.check(self.controller.status.tracking_error):
+            return u, None
+        e = exc.sample(now_ns)
+        if e is None:
+            return u, None
+        ctrl = self.controller
+        limit = ctrl.gains.command_limit
+        out = tuple(max(-limit[j], min(limit[j], u[j] + e[j])) for j in range(3))
+        ctrl.timeline.apply(now_ns + ctrl._delay_ns, out)  # the observer knows it as flown
+        return out, tuple(ctrl.model.torque(e))
 
     def _prediction(self, accepted):
         """Where the Euler angles are expected: the model across a gap, else the last rates."""
@@ -338,13 +362,14 @@ class ControlLoop:
         if not self.faulted:
             self.faults += 1
         self.faulted = True
+        self.excitation.abort(f'zero torque: {reason}')
         ctrl = self.controller
         ctrl.timeline.apply(now_ns + ctrl._delay_ns, ZERO3)
         self.last = TickResult(ZERO3, Flag.ZERO, reason)
         return self.last
 
-    def _done(self, torque, flag, restarted):
-        self.last = TickResult(tuple(torque), flag, None, restarted)
+    def _done(self, torque, flag, restarted, excitation=None):
+        self.last = TickResult(tuple(torque), flag, None, restarted, excitation)
         return self.last
 
     def record(self, now, now_ns):

@@ -94,6 +94,8 @@ class ControllerNode(LifecycleNode):
         self.pub_err = pub(Vector3Stamped, 'dtdo_controller/tracking_error', m.RELIABLE_QOS)
         self.pub_diag = pub(DiagnosticArray, '/diagnostics', 10)
         self.pub_inputs = pub(Int64MultiArray, 'dtdo_controller/loop_inputs', m.RELIABLE_QOS)
+        self.pub_sysid = pub(Vector3Stamped, 'dtdo_controller/sysid_excitation', m.RELIABLE_QOS)
+        self._sysid_state = None
         self.sub_imu = LatestReader(self, Imu, 'imu')  # no callback: the tick takes them
         self.sub_ref = self.create_subscription(Vector3Stamped, 'attitude_reference',
                                                 self._on_reference, m.RELIABLE_QOS)
@@ -310,10 +312,29 @@ class ControllerNode(LifecycleNode):
             self.pub_est.publish(out['vec'].write(now_ns, st.d2_hat_command))
             self.pub_err.publish(out['vec'].write(now_ns, st.tracking_error))
             self.latencies.append((now_ns - loop.gate.last.newest_ns) * 1e-9)
+        if res.excitation is not None:
+            self.pub_sysid.publish(out['vec'].write(now_ns, res.excitation))
+        if loop.excitation.state != self._sysid_state:
+            self._log_sysid(loop.excitation)
         if now - self._last_diag >= 1.0:
             self._last_diag = now
             self._publish_diagnostics(ros_now.to_msg(), reason)
         self.cpu.append(time.thread_time() - cpu0)
+
+    def _log_sysid(self, exc):
+        """Say when an identification run starts, ends or is aborted."""
+        self._sysid_state, spec, log = exc.state, exc.spec, self.get_logger()
+        axes = ', '.join(('roll', 'pitch', 'yaw')[i] for i in exc.axes)
+        if exc.state == 'armed':
+            log.info(f'sysid: {axes} to be excited at {spec.amplitude:g} of the command limit, '
+                     f'{spec.duration:g} s each, after {spec.start_delay:g} s of flight')
+        elif exc.state == 'running':
+            log.info(f'sysid: excitation running ({axes}); record '
+                     'dtdo_controller/sysid_excitation and run dtdo identify on the bag')
+        elif exc.state == 'done' and exc.start_ns is not None:
+            log.info('sysid: excitation done')
+        elif exc.state == 'aborted':
+            log.warn(f'sysid: excitation aborted: {exc.reason}')
 
     def _publish_diagnostics(self, stamp, reason):
         level, message, values = self.loop.diagnostics(reason, self.monitor)

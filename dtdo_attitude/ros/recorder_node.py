@@ -46,6 +46,7 @@ TOPIC_TYPES = {  # relative name -> (type, QoS) of params.nodes.CONTRACT_TOPICS
     'dtdo_controller/disturbance_estimate': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     'dtdo_controller/tracking_error': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     'dtdo_controller/loop_inputs': ('std_msgs/msg/Int64MultiArray', m.RELIABLE_QOS),
+    'dtdo_controller/sysid_excitation': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     'quad_plant_sim/true_disturbance': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     'quad_plant_sim/attitude': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 10),

@@ -339,6 +339,33 @@ def fly_stack(domain, plant_args, controller_args, reference_args=AIRFRAME_WAVE,
             'rotor_saturations': plant['saturations'], 'exit_codes': codes}
 
 
+def record_flight(domain, output, plant_args, controller_args, reference_args=('-p',
+                  'reference.type:=step', '-p', 'reference.amplitude:=[0.0, 0.0, 0.0]'),
+                  seconds=30.0):
+    """
+    Fly the plant, controller and reference with a recorder; return the exit codes.
+
+    Each node is its own process, for ``seconds`` of wall time; the bag is ``output``.
+    With ``-p sysid.amplitude:=...`` among ``controller_args`` this is the flight
+    ``dtdo identify`` reads. The recorder starts first, so the bag holds the controller's
+    parameters from its start.
+    """
+    recorder = popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={output}'],
+                     env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    time.sleep(2.0)
+    procs = [popen([*NODE_COMMAND, executable, '--ros-args', *args], env=_env(domain),
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+             for executable, args in (('quad_plant_sim', plant_args),
+                                      ('controller', controller_args),
+                                      ('reference', reference_args))]
+    try:
+        time.sleep(seconds)
+    finally:
+        codes = interrupt(procs)
+        codes.append(interrupt([recorder], timeout=30.0)[0])
+    return codes
+
+
 def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie'),
                         seconds=12.0):
     """

@@ -1,0 +1,424 @@
+r"""
+Identify inertia, motor time constant and input delay from one flight's Imu and torque.
+
+Per axis :math:`i`, near hover, the body rate answers the torque command
+:math:`u_i` (N m, stamped at the tick that sent it) through the input delay
+:math:`d` and a first-order motor lag :math:`\tau` (rotor speed, hence thrust and
+moment, for small signals):
+
+.. math::
+
+    J_i \dot\omega_i = x_i(t) + \delta_i(t), \qquad
+    \tau \dot x_i = u_i(t - d) - x_i,
+
+with :math:`\delta_i` a slowly varying remainder (the gyroscopic term, a
+disturbance, a trim error). Integrated, the Imu's rate at its stamp
+:math:`t_k` is linear in :math:`1/J_i` for given :math:`(\tau, d)`:
+
+.. math::
+
+    \omega_i(t_k) = \omega_{0,s} + b_s (t_k - t_s) + J_i^{-1} C_\tau(t_k - d) + e_k,
+    \qquad C_\tau(t) = \int_0^t x_i,
+
+over segments :math:`s` of ``segment`` seconds, each with its own start value
+and drift (they absorb :math:`\delta_i`). This output-error form needs no
+derivative of a noisy rate; in closed loop it stays unbiased because a
+command never depends on the noise of a sample measured after it was sent.
+:math:`1/J_i` is solved in closed form; :math:`(\tau, d)`, shared by the axes (one
+set of motors, one link), minimize the profile likelihood
+:math:`\sum_i (N_i / 2) \ln \mathrm{RSS}_i(\tau, d)` (each axis its own noise).
+Each 95% interval comes from the cluster-robust (sandwich) covariance over
+:math:`\tau, d` and every :math:`1/J_i` together, the segments as clusters: a
+motor lag traded against inertia widens both, and a model error that colours
+the residuals widens them too.
+
+The integral is exact on a fine grid (the command is piecewise constant, its
+cumulative integral interpolated exactly; the lag is the exact zero-order hold
+of each cell), and :math:`C_\tau` is interpolated at :math:`t_k - d`, so the delay
+is continuous, not a multiple of any period.
+
+References
+----------
+L. Ljung, *System Identification: Theory for the User*, 2nd ed., 1999: sections 4.3
+(output error), 9.2-9.4 (the covariance of the estimate); A. C. Cameron and D. L.
+Miller, "A practitioner's guide to cluster-robust inference", J. Human Resources 50(2),
+2015 (the sandwich over clusters).
+
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import optimize, signal, stats
+
+from ..core.exceptions import IdentificationError
+
+AXES = ('roll', 'pitch', 'yaw')
+KEYS = ('ixx', 'iyy', 'izz')
+GRID_STEP = 2.5e-4         # s: the fine grid the integral is exact on
+TAU_MAX, DELAY_MAX = 0.25, 0.06  # s: the search box
+CHI2 = float(stats.chi2.ppf(0.95, 1))
+MAX_RELATIVE_CI = 0.25     # an inertia interval wider than +-25%: not identified
+MIN_ROWS = 200
+
+
+@dataclass(frozen=True)
+class Identification:
+    """
+    What one flight identified.
+
+    Attributes
+    ----------
+    inertia : ndarray (3,)
+        :math:`J_{xx}, J_{yy}, J_{zz}` (kg m^2); NaN where not identified.
+    inertia_ci : ndarray (3, 2)
+        95% intervals.
+    motor_time_constant, input_delay : float
+        Seconds.
+    motor_time_constant_ci, input_delay_ci : tuple of float
+        95% intervals (s).
+    identified : tuple of bool
+        Per axis.
+    notes : tuple of str
+        Per axis: why an axis was not identified ('' where it was).
+    rows : ndarray (3,)
+        Imu samples used per axis.
+    residual_rms : ndarray (3,)
+        RMS of the fit's residual per axis (rad/s): about the gyro noise when the model holds.
+    imu_rate : float
+        Median Imu rate of the flight (Hz).
+
+    """
+
+    inertia: np.ndarray
+    inertia_ci: np.ndarray
+    motor_time_constant: float
+    motor_time_constant_ci: tuple
+    input_delay: float
+    input_delay_ci: tuple
+    identified: tuple
+    notes: tuple
+    rows: np.ndarray
+    residual_rms: np.ndarray
+    imu_rate: float
+    extra: dict = field(default_factory=dict, compare=False)
+
+    def as_json(self):
+        """Return the ``dtdo identify --json`` mapping (keys ``ixx`` ... and ``<key>_ci``)."""
+        out = {}
+        for i, key in enumerate(KEYS):
+            ok = self.identified[i]
+            out[key] = float(self.inertia[i]) if ok else None
+            out[f'{key}_ci'] = [float(v) for v in self.inertia_ci[i]] if ok else None
+        out['motor_time_constant'] = float(self.motor_time_constant)
+        out['motor_time_constant_ci'] = [float(v) for v in self.motor_time_constant_ci]
+        out['input_delay'] = float(self.input_delay)
+        out['input_delay_ci'] = [float(v) for v in self.input_delay_ci]
+        out['identified'] = dict(zip(AXES, map(bool, self.identified)))
+        out['notes'] = {a: n for a, n in zip(AXES, self.notes) if n}
+        out['rows'] = dict(zip(AXES, map(int, self.rows)))
+        out['residual_rms'] = dict(zip(AXES, map(float, self.residual_rms)))
+        out['imu_rate_hz'] = float(self.imu_rate)
+        return out
+
+
+class _Axis:
+    """One axis' rows, segments and the parts of the regression that do not move."""
+
+    def __init__(self, t, y, segment):
+        self.t, self.n = t, len(t)
+        seg = np.floor((t - t[0]) / segment).astype(int)
+        counts = np.bincount(seg)
+        keep = counts[seg] >= 5  # a segment of a few samples says nothing
+        self.t, y, seg = t[keep], y[keep], seg[keep]
+        _, self.seg = np.unique(seg, return_inverse=True)
+        self.n, self.segments = len(self.t), int(self.seg.max()) + 1 if len(self.t) else 0
+        self.dof = self.n - 2 * self.segments - 1
+        self._tc = self._centre(self.t)
+        self._stt = self._sum(self._tc * self._tc)
+        self.yr = self._detrend(y)
+        self.syy = float(self.yr @ self.yr)
+
+    def _sum(self, v):
+        return np.bincount(self.seg, weights=v, minlength=self.segments)
+
+    def _centre(self, v):
+        return v - (self._sum(v) / np.bincount(self.seg, minlength=self.segments))[self.seg]
+
+    def _detrend(self, v):
+        """Return ``v`` less its per-segment line (start value and drift)."""
+        vc = self._centre(v)
+        slope = self._sum(self._tc * vc) / np.where(self._stt > 0, self._stt, 1.0)
+        return vc - slope[self.seg] * self._tc
+
+    def fit(self, x):
+        """Return (theta, rss, sxx) of the rates on ``x`` (the integrated command)."""
+        xr = self._detrend(x)
+        sxx, sxy = float(xr @ xr), float(xr @ self.yr)
+        if sxx <= 0.0:
+            return 0.0, self.syy, 0.0
+        theta = sxy / sxx
+        return theta, max(self.syy - theta * sxy, 1e-300), sxx
+
+
+class _Problem:
+    """The command on the fine grid and the axes' rows; evaluates the likelihood."""
+
+    def __init__(self, imu_t, imu_w, cmd_t, cmd_u, windows, segment):
+        self.t0 = float(cmd_t[0])
+        grid = np.arange(self.t0, float(imu_t[-1]) + GRID_STEP, GRID_STEP)
+        # The exact cumulative integral of the piecewise-constant command, at the grid.
+        dt = np.diff(np.append(cmd_t, max(cmd_t[-1], grid[-1]) + GRID_STEP))
+        knots = np.concatenate([[0.0], np.cumsum(dt)])  # time since the first command
+        cum = np.vstack([np.zeros(3), np.cumsum(cmd_u * dt[:, None], axis=0)])
+        at = np.column_stack([np.interp(grid - self.t0, knots, cum[:, j]) for j in range(3)])
+        self.grid, self.cell = grid, np.diff(at, axis=0) / GRID_STEP  # each cell's mean
+        self.axes = []
+        for j in range(3):
+            lo, hi = windows[j]
+            sel = (imu_t >= max(lo, self.t0 + DELAY_MAX + 0.05)) & (imu_t <= hi)
+            self.axes.append(_Axis(imu_t[sel], imu_w[sel, j], segment) if sel.sum() else None)
+        self._cache = {}
+
+    def integral(self, tau):
+        """Return C_tau on the grid (3 columns): the integral of the lagged command."""
+        key = round(tau, 12)
+        if key in self._cache:
+            return self._cache[key]
+        u = self.cell
+        if tau <= 1e-6:
+            per_cell = u * GRID_STEP
+        else:
+            a = math.exp(-GRID_STEP / tau)
+            u0 = u[0]
+            x = signal.lfilter([0.0, 1.0 - a], [1.0, -a], u - u0, axis=0) + u0  # at cell starts
+            per_cell = u * GRID_STEP + (x - u) * tau * (1.0 - a)
+        c = np.vstack([np.zeros(3), np.cumsum(per_cell, axis=0)])
+        if len(self._cache) > 64:
+            self._cache.clear()
+        self._cache[key] = c
+        return c
+
+    def regressor(self, tau, delay, j):
+        """Return C_tau(t_k - delay) of axis ``j`` at its rows (linear on the uniform grid)."""
+        c = self.integral(tau)[:, j]
+        pos = (self.axes[j].t - delay - self.grid[0]) / GRID_STEP
+        i = np.clip(pos.astype(np.int64), 0, len(c) - 2)
+        return c[i] + (pos - i) * (c[i + 1] - c[i])
+
+    def fits(self, tau, delay, axes=(0, 1, 2)):
+        """Return {axis: (theta, rss, sxx)} at (tau, delay), 1/J solved per axis."""
+        return {j: self.axes[j].fit(self.regressor(tau, delay, j)) for j in axes}
+
+    def nll_at(self, tau, delay, thetas, axes):
+        """Return the negative log-likelihood at (tau, delay) and given 1/J per axis."""
+        total = 0.0
+        for j, theta in zip(axes, thetas):
+            ax = self.axes[j]
+            xr = ax._detrend(self.regressor(tau, delay, j))
+            r = ax.yr - theta * xr
+            total += 0.5 * ax.n * math.log(max(float(r @ r), 1e-300))
+        return total
+
+    def nll(self, tau, delay, axes):
+        """Return the profile negative log-likelihood over ``axes``."""
+        if tau < 0.0 or delay < 0.0 or tau > TAU_MAX or delay > DELAY_MAX:
+            return math.inf
+        f = self.fits(tau, delay, axes)
+        return sum(0.5 * self.axes[j].n * math.log(f[j][1]) for j in axes)
+
+
+def _windows(imu_t, excitation, margin):
+    """Return each axis' (start, end) from the excitation's samples, or the whole flight."""
+    whole = (float(imu_t[0]), float(imu_t[-1]))
+    if excitation is None:
+        return [whole] * 3, (True, True, True)
+    t, e = excitation
+    out, excited = [], []
+    for j in range(3):
+        on = t[np.abs(e[:, j]) > 0.0]
+        excited.append(len(on) > 0)
+        out.append((float(on[0]), float(on[-1]) + margin) if len(on) else (math.inf, -math.inf))
+    return out, tuple(excited)
+
+
+def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=0.5, margin=0.3):
+    """
+    Identify per-axis inertia, and the motor time constant and input delay, from one flight.
+
+    Parameters
+    ----------
+    imu_t : array (N,)
+        Imu stamps (s; the measurement instants), any rate, increasing.
+    imu_w : array (N, 3)
+        Body rates (rad/s, FLU).
+    cmd_t : array (M,)
+        Torque command stamps (s, the same clock): each holds until the next.
+    cmd_u : array (M, 3)
+        Torque commands (N m).
+    excitation : (array (K,), array (K, 3)), optional
+        The identification signal's stamps and values (``sysid_excitation``): each axis
+        is fitted over its own excitation window (plus ``margin`` s); without it, over
+        the whole flight.
+    segment : float
+        Length (s) of the segments whose start value and drift are free.
+    margin : float
+        Seconds after an axis' last excitation sample still fitted (the response dies out).
+
+    Returns
+    -------
+    Identification
+
+    Raises
+    ------
+    IdentificationError
+        Too few samples, or no axis excited enough to identify anything.
+
+    """
+    imu_t, imu_w = np.asarray(imu_t, float), np.asarray(imu_w, float).reshape(-1, 3)
+    cmd_t, cmd_u = np.asarray(cmd_t, float), np.asarray(cmd_u, float).reshape(-1, 3)
+    order = np.argsort(imu_t, kind='stable')
+    imu_t, imu_w = imu_t[order], imu_w[order]
+    good = np.all(np.isfinite(imu_w), axis=1)
+    imu_t, imu_w = imu_t[good], imu_w[good]
+    if len(imu_t) < MIN_ROWS or len(cmd_t) < MIN_ROWS:
+        raise IdentificationError(f'identify: expected at least {MIN_ROWS} imu samples and '
+                                  f'torque commands, got {len(imu_t)} and {len(cmd_t)}')
+    o = np.argsort(cmd_t, kind='stable')
+    cmd_t, cmd_u = cmd_t[o], cmd_u[o]
+    windows, excited = _windows(imu_t, excitation, margin)
+    prob = _Problem(imu_t, imu_w, cmd_t, cmd_u, windows, segment)
+    notes = ['' if excited[j] else 'not excited in this flight' for j in range(3)]
+    usable = [j for j in range(3) if excited[j] and prob.axes[j] is not None and
+              prob.axes[j].dof > 50]
+    for j in range(3):
+        if excited[j] and j not in usable:
+            n = 0 if prob.axes[j] is None else prob.axes[j].n
+            notes[j] = f'too few imu samples in its excitation window ({n})'
+    if not usable:
+        raise IdentificationError('identify: no axis has an excitation window with enough imu '
+                                  'samples (record dtdo_controller/sysid_excitation with '
+                                  'sysid.amplitude > 0)')
+    # Axes whose rate answers the command at all (a t-statistic of 1/J) set (tau, delay).
+    tau, delay = _search(prob, usable)
+    strong = [j for j in usable if _t_stat(prob, tau, delay, j) > 10.0]
+    if strong and strong != usable:
+        tau, delay = _search(prob, strong)
+    joint = strong or usable
+    fits = prob.fits(tau, delay)
+    thetas = [fits[j][0] for j in joint]
+    sd, clusters = _sandwich(prob, joint, tau, delay, thetas)
+    half = math.sqrt(CHI2)
+    tau_ci = (max(0.0, tau - half * sd[0]), tau + half * sd[0])
+    delay_ci = (max(0.0, delay - half * sd[1]), delay + half * sd[1])
+    inertia, inertia_ci = np.full(3, math.nan), np.full((3, 2), math.nan)
+    identified = [False] * 3
+    rms = np.full(3, math.nan)
+    for j in usable:
+        theta, rss, sxx = fits[j]
+        rms[j] = math.sqrt(rss / max(prob.axes[j].dof, 1))
+        s_theta = sd[2 + joint.index(j)] if j in joint else \
+            _sandwich(prob, [j], tau, delay, [theta], fixed=True)[0][0]
+        lo_hi = (theta - half * s_theta, theta + half * s_theta)
+        if theta <= 0.0 or not math.isfinite(s_theta) or lo_hi[0] <= 0.0:
+            notes[j] = (f'the rate does not answer the torque (1/J = {theta:.3g}): excitation '
+                        'too small or the wrong sign; raise sysid.amplitude or sysid.duration')
+            continue
+        j_hat, j_lo, j_hi = 1.0 / theta, 1.0 / lo_hi[1], 1.0 / lo_hi[0]
+        if (j_hi - j_lo) / (2.0 * j_hat) > MAX_RELATIVE_CI:
+            notes[j] = (f'excitation too small: inertia {j_hat:.3g} in [{j_lo:.3g}, {j_hi:.3g}] '
+                        f'kg m^2 (over +-{100 * MAX_RELATIVE_CI:g}%); raise sysid.amplitude or '
+                        'sysid.duration')
+            continue
+        inertia[j], inertia_ci[j], identified[j] = j_hat, (j_lo, j_hi), True
+    if not any(identified):
+        raise IdentificationError('identify: no axis identified: ' + '; '.join(
+            f'{AXES[j]}: {notes[j]}' for j in range(3) if notes[j]))
+    gaps = np.diff(imu_t)
+    return Identification(inertia, inertia_ci, tau, tuple(tau_ci), delay, tuple(delay_ci),
+                          tuple(identified), tuple(notes),
+                          np.array([0 if a is None else a.n for a in prob.axes]), rms,
+                          float(1.0 / np.median(gaps[gaps > 0])),
+                          {'segments': [0 if a is None else a.segments for a in prob.axes],
+                           'clusters': clusters})
+
+
+def _t_stat(prob, tau, delay, j):
+    theta, rss, sxx = prob.fits(tau, delay, (j,))[j]
+    dof = max(prob.axes[j].dof, 1)
+    return abs(theta) * math.sqrt(sxx) / math.sqrt(rss / dof) if rss > 0 and sxx > 0 else 0.0
+
+
+def _search(prob, axes):
+    """Return (tau, delay) at the likelihood's minimum: a grid, then Nelder-Mead."""
+    best = (math.inf, 0.0, 0.0)
+    for tau in np.linspace(0.0, TAU_MAX, 26):
+        for d in np.linspace(0.0, DELAY_MAX, 31):
+            v = prob.nll(tau, d, axes)
+            if v < best[0]:
+                best = (v, tau, d)
+    _, tau0, d0 = best
+    res = optimize.minimize(lambda p: prob.nll(p[0], p[1], axes), [tau0, d0],
+                            method='Nelder-Mead',
+                            options={'xatol': 1e-6, 'fatol': 1e-7, 'initial_simplex':
+                                     [[tau0, d0], [tau0 + 5e-3, d0], [tau0, d0 + 1e-3]]})
+    tau, d = (float(v) for v in res.x) if res.fun <= best[0] else (tau0, d0)
+    return max(tau, 0.0), max(d, 0.0)
+
+
+def _sandwich(prob, axes, tau, delay, thetas, fixed=False):
+    """
+    Return the standard errors of (tau, delay, 1/J per axis), robust over segments.
+
+    The cluster-robust (sandwich) covariance :math:`H^{-1} M H^{-1}` of the least
+    squares at the minimum, with each axis' segment a cluster: :math:`H` from the
+    residuals' Jacobian (Gauss-Newton), :math:`M` the sum over clusters of the
+    outer products of their score. A model error (the rotors' thrust, square in
+    their speed, near saturation; unmodelled modes) correlates the residuals
+    within a segment and makes them larger than the noise; the intervals widen
+    with it instead of claiming the white-noise precision. With ``fixed``, only
+    1/J of the one axis given (tau and delay held). Also returns the cluster count.
+    """
+    p0 = np.array([tau, delay, *thetas], float)
+    p0[0], p0[1] = max(p0[0], 2e-4), max(p0[1], 5e-5)  # differences inside the box
+    xr = {j: prob.axes[j]._detrend(prob.regressor(p0[0], p0[1], j)) for j in axes}
+    res = {j: prob.axes[j].yr - th * xr[j] for j, th in zip(axes, p0[2:])}
+    sigma2 = {j: float(res[j] @ res[j]) / max(prob.axes[j].dof, 1) for j in axes}
+    n = len(p0)
+    jac = {j: np.zeros((prob.axes[j].n, n)) for j in axes}
+    for i, j in enumerate(axes):  # d r / d(1/J): minus the regressor
+        jac[j][:, 2 + i] = -xr[j]
+    if not fixed:
+        for i, h in ((0, 2e-4), (1, 5e-5)):
+            for j, th in zip(axes, p0[2:]):
+                a, b = p0[:2].copy(), p0[:2].copy()
+                a[i] += h
+                b[i] -= h
+                ax = prob.axes[j]
+                ra = ax.yr - th * ax._detrend(prob.regressor(a[0], a[1], j))
+                rb = ax.yr - th * ax._detrend(prob.regressor(b[0], b[1], j))
+                jac[j][:, i] = (ra - rb) / (2.0 * h)
+    keep = slice(0, n) if not fixed else slice(2, n)
+    hess = np.zeros((n, n))[keep, keep]
+    meat = np.zeros_like(hess)
+    clusters = 0
+    for j in axes:
+        jj = jac[j][:, keep]
+        hess += jj.T @ jj / sigma2[j]
+        ax = prob.axes[j]
+        score = np.column_stack([np.bincount(ax.seg, weights=res[j] * jj[:, c],
+                                             minlength=ax.segments) for c in range(jj.shape[1])])
+        meat += score.T @ score / sigma2[j] ** 2
+        clusters += ax.segments
+    try:
+        hinv = np.linalg.inv(hess)
+    except np.linalg.LinAlgError:
+        return np.full(n, math.inf), clusters
+    cov = hinv @ meat @ hinv * clusters / max(clusters - 1, 1)
+    var = np.diag(cov)
+    sd = np.where(var > 0, np.sqrt(np.abs(var)), math.inf)
+    return (np.concatenate([[math.inf, math.inf], sd]) if fixed else sd), clusters
+
+
+__all__ = ['AXES', 'Identification', 'KEYS', 'identify']
