@@ -120,7 +120,75 @@ class Identification:
         out['rows'] = dict(zip(AXES, map(int, self.rows)))
         out['residual_rms'] = dict(zip(AXES, map(float, self.residual_rms)))
         out['imu_rate_hz'] = float(self.imu_rate)
+        for key in ('actuator', 'command_time', 'transport_median', 'delay_after_arrival'):
+            if key in self.extra:
+                out[key] = self.extra[key]
         return out
+
+
+class LinearActuator:
+    """
+    The torque itself lags: :math:`\tau \dot x = u(t - d) - x` (the default; any vehicle).
+
+    For a vehicle of unknown rotors; small signals about hover.
+    """
+
+    def commanded(self, torque):
+        """Return what lags, per command: the torque (M, 3)."""
+        return torque
+
+    def cell_integrals(self, mean, tau, lagged):
+        """
+        Return the torque integral of each grid cell (cells, 3).
+
+        ``mean`` is each cell's mean command, ``lagged`` the lagged state at each cell's
+        start (None for no lag).
+        """
+        if lagged is None:
+            return mean * GRID_STEP
+        a = math.exp(-GRID_STEP / tau)
+        return mean * GRID_STEP + (lagged - mean) * tau * (1.0 - a)
+
+
+class RotorActuator:
+    """
+    Each rotor's speed lags, thrust is :math:`k_f \Omega^2`: the rotors of a known airframe.
+
+    The torque command is allocated to rotor thrusts by the airframe's mixer
+    (hover collective, PX4's desaturation order), each rotor's speed command
+    :math:`\sqrt{f/k_f}` lags by :math:`\tau`, and the moment is the allocation
+    of :math:`k_f \Omega^2` integrated exactly over each cell. Where large or fast
+    commands (a noisy attitude makes the yaw command chatter) swing the rotors
+    far from hover or into a limit, a lag of the torque alone is biased; this is
+    not.
+
+    Parameters
+    ----------
+    plant : RigidBodyPlant
+        Its ``allocate`` and ``airframe`` (allocation matrix, ``k_f``).
+
+    """
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.k_f = float(plant.airframe.k_f)
+        self.moments = np.asarray(plant.airframe.allocation, float)[1:4]  # (3, 4)
+
+    def commanded(self, torque):
+        """Return each rotor's speed command (M, 4) for the torque commands (M, 3)."""
+        f, _ = self.plant.allocate(np.asarray(torque, float), np.zeros((len(torque), 3)))
+        return np.sqrt(np.maximum(f, 0.0) / self.k_f)
+
+    def cell_integrals(self, mean, tau, lagged):
+        """Return the moment integral of each cell (cells, 3) from the rotor speeds."""
+        if lagged is None:
+            sq = mean * mean * GRID_STEP
+        else:
+            a = math.exp(-GRID_STEP / tau)
+            e = lagged - mean
+            sq = (mean * mean * GRID_STEP + 2.0 * mean * e * tau * (1.0 - a) +
+                  e * e * 0.5 * tau * (1.0 - a * a))
+        return self.k_f * sq @ self.moments.T
 
 
 class _Axis:
@@ -130,7 +198,7 @@ class _Axis:
         self.t, self.n = t, len(t)
         seg = np.floor((t - t[0]) / segment).astype(int)
         counts = np.bincount(seg)
-        keep = counts[seg] >= 5  # a segment of a few samples says nothing
+        keep = counts[seg] >= 4  # a segment of a few samples says nothing
         self.t, y, seg = t[keep], y[keep], seg[keep]
         _, self.seg = np.unique(seg, return_inverse=True)
         self.n, self.segments = len(self.t), int(self.seg.max()) + 1 if len(self.t) else 0
@@ -165,14 +233,16 @@ class _Axis:
 class _Problem:
     """The command on the fine grid and the axes' rows; evaluates the likelihood."""
 
-    def __init__(self, imu_t, imu_w, cmd_t, cmd_u, windows, segment):
-        self.t0 = float(cmd_t[0])
+    def __init__(self, imu_t, imu_w, cmd_t, cmd_u, windows, segment, actuator):
+        self.t0, self.actuator = float(cmd_t[0]), actuator
+        cmd_u = actuator.commanded(cmd_u)
         grid = np.arange(self.t0, float(imu_t[-1]) + GRID_STEP, GRID_STEP)
         # The exact cumulative integral of the piecewise-constant command, at the grid.
         dt = np.diff(np.append(cmd_t, max(cmd_t[-1], grid[-1]) + GRID_STEP))
         knots = np.concatenate([[0.0], np.cumsum(dt)])  # time since the first command
-        cum = np.vstack([np.zeros(3), np.cumsum(cmd_u * dt[:, None], axis=0)])
-        at = np.column_stack([np.interp(grid - self.t0, knots, cum[:, j]) for j in range(3)])
+        k = cmd_u.shape[1]
+        cum = np.vstack([np.zeros(k), np.cumsum(cmd_u * dt[:, None], axis=0)])
+        at = np.column_stack([np.interp(grid - self.t0, knots, cum[:, j]) for j in range(k)])
         self.grid, self.cell = grid, np.diff(at, axis=0) / GRID_STEP  # each cell's mean
         self.axes = []
         for j in range(3):
@@ -188,12 +258,12 @@ class _Problem:
             return self._cache[key]
         u = self.cell
         if tau <= 1e-6:
-            per_cell = u * GRID_STEP
+            per_cell = self.actuator.cell_integrals(u, tau, None)
         else:
             a = math.exp(-GRID_STEP / tau)
             u0 = u[0]
             x = signal.lfilter([0.0, 1.0 - a], [1.0, -a], u - u0, axis=0) + u0  # at cell starts
-            per_cell = u * GRID_STEP + (x - u) * tau * (1.0 - a)
+            per_cell = self.actuator.cell_integrals(u, tau, x)
         c = np.vstack([np.zeros(3), np.cumsum(per_cell, axis=0)])
         if len(self._cache) > 64:
             self._cache.clear()
@@ -207,8 +277,10 @@ class _Problem:
         i = np.clip(pos.astype(np.int64), 0, len(c) - 2)
         return c[i] + (pos - i) * (c[i + 1] - c[i])
 
-    def fits(self, tau, delay, axes=(0, 1, 2)):
-        """Return {axis: (theta, rss, sxx)} at (tau, delay), 1/J solved per axis."""
+    def fits(self, tau, delay, axes=None):
+        """Return {axis: (theta, rss, sxx)} at (tau, delay), 1/J solved per axis with rows."""
+        if axes is None:
+            axes = [j for j in range(3) if self.axes[j] is not None and self.axes[j].n]
         return {j: self.axes[j].fit(self.regressor(tau, delay, j)) for j in axes}
 
     def nll_at(self, tau, delay, thetas, axes):
@@ -243,7 +315,11 @@ def _windows(imu_t, excitation, margin):
     return out, tuple(excited)
 
 
-def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=0.5, margin=0.3):
+MIN_SEGMENT, SEGMENT_SAMPLES = 0.03, 8  # s, and Imu samples: the default segment
+
+
+def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0.3,
+             actuator=None):
     """
     Identify per-axis inertia, and the motor time constant and input delay, from one flight.
 
@@ -261,10 +337,16 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=0.5, margin=0.
         The identification signal's stamps and values (``sysid_excitation``): each axis
         is fitted over its own excitation window (plus ``margin`` s); without it, over
         the whole flight.
-    segment : float
-        Length (s) of the segments whose start value and drift are free.
+    segment : float, optional
+        Length (s) of the segments whose start value and drift are free. Default: 30 ms
+        or 8 Imu samples, the longer. Short segments keep a command's timing error (it
+        acts when it arrives, a little earlier or later than its stamp says) from
+        accumulating in the integrated rate: over DDS, 0.5 s segments put the inertia
+        2x off, 30 ms ones within 2% (``docs/identify.md``).
     margin : float
         Seconds after an axis' last excitation sample still fitted (the response dies out).
+    actuator : LinearActuator or RotorActuator, optional
+        How the command becomes a moment (default: :class:`LinearActuator`).
 
     Returns
     -------
@@ -285,10 +367,15 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=0.5, margin=0.
     if len(imu_t) < MIN_ROWS or len(cmd_t) < MIN_ROWS:
         raise IdentificationError(f'identify: expected at least {MIN_ROWS} imu samples and '
                                   f'torque commands, got {len(imu_t)} and {len(cmd_t)}')
+    if segment is None:
+        gaps = np.diff(imu_t)
+        rate = 1.0 / float(np.median(gaps[gaps > 0])) if np.any(gaps > 0) else 1000.0
+        segment = max(MIN_SEGMENT, SEGMENT_SAMPLES / rate)
     o = np.argsort(cmd_t, kind='stable')
     cmd_t, cmd_u = cmd_t[o], cmd_u[o]
     windows, excited = _windows(imu_t, excitation, margin)
-    prob = _Problem(imu_t, imu_w, cmd_t, cmd_u, windows, segment)
+    prob = _Problem(imu_t, imu_w, cmd_t, cmd_u, windows, segment,
+                    LinearActuator() if actuator is None else actuator)
     notes = ['' if excited[j] else 'not excited in this flight' for j in range(3)]
     usable = [j for j in range(3) if excited[j] and prob.axes[j] is not None and
               prob.axes[j].dof > 50]
@@ -421,4 +508,4 @@ def _sandwich(prob, axes, tau, delay, thetas, fixed=False):
     return (np.concatenate([[math.inf, math.inf], sd]) if fixed else sd), clusters
 
 
-__all__ = ['AXES', 'Identification', 'KEYS', 'identify']
+__all__ = ['AXES', 'Identification', 'KEYS', 'LinearActuator', 'RotorActuator', 'identify']

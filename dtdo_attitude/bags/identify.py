@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.sysid import AXES, identify
+from ..analysis.sysid import AXES, LinearActuator, RotorActuator, identify
 from ..core.exceptions import IdentificationError
 from .analyze import load, node_parameters, _name
 
@@ -36,6 +36,8 @@ class Flight:
     truth: tuple
     tracking: tuple
     t0_ns: int
+    transport: float = 0.0
+    command_time: str = 'stamp'
 
 
 def read_flight(path, namespace=''):
@@ -55,25 +57,82 @@ def read_flight(path, namespace=''):
 
     events = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
     from .replay import _options
-    return Flight(seconds(imu.stamp_ns), w, seconds(torque.stamp_ns), torque.values,
+    cmd_t, transport, clock = _command_times(torque, seconds)
+    return Flight(seconds(imu.stamp_ns), w, cmd_t, torque.values,
                   series('sysid'), run.controller_values(), _options(events),
-                  series('reference'), series('attitude'), series('error'), t0)
+                  series('reference'), series('attitude'), series('error'), t0, transport,
+                  clock)
+
+
+MAX_TRANSPORT = 0.1  # s: a recorder's receive time later than this is another clock
+
+
+def _command_times(torque, seconds):
+    """
+    Return when each command started to act as far as the bag knows, and the transport.
+
+    A command acts when it arrives, not at its stamp: over DDS its transport varies
+    by milliseconds (1.1 to 5.7 ms, p5 to p99, on two busy cores), and an integrated
+    rate accumulates that. The recorder's receive time (the bag's log time, taken on
+    the same host as the vehicle's link) is the arrival; the fit's delay is then
+    what comes after it, and the median transport (stamp to arrival) is added back
+    for the controller's ``model.input_delay``. A recorder on another clock (log
+    times before the stamps, or later than :data:`MAX_TRANSPORT`) falls back to the
+    stamps.
+    """
+    lag = (torque.log_ns.astype(np.int64) - torque.stamp_ns.astype(np.int64)) * 1e-9
+    median = float(np.median(lag)) if len(lag) else -1.0
+    if 0.0 <= median <= MAX_TRANSPORT and np.percentile(lag, 1) >= -1e-3:
+        return seconds(torque.log_ns), median, 'arrival'
+    return seconds(torque.stamp_ns), 0.0, 'stamp'
+
+
+def _with_transport(result, flight):
+    """Return ``result`` with the stamp-to-arrival transport added to the input delay."""
+    from dataclasses import replace
+
+    d = flight.transport
+    extra = {**result.extra, 'command_time': flight.command_time,
+             'transport_median': d, 'delay_after_arrival': result.input_delay}
+    return replace(result, input_delay=result.input_delay + d,
+                   input_delay_ci=tuple(v + d for v in result.input_delay_ci), extra=extra)
+
+
+def actuator_of(values):
+    """
+    Return how the bag's commands become moments: its rotors where the controller knew them.
+
+    A controller flown with an airframe's rotors (``rotor.k_f`` > 0: mass, geometry, arm,
+    ``k_f``, ``k_m`` and speed limits) gives a :class:`RotorActuator` with its mixer;
+    else the torque itself lags (:class:`LinearActuator`).
+    """
+    if values.get('rotor.k_f', 0.0) <= 0.0:
+        return LinearActuator()
+    from ..params.scenario import from_values, load_values
+    from ..sim import build
+
+    base = load_values('airframe')
+    base.update({k: v for k, v in values.items() if k in base or '.' in k})
+    base.update({'plant': 'rigid_body', 'fault.type': 'none', 'disturbance.enabled': False})
+    return RotorActuator(build.plant(from_values(base, 'identify')))
 
 
 def identify_bag(path, namespace=''):
     """Identify the vehicle of a bag; return ``(Identification, Flight)``."""
     flight = read_flight(path, namespace)
-    if flight.excitation is None:
-        note = 'no dtdo_controller/sysid_excitation in the bag: the whole flight is fitted'
-    else:
-        note = None
+    actuator = actuator_of(flight.values)
     try:
         result = identify(flight.imu_t, flight.imu_w, flight.cmd_t, flight.cmd_u,
-                          flight.excitation)
+                          flight.excitation, actuator=actuator)
     except IdentificationError as exc:
         raise IdentificationError(f'{path}: {exc}') from None
-    if note:
-        result.extra['note'] = note
+    result = _with_transport(result, flight)
+    result.extra['actuator'] = ('rotors (the airframe\'s mixer, thrust k_f w^2, each rotor '
+                                'speed lagging)' if isinstance(actuator, RotorActuator)
+                                else 'torque lag (no rotors known)')
+    if flight.excitation is None:
+        result.extra['note'] = ('no dtdo_controller/sysid_excitation in the bag: the whole '
+                                'flight is fitted')
     return result, flight
 
 

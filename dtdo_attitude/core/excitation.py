@@ -65,7 +65,7 @@ class ExcitationSpec:
     axes : tuple of bool
         Roll, pitch, yaw: which are excited (in that order).
     bit_time : float
-        Seconds per half of a bit's doublet.
+        Seconds per half of a bit's doublet; 0 = :func:`auto_bit_time` of the model.
     abort_error : float
         The excitation ends early when a tracking error exceeds this (rad).
     start_delay : float
@@ -76,7 +76,7 @@ class ExcitationSpec:
     amplitude: float = 0.0
     duration: float = 10.0
     axes: tuple = (True, True, True)
-    bit_time: float = 0.01
+    bit_time: float = 0.0
     abort_error: float = 0.2
     start_delay: float = 2.0
 
@@ -84,8 +84,8 @@ class ExcitationSpec:
         if not 0.0 <= self.amplitude <= 0.5:
             raise ParameterError(f'sysid.amplitude: expected a fraction of the command limit '
                                  f'in [0, 0.5], got {self.amplitude!r}')
-        if not self.duration > 0.0 or not self.bit_time > 0.0:
-            raise ParameterError(f'sysid.duration, sysid.bit_time: expected > 0 s, got '
+        if not self.duration > 0.0 or not self.bit_time >= 0.0:
+            raise ParameterError(f'sysid.duration > 0, sysid.bit_time >= 0 s expected, got '
                                  f'{self.duration!r}, {self.bit_time!r}')
 
     @classmethod
@@ -102,6 +102,20 @@ class ExcitationSpec:
         return self.amplitude > 0.0 and any(self.axes)
 
 
+MAX_AUTO_BIT = 0.04  # s: longer bits move a light vehicle too far (a crazyflie 0.06 rad)
+
+
+def auto_bit_time(model):
+    """
+    Return the bit time for ``sysid.bit_time`` 0: the motor time constant in [T0, 40 ms].
+
+    Bits much shorter than the motor lag leave only the product of inertia and lag
+    visible (the rotors never settle within a bit): over DDS, 20 ms bits on a 40 ms
+    motor put the inertia 14% off, 40 ms bits 3% (``docs/identify.md``).
+    """
+    return min(max(model.sample_period, model.motor_time_constant), MAX_AUTO_BIT)
+
+
 class Excitation:
     """
     The schedule of one excitation: armed, running axis by axis, then done.
@@ -111,6 +125,8 @@ class Excitation:
     spec : ExcitationSpec
     limit : sequence of 3 float
         Each axis' command limit (control units): the amplitude's unit.
+    bit_time : float, optional
+        Used where ``spec.bit_time`` is 0 (the loop gives :func:`auto_bit_time`).
 
     Attributes
     ----------
@@ -122,8 +138,9 @@ class Excitation:
 
     """
 
-    def __init__(self, spec, limit):
+    def __init__(self, spec, limit, bit_time=0.01):
         self.spec, self.limit = spec, tuple(float(v) for v in limit)
+        self.bit_time = spec.bit_time or float(bit_time)
         self.axes = [i for i in range(3) if spec.axes[i]] if spec.enabled else []
         self.state = 'armed' if self.axes else 'done'
         self.start_ns, self.reason = None, None
@@ -159,7 +176,7 @@ class Excitation:
             self.state = 'done'
             return None
         into = (int(t_ns) - self.start_ns) % int(round(self.spec.duration * 1e9))
-        half = int(into // int(round(self.spec.bit_time * 1e9)))
+        half = int(into // int(round(self.bit_time * 1e9)))
         bit = PRBS[(half // 2) % len(PRBS)] * (1.0 if half % 2 == 0 else -1.0)
         out = [0.0, 0.0, 0.0]
         out[axis] = bit * self.spec.amplitude * self.limit[axis]
@@ -180,4 +197,4 @@ class Excitation:
             self.state, self.reason = 'aborted', reason
 
 
-__all__ = ['AXES', 'Excitation', 'ExcitationSpec', 'PRBS']
+__all__ = ['AXES', 'Excitation', 'ExcitationSpec', 'PRBS', 'auto_bit_time']

@@ -311,8 +311,9 @@ CONTROLLER_NODE_PARAMETERS = (
               0.5, 600.0),
     ParamSpec('sysid.axes', 'bool[3]', (True, True, True), 'identification: roll, pitch, yaw '
               'excited (one after the other)'),
-    ParamSpec('sysid.bit_time', 'float', 0.01, 'identification: seconds per half of each PRBS '
-              'doublet (band about 0.1 to 0.9 / bit_time)', 1e-3, 1.0),
+    ParamSpec('sysid.bit_time', 'float', 0.0, 'identification: seconds per half of each PRBS '
+              'doublet (band about 0.1 to 0.9 / bit_time); 0 = the model\'s motor time constant '
+              'within [sample_period, 0.04 s]: a band down to the motor\'s corner', 0.0, 1.0),
     ParamSpec('sysid.start_delay', 'float', 2.0, 'identification: seconds of flight before the '
               'first bit', 0.0, 600.0),
     ParamSpec('sysid.abort_error', 'float', 0.2, 'identification: the excitation ends early '

@@ -33,7 +33,7 @@ from enum import IntEnum
 from ..core.controller import DtdoController
 from ..core.euler import quaternion_from_euler
 from ..core.exceptions import StateError
-from ..core.excitation import Excitation, ExcitationSpec
+from ..core.excitation import Excitation, ExcitationSpec, auto_bit_time
 from ..core.recovery import RecoveryController, RecoveryGains, RecoverySupervisor
 from ..core.types import ZERO3
 from .loop import ImuGate, ReferenceBuffer
@@ -127,7 +127,7 @@ class ControlLoop:
         self.gate = ImuGate(options.max_rate, stamp_tolerance=options.stamp_tolerance)
         self.refs = ReferenceBuffer(stamp_tolerance=options.stamp_tolerance)
         self.recovery = self._recovery()
-        self.excitation = Excitation(options.sysid, self.controller.gains.command_limit)
+        self.excitation = self._excitation(options.sysid)
         self.pending = None
         self.state_rx = self.ref_rx = None  # arrival (loop clock, s) of the newest accepted
         self.imu_ns = self.ref_ns = 0       # newest stamps taken (accepted or not)
@@ -149,6 +149,10 @@ class ControlLoop:
             sup.engagements, sup.ticks = old.engagements, old.ticks
         return sup
 
+    def _excitation(self, spec):
+        c = self.controller
+        return Excitation(spec, c.gains.command_limit, auto_bit_time(c.model))
+
     # Changes -----------------------------------------------------------------------------
     def request(self, model, gains):
         """Fly ``model`` and ``gains`` from the next tick (the caller checked them)."""
@@ -163,7 +167,7 @@ class ControlLoop:
         self.gate.stamp_tolerance_ns = self.refs.stamp_tolerance_ns = tol
         self.recovery = self._recovery(self.recovery)
         if options.sysid != self.excitation.spec:  # set again: a new identification run
-            self.excitation = Excitation(options.sysid, self.controller.gains.command_limit)
+            self.excitation = self._excitation(options.sysid)
 
     def activate(self):
         """Start afresh at the next flying tick (activation, after a deactivation)."""

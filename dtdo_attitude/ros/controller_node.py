@@ -327,7 +327,8 @@ class ControllerNode(LifecycleNode):
         axes = ', '.join(('roll', 'pitch', 'yaw')[i] for i in exc.axes)
         if exc.state == 'armed':
             log.info(f'sysid: {axes} to be excited at {spec.amplitude:g} of the command limit, '
-                     f'{spec.duration:g} s each, after {spec.start_delay:g} s of flight')
+                     f'{spec.duration:g} s each, {1e3 * exc.bit_time:g} ms bits, after '
+                     f'{spec.start_delay:g} s of flight')
         elif exc.state == 'running':
             log.info(f'sysid: excitation running ({axes}); record '
                      'dtdo_controller/sysid_excitation and run dtdo identify on the bag')

@@ -19,6 +19,7 @@ Lockstep and ``use_sim_time`` keep an rclpy timer, which follows the ROS clock.
 
 import math
 import threading
+from collections import deque
 from dataclasses import replace
 
 from diagnostic_msgs.msg import DiagnosticArray
@@ -69,6 +70,7 @@ class PlantNode(Node):
         ns = self.get_namespace().strip('/')
         self.frame = self.values['frame_id'] or (f'{ns}/base_link' if ns else 'base_link')
         self._command_rx, self.command_timeouts, self._timed_out = None, 0, False
+        self.command_lateness = deque(maxlen=2000)  # s the physics had run past an arrival
         self._command_ns = None
         self.u, self.commands, self.dropped, self.fault_stamp = (0.0, 0.0, 0.0), 0, 0, None
         self.pub_imu = self.create_publisher(Imu, 'imu', m.SENSOR_QOS)
@@ -298,6 +300,9 @@ class PlantNode(Node):
         self.u, self.commands = u, self.commands + 1
         self._command_rx, self._timed_out = self._now(), False
         self._command_ns = m.stamp_nanoseconds(msg.header.stamp)
+        if self.stream is not None and self.lockstep is None:  # acting late: by how much
+            self.command_lateness.append(max(0.0, self.plant.time -
+                                             (self._command_rx - self._origin)))
         if self.paper:
             self.plant.advance(u)
             self._last_step = self._now()
@@ -395,6 +400,10 @@ class PlantNode(Node):
                   'plant': self.scenario.plant}
         if hasattr(self.plant, 'saturated'):  # rigid body: periods a rotor limit cut the moment
             values['rotor_saturations'] = int(self.plant.saturated[0])
+        if self.command_lateness:  # commands the physics had already passed when taken
+            late = sorted(self.command_lateness)
+            values['command_late_p50_ms'] = f'{1e3 * late[len(late) // 2]:.3f}'
+            values['command_late_max_ms'] = f'{1e3 * late[-1]:.3f}'
         self.pub_diag.publish(m.diagnostics(self.get_clock().now().to_msg(),
                                             f'{self.get_fully_qualified_name()}: plant',
                                             'ERROR' if self.diverged or self.physics_error else
