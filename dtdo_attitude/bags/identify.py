@@ -125,7 +125,9 @@ def identify_bag(path, namespace=''):
         result = identify(flight.imu_t, flight.imu_w, flight.cmd_t, flight.cmd_u,
                           flight.excitation, actuator=actuator)
     except IdentificationError as exc:
-        raise IdentificationError(f'{path}: {exc}') from None
+        hint = '' if flight.excitation is not None else (
+            ' (the bag has no dtdo_controller/sysid_excitation: fly with sysid.amplitude > 0)')
+        raise IdentificationError(f'{path}: {exc}{hint}') from None
     result = _with_transport(result, flight)
     result.extra['actuator'] = ('rotors (the airframe\'s mixer, thrust k_f w^2, each rotor '
                                 'speed lagging)' if isinstance(actuator, RotorActuator)

@@ -1,0 +1,103 @@
+"""``dtdo identify`` and ``dtdo tune`` on a bag recorded over DDS, as a user runs them."""
+
+import json
+import os
+import random
+import subprocess
+
+import pytest
+
+from dtdo_attitude.params.scenario import load_airframe
+from dtdo_attitude.ros.ros_bench import record_flight
+
+VEHICLE_YAML = """# A vehicle in no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors.
+/**:
+  ros__parameters:
+    sample_period: 0.01
+    plant: rigid_body
+    model: {arm_length: 0.17, ixx: 0.00584, iyy: 0.00589, izz: 0.01125,
+            motor_time_constant: 0.04}
+    airframe: {mass: 0.5, geometry: x}
+    rotor: {k_f: 5.57e-06, k_m: 1.36e-07, w_min: 0.0, w_max: 1500.0,
+            directions: [1.0, -1.0, 1.0, -1.0]}
+"""
+TRUTH = {'ixx': 0.00584, 'iyy': 0.00589, 'izz': 0.01125, 'motor_time_constant': 0.04}
+DTDO = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), '.venv', 'bin',
+                    'dtdo')
+
+
+@pytest.fixture(scope='module')
+def bag(tmp_path_factory):
+    """Fly the vehicle over DDS with the excitation on; its plant an Imu at 250 Hz, 1 mrad noise."""
+    folder = tmp_path_factory.mktemp('identify')
+    vehicle = folder / 'vehicle.yaml'
+    vehicle.write_text(VEHICLE_YAML)
+    out = str(folder / 'bag')
+    codes = record_flight(
+        170 + random.randrange(20), out,
+        ('--params-file', str(vehicle), '-p', 'noise.angle_std:=0.001',
+         '-p', 'noise.rate_std:=0.001', '-p', 'disturbance.enabled:=false',
+         '-p', 'imu_rate:=250.0'),
+        ('--params-file', str(vehicle), '-p', 'sysid.amplitude:=0.2',
+         '-p', 'sysid.duration:=6.0', '-p', 'design.imu_rate:=250.0'), seconds=28.0)
+    assert codes == [0, 0, 0, 0]
+    return out
+
+
+def _run(*args):
+    return subprocess.run([DTDO, *args], capture_output=True, text=True, timeout=300)
+
+
+@pytest.mark.slow
+@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
+def test_identify_reads_the_vehicle_from_a_recorded_flight(bag, tmp_path):
+    airframe = tmp_path / 'identified.yaml'
+    out = _run('identify', bag, '--json', '-', '--out-airframe', str(airframe))
+    assert out.returncode == 0, out.stderr
+    est = json.loads(out.stdout)
+    # Over DDS on a shared machine (each command acts when it arrives): within 10%, the
+    # motor lag within 15% (offline, test_sysid.py holds the 5% and 10% of the issue).
+    for key in ('ixx', 'iyy', 'izz'):
+        assert est[key] == pytest.approx(TRUTH[key], rel=0.10), est
+        lo, hi = est[f'{key}_ci']
+        assert lo < est[key] < hi
+    assert est['motor_time_constant'] == pytest.approx(0.04, rel=0.15), est
+    assert 0.5e-3 < est['input_delay'] < 10e-3 and est['command_time'] == 'arrival'
+    assert est['actuator'].startswith('rotors')
+    # The airframe file: physics only, what the node reads.
+    values = load_airframe(str(airframe))
+    assert values['model.ixx'] == pytest.approx(est['ixx'], rel=1e-5)
+    assert values['model.input_delay'] == pytest.approx(est['input_delay'], rel=1e-5)
+    assert values['rotor.k_f'] == 5.57e-06
+
+
+@pytest.mark.slow
+def test_tune_designs_checks_and_writes_gains_that_fly_the_vehicle(bag, tmp_path):
+    from dtdo_attitude.analysis.stability import analyze
+    from dtdo_attitude.params.nodes import controller_defaults
+    from dtdo_attitude.params.scenario import build_core
+
+    tuned = tmp_path / 'tuned.yaml'
+    out = _run('tune', bag, '--out', str(tuned))
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert 'check: passed' in out.stdout and 'airframe written' in out.stdout
+    text = tuned.read_text()
+    assert '# check: passed' in text and 'gains: auto' in text
+    # The design from the file is stable on the true vehicle (its physics, as flown).
+    values = {**controller_defaults(), **load_airframe(str(tuned))}
+    model, gains = build_core(values)
+    truth = load_airframe(str(tuned))
+    scale = TRUTH['ixx'] / truth['model.ixx']
+    report = analyze(model, gains, 'zoh', 0.0, scale, TRUTH['motor_time_constant'])
+    assert report.spectral_radius < 1.0
+
+
+def test_a_flight_flown_without_excitation_is_refused_in_one_line_with_each_reason():
+    # The paper demo's bag: an erf and a fault, no test signal.
+    fixture = os.path.join(os.path.dirname(__file__), 'fixtures', 'demo_bag')
+    out = _run('identify', fixture)
+    assert out.returncode == 2
+    assert out.stderr.startswith('dtdo: error: ') and 'Traceback' not in out.stderr
+    assert len(out.stderr.strip().splitlines()) == 1, out.stderr
+    assert all(f'{axis}: ' in out.stderr for axis in ('roll', 'pitch', 'yaw'))
+    assert 'fly with sysid.amplitude > 0' in out.stderr

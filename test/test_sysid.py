@@ -1,0 +1,119 @@
+"""Identification from one flight: inertia, motor time constant and delay, with intervals."""
+
+import numpy as np
+import pytest
+
+from dtdo_attitude.analysis.sysid import LinearActuator, RotorActuator, identify
+from dtdo_attitude.core.exceptions import IdentificationError
+
+# A vehicle in no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors.
+VEHICLE = {'sample_period': 0.01, 'plant': 'rigid_body', 'model.arm_length': 0.17,
+           'model.ixx': 0.00584, 'model.iyy': 0.00589, 'model.izz': 0.01125,
+           'model.motor_time_constant': 0.04, 'airframe.mass': 0.5, 'airframe.geometry': 'x',
+           'rotor.k_f': 5.57e-06, 'rotor.k_m': 1.36e-07, 'rotor.w_min': 0.0,
+           'rotor.w_max': 1500.0}
+TRUTH_J = np.array([0.00584, 0.00589, 0.01125])
+# The liveloop's commands act 4.3 ms after their tick: tick phase 3.7 ms + 4.3 ms lands on
+# a 1 ms physics step, so the true delay is exactly that.
+TRANSPORT = 0.0043
+
+
+def _flight(rate, seed=0, model=None, duration=26.0, noise=1e-3):
+    from dtdo_attitude.bench.liveloop import fly
+    from dtdo_attitude.core.excitation import ExcitationSpec
+    from dtdo_attitude.live.control_loop import LoopOptions
+    from dtdo_attitude.params.scenario import from_values, load_values
+    from dtdo_attitude.sim import build
+    from dtdo_attitude.sim.sensor import TimingSpec
+
+    values = load_values('airframe')
+    values.update(VEHICLE)
+    values.update({'fault.type': 'none', 'duration': duration, 'noise.angle_std': noise,
+                   'noise.rate_std': noise, 'seed': seed,
+                   'reference.amplitude': [0.0, 0.0, 0.0]})
+    if model:  # the controller's model off; the plant's scales keep it the truth
+        values.update(model)
+    s = from_values(values, 'identify')
+    res = fly(s, TimingSpec(rate=rate), LoopOptions(sysid=ExcitationSpec(amplitude=0.2,
+                                                                        duration=8.0)),
+              seed=seed, transport=TRANSPORT)
+    return res, RotorActuator(build.plant(s))
+
+
+def _check(res, tau, delay, inside=True):
+    assert all(res.identified)
+    err = np.abs(res.inertia / TRUTH_J - 1.0)
+    assert np.all(err < 0.05), res.inertia
+    assert abs(res.motor_time_constant / tau - 1.0) < 0.10
+    assert abs(res.input_delay - delay) < 0.002
+    if inside:
+        lo, hi = res.inertia_ci.T
+        assert np.all((lo <= TRUTH_J) & (TRUTH_J <= hi)), res.inertia_ci
+        assert res.motor_time_constant_ci[0] <= tau <= res.motor_time_constant_ci[1]
+        assert res.input_delay_ci[0] <= delay <= res.input_delay_ci[1]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('rate', [100.0, 1000.0])
+def test_thirty_seconds_of_excitation_identify_the_vehicle_within_its_intervals(rate):
+    flight, rotors = _flight(rate)
+    assert np.max(np.abs(flight.error[flight.t > 1.0])) < 0.05  # flying while excited
+    res = identify(flight.imu_t, flight.imu_w, flight.t, flight.torque,
+                   (flight.t, flight.excitation), actuator=rotors)
+    _check(res, 0.04, TRANSPORT)
+    # The rotor model fits to the gyro's noise (1 mrad/s): nothing left unexplained.
+    assert np.all(res.residual_rms < 1.3e-3)
+
+
+@pytest.mark.slow
+def test_a_controller_whose_model_is_far_off_still_yields_the_truth():
+    # 40% under in inertia, the motors thought twice as slow: it still flies, and the
+    # flight identifies the vehicle, not the controller's model.
+    model = {'model.ixx': 0.6 * 0.00584, 'model.iyy': 0.6 * 0.00589,
+             'model.izz': 0.6 * 0.01125, 'model.motor_time_constant': 0.08,
+             'plant.inertia_scale': 1.0 / 0.6, 'rotor.time_constant_scale': 0.5}
+    flight, rotors = _flight(250.0, model=model)
+    assert not flight.diverged
+    res = identify(flight.imu_t, flight.imu_w, flight.t, flight.torque,
+                   (flight.t, flight.excitation), actuator=rotors)
+    _check(res, 0.04, TRANSPORT)
+
+
+@pytest.mark.slow
+def test_a_lag_of_the_torque_alone_is_biased_where_the_rotors_swing_far():
+    # 1 mrad of attitude noise makes the yaw command chatter into its limit: the rotors
+    # then leave the small-signal regime, and a lag of the torque alone misses it.
+    flight, rotors = _flight(100.0)
+    args = (flight.imu_t, flight.imu_w, flight.t, flight.torque, (flight.t, flight.excitation))
+    linear = identify(*args, actuator=LinearActuator())
+    rotor = identify(*args, actuator=rotors)
+    assert np.max(np.abs(rotor.inertia / TRUTH_J - 1.0)) < 0.01
+    assert np.max(linear.residual_rms) > 5.0 * np.max(rotor.residual_rms)
+
+
+def test_an_axis_never_excited_is_named_and_not_guessed():
+    flight, rotors = _flight(250.0, duration=9.9, noise=0.0)  # roll only (2 + 8 s)
+    res = identify(flight.imu_t, flight.imu_w, flight.t, flight.torque,
+                   (flight.t, flight.excitation), actuator=rotors)
+    assert res.identified == (True, False, False)
+    assert res.notes[1] == res.notes[2] == 'not excited in this flight'
+    assert np.isnan(res.inertia[1]) and res.as_json()['iyy'] is None
+    assert res.as_json()['ixx_ci'][0] <= 0.00584 <= res.as_json()['ixx_ci'][1]
+
+
+def test_a_flight_without_excitation_or_samples_is_refused_with_the_reason():
+    t = np.arange(100) * 0.01
+    with pytest.raises(IdentificationError, match=r'at least 200 imu samples .* got 100'):
+        identify(t, np.zeros((100, 3)), t, np.zeros((100, 3)))
+    t = np.arange(3000) * 0.001
+    quiet = (t, np.zeros((3000, 3)))  # a sysid topic that never moved
+    with pytest.raises(IdentificationError, match=r'no axis has an excitation window'):
+        identify(t, np.zeros((3000, 3)), t, np.zeros((3000, 3)), quiet)
+
+
+def test_rates_that_do_not_answer_the_torque_are_not_identified():
+    rng = np.random.default_rng(3)
+    t = np.arange(20000) * 1e-3
+    u = rng.choice([-1e-3, 1e-3], size=(20000, 3))
+    with pytest.raises(IdentificationError, match=r'no axis identified: roll: '):
+        identify(t, rng.normal(0.0, 1e-3, (20000, 3)), t, u, (t, u))
