@@ -229,9 +229,9 @@ def _print_identification(res, source):
         print(f'  {name:<20} {1e3 * value:.2f} ms   95% [{1e3 * ci[0]:.2f}, '
               f'{1e3 * ci[1]:.2f}] ms')
     if res.extra.get('command_time') == 'arrival':
+        after = 1e3 * res.extra['delay_after_arrival']
         print(f'  input_delay = {1e3 * res.extra["transport_median"]:.2f} ms stamp to arrival '
-              f'(median, the recorder\'s receive time) + {1e3 * res.extra["delay_after_arrival"]:.2f}'
-              ' ms after it')
+              f'(median, the recorder\'s receive time) + {after:.2f} ms after it')
     if res.extra.get('actuator'):
         print(f'  actuator model: {res.extra["actuator"]}')
     if res.extra.get('note'):

@@ -10,7 +10,7 @@ import pytest
 from dtdo_attitude.params.scenario import load_airframe
 from dtdo_attitude.ros.ros_bench import record_flight
 
-VEHICLE_YAML = """# A vehicle in no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors.
+VEHICLE_YAML = """# A vehicle in no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors
 /**:
   ros__parameters:
     sample_period: 0.01
@@ -22,13 +22,13 @@ VEHICLE_YAML = """# A vehicle in no shipped file: 0.5 kg, 1.6x the hummingbird's
             directions: [1.0, -1.0, 1.0, -1.0]}
 """
 TRUTH = {'ixx': 0.00584, 'iyy': 0.00589, 'izz': 0.01125, 'motor_time_constant': 0.04}
-DTDO = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), '.venv', 'bin',
-                    'dtdo')
+DTDO = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), '.venv',
+                    'bin', 'dtdo')
 
 
 @pytest.fixture(scope='module')
 def bag(tmp_path_factory):
-    """Fly the vehicle over DDS with the excitation on; its plant an Imu at 250 Hz, 1 mrad noise."""
+    """Fly the vehicle over DDS with the excitation on: an Imu at 250 Hz, 1 mrad noise."""
     folder = tmp_path_factory.mktemp('identify')
     vehicle = folder / 'vehicle.yaml'
     vehicle.write_text(VEHICLE_YAML)

@@ -34,9 +34,8 @@ def _flight(rate, seed=0, model=None, duration=26.0, noise=1e-3):
     if model:  # the controller's model off; the plant's scales keep it the truth
         values.update(model)
     s = from_values(values, 'identify')
-    res = fly(s, TimingSpec(rate=rate), LoopOptions(sysid=ExcitationSpec(amplitude=0.2,
-                                                                        duration=8.0)),
-              seed=seed, transport=TRANSPORT)
+    options = LoopOptions(sysid=ExcitationSpec(amplitude=0.2, duration=8.0))
+    res = fly(s, TimingSpec(rate=rate), options, seed=seed, transport=TRANSPORT)
     return res, RotorActuator(build.plant(s))
 
 

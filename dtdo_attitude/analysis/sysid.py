@@ -127,7 +127,7 @@ class Identification:
 
 
 class LinearActuator:
-    """
+    r"""
     The torque itself lags: :math:`\tau \dot x = u(t - d) - x` (the default; any vehicle).
 
     For a vehicle of unknown rotors; small signals about hover.
@@ -151,7 +151,7 @@ class LinearActuator:
 
 
 class RotorActuator:
-    """
+    r"""
     Each rotor's speed lags, thrust is :math:`k_f \Omega^2`: the rotors of a known airframe.
 
     The torque command is allocated to rotor thrusts by the airframe's mixer
