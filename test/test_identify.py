@@ -10,7 +10,7 @@ import pytest
 from dtdo_attitude.params.scenario import load_airframe
 from dtdo_attitude.ros.ros_bench import record_flight
 
-VEHICLE_YAML = """# A vehicle in no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors
+VEHICLE_YAML = """# In no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors
 /**:
   ros__parameters:
     sample_period: 0.01
