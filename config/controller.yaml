@@ -31,3 +31,10 @@
       inertia_ratio: [0.67, 1.5]
     recovery: {enabled: true, enter_angle: 1.0, enter_rate: 10.0, exit_angle: 0.2,
       exit_rate: 1.0, max_rate: 5.0, rate_gain: 0.0, integrator_fraction: 0.3}
+    sysid:
+      amplitude: 0.0
+      duration: 10.0
+      axes: [true, true, true]
+      bit_time: 0.0
+      start_delay: 2.0
+      abort_error: 0.2

@@ -316,6 +316,12 @@ def cmd_bench(args):
         from .bench.benchmark import goals
         result = {'goals': [{'goal': g, 'met': ok} for g, ok in goals(results)],
                   'written': os.path.join(args.root or root, 'BENCHMARKS.md')}
+    elif args.what == 'identify':
+        from .bench.identify import readme_table, regenerate
+        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        result = regenerate(args.root or root, seeds=args.seeds_identify)
+        result = {'summary': result['summary'], 'readme_table': readme_table(result),
+                  'written': os.path.join(args.root or root, 'docs', 'identify.md')}
     elif args.what == 'timing':
         from .bench.timing import regenerate, summary_line
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -499,13 +505,15 @@ def build_parser():
 
     s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
                        '| airframes | soak | flood | observer | bagwriter | rigid | plant '
-                       '| twins | timing | px4')
+                       '| twins | timing | identify | px4')
     s.add_argument('what', nargs='?', default='core',
                    choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes',
                             'soak', 'flood', 'observer', 'bagwriter', 'rigid', 'plant',
-                            'twins', 'timing', 'px4'))
+                            'twins', 'timing', 'identify', 'px4'))
     s.add_argument('--root', help='controllers, twins, timing: where the generated files go')
     s.add_argument('--px4', help='px4: the folder of a PX4 SITL build and agent (docs/px4.md)')
+    s.add_argument('--seeds-identify', type=int, default=20, dest='seeds_identify',
+                   help='identify: flights per Imu rate')
     s.add_argument('--seed', type=int, default=1,
                    help='controllers: tuning and noise seed; timing: the Imu timing draws')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')

@@ -101,3 +101,20 @@ def test_a_flight_flown_without_excitation_is_refused_in_one_line_with_each_reas
     assert len(out.stderr.strip().splitlines()) == 1, out.stderr
     assert all(f'{axis}: ' in out.stderr for axis in ('roll', 'pitch', 'yaw'))
     assert 'fly with sysid.amplitude > 0' in out.stderr
+
+
+def test_the_identification_figures_are_rendered_from_their_results():
+    from dtdo_attitude.bench.identify import readme_table, render
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, 'benchmarks', 'identify.json'), encoding='utf-8') as fh:
+        results = json.load(fh)
+    with open(os.path.join(root, 'docs', 'identify.md'), encoding='utf-8') as fh:
+        assert fh.read() == render(results)
+    with open(os.path.join(root, 'README.md'), encoding='utf-8') as fh:
+        assert readme_table(results) in fh.read()
+    # What the README claims of the rotor model offline: within the bounds.
+    for key, e in results['summary'].items():
+        if key.endswith('/rotors'):
+            assert max(e[f'{k}_error'] for k in ('ixx', 'iyy', 'izz')) < 0.05, key
+            assert e['motor_time_constant_error'] < 0.10 and e['input_delay_error'] < 2e-3

@@ -3,40 +3,11 @@
 import numpy as np
 import pytest
 
-from dtdo_attitude.analysis.sysid import LinearActuator, RotorActuator, identify
+from dtdo_attitude.analysis.sysid import LinearActuator, identify
+from dtdo_attitude.bench.identify import MODEL_OFF, TRANSPORT, TRUTH, flight as _flight
 from dtdo_attitude.core.exceptions import IdentificationError
 
-# A vehicle in no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors.
-VEHICLE = {'sample_period': 0.01, 'plant': 'rigid_body', 'model.arm_length': 0.17,
-           'model.ixx': 0.00584, 'model.iyy': 0.00589, 'model.izz': 0.01125,
-           'model.motor_time_constant': 0.04, 'airframe.mass': 0.5, 'airframe.geometry': 'x',
-           'rotor.k_f': 5.57e-06, 'rotor.k_m': 1.36e-07, 'rotor.w_min': 0.0,
-           'rotor.w_max': 1500.0}
-TRUTH_J = np.array([0.00584, 0.00589, 0.01125])
-# The liveloop's commands act 4.3 ms after their tick: tick phase 3.7 ms + 4.3 ms lands on
-# a 1 ms physics step, so the true delay is exactly that.
-TRANSPORT = 0.0043
-
-
-def _flight(rate, seed=0, model=None, duration=26.0, noise=1e-3):
-    from dtdo_attitude.bench.liveloop import fly
-    from dtdo_attitude.core.excitation import ExcitationSpec
-    from dtdo_attitude.live.control_loop import LoopOptions
-    from dtdo_attitude.params.scenario import from_values, load_values
-    from dtdo_attitude.sim import build
-    from dtdo_attitude.sim.sensor import TimingSpec
-
-    values = load_values('airframe')
-    values.update(VEHICLE)
-    values.update({'fault.type': 'none', 'duration': duration, 'noise.angle_std': noise,
-                   'noise.rate_std': noise, 'seed': seed,
-                   'reference.amplitude': [0.0, 0.0, 0.0]})
-    if model:  # the controller's model off; the plant's scales keep it the truth
-        values.update(model)
-    s = from_values(values, 'identify')
-    options = LoopOptions(sysid=ExcitationSpec(amplitude=0.2, duration=8.0))
-    res = fly(s, TimingSpec(rate=rate), options, seed=seed, transport=TRANSPORT)
-    return res, RotorActuator(build.plant(s))
+TRUTH_J = np.array([TRUTH['ixx'], TRUTH['iyy'], TRUTH['izz']])
 
 
 def _check(res, tau, delay, inside=True):
@@ -68,10 +39,7 @@ def test_thirty_seconds_of_excitation_identify_the_vehicle_within_its_intervals(
 def test_a_controller_whose_model_is_far_off_still_yields_the_truth():
     # 40% under in inertia, the motors thought twice as slow: it still flies, and the
     # flight identifies the vehicle, not the controller's model.
-    model = {'model.ixx': 0.6 * 0.00584, 'model.iyy': 0.6 * 0.00589,
-             'model.izz': 0.6 * 0.01125, 'model.motor_time_constant': 0.08,
-             'plant.inertia_scale': 1.0 / 0.6, 'rotor.time_constant_scale': 0.5}
-    flight, rotors = _flight(250.0, model=model)
+    flight, rotors = _flight(250.0, model=MODEL_OFF)
     assert not flight.diverged
     res = identify(flight.imu_t, flight.imu_w, flight.t, flight.torque,
                    (flight.t, flight.excitation), actuator=rotors)
