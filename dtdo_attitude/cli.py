@@ -246,7 +246,8 @@ def _write_text(text, path):
 
 def cmd_identify(args):
     """Identify inertia, motor time constant and input delay from a bag."""
-    from .bags.identify import airframe_text, identify_bag
+    from .bags.identify import airframe_text
+    from .bench.identify import identify_bag
 
     res, flight = identify_bag(args.bag, args.namespace)
     if args.json != '-':
@@ -262,7 +263,8 @@ def cmd_identify(args):
 
 def cmd_tune(args):
     """Identify a bag's vehicle, design its gains, check them; write the airframe file."""
-    from .bags.identify import airframe_text, identify_bag, tune
+    from .bags.identify import airframe_text
+    from .bench.identify import identify_bag, tune
 
     res, flight = identify_bag(args.bag, args.namespace)
     check = tune(res, flight)
@@ -293,6 +295,26 @@ def cmd_search(args):
     return 0 if best is not None else 1
 
 
+def _identify_flight(root):
+    """Record the identification flight over DDS and identify it (``dtdo bench identify``)."""
+    import random
+
+    from .bench.identify import airframe_yaml, identify_bag, ros_args
+    from .ros.ros_bench import record_flight
+
+    folder = os.path.join(root, 'build', 'identify_flight')
+    os.makedirs(folder, exist_ok=True)
+    vehicle = os.path.join(folder, 'vehicle.yaml')
+    _write_text(airframe_yaml(), vehicle)
+    bag = os.path.join(folder, 'bag')
+    if os.path.exists(bag):
+        import shutil
+        shutil.rmtree(bag)
+    codes = record_flight(190 + random.randrange(10), bag, *ros_args(vehicle), seconds=28.0)
+    res, _ = identify_bag(bag)
+    return {'exit_codes': codes, **res.as_json()}
+
+
 def cmd_bench(args):
     """Run a benchmark and print its figures (percentiles, ratios) as JSON."""
     if args.what == 'core':
@@ -318,10 +340,10 @@ def cmd_bench(args):
                   'written': os.path.join(args.root or root, 'BENCHMARKS.md')}
     elif args.what == 'identify':
         from .bench.identify import readme_table, regenerate
-        root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        result = regenerate(args.root or root, seeds=args.seeds_identify)
+        root = args.root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        result = regenerate(root, seeds=args.seeds_identify, ros=_identify_flight(root))
         result = {'summary': result['summary'], 'readme_table': readme_table(result),
-                  'written': os.path.join(args.root or root, 'docs', 'identify.md')}
+                  'written': os.path.join(root, 'docs', 'identify.md')}
     elif args.what == 'timing':
         from .bench.timing import regenerate, summary_line
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -7,20 +7,10 @@ import subprocess
 
 import pytest
 
+from dtdo_attitude.bench.identify import airframe_yaml, ros_args
 from dtdo_attitude.params.scenario import load_airframe
 from dtdo_attitude.ros.ros_bench import record_flight
 
-VEHICLE_YAML = """# In no shipped file: 0.5 kg, 1.6x the hummingbird's inertia, 40 ms motors
-/**:
-  ros__parameters:
-    sample_period: 0.01
-    plant: rigid_body
-    model: {arm_length: 0.17, ixx: 0.00584, iyy: 0.00589, izz: 0.01125,
-            motor_time_constant: 0.04}
-    airframe: {mass: 0.5, geometry: x}
-    rotor: {k_f: 5.57e-06, k_m: 1.36e-07, w_min: 0.0, w_max: 1500.0,
-            directions: [1.0, -1.0, 1.0, -1.0]}
-"""
 TRUTH = {'ixx': 0.00584, 'iyy': 0.00589, 'izz': 0.01125, 'motor_time_constant': 0.04}
 DTDO = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), '.venv',
                     'bin', 'dtdo')
@@ -31,15 +21,10 @@ def bag(tmp_path_factory):
     """Fly the vehicle over DDS with the excitation on: an Imu at 250 Hz, 1 mrad noise."""
     folder = tmp_path_factory.mktemp('identify')
     vehicle = folder / 'vehicle.yaml'
-    vehicle.write_text(VEHICLE_YAML)
+    vehicle.write_text(airframe_yaml())
     out = str(folder / 'bag')
-    codes = record_flight(
-        170 + random.randrange(20), out,
-        ('--params-file', str(vehicle), '-p', 'noise.angle_std:=0.001',
-         '-p', 'noise.rate_std:=0.001', '-p', 'disturbance.enabled:=false',
-         '-p', 'imu_rate:=250.0'),
-        ('--params-file', str(vehicle), '-p', 'sysid.amplitude:=0.2',
-         '-p', 'sysid.duration:=6.0', '-p', 'design.imu_rate:=250.0'), seconds=28.0)
+    codes = record_flight(170 + random.randrange(20), out, *ros_args(str(vehicle)),
+                          seconds=28.0)
     assert codes == [0, 0, 0, 0]
     return out
 

@@ -1,21 +1,20 @@
 """
-``dtdo identify`` and ``dtdo tune`` on a bag: the flight in, physics and checked gains out.
+A bag for identification: the flight in, an airframe file out.
 
 :func:`read_flight` takes what :func:`~dtdo_attitude.analysis.sysid.identify` needs
 from a bag recorded by the recorder (any plant behind ``imu`` and
 ``torque_command``): the Imu's stamps and body rates, the torque commands with
-their stamps, and the identification signal (``dtdo_controller/sysid_excitation``)
-where it was recorded. :func:`airframe_text` writes the physics as an airframe
-file; :func:`tune` designs the gains from it and checks them before they fly.
+their arrival, and the identification signal (``dtdo_controller/sysid_excitation``)
+where it was recorded. :func:`airframe_text` writes the identified physics (and a
+:class:`TuneCheck`'s figures) as an airframe file. ``dtdo identify`` and ``dtdo
+tune`` run them through :mod:`dtdo_attitude.bench.identify`.
 """
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 
-from ..analysis.sysid import AXES, LinearActuator, RotorActuator, identify
-from ..core.exceptions import IdentificationError
+from ..analysis.sysid import AXES
 from .analyze import load, node_parameters, _name
 
 FLIGHT_ROLES = ('imu', 'torque', 'sysid', 'reference', 'attitude', 'error', 'parameters')
@@ -87,7 +86,7 @@ def _command_times(torque, seconds):
     return seconds(torque.stamp_ns), 0.0, 'stamp'
 
 
-def _with_transport(result, flight):
+def with_transport(result, flight):
     """Return ``result`` with the stamp-to-arrival transport added to the input delay."""
     from dataclasses import replace
 
@@ -96,46 +95,6 @@ def _with_transport(result, flight):
              'transport_median': d, 'delay_after_arrival': result.input_delay}
     return replace(result, input_delay=result.input_delay + d,
                    input_delay_ci=tuple(v + d for v in result.input_delay_ci), extra=extra)
-
-
-def actuator_of(values):
-    """
-    Return how the bag's commands become moments: its rotors where the controller knew them.
-
-    A controller flown with an airframe's rotors (``rotor.k_f`` > 0: mass, geometry, arm,
-    ``k_f``, ``k_m`` and speed limits) gives a :class:`RotorActuator` with its mixer;
-    else the torque itself lags (:class:`LinearActuator`).
-    """
-    if values.get('rotor.k_f', 0.0) <= 0.0:
-        return LinearActuator()
-    from ..params.scenario import from_values, load_values
-    from ..sim import build
-
-    base = load_values('airframe')
-    base.update({k: v for k, v in values.items() if k in base or '.' in k})
-    base.update({'plant': 'rigid_body', 'fault.type': 'none', 'disturbance.enabled': False})
-    return RotorActuator(build.plant(from_values(base, 'identify')))
-
-
-def identify_bag(path, namespace=''):
-    """Identify the vehicle of a bag; return ``(Identification, Flight)``."""
-    flight = read_flight(path, namespace)
-    actuator = actuator_of(flight.values)
-    try:
-        result = identify(flight.imu_t, flight.imu_w, flight.cmd_t, flight.cmd_u,
-                          flight.excitation, actuator=actuator)
-    except IdentificationError as exc:
-        hint = '' if flight.excitation is not None else (
-            ' (the bag has no dtdo_controller/sysid_excitation: fly with sysid.amplitude > 0)')
-        raise IdentificationError(f'{path}: {exc}{hint}') from None
-    result = _with_transport(result, flight)
-    result.extra['actuator'] = ('rotors (the airframe\'s mixer, thrust k_f w^2, each rotor '
-                                'speed lagging)' if isinstance(actuator, RotorActuator)
-                                else 'torque lag (no rotors known)')
-    if flight.excitation is None:
-        result.extra['note'] = ('no dtdo_controller/sysid_excitation in the bag: the whole '
-                                'flight is fitted')
-    return result, flight
 
 
 def physics(result, values):
@@ -256,108 +215,4 @@ class TuneCheck:
                 'recorded_rms': v(self.recorded_rms)}
 
 
-def _corners(result, model):
-    """Yield (inertia scale, motor time constant, unknown delay in T0) at the box's corners."""
-    ratios = [result.inertia_ci[i] / result.inertia[i] for i in range(3) if result.identified[i]]
-    low = min(r[0] for r in ratios)
-    high = max(r[1] for r in ratios)
-    extra = max(0.0, result.input_delay_ci[1] - result.input_delay) / model.sample_period
-    for scale in (low, high):
-        for tau in result.motor_time_constant_ci:
-            for delay in (0.0, extra):
-                yield float(scale), float(tau), float(delay)
-
-
-def tune(result, flight):
-    """Design gains from the identified physics and check them; return a :class:`TuneCheck`."""
-    from ..analysis.stability import analyze, delay_margin
-    from ..params.scenario import build_core
-
-    values = {**physics(result, flight.values), 'gains': 'auto'}
-    model, gains = build_core(values)
-    corners = list(_corners(result, model))
-    radius = max(analyze(model, gains, 'zoh', d, s, tau).spectral_radius
-                 for s, tau, d in corners)
-    margin = delay_margin(model, gains) * model.sample_period
-    reason = ''
-    if not radius < 1.0:
-        reason = (f'the design is unstable somewhere in the identified intervals (spectral '
-                  f'radius {radius:.4f} >= 1); fly a longer or larger excitation')
-    predicted = replayed = recorded = None
-    if flight.reference is not None and values.get('rotor.k_f', 0.0) > 0.0:
-        predicted = _replay(values, flight, result)
-        flown = flight.values  # its model and gains; the plant the identified one
-        ids = [i for i in range(3) if result.identified[i]]
-        keys = [('model.ixx', 'model.iyy', 'model.izz')[i] for i in ids]
-        scale = float(np.mean([result.inertia[i] / flown[k] for i, k in zip(ids, keys)]))
-        replayed = _replay({**flown, 'plant.inertia_scale': scale,
-                            'rotor.time_constant_scale': result.motor_time_constant /
-                            max(flown['model.motor_time_constant'], 1e-6)}, flight, result)
-        recorded = _recorded_rms(flight)
-        if not reason and not np.all(np.isfinite(predicted)):
-            reason = 'the recorded flight, flown through the identified model, diverged'
-        elif not reason and replayed is not None and np.all(np.isfinite(replayed)) and \
-                np.max(predicted) > 2.0 * max(np.max(replayed), 1e-4):
-            reason = (f'the new gains track the recorded reference worse than the flown ones '
-                      f'(RMS {np.max(predicted):.3g} against {np.max(replayed):.3g} rad)')
-    return TuneCheck(gains, float(radius), len(corners), float(margin), predicted, replayed,
-                     recorded, not reason, reason)
-
-
-class _Recorded:
-    """The bag's reference, sampled as a reference trajectory (linear between samples)."""
-
-    def __init__(self, t, values):
-        self.t, self.v = t, values
-
-    def sample(self, t):
-        a = tuple(float(np.interp(t, self.t, self.v[:, j])) for j in range(3))
-        return a, (0.0, 0.0, 0.0)
-
-
-def _replay(values, flight, result):
-    """
-    Fly the recorded reference through a rigid body; return the true tracking RMS.
-
-    ``values`` are the controller's (model and gains) with the plant's mismatch
-    (``plant.inertia_scale``, ``rotor.time_constant_scale``); the Imu at the flight's
-    rate, the torque acting the identified delay after its tick.
-    """
-    from ..bench.liveloop import fly
-    from ..live.control_loop import LoopOptions
-    from ..params.scenario import from_values, load_values
-    from ..sim.sensor import TimingSpec
-
-    base = load_values('airframe')
-    base.update({k: v for k, v in values.items() if k in base or '.' in k})
-    t_ref, ref = flight.reference
-    t_end = float(min(t_ref[-1], flight.cmd_t[-1]))
-    base.update({'plant': 'rigid_body', 'fault.type': 'none', 'duration': t_end,
-                 'disturbance.enabled': False})
-    scenario = from_values(base, 'replay')
-    rate = max(1.0, min(1000.0, result.imu_rate))
-    res = fly(scenario, TimingSpec(rate=rate), LoopOptions.from_values(flight.options),
-              transport=result.input_delay, reference=_Recorded(t_ref, ref))
-    if res.diverged:
-        return np.full(3, math.inf)
-    return res.rms_after(1.0)
-
-
-def _recorded_rms(flight):
-    """Return the bag's tracking RMS from 1 s on: the plant's truth if recorded, else the error."""
-    if flight.truth is not None and flight.reference is not None:
-        t, att = flight.truth
-        tr, ref = flight.reference
-        keep = (t >= 1.0) & (t <= tr[-1])
-        e = att[keep] - np.column_stack([np.interp(t[keep], tr, ref[:, j]) for j in range(3)])
-        e = e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))
-        return np.sqrt(np.mean(e * e, axis=0))
-    if flight.tracking is not None:
-        t, e = flight.tracking
-        e = e[t >= 1.0]
-        return np.sqrt(np.mean(e * e, axis=0))
-    return None
-
-
-__all__ = ['Flight', 'TuneCheck', 'airframe_text', 'identify_bag', 'physics', 'read_flight',
-           'tune']
+__all__ = ['Flight', 'TuneCheck', 'airframe_text', 'physics', 'read_flight', 'with_transport']

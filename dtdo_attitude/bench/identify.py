@@ -1,5 +1,13 @@
 """
-``dtdo bench identify``: how close, and how honest, identification is over many flights.
+Identification and tuning from bags, and ``dtdo bench identify``: how close, and how honest.
+
+:func:`identify_bag` and :func:`tune` are ``dtdo identify`` and ``dtdo tune``: the
+bag's flight (:mod:`dtdo_attitude.bags.identify`) through
+:func:`~dtdo_attitude.analysis.sysid.identify`, with the airframe's rotors where the
+bag's controller knew them, then the design and its check, which flies the
+recorded reference through the identified vehicle (the live tick offline).
+
+The benchmark:
 
 A vehicle in no shipped file (:data:`VEHICLE`: 0.5 kg, 1.6x the hummingbird's
 inertia, 40 ms motors) flies 26 s through the live tick with the excitation on
@@ -18,6 +26,10 @@ import os
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+
+from ..analysis.sysid import LinearActuator, RotorActuator, identify
+from ..bags.identify import TuneCheck, physics, read_flight, with_transport
+from ..core.exceptions import IdentificationError
 
 VEHICLE = {'sample_period': 0.01, 'plant': 'rigid_body', 'model.arm_length': 0.17,
            'model.ixx': 0.00584, 'model.iyy': 0.00589, 'model.izz': 0.01125,
@@ -38,7 +50,6 @@ KEYS = ('ixx', 'iyy', 'izz', 'motor_time_constant', 'input_delay')
 
 def flight(rate, seed=0, model=None, duration=26.0, noise=1e-3, amplitude=0.2):
     """Fly :data:`VEHICLE` with the excitation on; return ``(LiveResult, RotorActuator)``."""
-    from ..analysis.sysid import RotorActuator
     from ..core.excitation import ExcitationSpec
     from ..live.control_loop import LoopOptions
     from ..params.scenario import from_values, load_values
@@ -119,27 +130,13 @@ def summarize(rows):
     return out
 
 
-def ros_flight(folder):
-    """Record one flight over DDS and identify it as ``dtdo identify`` does; return figures."""
-    import random
-
-    from ..bags.identify import identify_bag
-    from ..ros.ros_bench import record_flight
-
-    os.makedirs(folder, exist_ok=True)
-    vehicle = os.path.join(folder, 'vehicle.yaml')
-    with open(vehicle, 'w', encoding='utf-8') as fh:
-        fh.write(airframe_yaml())
-    bag = os.path.join(folder, 'bag')
-    codes = record_flight(190 + random.randrange(10), bag,
-                          ('--params-file', vehicle, '-p', 'noise.angle_std:=0.001',
-                           '-p', 'noise.rate_std:=0.001', '-p', 'disturbance.enabled:=false',
-                           '-p', 'imu_rate:=250.0'),
-                          ('--params-file', vehicle, '-p', 'sysid.amplitude:=0.2',
-                           '-p', 'sysid.duration:=6.0', '-p', 'design.imu_rate:=250.0'),
-                          seconds=28.0)
-    res, _ = identify_bag(bag)
-    return {'exit_codes': codes, **res.as_json()}
+def ros_args(vehicle):
+    """Return (plant args, controller args) of the DDS flight, its airframe file ``vehicle``."""
+    return (('--params-file', vehicle, '-p', 'noise.angle_std:=0.001', '-p',
+             'noise.rate_std:=0.001', '-p', 'disturbance.enabled:=false', '-p',
+             'imu_rate:=250.0'),
+            ('--params-file', vehicle, '-p', 'sysid.amplitude:=0.2', '-p',
+             'sysid.duration:=6.0', '-p', 'design.imu_rate:=250.0'))
 
 
 def airframe_yaml():
@@ -155,15 +152,15 @@ def airframe_yaml():
             f'w_max: {v["rotor.w_max"]}, directions: [1.0, -1.0, 1.0, -1.0]}}\n')
 
 
-def run(seeds=20, workers=2, ros_folder=None):
-    """Fly every case; return the results (rows, summary, the DDS flight)."""
+def run(seeds=20, workers=2, ros=None):
+    """Fly every case; return the results (rows, summary, and ``ros``: a DDS flight's)."""
     jobs = [(rate, seed, False) for rate in RATES for seed in range(seeds)]
     jobs += [(250.0, seed, True) for seed in range(max(1, seeds // 4))]
     with ProcessPoolExecutor(max_workers=workers) as pool:
         rows = list(pool.map(_one, jobs))
     out = {'truth': TRUTH, 'rows': rows, 'summary': summarize(rows), 'seeds': seeds}
-    if ros_folder:
-        out['ros'] = ros_flight(ros_folder)
+    if ros:
+        out['ros'] = ros
     return out
 
 
@@ -243,9 +240,9 @@ def readme_table(results):
     return '\n'.join(lines)
 
 
-def regenerate(root, seeds=20, workers=2):
+def regenerate(root, seeds=20, workers=2, ros=None):
     """Run the benchmark and write benchmarks/identify.json and docs/identify.md."""
-    results = run(seeds, workers, ros_folder=os.path.join(root, 'build', 'identify_flight'))
+    results = run(seeds, workers, ros)
     for folder in ('benchmarks', 'docs'):
         os.makedirs(os.path.join(root, folder), exist_ok=True)
     with open(os.path.join(root, 'benchmarks', 'identify.json'), 'w', encoding='utf-8') as fh:
@@ -255,5 +252,149 @@ def regenerate(root, seeds=20, workers=2):
     return results
 
 
-__all__ = ['MODEL_OFF', 'TRUTH', 'VEHICLE', 'flight', 'readme_table', 'regenerate', 'render',
-           'run', 'summarize', 'wilson']
+def actuator_of(values):
+    """
+    Return how the bag's commands become moments: its rotors where the controller knew them.
+
+    A controller flown with an airframe's rotors (``rotor.k_f`` > 0: mass, geometry, arm,
+    ``k_f``, ``k_m`` and speed limits) gives a :class:`RotorActuator` with its mixer;
+    else the torque itself lags (:class:`LinearActuator`).
+    """
+    if values.get('rotor.k_f', 0.0) <= 0.0:
+        return LinearActuator()
+    from ..params.scenario import from_values, load_values
+    from ..sim import build
+
+    base = load_values('airframe')
+    base.update({k: v for k, v in values.items() if k in base or '.' in k})
+    base.update({'plant': 'rigid_body', 'fault.type': 'none', 'disturbance.enabled': False})
+    return RotorActuator(build.plant(from_values(base, 'identify')))
+
+
+def identify_bag(path, namespace=''):
+    """Identify the vehicle of a bag; return ``(Identification, Flight)``."""
+    flight = read_flight(path, namespace)
+    actuator = actuator_of(flight.values)
+    try:
+        result = identify(flight.imu_t, flight.imu_w, flight.cmd_t, flight.cmd_u,
+                          flight.excitation, actuator=actuator)
+    except IdentificationError as exc:
+        hint = '' if flight.excitation is not None else (
+            ' (the bag has no dtdo_controller/sysid_excitation: fly with sysid.amplitude > 0)')
+        raise IdentificationError(f'{path}: {exc}{hint}') from None
+    result = with_transport(result, flight)
+    result.extra['actuator'] = ('rotors (the airframe\'s mixer, thrust k_f w^2, each rotor '
+                                'speed lagging)' if isinstance(actuator, RotorActuator)
+                                else 'torque lag (no rotors known)')
+    if flight.excitation is None:
+        result.extra['note'] = ('no dtdo_controller/sysid_excitation in the bag: the whole '
+                                'flight is fitted')
+    return result, flight
+
+
+def _corners(result, model):
+    """Yield (inertia scale, motor time constant, unknown delay in T0) at the box's corners."""
+    ratios = [result.inertia_ci[i] / result.inertia[i] for i in range(3) if result.identified[i]]
+    low = min(r[0] for r in ratios)
+    high = max(r[1] for r in ratios)
+    extra = max(0.0, result.input_delay_ci[1] - result.input_delay) / model.sample_period
+    for scale in (low, high):
+        for tau in result.motor_time_constant_ci:
+            for delay in (0.0, extra):
+                yield float(scale), float(tau), float(delay)
+
+
+def tune(result, flight):
+    """Design gains from the identified physics and check them; return a :class:`TuneCheck`."""
+    from ..analysis.stability import analyze, delay_margin
+    from ..params.scenario import build_core
+
+    values = {**physics(result, flight.values), 'gains': 'auto'}
+    model, gains = build_core(values)
+    corners = list(_corners(result, model))
+    radius = max(analyze(model, gains, 'zoh', d, s, tau).spectral_radius
+                 for s, tau, d in corners)
+    margin = delay_margin(model, gains) * model.sample_period
+    reason = ''
+    if not radius < 1.0:
+        reason = (f'the design is unstable somewhere in the identified intervals (spectral '
+                  f'radius {radius:.4f} >= 1); fly a longer or larger excitation')
+    predicted = replayed = recorded = None
+    if flight.reference is not None and values.get('rotor.k_f', 0.0) > 0.0:
+        predicted = _replay(values, flight, result)
+        flown = flight.values  # its model and gains; the plant the identified one
+        ids = [i for i in range(3) if result.identified[i]]
+        keys = [('model.ixx', 'model.iyy', 'model.izz')[i] for i in ids]
+        scale = float(np.mean([result.inertia[i] / flown[k] for i, k in zip(ids, keys)]))
+        replayed = _replay({**flown, 'plant.inertia_scale': scale,
+                            'rotor.time_constant_scale': result.motor_time_constant /
+                            max(flown['model.motor_time_constant'], 1e-6)}, flight, result)
+        recorded = _recorded_rms(flight)
+        if not reason and not np.all(np.isfinite(predicted)):
+            reason = 'the recorded flight, flown through the identified model, diverged'
+        elif not reason and replayed is not None and np.all(np.isfinite(replayed)) and \
+                np.max(predicted) > 2.0 * max(np.max(replayed), 1e-4):
+            reason = (f'the new gains track the recorded reference worse than the flown ones '
+                      f'(RMS {np.max(predicted):.3g} against {np.max(replayed):.3g} rad)')
+    return TuneCheck(gains, float(radius), len(corners), float(margin), predicted, replayed,
+                     recorded, not reason, reason)
+
+
+class _Recorded:
+    """The bag's reference, sampled as a reference trajectory (linear between samples)."""
+
+    def __init__(self, t, values):
+        self.t, self.v = t, values
+
+    def sample(self, t):
+        a = tuple(float(np.interp(t, self.t, self.v[:, j])) for j in range(3))
+        return a, (0.0, 0.0, 0.0)
+
+
+def _replay(values, flight, result):
+    """
+    Fly the recorded reference through a rigid body; return the true tracking RMS.
+
+    ``values`` are the controller's (model and gains) with the plant's mismatch
+    (``plant.inertia_scale``, ``rotor.time_constant_scale``); the Imu at the flight's
+    rate, the torque acting the identified delay after its tick.
+    """
+    from ..live.control_loop import LoopOptions
+    from ..params.scenario import from_values, load_values
+    from ..sim.sensor import TimingSpec
+    from .liveloop import fly
+
+    base = load_values('airframe')
+    base.update({k: v for k, v in values.items() if k in base or '.' in k})
+    t_ref, ref = flight.reference
+    t_end = float(min(t_ref[-1], flight.cmd_t[-1]))
+    base.update({'plant': 'rigid_body', 'fault.type': 'none', 'duration': t_end,
+                 'disturbance.enabled': False})
+    scenario = from_values(base, 'replay')
+    rate = max(1.0, min(1000.0, result.imu_rate))
+    res = fly(scenario, TimingSpec(rate=rate), LoopOptions.from_values(flight.options),
+              transport=result.input_delay, reference=_Recorded(t_ref, ref))
+    if res.diverged:
+        return np.full(3, math.inf)
+    return res.rms_after(1.0)
+
+
+def _recorded_rms(flight):
+    """Return the bag's tracking RMS from 1 s on: the plant's truth if recorded, else the error."""
+    if flight.truth is not None and flight.reference is not None:
+        t, att = flight.truth
+        tr, ref = flight.reference
+        keep = (t >= 1.0) & (t <= tr[-1])
+        e = att[keep] - np.column_stack([np.interp(t[keep], tr, ref[:, j]) for j in range(3)])
+        e = e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))
+        return np.sqrt(np.mean(e * e, axis=0))
+    if flight.tracking is not None:
+        t, e = flight.tracking
+        e = e[t >= 1.0]
+        return np.sqrt(np.mean(e * e, axis=0))
+    return None
+
+
+__all__ = ['MODEL_OFF', 'TRUTH', 'VEHICLE', 'actuator_of', 'airframe_yaml', 'flight',
+           'identify_bag', 'readme_table', 'regenerate', 'render', 'ros_args', 'run',
+           'summarize', 'tune', 'wilson']
