@@ -141,6 +141,9 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
     def rec():
         return ctrl.loop.recovery.controller.gains
 
+    def exc():
+        return ctrl.loop.excitation
+
     live = [('state_timeout', 2.0, lambda: ctrl.loop.options.state_timeout == 2.0),
             ('reference_timeout', 0.5, lambda: ctrl.loop.options.reference_timeout == 0.5),
             ('max_rate', 20.0, lambda: ctrl.loop.gate.max_rate == 20.0),
@@ -158,7 +161,13 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
             ('recovery.exit_rate', 2.0, lambda: rec().exit_rate == 2.0),
             ('recovery.max_rate', 3.0, lambda: rec().max_rate == 3.0),
             ('recovery.rate_gain', 12.0, lambda: ctrl.loop.recovery.controller.rate_gain == 12.0),
-            ('recovery.integrator_fraction', 0.5, lambda: rec().integrator_fraction == 0.5)]
+            ('recovery.integrator_fraction', 0.5, lambda: rec().integrator_fraction == 0.5),
+            ('sysid.duration', 5.0, lambda: exc().spec.duration == 5.0),
+            ('sysid.axes', [True, False, True], lambda: exc().spec.axes == (True, False, True)),
+            ('sysid.bit_time', 0.02, lambda: exc().bit_time == 0.02),
+            ('sysid.start_delay', 30.0, lambda: exc().spec.start_delay == 30.0),
+            ('sysid.abort_error', 0.3, lambda: exc().spec.abort_error == 0.3),
+            ('sysid.amplitude', 0.05, lambda: exc().state == 'armed')]  # a new run, armed
     for name, value, check in live:
         result = ctrl.set_parameters([Parameter(name, value=value)])[0]
         assert result.successful and check(), name

@@ -16,10 +16,8 @@ DTDO = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))),
                     'bin', 'dtdo')
 
 
-@pytest.fixture(scope='module')
-def bag(tmp_path_factory):
+def _record(folder):
     """Fly the vehicle over DDS with the excitation on: an Imu at 250 Hz, 1 mrad noise."""
-    folder = tmp_path_factory.mktemp('identify')
     vehicle = folder / 'vehicle.yaml'
     vehicle.write_text(airframe_yaml())
     out = str(folder / 'bag')
@@ -34,8 +32,9 @@ def _run(*args):
 
 
 @pytest.mark.slow
-@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
-def test_identify_reads_the_vehicle_from_a_recorded_flight(bag, tmp_path):
+@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun, a new flight
+def test_identify_and_tune_read_the_vehicle_from_a_recorded_flight(tmp_path):
+    bag = _record(tmp_path)
     airframe = tmp_path / 'identified.yaml'
     out = _run('identify', bag, '--json', '-', '--out-airframe', str(airframe))
     assert out.returncode == 0, out.stderr
@@ -54,25 +53,23 @@ def test_identify_reads_the_vehicle_from_a_recorded_flight(bag, tmp_path):
     assert values['model.ixx'] == pytest.approx(est['ixx'], rel=1e-5)
     assert values['model.input_delay'] == pytest.approx(est['input_delay'], rel=1e-5)
     assert values['rotor.k_f'] == 5.57e-06
+    _tune(bag, tmp_path / 'tuned.yaml')
 
 
-@pytest.mark.slow
-def test_tune_designs_checks_and_writes_gains_that_fly_the_vehicle(bag, tmp_path):
+def _tune(bag, tuned):
+    """``dtdo tune`` designs, checks and writes gains that are stable on the true vehicle."""
     from dtdo_attitude.analysis.stability import analyze
     from dtdo_attitude.params.nodes import controller_defaults
     from dtdo_attitude.params.scenario import build_core
 
-    tuned = tmp_path / 'tuned.yaml'
     out = _run('tune', bag, '--out', str(tuned))
     assert out.returncode == 0, out.stdout + out.stderr
     assert 'check: passed' in out.stdout and 'airframe written' in out.stdout
     text = tuned.read_text()
     assert '# check: passed' in text and 'gains: auto' in text
-    # The design from the file is stable on the true vehicle (its physics, as flown).
     values = {**controller_defaults(), **load_airframe(str(tuned))}
     model, gains = build_core(values)
-    truth = load_airframe(str(tuned))
-    scale = TRUTH['ixx'] / truth['model.ixx']
+    scale = TRUTH['ixx'] / values['model.ixx']
     report = analyze(model, gains, 'zoh', 0.0, scale, TRUTH['motor_time_constant'])
     assert report.spectral_radius < 1.0
 

@@ -25,7 +25,9 @@ def test_publishes_the_paper_erf_profile_at_100_hz_and_validates_changes(ros):
     assert 90 < rate < 110
     t, v = got[-1]
     expect = 2.0 * math.erf(0.3 * (t - start))
-    assert v[1] == np.clip(v[1], expect - 0.01, expect + 0.01) and v[2] == 0.0
+    # Taken at its arrival here: 0.55 rad/s of slope, so 0.03 rad is 55 ms of delivery (20 ms
+    # was seen in a fresh-clone suite); each value at its own stamp is the next test's claim.
+    assert v[1] == np.clip(v[1], expect - 0.03, expect + 0.01) and v[2] == 0.0
     client = probe.create_client(SetParameters, 'attitude_reference/set_parameters')
     bad = ros.call(client, SetParameters.Request(parameters=[ParameterMsg(
         name='reference.type', value=ParameterValue(type=ParameterType.PARAMETER_STRING,

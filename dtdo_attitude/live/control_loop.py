@@ -366,7 +366,6 @@ class ControlLoop:
         if not self.faulted:
             self.faults += 1
         self.faulted = True
-        self.excitation.abort(f'zero torque: {reason}')
         ctrl = self.controller
         ctrl.timeline.apply(now_ns + ctrl._delay_ns, ZERO3)
         self.last = TickResult(ZERO3, Flag.ZERO, reason)
