@@ -5,6 +5,7 @@ import os
 import random
 import subprocess
 
+import numpy as np
 import pytest
 
 from dtdo_attitude.bench.identify import airframe_yaml, ros_args
@@ -100,3 +101,36 @@ def test_the_identification_figures_are_rendered_from_their_results():
         if key.endswith('/rotors'):
             assert max(e[f'{k}_error'] for k in ('ixx', 'iyy', 'izz')) < 0.05, key
             assert e['motor_time_constant_error'] < 0.10 and e['input_delay_error'] < 2e-3
+
+
+@pytest.mark.slow
+def test_the_tuned_file_flies_the_true_vehicle_within_one_and_a_half_of_its_true_physics(
+        tmp_path):
+    # The recorded flight's tune, flown offline on the true vehicle through the live tick in
+    # the airframe scenario (0.2 rad waves, a 10% moment fault at 5 s), Imu at 250 Hz, the
+    # torque acting 2.5 ms after its tick (the transport measured over DDS), against the
+    # airframe file of the true physics: post-fault RMS from the plant's truth.
+    from dtdo_attitude.bags.identify import airframe_text
+    from dtdo_attitude.bench.identify import identify_bag, tune
+    from dtdo_attitude.bench.liveloop import fly
+    from dtdo_attitude.params.nodes import controller_defaults
+    from dtdo_attitude.params.scenario import build_core, load
+    from dtdo_attitude.sim.sensor import TimingSpec
+
+    fixture = os.path.join(os.path.dirname(__file__), 'fixtures', 'sysid_bag')
+    res, flight = identify_bag(fixture)
+    check = tune(res, flight)
+    assert check.passed, check.reason
+    tuned, truth = tmp_path / 'tuned.yaml', tmp_path / 'truth.yaml'
+    tuned.write_text(airframe_text(res, flight.values, fixture, check))
+    truth.write_text(airframe_yaml())
+    node = {'design.imu_rate': 250.0, 'model.input_delay': 0.003}  # the node's default link
+    s = load('airframe', node, str(truth))
+    model, gains = build_core({**controller_defaults(), **load_airframe(str(tuned)),
+                               'design.imu_rate': 250.0})
+    timing = TimingSpec(rate=250.0)
+    true_run = fly(s, timing, transport=0.0025)
+    tuned_run = fly(s, timing, transport=0.0025,
+                    controller=lambda loop: loop.request(model, gains))
+    a, b = (r.rms_after(s.fault_time + 1.0) for r in (true_run, tuned_run))
+    assert np.all(np.isfinite(a)) and np.all(b <= 1.5 * a), (a, b)

@@ -117,6 +117,21 @@ def test_the_clock_map_follows_a_px4_clock_at_another_rate_within_the_fastest_cr
     assert 0.5e6 <= late <= 2.5e6, late  # the fastest crossing (1 ms), not 10 ms/s of drift
 
 
+@pytest.mark.parametrize('seconds', [1.5, 10.0])
+def test_a_burst_of_slow_crossings_is_not_read_as_a_clock_rate(seconds):
+    # A loaded machine delivered the last 0.7 s of odometry 5 ms slower: fitted as a rate over
+    # a 1.5 s span, it mapped the newest stamps 4 ms late and growing (a fresh-clone suite).
+    rng = np.random.default_rng(2)
+    c = ClockMap()
+    n = int(seconds * 100)
+    for k in range(n):
+        local_ns = 5 * 10 ** 9 + k * 10 ** 7
+        slow = 5e6 if k >= n - 70 else 0.0
+        c.observe(2_000_000 + k * 10_000, local_ns + int(1e6 + slow + rng.exponential(1e6)))
+    late = c.to_local_ns(2_000_000 + (n - 1) * 10_000) - local_ns
+    assert 0.5e6 <= late <= 2.5e6, late  # the fastest crossing, no drift
+
+
 def test_a_px4_reboot_starts_the_clock_map_afresh():
     c = ClockMap()
     for k in range(50):

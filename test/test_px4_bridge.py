@@ -134,7 +134,8 @@ def test_a_fresh_torque_is_normalized_the_heartbeat_streams_and_stops_when_it_go
     assert fake.torques[-1][1] == pytest.approx(want, abs=1e-6)
     beats = np.array([t for t, on in fake.modes if on])
     flying = beats[(beats > start + 0.5) & (beats < last_torque)]
-    assert len(flying) >= 0.9 * 20 * (last_torque - start - 0.5)  # >= 10 Hz, as PX4 needs
+    # >= 10 Hz of the 20 configured (PX4 needs 2 Hz; 17 in 1.06 s was seen on a loaded machine)
+    assert len(flying) >= 10 * (last_torque - start - 0.5)
     assert beats.max() - last_torque < 0.1 + 0.05 + 0.1  # stopped within the timeout
     assert 'offboard heartbeat stopped' in out
 

@@ -200,22 +200,28 @@ class ClockMap:
     Map PX4's timestamps (µs since its boot) onto the local clock (ns), its rate included.
 
     Each sample gives an upper bound on the offset, ``received - sampled`` (the
-    crossing's delay on top). The estimate is the line through the smallest bound
-    of the first and of the last third of the last ``window`` samples (a constant
-    offset until they span a second): the samples that crossed fastest,
-    so a mapped stamp is late by about the fastest crossing only (about 1 ms for
-    PX4's 100 Hz odometry over uXRCE-DDS), and the slope follows a PX4 clock that
-    runs at another rate than ours (SIH's lockstep ran at 0.99 of real time here:
-    10 ms a second, which a plain minimum over 5 s read as 50 ms of age). A jump of
+    crossing's delay on top): the samples that crossed fastest bound it best.
+    PX4's clock may run at another rate than ours (SIH's lockstep ran at 0.99 of
+    real time here: 10 ms a second, which a plain minimum over 5 s read as 50 ms
+    of age). The rate is the line through the lowest bound of the first and of
+    the last third of up to a minute of history, kept as the lowest bound of each
+    quarter second, once it spans :data:`MIN_SKEW_SPAN` (a shorter span read a
+    load burst's slower crossings as a rate: 0.4%, 4 ms of drift in a second, on
+    a loaded machine). The offset is the lowest bound over the last ``window``
+    samples, taken along that rate; a mapped stamp is late by about the fastest
+    crossing (about 1 ms for PX4's 100 Hz odometry over uXRCE-DDS). A jump of
     PX4's clock (a reboot: stamps going back by more than ``reset`` s) starts the
     estimate afresh.
     """
 
-    MIN_SKEW_SPAN = 1.0  # s of samples before a rate is fitted
-    MAX_SKEW = 50.0      # ns per us: 5% (a PX4 clock off by more is a broken one)
+    MIN_SKEW_SPAN = 5.0   # s of history before a rate is fitted
+    MAX_SKEW = 50.0       # ns per us: 5% (a PX4 clock off by more is a broken one)
+    BIN_US = 250_000      # the history keeps the lowest bound of each quarter second
+    HISTORY = 240         # quarter seconds: a minute
 
     def __init__(self, window=200, reset=1.0):
         self._samples = deque(maxlen=int(window))
+        self._bins = deque(maxlen=self.HISTORY)  # [x, offset, bin]
         self._last_us = None
         self.reset_s = float(reset)
         self.resets = 0
@@ -226,24 +232,35 @@ class ClockMap:
         sample_us = int(sample_us)
         if self._last_us is not None and sample_us < self._last_us - self.reset_s * 1e6:
             self._samples.clear()
+            self._bins.clear()
             self.resets += 1
         self._last_us = sample_us
-        self._samples.append((sample_us, int(received_ns) - sample_us * 1000))
+        offset = int(received_ns) - sample_us * 1000
+        self._samples.append((sample_us, offset))
+        b = sample_us // self.BIN_US
+        if self._bins and self._bins[-1][2] == b:
+            if offset < self._bins[-1][1]:
+                self._bins[-1][:2] = [sample_us, offset]
+        else:
+            self._bins.append([sample_us, offset, b])
         self._line = None
 
+    def _skew(self):
+        """Return PX4's rate against ours (ns of offset per µs), 0 on a short history."""
+        bins = list(self._bins)
+        third = len(bins) // 3
+        if third < 2 or bins[-1][0] - bins[0][0] < self.MIN_SKEW_SPAN * 1e6:
+            return 0.0
+        (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
+                                    for part in (bins[:third], bins[-third:]))
+        skew = (o2 - o1) / (x2 - x1)  # x2 - x1 > a third of the span
+        return max(-self.MAX_SKEW, min(self.MAX_SKEW, skew))
+
     def _fit(self):
-        """Return ``(x, offset, skew)``: the lower envelope's line (skew 0 on a short window)."""
-        pts = list(self._samples)
-        third = len(pts) // 3
-        span_us = pts[-1][0] - pts[0][0]
-        if third < 5 or span_us < self.MIN_SKEW_SPAN * 1e6:
-            x, o = min(pts, key=lambda p: p[1])
-            return x, o, 0.0
-        first, last = pts[:third], pts[-third:]
-        (x1, o1), (x2, o2) = (min(part, key=lambda p: p[1]) for part in (first, last))
-        skew = (o2 - o1) / (x2 - x1)  # ns of offset per us of PX4 time; x2 - x1 > span / 3
-        skew = max(-self.MAX_SKEW, min(self.MAX_SKEW, skew))
-        return x2, o2, skew
+        """Return ``(x, offset, skew)``: the line's anchor (the newest sample) and slope."""
+        skew = self._skew()
+        x_ref = self._samples[-1][0]
+        return x_ref, min(o - skew * (x - x_ref) for x, o in self._samples), skew
 
     def to_local_ns(self, sample_us):
         """Return the local stamp (ns) of a PX4 stamp (µs); None before any sample."""
