@@ -120,9 +120,10 @@ def test_a_fresh_torque_is_normalized_the_heartbeat_streams_and_stops_when_it_go
     try:
         assert ros.spin(15.0, until=lambda: pub.get_subscription_count() > 0
                         and fake.node.count_publishers('/fmu/in/vehicle_torque_setpoint') > 0)
-        start = time.monotonic()
+        start, sent = time.monotonic(), 0
         while time.monotonic() - start < 1.5:
             pub.publish(m.wrench_stamped(ros.nodes[0].get_clock().now().to_msg(), torque))
+            sent += 1
             ros.spin(0.01)
         last_torque = time.monotonic()
         ros.spin(1.0)
@@ -130,12 +131,15 @@ def test_a_fresh_torque_is_normalized_the_heartbeat_streams_and_stops_when_it_go
         code, out = _stop(proc)
     assert code == 0, out
     want = TorqueNormalizer().normalize(frd_flu(torque), (0.0, 0.0, -0.5))
-    assert len(fake.torques) > 100
+    # Each torque forwarded, seen through PX4's best-effort subscription played here (71% of
+    # 133 arrived on an idle machine; the old "> 100" failed at 90 on a loaded one).
+    assert len(fake.torques) >= 0.5 * sent and sent > 50, (len(fake.torques), sent)
     assert fake.torques[-1][1] == pytest.approx(want, abs=1e-6)
     beats = np.array([t for t, on in fake.modes if on])
     flying = beats[(beats > start + 0.5) & (beats < last_torque)]
-    # >= 10 Hz of the 20 configured (PX4 needs 2 Hz; 17 in 1.06 s was seen on a loaded machine)
-    assert len(flying) >= 10 * (last_torque - start - 0.5)
+    # PX4 needs 2 Hz; of the 20 configured, 17 and 9 in about 1 s were seen on a loaded
+    # machine (its hypervisor stealing half the CPU): at least 5 Hz.
+    assert len(flying) >= 5 * (last_torque - start - 0.5)
     assert beats.max() - last_torque < 0.1 + 0.05 + 0.1  # stopped within the timeout
     assert 'offboard heartbeat stopped' in out
 

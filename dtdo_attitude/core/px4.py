@@ -226,6 +226,7 @@ class ClockMap:
         self.reset_s = float(reset)
         self.resets = 0
         self._line = None
+        self._skew_now = 0.0  # refitted when the history gains a quarter second
 
     def observe(self, sample_us, received_ns):
         """Take one sample's PX4 stamp (µs) and the local time it arrived (ns)."""
@@ -233,6 +234,7 @@ class ClockMap:
         if self._last_us is not None and sample_us < self._last_us - self.reset_s * 1e6:
             self._samples.clear()
             self._bins.clear()
+            self._skew_now = 0.0
             self.resets += 1
         self._last_us = sample_us
         offset = int(received_ns) - sample_us * 1000
@@ -243,6 +245,7 @@ class ClockMap:
                 self._bins[-1][:2] = [sample_us, offset]
         else:
             self._bins.append([sample_us, offset, b])
+            self._skew_now = self._skew()
         self._line = None
 
     def _skew(self):
@@ -258,8 +261,10 @@ class ClockMap:
 
     def _fit(self):
         """Return ``(x, offset, skew)``: the line's anchor (the newest sample) and slope."""
-        skew = self._skew()
+        skew = self._skew_now
         x_ref = self._samples[-1][0]
+        if skew == 0.0:
+            return x_ref, min(o for _, o in self._samples), 0.0
         return x_ref, min(o - skew * (x - x_ref) for x, o in self._samples), skew
 
     def to_local_ns(self, sample_us):
