@@ -283,16 +283,6 @@ class _Problem:
             axes = [j for j in range(3) if self.axes[j] is not None and self.axes[j].n]
         return {j: self.axes[j].fit(self.regressor(tau, delay, j)) for j in axes}
 
-    def nll_at(self, tau, delay, thetas, axes):
-        """Return the negative log-likelihood at (tau, delay) and given 1/J per axis."""
-        total = 0.0
-        for j, theta in zip(axes, thetas):
-            ax = self.axes[j]
-            xr = ax._detrend(self.regressor(tau, delay, j))
-            r = ax.yr - theta * xr
-            total += 0.5 * ax.n * math.log(max(float(r @ r), 1e-300))
-        return total
-
     def nll(self, tau, delay, axes):
         """Return the profile negative log-likelihood over ``axes``."""
         if tau < 0.0 or delay < 0.0 or tau > TAU_MAX or delay > DELAY_MAX:
