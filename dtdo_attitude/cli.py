@@ -355,7 +355,9 @@ def cmd_bench(args):
         if not args.px4:
             raise ParameterError('bench px4: --px4 DIR is required (a PX4 SITL build and '
                                  'agent, docs/px4.md)')
-        result = run_px4_bench(args.px4)
+        extra = tuple(a for v in args.controller_param for a in ('-p', v))
+        result = run_px4_bench(args.px4, controller_args=extra, record=args.record,
+                               params_file=args.params_file)
     elif args.what == 'twins':
         from .bench.benchmark import record_twins
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -534,6 +536,13 @@ def build_parser():
                             'twins', 'timing', 'identify', 'px4'))
     s.add_argument('--root', help='controllers, twins, timing: where the generated files go')
     s.add_argument('--px4', help='px4: the folder of a PX4 SITL build and agent (docs/px4.md)')
+    s.add_argument('--record', help='px4: record the flight to this bag directory')
+    s.add_argument('--params-file', dest='params_file',
+                   help="px4: the controller's parameters file (default "
+                        'config/airframes/px4_sih.yaml)')
+    s.add_argument('-p', '--controller-param', action='append', default=[],
+                   dest='controller_param', metavar='NAME:=VALUE',
+                   help="px4: one more controller parameter (repeatable), as after ros2 run's -p")
     s.add_argument('--seeds-identify', type=int, default=20, dest='seeds_identify',
                    help='identify: flights per Imu rate')
     s.add_argument('--seed', type=int, default=1,

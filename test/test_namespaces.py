@@ -34,14 +34,17 @@ def _vehicle(ns, target, env):
 
 @pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
 def test_two_namespaced_vehicles_do_not_cross_talk(ros):
-    # One process per node, as `ros2 run` starts them: six nodes and two 1 kHz plants in
-    # one Python process share one GIL (a core's worth, measured), not a vehicle's stack.
+    # One process per node, as `ros2 run` starts them: six nodes in one Python process
+    # share one GIL, not a vehicle's stack. On failure, the nodes' last log lines say why.
     targets = {'uav1': [0.2, -0.1, 0.0], 'uav2': [-0.3, 0.15, 0.1]}
     env = dict(os.environ, ROS_DOMAIN_ID=str(ros.domain),
                ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     procs = [p for ns, target in targets.items() for p in _vehicle(ns, target, env)]
+    failure = None
     try:
         _fly_and_fault(ros, targets)
+    except AssertionError as exc:
+        failure = exc
     finally:
         outs = []
         for p in procs:
@@ -52,6 +55,10 @@ def test_two_namespaced_vehicles_do_not_cross_talk(ros):
             except subprocess.TimeoutExpired:
                 p.kill()
                 outs.append(p.communicate()[0])
+    if failure is not None:
+        logs = '\n'.join(' '.join(p.args[len(NODE_COMMAND):len(NODE_COMMAND) + 4]) + ':\n' +
+                         '\n'.join(out.splitlines()[-6:]) for p, out in zip(procs, outs))
+        raise AssertionError(f'{failure}\n{logs}')
     for out in outs:
         assert 'Traceback' not in out, out
 

@@ -69,8 +69,17 @@ def _fault_moment():
     return tuple(float(v) for v in s.model.torque(tuple(0.1 * c for c in s.gains.command_limit)))
 
 
-def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
-    """Fly the schedule above; return the figures (see the module docstring)."""
+def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None,
+                  params_file=None):
+    """
+    Fly the schedule above; return the figures (see the module docstring).
+
+    ``record`` names a bag directory: the recorder records the contract's topics
+    from before the controller starts (``dtdo identify`` reads such a flight when
+    ``controller_args`` turn ``sysid.amplitude`` on). ``params_file`` replaces
+    ``config/airframes/px4_sih.yaml`` as the controller's parameters (an identified
+    airframe, a tuned file).
+    """
     import rclpy
     from geometry_msgs.msg import Vector3Stamped
     from px4_msgs.msg import OffboardControlMode, VehicleOdometry
@@ -89,8 +98,13 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
     env = _env(domain)
     run_dir = os.path.join(ROOT, 'runs', 'px4_sitl')
     stack = _start_px4(px4_dir, run_dir, env)
+    recorder = []
+    if record is not None:
+        recorder = [popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={record}'],
+                          env=env, stdout=open(os.path.join(run_dir, 'recorder.log'), 'w'),
+                          stderr=subprocess.STDOUT)]
     time.sleep(boot)
-    path = os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml')
+    path = params_file or os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml')
     fault = _fault_moment()
     nodes = [popen([*NODE_COMMAND, exe, '--ros-args', *args], env=env,
                    stdout=open(os.path.join(run_dir, f'{exe}.log'), 'w'),
@@ -141,10 +155,14 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=()):
                 break
     finally:  # our nodes first (PX4 then sees the heartbeat stop), then PX4, then the agent
         codes = [interrupt([p])[0] for p in nodes + stack[::-1]]
+        codes += [interrupt(recorder, timeout=30.0)[0]] if recorder else []
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    return _figures(odom, refs, beats, answers, codes[:2])
+    out = _figures(odom, refs, beats, answers, codes[:2])
+    if record is not None:
+        out.update(bag=record, recorder_exit_code=codes[-1])
+    return out
 
 
 def _rms(e):
