@@ -184,3 +184,21 @@ def test_writer_refuses_a_non_empty_directory(tmp_path):
     with pytest.raises(BagError, match='exists and is not empty'):
         BagWriter(str(tmp_path))
     assert (tmp_path / 'x').read_text() == 'keep me'
+
+
+@pytest.mark.parametrize('timestamp', [0, 1 << 31, (1 << 64) - 1])
+def test_a_message_without_a_header_is_written_at_its_log_time(tmp_path, timestamp):
+    # PX4's VehicleOdometry starts with a uint64 of microseconds, not a Header: read as one,
+    # its bits made a stamp before 1970 that the MCAP writer refused, ending the recorder's
+    # writer thread. Its publish_time is its log time; the message is written whole.
+    from px4_msgs.msg import VehicleOdometry
+
+    w = BagWriter(str(tmp_path / 'px4'))
+    w.add_topic('/fmu/out/vehicle_odometry', 'px4_msgs/msg/VehicleOdometry')
+    w.write('/fmu/out/vehicle_odometry',
+            serialize_message(VehicleOdometry(timestamp=timestamp, timestamp_sample=timestamp)),
+            1_700_000_000_000_000_000)
+    w.close()
+    data = read_topics(str(tmp_path / 'px4')).topics['/fmu/out/vehicle_odometry']
+    assert data.stamp_ns.tolist() == data.log_ns.tolist() == [1_700_000_000_000_000_000]
+    assert data.raw[0].timestamp_sample == timestamp

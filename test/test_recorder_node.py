@@ -98,6 +98,13 @@ def test_topics_outside_the_contract_are_recorded_with_their_type_from_the_graph
         texts = [reader.deserialize(raw, conn.msgtype).data
                  for _, _, raw in reader.messages(connections=[conn])]
     assert texts == [f'hello {k}' for k in range(30)]
+    # A type without a Header has no stamp to read: its publish_time is its log time (read
+    # as one, a String's length and first letters made a time; PX4's messages a negative
+    # one that ended the writer thread and lost the bag).
+    bag = read_topics(str(tmp_path / 'bag'))
+    chatter_times = bag.topics['/chatter']
+    assert np.array_equal(chatter_times.stamp_ns, chatter_times.log_ns)
+    assert not np.array_equal(bag.topics['/imu'].stamp_ns, bag.topics['/imu'].log_ns)
 
 
 def test_unwritable_output_is_reported_once_and_the_node_stays_up(ros, tmp_path):

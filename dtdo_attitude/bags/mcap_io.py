@@ -125,6 +125,15 @@ class QosSpec:
             'avoid_ros_namespace_conventions': False}], sort_keys=False).strip()
 
 
+def starts_with_header(definition):
+    """Tell whether a ``.msg`` definition's first field is a ``std_msgs/Header``."""
+    for line in definition.splitlines():
+        line = line.split('#', 1)[0].strip()
+        if line:
+            return line.split()[0] in ('std_msgs/Header', 'Header', 'std_msgs/msg/Header')
+    return False
+
+
 def header_stamp_ns(data):
     """Return the header stamp (ns) at the start of a CDR message, or None."""
     if len(data) < 12 or data[1] not in (0, 1):
@@ -142,6 +151,7 @@ class _Topic:
     qos_list: list = None
     received: int = 0
     written: int = 0
+    stamped: bool = False  # the type starts with a Header: publish_time is its stamp
 
 
 class BagWriter:
@@ -184,14 +194,16 @@ class BagWriter:
     def add_topic(self, topic, type_name, qos=QosSpec()):
         """Register a topic (``/name``, ``pkg/msg/Type``) before writing to it."""
         type_name = _normalize(type_name)
+        definition = message_definition(type_name)
         if type_name not in self._schemas:
             self._schemas[type_name] = self._writer.register_schema(
-                type_name, 'ros2msg', message_definition(type_name).encode())
+                type_name, 'ros2msg', definition.encode())
         digest = type_hash(type_name)
         channel = self._writer.register_channel(
             topic, 'cdr', self._schemas[type_name],
             {'offered_qos_profiles': qos.to_yaml(), 'topic_type_hash': digest})
-        self.topics[topic] = _Topic(channel, type_name, qos, digest, yaml.safe_load(qos.to_yaml()))
+        self.topics[topic] = _Topic(channel, type_name, qos, digest, yaml.safe_load(qos.to_yaml()),
+                                    stamped=starts_with_header(definition))
 
     def add_recorded_topic(self, topic, schema, message_encoding, metadata):
         """Register a topic exactly as another bag recorded it (``schema`` an mcap Schema)."""
@@ -203,16 +215,26 @@ class BagWriter:
         qos_text = metadata.get('offered_qos_profiles', '')
         self.topics[topic] = _Topic(channel, schema.name, QosSpec(),
                                     metadata.get('topic_type_hash', ''),
-                                    yaml.safe_load(qos_text) if qos_text else [])
+                                    yaml.safe_load(qos_text) if qos_text else [],
+                                    stamped=starts_with_header(schema.data.decode(
+                                        'utf-8', 'replace')))
 
     def write(self, topic, data, log_time_ns, publish_time_ns=None):
-        """Write one CDR payload; ``publish_time_ns`` defaults to the header stamp."""
+        """
+        Write one CDR payload.
+
+        ``publish_time_ns`` defaults to the header stamp of a type that starts with a
+        ``std_msgs/Header``, else (PX4's messages, a String) to ``log_time_ns``.
+        """
         t = self.topics[topic]
         t.received += 1
-        stamp = header_stamp_ns(data) if publish_time_ns is None else publish_time_ns
+        stamp = publish_time_ns
+        if stamp is None and t.stamped:
+            stamp = header_stamp_ns(data)
+        if stamp is None or not 0 <= stamp < 1 << 63:  # a stamp before 1970: the log time
+            stamp = log_time_ns
         self._writer.add_message(t.channel, log_time=int(log_time_ns), data=bytes(data),
-                                 publish_time=int(stamp if stamp is not None else log_time_ns),
-                                 sequence=t.written)
+                                 publish_time=int(stamp), sequence=t.written)
         t.written += 1
         self.first_ns = log_time_ns if self.first_ns is None else min(self.first_ns, log_time_ns)
         self.last_ns = log_time_ns if self.last_ns is None else max(self.last_ns, log_time_ns)

@@ -13,7 +13,11 @@ or ``altitude_hold`` gives ``vehicle_thrust_setpoint``; ``OffboardControlMode
 A stale or non-finite torque is never forwarded: after ``command_timeout`` the
 heartbeat stops, PX4's own failsafe takes over (``COM_OF_LOSS_T``), and the
 bridge says so. Services ``px4_bridge/arm``, ``disarm`` and ``offboard``
-(std_srvs/Trigger) send a VehicleCommand and answer with PX4's ack.
+(std_srvs/Trigger) send a VehicleCommand and answer with PX4's ack; they live on
+a helper node (``px4_bridge_commands``) spun on a thread of its own, so a call
+waiting for the ack never holds the data path, which one EventsExecutor runs (a
+MultiThreadedExecutor of three threads took 67% of a core for 100 Hz odometry
+and torques on SITL).
 """
 
 import math
@@ -25,8 +29,7 @@ from geometry_msgs.msg import WrenchStamped
 from px4_msgs.msg import (OffboardControlMode, VehicleCommand, VehicleCommandAck,
                           VehicleOdometry, VehicleStatus, VehicleThrustSetpoint,
                           VehicleTorqueSetpoint)
-from rclpy.callback_groups import ReentrantCallbackGroup
-from rclpy.executors import MultiThreadedExecutor
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import Imu
@@ -90,17 +93,38 @@ class Px4Bridge(Node):
         sub = self.create_subscription
         sub(VehicleOdometry, f'{pre}/out/vehicle_odometry', self._on_odometry, PX4_OUT_QOS)
         sub(VehicleStatus, f'{pre}/out/vehicle_status_v2', self._on_status, PX4_OUT_QOS)
-        sub(VehicleCommandAck, f'{pre}/out/vehicle_command_ack_v1', self._on_ack, PX4_OUT_QOS,
-            callback_group=ReentrantCallbackGroup())
+        sub(VehicleCommandAck, f'{pre}/out/vehicle_command_ack_v1', self._on_ack, PX4_OUT_QOS)
         sub(WrenchStamped, 'torque_command', self._on_torque, m.RELIABLE_QOS)
         sub(Float64, 'thrust_command', self._on_thrust, m.RELIABLE_QOS)
-        services = ReentrantCallbackGroup()
-        for name in COMMANDS:
-            self.create_service(Trigger, f'px4_bridge/{name}',
-                                lambda req, res, n=name: self._command(n, res),
-                                callback_group=services)
         self.create_timer(1.0 / v['offboard_rate'], self._on_heartbeat)
         self.create_timer(1.0, self._on_diagnostics)
+        self._start_commands()
+
+    # The services: a node and a thread of their own ------------------------------------
+    def _start_commands(self):
+        helper = Node('px4_bridge_commands', context=self.context,
+                      namespace=self.get_namespace())
+        for name in COMMANDS:
+            helper.create_service(Trigger, f'px4_bridge/{name}',
+                                  lambda req, res, n=name: self._command(n, res))
+        self._helper, self._closing = helper, threading.Event()
+        self._helper_executor = SingleThreadedExecutor(context=self.context)
+        self._helper_executor.add_node(helper)
+        self._helper_thread = threading.Thread(target=self._spin_commands, daemon=True,
+                                               name='px4_bridge_commands')
+        self._helper_thread.start()
+
+    def _spin_commands(self):
+        while not self._closing.is_set() and self.context.ok():
+            self._helper_executor.spin_once(timeout_sec=0.1)
+
+    def destroy_node(self):
+        """Stop the services' thread, then destroy both nodes."""
+        self._closing.set()
+        self._helper_thread.join(timeout=2.0)
+        self._helper_executor.shutdown()
+        self._helper.destroy_node()
+        return super().destroy_node()
 
     def _now_ns(self):
         return self.get_clock().now().nanoseconds
@@ -238,9 +262,8 @@ class Px4Bridge(Node):
 
 
 def main(args=None):
-    """Run ``px4_bridge`` until shut down (threads: a service waits for PX4's ack)."""
-    run(Px4Bridge, args, name='px4_bridge',
-        executor=lambda: MultiThreadedExecutor(num_threads=3))
+    """Run ``px4_bridge`` until shut down."""
+    run(Px4Bridge, args, name='px4_bridge')
 
 
 if __name__ == '__main__':

@@ -84,7 +84,7 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
     from geometry_msgs.msg import Vector3Stamped
     from px4_msgs.msg import OffboardControlMode, VehicleOdometry
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.experimental import EventsExecutor
     from std_srvs.srv import Trigger
 
     from . import messages as m
@@ -100,8 +100,11 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
     stack = _start_px4(px4_dir, run_dir, env)
     recorder = []
     if record is not None:
-        recorder = [popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={record}'],
-                          env=env, stdout=open(os.path.join(run_dir, 'recorder.log'), 'w'),
+        from ..params.nodes import CONTRACT_TOPICS
+        topics = ','.join((*CONTRACT_TOPICS, '/fmu/out/vehicle_odometry'))  # PX4's raw stamps
+        recorder = [popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={record}',
+                           '-p', f'topics:={topics}'], env=env,
+                          stdout=open(os.path.join(run_dir, 'recorder.log'), 'w'),
                           stderr=subprocess.STDOUT)]
     time.sleep(boot)
     path = params_file or os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml')
@@ -126,33 +129,35 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
     pub = node.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
     clients = {n: node.create_client(Trigger, f'px4_bridge/{n}') for n in ('offboard', 'arm')}
     wave = make_reference('wave', (0.2, 0.2, 0.5), 0.3, 0.5, 0.0, (0.5, 0.35))
-    executor = SingleThreadedExecutor(context=ctx)
+    executor = EventsExecutor(context=ctx)
     executor.add_node(node)
-    refs, calls, yaw0 = [], {}, None
+    refs, calls, state = [], {}, {'yaw0': None, 'done': False}
+
+    def tick():  # 100 Hz: the reference, the schedule's calls, their answers
+        now = time.monotonic()
+        if odom and state['yaw0'] is None:
+            state['yaw0'] = euler_nearest(ned_frd_to_enu_flu(odom[-1][1]))[2]
+        if state['yaw0'] is None:
+            return
+        t = now - beats[0] if beats else -1.0
+        angles = (0.0, 0.0, 0.0) if t < SCHEDULE['wave'] else \
+            tuple(wave.sample(t - SCHEDULE['wave'])[0])
+        angles = (angles[0], angles[1], angles[2] + state['yaw0'])
+        pub.publish(m.vector3_stamped(node.get_clock().now().to_msg(), angles))
+        refs.append((now, *angles))
+        for name in ('offboard', 'arm'):
+            if t >= SCHEDULE[name] and name not in calls:
+                calls[name] = clients[name].call_async(Trigger.Request())
+        for name, future in calls.items():
+            if future.done() and name not in answers:
+                answers[name] = future.result().message
+        state['done'] = t >= SCHEDULE['end']
+    # A timer, not a polling loop: the probe took 40% of a core polling every 2 ms.
+    node.create_timer(0.01, tick)
     deadline = time.monotonic() + 60.0
     try:
-        while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.002)
-            now = time.monotonic()
-            if odom and yaw0 is None:
-                yaw0 = euler_nearest(ned_frd_to_enu_flu(odom[-1][1]))[2]
-            if yaw0 is None:
-                continue
-            t = now - beats[0] if beats else -1.0
-            if not refs or now - refs[-1][0] >= 0.01:  # the reference, 100 Hz
-                angles = (0.0, 0.0, 0.0) if t < SCHEDULE['wave'] else \
-                    tuple(wave.sample(t - SCHEDULE['wave'])[0])
-                angles = (angles[0], angles[1], angles[2] + yaw0)
-                pub.publish(m.vector3_stamped(node.get_clock().now().to_msg(), angles))
-                refs.append((now, *angles))
-            for name in ('offboard', 'arm'):
-                if t >= SCHEDULE[name] and name not in calls:
-                    calls[name] = clients[name].call_async(Trigger.Request())
-            for name, future in calls.items():
-                if future.done() and name not in answers:
-                    answers[name] = future.result().message
-            if t >= SCHEDULE['end']:
-                break
+        while time.monotonic() < deadline and not state['done']:
+            executor.spin_once(timeout_sec=0.1)
     finally:  # our nodes first (PX4 then sees the heartbeat stop), then PX4, then the agent
         codes = [interrupt([p])[0] for p in nodes + stack[::-1]]
         codes += [interrupt(recorder, timeout=30.0)[0]] if recorder else []

@@ -86,7 +86,7 @@ class RecorderNode(Node):
         except (OSError, BagError) as exc:
             self.error = f'not recording: cannot create bag {os.path.abspath(out)}: {exc}'
             self.get_logger().error(self.error)
-        self._queue = queue.SimpleQueue()
+        self._queue, self.unwritable = queue.SimpleQueue(), {}
         self._all, self._discovered, self._skipped = False, set(), set()
         for name in (t.strip() for t in self.opts['topics'].split(',') if t.strip()):
             if name == 'all':
@@ -169,13 +169,18 @@ class RecorderNode(Node):
             ok = self.error is None and self.writer is not None
             if item and item[0] == 'add':
                 if self.writer is not None:
-                    self.writer.add_topic(*item[1:])
+                    try:
+                        self.writer.add_topic(*item[1:])
+                    except Exception as exc:  # noqa: B902 - a type without its definition
+                        self._refuse(item[1], exc)
                 continue
             if item and ok:
                 try:
                     self.writer.write(*item)
                 except OSError as exc:
                     self._fail(exc)
+                except Exception as exc:  # noqa: B902 - one bad message never ends the bag
+                    self._refuse(item[0], exc)
             if time.monotonic() >= next_flush:
                 next_flush = time.monotonic() + period
                 if ok:
@@ -183,6 +188,13 @@ class RecorderNode(Node):
                         self.writer.flush()
                     except OSError as exc:
                         self._fail(exc)
+
+    def _refuse(self, topic, exc):
+        """Count a message the writer could not write; say so once per topic."""
+        self.unwritable[topic] = self.unwritable.get(topic, 0) + 1
+        if self.unwritable[topic] == 1:
+            self.get_logger().error(f'{topic}: a message could not be written '
+                                    f'({type(exc).__name__}: {exc}); skipped, counted as lost')
 
     def _fail(self, exc):
         self.error = f'recording stopped: cannot write {self.writer.path}: {exc}'

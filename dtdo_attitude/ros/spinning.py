@@ -17,7 +17,7 @@ from ..core.exceptions import DtdoError
 from ..live.periodic import PeriodicThread
 
 
-def run(node_factory, args=None, on_exit=None, name=None, executor=None):
+def run(node_factory, args=None, on_exit=None, name=None):
     """
     Create the node, spin it until SIGINT/SIGTERM, then tidy up (jazzy demo_nodes_py style).
 
@@ -30,9 +30,7 @@ def run(node_factory, args=None, on_exit=None, name=None, executor=None):
     importing (the executables take the signals first, :mod:`.entry`) ends the
     run before the node is built. ``on_exit(node)`` runs before the node is
     destroyed (the controller publishes zero torque there, the recorder closes
-    its bag); the exit code is 0. ``executor`` makes the executor (default
-    the EventsExecutor; ``px4_bridge`` waits for PX4's acks in a service while
-    another thread takes them).
+    its bag); the exit code is 0.
 
     Once the node is built, ``gc.freeze()`` moves everything the imports and the
     set-up made into the collector's permanent generation: a full collection then
@@ -53,7 +51,7 @@ def run(node_factory, args=None, on_exit=None, name=None, executor=None):
             print(f'{name or "node"}: error: {_reason(exc)}', file=sys.stderr)
             raise SystemExit(2) from None
         gc.freeze()
-        executor = (executor or EventsExecutor)()
+        executor = EventsExecutor()
         executor.add_node(node)
         _realtime(node)  # after the executor: its threads exist now
         while not stop and rclpy.ok():
