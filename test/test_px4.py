@@ -132,6 +132,40 @@ def test_a_burst_of_slow_crossings_is_not_read_as_a_clock_rate(seconds):
     assert 0.5e6 <= late <= 2.5e6, late  # the fastest crossing, no drift
 
 
+def _sih_clock(seconds, rng, rate=0.97, lag=0.35):
+    """
+    Yield (sample_us, arrival_ns, true_ns) of odometry from PX4 SITL's SIH as measured here.
+
+    Recorded on this machine (/fmu/out/vehicle_odometry against its arrival): PX4's clock
+    ran at 0.94-0.99 of ours, fell 0.3-0.37 s behind, then caught up in a jump; the
+    samples still crossed in 1-5 ms. ``true_ns`` is when each sample was taken, on our clock.
+    """
+    px4_us, behind = 2_000_000.0, 0.0
+    for k in range(int(seconds * 100)):
+        true_ns = 5 * 10 ** 9 + k * 10 ** 7
+        px4_us += 1e4 * rate
+        behind += 1e-2 * (1.0 - rate)
+        if behind >= lag:  # SIH catches up with the wall clock
+            px4_us += behind * 1e6
+            behind = 0.0
+        yield int(px4_us), true_ns + int(1e6 + rng.exponential(1e6)), true_ns
+
+
+def test_the_clock_map_follows_sih_s_slow_and_jumping_clock():
+    # The map of the last session (rate over a minute, the jumps inside it) stamped SIH's
+    # odometry 100-370 ms old: the controller zeroed its torque for stale stamps.
+    rng = np.random.default_rng(4)
+    c = ClockMap()
+    errors = []
+    for sample_us, arrival_ns, true_ns in _sih_clock(40.0, rng):
+        c.observe(sample_us, arrival_ns)
+        errors.append((c.to_local_ns(sample_us) - true_ns) * 1e-6)
+    errors = np.array(errors[300:])  # after the first 3 s
+    assert c.resets >= 2  # each catch-up starts the estimate afresh, at PX4's rate
+    assert np.percentile(np.abs(errors), 99) < 10.0 and np.max(np.abs(errors)) < 30.0, (
+        np.percentile(errors, [1, 50, 99]))
+
+
 def test_a_px4_reboot_starts_the_clock_map_afresh():
     c = ClockMap()
     for k in range(50):

@@ -201,23 +201,29 @@ class ClockMap:
 
     Each sample gives an upper bound on the offset, ``received - sampled`` (the
     crossing's delay on top): the samples that crossed fastest bound it best.
-    PX4's clock may run at another rate than ours (SIH's lockstep ran at 0.99 of
-    real time here: 10 ms a second, which a plain minimum over 5 s read as 50 ms
-    of age). The rate is the line through the lowest bound of the first and of
-    the last third of up to a minute of history, kept as the lowest bound of each
-    quarter second, once it spans :data:`MIN_SKEW_SPAN` (a shorter span read a
-    load burst's slower crossings as a rate: 0.4%, 4 ms of drift in a second, on
-    a loaded machine). The offset is the lowest bound over the last ``window``
-    samples, taken along that rate; a mapped stamp is late by about the fastest
-    crossing (about 1 ms for PX4's 100 Hz odometry over uXRCE-DDS). A jump of
-    PX4's clock (a reboot: stamps going back by more than ``reset`` s) starts the
-    estimate afresh.
+    PX4's clock may run at another rate than ours. The rate is the line through
+    the lowest bound of the first and of the last third of up to
+    :data:`HISTORY` quarter seconds (8 s), each kept as its lowest bound, once
+    they span :data:`MIN_SKEW_SPAN` (a shorter span read a load burst's slower
+    crossings as a rate: 0.4%, 4 ms of drift in a second, on a loaded machine).
+    The offset is the lowest bound over the last ``window`` samples, taken along
+    that rate; a mapped stamp is late by about the fastest crossing (about 1 ms
+    for PX4's 100 Hz odometry over uXRCE-DDS).
+
+    Two jumps start the estimate afresh: PX4's clock going back by more than
+    ``reset`` s (a reboot), and a crossing faster than the line by more than
+    :data:`JUMP_NS` (PX4's clock leaping forward). SITL's SIH does the second on a
+    loaded machine: its clock ran at 0.94-0.99 of ours, fell 0.3-0.37 s behind and
+    caught up at once, every 10-20 s; a minute's rate across such leaps stamped its
+    odometry 100-370 ms old. After a leap the rate fitted before it is kept until
+    the new history spans :data:`MIN_SKEW_SPAN`.
     """
 
-    MIN_SKEW_SPAN = 5.0   # s of history before a rate is fitted
+    MIN_SKEW_SPAN = 2.0   # s of history before a rate is fitted
     MAX_SKEW = 50.0       # ns per us: 5% (a PX4 clock off by more is a broken one)
     BIN_US = 250_000      # the history keeps the lowest bound of each quarter second
-    HISTORY = 240         # quarter seconds: a minute
+    HISTORY = 32          # quarter seconds: 8 s
+    JUMP_NS = 30_000_000  # a crossing 30 ms faster than the line: PX4's clock leapt forward
 
     def __init__(self, window=200, reset=1.0):
         self._samples = deque(maxlen=int(window))
@@ -226,18 +232,18 @@ class ClockMap:
         self.reset_s = float(reset)
         self.resets = 0
         self._line = None
+        self._prior = 0.0     # the rate used while the history is short
         self._skew_now = 0.0  # refitted when the history gains a quarter second
 
     def observe(self, sample_us, received_ns):
         """Take one sample's PX4 stamp (µs) and the local time it arrived (ns)."""
         sample_us = int(sample_us)
-        if self._last_us is not None and sample_us < self._last_us - self.reset_s * 1e6:
-            self._samples.clear()
-            self._bins.clear()
-            self._skew_now = 0.0
-            self.resets += 1
-        self._last_us = sample_us
         offset = int(received_ns) - sample_us * 1000
+        if self._last_us is not None and sample_us < self._last_us - self.reset_s * 1e6:
+            self._restart(0.0)  # a reboot: nothing of the old clock holds
+        elif self._samples and offset < self._predicted(sample_us) - self.JUMP_NS:
+            self._restart(self._skew_now)  # a leap forward: the rate still holds
+        self._last_us = sample_us
         self._samples.append((sample_us, offset))
         b = sample_us // self.BIN_US
         if self._bins and self._bins[-1][2] == b:
@@ -248,12 +254,26 @@ class ClockMap:
             self._skew_now = self._skew()
         self._line = None
 
+    def _restart(self, prior):
+        self._samples.clear()
+        self._bins.clear()
+        self._skew_now = self._prior = prior
+        self._line = None
+        self.resets += 1
+
+    def _predicted(self, sample_us):
+        """Return the offset (ns) the current line gives at ``sample_us``."""
+        if self._line is None:
+            self._line = self._fit()
+        x, o, skew = self._line
+        return o + skew * (sample_us - x)
+
     def _skew(self):
-        """Return PX4's rate against ours (ns of offset per µs), 0 on a short history."""
+        """Return PX4's rate against ours (ns of offset per µs); the prior on a short history."""
         bins = list(self._bins)
         third = len(bins) // 3
         if third < 2 or bins[-1][0] - bins[0][0] < self.MIN_SKEW_SPAN * 1e6:
-            return 0.0
+            return self._prior
         (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
                                     for part in (bins[:third], bins[-third:]))
         skew = (o2 - o1) / (x2 - x1)  # x2 - x1 > a third of the span
