@@ -216,7 +216,11 @@ class ClockMap:
     loaded machine: its clock ran at 0.94-0.99 of ours, fell 0.3-0.37 s behind and
     caught up at once, every 10-20 s; a minute's rate across such leaps stamped its
     odometry 100-370 ms old. After a leap the rate fitted before it is kept until
-    the new history spans :data:`MIN_SKEW_SPAN`.
+    the new history spans :data:`MIN_SKEW_SPAN`. Between leaps SIH's rate wandered
+    from 0.87 to 0.99 second by second: when the lowest bounds stray from their line
+    by more than :data:`UNSTEADY_NS`, the offset comes from the newest quarter second
+    along the rate of the newest 1.5 s (a wandering clock cannot be told from slower
+    crossings over longer spans; a steady one keeps the long, load-proof fit).
     """
 
     MIN_SKEW_SPAN = 2.0   # s of history before a rate is fitted
@@ -224,6 +228,9 @@ class ClockMap:
     BIN_US = 250_000      # the history keeps the lowest bound of each quarter second
     HISTORY = 32          # quarter seconds: 8 s
     JUMP_NS = 30_000_000  # a crossing 30 ms faster than the line: PX4's clock leapt forward
+    UNSTEADY_NS = 10_000_000  # lowest bounds 10 ms off their line: a wandering clock
+    SHORT = 25            # samples (0.25 s at 100 Hz) for the offset of a wandering clock
+    SHORT_BINS = 6        # quarter seconds for its rate
 
     def __init__(self, window=200, reset=1.0):
         self._samples = deque(maxlen=int(window))
@@ -234,6 +241,7 @@ class ClockMap:
         self._line = None
         self._prior = 0.0     # the rate used while the history is short
         self._skew_now = 0.0  # refitted when the history gains a quarter second
+        self._unsteady = False
 
     def observe(self, sample_us, received_ns):
         """Take one sample's PX4 stamp (µs) and the local time it arrived (ns)."""
@@ -258,7 +266,7 @@ class ClockMap:
         self._samples.clear()
         self._bins.clear()
         self._skew_now = self._prior = prior
-        self._line = None
+        self._line, self._unsteady = None, False
         self.resets += 1
 
     def _predicted(self, sample_us):
@@ -269,23 +277,46 @@ class ClockMap:
         return o + skew * (sample_us - x)
 
     def _skew(self):
-        """Return PX4's rate against ours (ns of offset per µs); the prior on a short history."""
+        """
+        Return PX4's rate against ours (ns of offset per µs); the prior on a short history.
+
+        Also decide whether the clock is steady: a bin's lowest bound further than
+        :data:`UNSTEADY_NS` from the line means a clock whose rate wanders (SITL), whose
+        offset then comes from the newest :data:`SHORT` samples along the rate of the
+        newest :data:`SHORT_BINS` quarter seconds.
+        """
         bins = list(self._bins)
+        self._unsteady = len(bins) >= 3 and self._wanders(bins)
+        if self._unsteady:
+            bins = bins[-self.SHORT_BINS:]
         third = len(bins) // 3
-        if third < 2 or bins[-1][0] - bins[0][0] < self.MIN_SKEW_SPAN * 1e6:
+        if third < 2 or bins[-1][0] - bins[0][0] < self.MIN_SKEW_SPAN * 1e6 and \
+                not self._unsteady:
             return self._prior
+        third = max(1, third)
         (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
                                     for part in (bins[:third], bins[-third:]))
-        skew = (o2 - o1) / (x2 - x1)  # x2 - x1 > a third of the span
+        if x2 == x1:
+            return self._prior
+        skew = (o2 - o1) / (x2 - x1)
         return max(-self.MAX_SKEW, min(self.MAX_SKEW, skew))
+
+    def _wanders(self, bins):
+        """Tell whether the lowest bounds stray from their line by more than UNSTEADY_NS."""
+        third = max(1, len(bins) // 3)
+        (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
+                                    for part in (bins[:third], bins[-third:]))
+        skew = (o2 - o1) / (x2 - x1) if x2 != x1 else 0.0
+        return any(abs(o - o1 - skew * (x - x1)) > self.UNSTEADY_NS for x, o, _ in bins)
 
     def _fit(self):
         """Return ``(x, offset, skew)``: the line's anchor (the newest sample) and slope."""
         skew = self._skew_now
         x_ref = self._samples[-1][0]
+        samples = list(self._samples)[-self.SHORT:] if self._unsteady else self._samples
         if skew == 0.0:
-            return x_ref, min(o for _, o in self._samples), 0.0
-        return x_ref, min(o - skew * (x - x_ref) for x, o in self._samples), skew
+            return x_ref, min(o for _, o in samples), 0.0
+        return x_ref, min(o - skew * (x - x_ref) for x, o in samples), skew
 
     def to_local_ns(self, sample_us):
         """Return the local stamp (ns) of a PX4 stamp (µs); None before any sample."""
