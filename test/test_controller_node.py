@@ -287,3 +287,17 @@ def test_a_live_sample_period_change_moves_the_tick_to_the_new_period(ros):
     assert p50 == pytest.approx(0.02, abs=2e-4)  # 50 Hz now (a 10 µs bin's upper edge)
     assert [t.name for t in threading.enumerate()].count('tick') == 1  # the old one ended
     assert feed.flying()
+
+
+def test_an_excitation_a_vehicle_without_command_limits_cannot_fly_is_refused(ros):
+    # gains: manual flies without a command limit by default; the amplitude is a fraction
+    # of it: the request is refused with the reason, and the node flies on.
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
+        Parameter('gains', value='manual')]))
+    ros.spin(0.05)
+    result = ctrl.set_parameters([Parameter('sysid.amplitude', value=0.1)])[0]
+    assert not result.successful
+    assert 'no limit) on roll, pitch, yaw' in result.reason, result.reason
+    assert ctrl.get_parameter('sysid.amplitude').value == 0.0
+    ok = ctrl.set_parameters([Parameter('command_limit', value=[1.0, 1.0, 0.5])])[0]
+    assert ok.successful, ok.reason  # the node still takes parameters

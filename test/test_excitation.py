@@ -104,3 +104,22 @@ def test_the_tick_flies_the_signal_and_the_observer_takes_it_as_a_flown_command(
 def test_without_an_amplitude_nothing_is_added():
     res, _ = _loop(0.0)
     assert not res.excitation.any() and res.loop.excitation.state == 'done'
+
+
+@pytest.mark.parametrize('limit,axes,named', [((0.0, 0.0, 0.0), (True, True, True),
+                                               'roll, pitch, yaw'),
+                                              ((0.3, 0.0, 0.05), (True, True, True), 'pitch')])
+def test_an_axis_without_a_command_limit_refuses_the_excitation_with_the_reason(
+        limit, axes, named):
+    # The amplitude is a fraction of the limit: on gains: manual's default (no limit) the
+    # excitation was zero, and said it ran (a PX4 SITL flight identified nothing).
+    exc = Excitation(ExcitationSpec(amplitude=0.1, start_delay=0.0, axes=axes), limit)
+    assert exc.state == 'refused' and not exc.active and exc.sample(0) is None
+    assert exc.reason.startswith('sysid.amplitude 0.1: a fraction of command_limit') and \
+        f'no limit) on {named};' in exc.reason
+
+
+def test_an_excitation_left_off_the_unlimited_axes_runs():
+    exc = Excitation(ExcitationSpec(amplitude=0.1, start_delay=0.0, axes=(True, False, True)),
+                     (0.3, 0.0, 0.05))
+    assert exc.state == 'armed' and exc.sample(0) is not None

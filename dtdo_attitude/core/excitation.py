@@ -116,6 +116,26 @@ def auto_bit_time(model):
     return min(max(model.sample_period, model.motor_time_constant), MAX_AUTO_BIT)
 
 
+_AXES = ('roll', 'pitch', 'yaw')
+
+
+def refusal(spec, limit):
+    """
+    Return why ``spec`` cannot excite a vehicle with command limits ``limit``, or None.
+
+    The amplitude is a fraction of each axis' command limit; a limit of 0 (none, the
+    ``gains: manual`` default) would make a silent excitation of zero.
+    """
+    if not spec.enabled:
+        return None
+    unlimited = [_AXES[i] for i in range(3) if spec.axes[i] and not float(limit[i]) > 0.0]
+    if not unlimited:
+        return None
+    return (f'sysid.amplitude {spec.amplitude:g}: a fraction of command_limit, which is 0 '
+            f'(no limit) on {", ".join(unlimited)}; set command_limit, or gains: auto (it '
+            'designs one), or leave those axes out of sysid.axes')
+
+
 class Excitation:
     """
     The schedule of one excitation: armed, running axis by axis, then done.
@@ -131,10 +151,10 @@ class Excitation:
     Attributes
     ----------
     state : str
-        ``armed`` (waiting for the first flying tick), ``running``, ``done`` or
-        ``aborted``.
+        ``armed`` (waiting for the first flying tick), ``running``, ``done``,
+        ``aborted``, or ``refused`` (:func:`refusal`: nothing is added).
     reason : str or None
-        Why it was aborted.
+        Why it was aborted or refused.
 
     """
 
@@ -143,7 +163,9 @@ class Excitation:
         self.bit_time = spec.bit_time or float(bit_time)
         self.axes = [i for i in range(3) if spec.axes[i]] if spec.enabled else []
         self.state = 'armed' if self.axes else 'done'
-        self.start_ns, self.reason = None, None
+        self.start_ns, self.reason = None, refusal(spec, self.limit)
+        if self.reason is not None:
+            self.axes, self.state = [], 'refused'
 
     @property
     def active(self):

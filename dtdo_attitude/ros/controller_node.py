@@ -31,6 +31,7 @@ from .latest import LatestReader
 from .params import changes_of, declare
 from .spinning import locked, loop_clock, run, start_loop
 from ..core.exceptions import DtdoError
+from ..core.excitation import refusal
 from ..live.control_loop import ControlLoop, Flag, LoopOptions
 from ..live.loop import TickMonitor, check_change
 from ..params.nodes import (CONTROLLER_NODE_DEFAULTS, CONTROLLER_NODE_PARAMETERS,
@@ -237,6 +238,10 @@ class ControllerNode(LifecycleNode):
             loop_options = LoopOptions.from_values({**self.opts, **options})
         except DtdoError as exc:
             return SetParametersResult(successful=False, reason=str(exc))
+        if self.loop is not None and ('sysid.amplitude' in options or 'sysid.axes' in options):
+            why = refusal(loop_options.sysid, self.loop.controller.gains.command_limit)
+            if why is not None:
+                return SetParametersResult(successful=False, reason=why)
         changes = changes_of(params, CONTROLLER_PARAMETERS)
         designed = sorted(set(changes) & set(DESIGNED))
         mode = changes.get('gains', self.values['gains'] if self._pending is None
@@ -336,6 +341,8 @@ class ControllerNode(LifecycleNode):
             log.info('sysid: excitation done')
         elif exc.state == 'aborted':
             log.warn(f'sysid: excitation aborted: {exc.reason}')
+        elif exc.state == 'refused':
+            log.error(f'sysid: not excited: {exc.reason}')
 
     def _publish_diagnostics(self, stamp, reason):
         level, message, values = self.loop.diagnostics(reason, self.monitor)
