@@ -133,7 +133,9 @@ def test_the_plant_zeroes_its_input_when_commands_stop(ros):
 
 
 def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
-    ctrl = ros.add(ControllerNode(context=ros.context, namespace='uav7'))
+    # A command limit: the identification amplitude is a fraction of it (refused without).
+    ctrl = ros.add(ControllerNode(context=ros.context, namespace='uav7', parameter_overrides=[
+        Parameter('gains', value='manual'), Parameter('command_limit', value=[30.0] * 3)]))
     names = []
     ros.node('diag').create_subscription(
         DiagnosticArray, '/diagnostics', lambda msg: names.extend(s.name for s in msg.status), 10)
