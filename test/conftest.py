@@ -149,8 +149,9 @@ def pytest_collection_modifyitems(config, items):
                                                          'ros_bench', 'soak'))
         if 'ros' in getattr(item, 'fixturenames', ()) or slow_modules[path]:
             item.add_marker(pytest.mark.dds)
-            # Real time on a shared machine: in a fresh-clone run the hypervisor stole 37-50%
-            # of the two cores for minutes, and seven real-time tests missed (a 1 kHz plant
-            # starved, a lockstep run at a third of its pace). Each DDS test gets two reruns,
-            # each a new flight; a test that fails three times fails the suite.
+            # The one rerun rule (no test carries its own). Real time on a shared machine: in
+            # a fresh-clone run the hypervisor stole 37-50% of the two cores for minutes, and
+            # seven real-time tests missed (a 1 kHz plant starved, a lockstep run at a third
+            # of its pace). Each DDS test gets two reruns, each a new flight; a test that
+            # fails three times fails the suite.
             item.add_marker(pytest.mark.flaky(reruns=2), append=False)

@@ -92,7 +92,6 @@ def test_stale_imu_gives_zero_torque_within_two_ticks_then_recovers(ros):
     (lambda msg: [setattr(msg.orientation, a, 0.0) for a in 'xyzw'], 'bad_quaternion_norm'),
     (lambda msg: setattr(msg.angular_velocity, 'x', 1e3), 'rate_implausible'),
 ])
-@pytest.mark.flaky(reruns=1)  # failed once in a fresh-clone suite: see CHANGELOG
 def test_bad_imu_is_dropped_counted_and_does_not_touch_the_torque(ros, corrupt, reason):
     # No modelled input delay: the feeder's vehicle ignores the torque, and predicting it
     # 3 ms ahead would move the command with each tick's phase more than the check allows.

@@ -33,7 +33,6 @@ def _run(*args):
 
 
 @pytest.mark.slow
-@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun, a new flight
 def test_identify_and_tune_read_the_vehicle_from_a_recorded_flight(tmp_path):
     bag = _record(tmp_path)
     airframe = tmp_path / 'identified.yaml'

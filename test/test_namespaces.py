@@ -36,7 +36,6 @@ def _vehicle(ns, target, env):
                    '-p', 'reference.rate:=0.5', '-p', f'reference.amplitude:={target}')]
 
 
-@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
 def test_two_namespaced_vehicles_do_not_cross_talk(ros):
     # One process per node, as `ros2 run` starts them: six nodes in one Python process
     # share one GIL, not a vehicle's stack. On failure, the nodes' last log lines say why.

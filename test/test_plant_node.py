@@ -4,7 +4,6 @@ import threading
 import time
 
 import numpy as np
-import pytest
 from geometry_msgs.msg import Vector3Stamped
 from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
@@ -110,7 +109,6 @@ def test_reset_and_disturbance_switch(ros):
     assert abs(plant.truth()[2][0] - 0.2) < 1e-3
 
 
-@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
 def test_paper_mode_reproduces_the_paper_loop_through_topics(ros):
     plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
         Parameter('mode', value='paper'), Parameter('fault.onset_time', value=2.0)]))

@@ -80,7 +80,6 @@ class FakePx4:
         return now
 
 
-@pytest.mark.flaky(reruns=1)  # real time over DDS on two busy cores: one rerun
 @pytest.mark.parametrize('q_wxyz', [(0.9, 0.1, -0.2, 0.3), (0.2, -0.7, 0.5, 0.4)])
 def test_odometry_becomes_imu_in_enu_flu_stamped_at_the_sample_on_the_ros_clock(ros, q_wxyz):
     fake = FakePx4(ros)
@@ -112,7 +111,6 @@ def test_odometry_becomes_imu_in_enu_flu_stamped_at_the_sample_on_the_ros_clock(
     assert code == 0, out
 
 
-@pytest.mark.flaky(reruns=1)  # real time over DDS on two busy cores: one rerun
 def test_a_fresh_torque_is_normalized_the_heartbeat_streams_and_stops_when_it_goes_stale(ros):
     fake = FakePx4(ros)
     pub = ros.node('controller_side').create_publisher(WrenchStamped, 'torque_command',

@@ -102,7 +102,6 @@ def _fly_topics(plant_args, **kwargs):
     return np.sqrt(np.mean(e * e, axis=0))
 
 
-@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
 @pytest.mark.parametrize('rate', ['1000.0', '100.0'])
 def test_rotorpy_behind_the_topics_in_lockstep_at_1_khz_and_100_hz(rate):
     # quad_plant_sim runs RotorPy's crazyflie (drag included), its own process; the controller

@@ -2,7 +2,6 @@
 
 import time
 
-import pytest
 from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile
@@ -13,7 +12,6 @@ from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.controller_node import ControllerNode
 
 
-@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
 def test_the_controller_ticks_on_the_ros_clock_with_use_sim_time(ros):
     ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=[
         Parameter('use_sim_time', value=True), Parameter('use_observer', value=False)]))

@@ -12,7 +12,6 @@ import pytest
 from dtdo_attitude.ros.soak import run_soak
 
 
-@pytest.mark.flaky(reruns=1)  # real time on two busy cores: one rerun
 def test_a_randomized_soak_keeps_the_invariant():
     r = run_soak(40.0, seed=3)
     assert r['dead_nodes'] == 0, r['dead']

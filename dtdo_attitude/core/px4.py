@@ -195,6 +195,17 @@ class TorqueNormalizer:
                      + self._b @ np.asarray(thrust_frd, float))
 
 
+def _lowest_line(bins):
+    """
+    Return ``(x1, o1, slope)``: the line through the lowest bound of the first and of the
+    last third of ``bins`` (at least three ``[x, offset, bin]``, a third at least one).
+    """
+    third = max(1, len(bins) // 3)
+    (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
+                                for part in (bins[:third], bins[-third:]))
+    return x1, o1, (o2 - o1) / (x2 - x1)
+
+
 class ClockMap:
     """
     Map PX4's timestamps (µs since its boot) onto the local clock (ns), its rate included.
@@ -289,24 +300,15 @@ class ClockMap:
         self._unsteady = len(bins) >= 3 and self._wanders(bins)
         if self._unsteady:
             bins = bins[-self.SHORT_BINS:]
-        third = len(bins) // 3
-        if third < 2 or bins[-1][0] - bins[0][0] < self.MIN_SKEW_SPAN * 1e6 and \
+        if len(bins) < 6 or bins[-1][0] - bins[0][0] < self.MIN_SKEW_SPAN * 1e6 and \
                 not self._unsteady:
             return self._prior
-        third = max(1, third)
-        (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
-                                    for part in (bins[:third], bins[-third:]))
-        if x2 == x1:
-            return self._prior
-        skew = (o2 - o1) / (x2 - x1)
+        skew = _lowest_line(bins)[2]
         return max(-self.MAX_SKEW, min(self.MAX_SKEW, skew))
 
     def _wanders(self, bins):
         """Tell whether the lowest bounds stray from their line by more than UNSTEADY_NS."""
-        third = max(1, len(bins) // 3)
-        (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
-                                    for part in (bins[:third], bins[-third:]))
-        skew = (o2 - o1) / (x2 - x1) if x2 != x1 else 0.0
+        x1, o1, skew = _lowest_line(bins)
         return any(abs(o - o1 - skew * (x - x1)) > self.UNSTEADY_NS for x, o, _ in bins)
 
     def _fit(self):
