@@ -7,7 +7,6 @@ and the plant's services at the running controller, which runs in its own proces
 ``dtdo bench soak --minutes N`` runs the same for longer.
 """
 
-import pytest
 
 from dtdo_attitude.ros.soak import run_soak
 

@@ -197,8 +197,10 @@ class TorqueNormalizer:
 
 def _lowest_line(bins):
     """
-    Return ``(x1, o1, slope)``: the line through the lowest bound of the first and of the
-    last third of ``bins`` (at least three ``[x, offset, bin]``, a third at least one).
+    Return ``(x1, o1, slope)``: the line through two lowest bounds of ``bins``.
+
+    Those of the first and of the last third of ``bins`` (at least three
+    ``[x, offset, bin]``; a third holds at least one).
     """
     third = max(1, len(bins) // 3)
     (x1, o1, _), (x2, o2, _) = (min(part, key=lambda p: p[1])
