@@ -357,7 +357,7 @@ def cmd_bench(args):
                                  'agent, docs/px4.md)')
         extra = tuple(a for v in args.controller_param for a in ('-p', v))
         result = run_px4_bench(args.px4, controller_args=extra, record=args.record,
-                               params_file=args.params_file)
+                               params_file=args.params_file, native=not args.no_native)
     elif args.what == 'twins':
         from .bench.benchmark import record_twins
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -537,9 +537,11 @@ def build_parser():
     s.add_argument('--root', help='controllers, twins, timing: where the generated files go')
     s.add_argument('--px4', help='px4: the folder of a PX4 SITL build and agent (docs/px4.md)')
     s.add_argument('--record', help='px4: record the flight to this bag directory')
+    s.add_argument('--no-native', action='store_true',
+                   help="px4: skip the flight of PX4's own attitude controller")
     s.add_argument('--params-file', dest='params_file',
                    help="px4: the controller's parameters file (default "
-                        'config/airframes/px4_sih.yaml)')
+                        'config/airframes/px4_sih.yaml with config/px4/offboard.yaml)')
     s.add_argument('-p', '--controller-param', action='append', default=[],
                    dest='controller_param', metavar='NAME:=VALUE',
                    help="px4: one more controller parameter (repeatable), as after ros2 run's -p")

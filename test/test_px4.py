@@ -8,9 +8,10 @@ from hypothesis import given, settings, strategies as st
 from scipy.spatial.transform import Rotation
 
 from dtdo_attitude.core.exceptions import ParameterError
-from dtdo_attitude.core.px4 import (SIH_QUADX_ALLOCATION, ClockMap, RotorSet, TorqueNormalizer,
-                                    enu_flu_to_ned_frd, frd_flu, ned_frd_to_enu_flu,
-                                    normalized_mix)
+from dtdo_attitude.core.px4 import (SIH_QUADX_ALLOCATION, SIH_QUADX_VEHICLE, ClockMap,
+                                    RotorSet, TorqueNormalizer, altitude_hold,
+                                    attitude_setpoint, enu_flu_to_ned_frd, frd_flu,
+                                    ned_frd_to_enu_flu, normalized_mix)
 
 ENU_NED = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
 FRD_FLU = np.diag([1.0, -1.0, -1.0])
@@ -53,6 +54,52 @@ def test_a_vehicle_level_and_heading_north_yaws_90_degrees_in_enu():
 def test_body_vectors_map_frd_to_flu_as_the_rotation_between_them(w):
     assert frd_flu(w) == pytest.approx(tuple(FRD_FLU @ np.array(w)), abs=1e-15)
     assert frd_flu(frd_flu(w)) == pytest.approx(w, abs=0.0)
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.tuples(st.floats(-1.2, 1.2), st.floats(-1.2, 1.2), st.floats(-3.1, 3.1)))
+def test_an_attitude_setpoint_is_the_references_rotation_in_px4s_frames(angles):
+    roll, pitch, yaw = angles
+    r_enu_flu = Rotation.from_euler('ZYX', [yaw, pitch, roll]).as_matrix()
+    w, x, y, z = attitude_setpoint(angles)
+    got = Rotation.from_quat([x, y, z, w]).as_matrix()
+    assert got == pytest.approx(ENU_NED @ r_enu_flu @ FRD_FLU, abs=1e-12)
+    assert w >= 0.0
+
+
+def test_a_heading_east_in_enu_is_a_heading_east_in_ned():
+    w, x, y, z = attitude_setpoint((0.0, 0.0, 0.0))  # ENU yaw 0: facing east
+    assert Rotation.from_quat([x, y, z, w]).as_euler('ZYX')[0] == pytest.approx(
+        math.pi / 2, abs=1e-12)  # NED yaw: 90 degrees from north
+
+
+@pytest.mark.parametrize('altitude, climb, expected', [
+    (2.0, 0.0, 0.5),            # at the target, still: hover
+    (0.0, 0.0, 0.7),            # 2 m low: 0.1 per m
+    (2.0, 1.0, 0.35),           # climbing at 1 m/s: 0.15 per m/s
+    (-20.0, 0.0, 0.95),         # far below: the ceiling
+    (40.0, 0.0, 0.0),           # far above: never negative
+    (float('nan'), 0.0, 0.5),   # a bad sample: hover, not NaN
+])
+def test_the_altitude_hold_is_a_clipped_pd_that_never_passes_a_nan(altitude, climb, expected):
+    got = altitude_hold(altitude, climb, target=2.0, hover=0.5, kp=0.1, kd=0.15)
+    assert got == pytest.approx(expected, abs=1e-12)
+
+
+def test_a_rotor_px4_thinks_twice_as_strong_makes_about_the_ten_percent_moment_fault():
+    """The bench's rotor fault (CA_ROTOR0_CT 13): its moment at SIH's hover, and its coupling."""
+    told = RotorSet(SIH_QUADX_ALLOCATION.px, SIH_QUADX_ALLOCATION.py, SIH_QUADX_ALLOCATION.km,
+                    (13.0, 6.5, 6.5, 6.5))
+    faulty, nominal = TorqueNormalizer(told, SIH_QUADX_VEHICLE), TorqueNormalizer()
+    hover = (0.0, 0.0, -9.80665 / 20.0)   # SIH: 1 kg on four 5 N rotors
+    # what SIH's equations make of PX4's actuators, rotor by rotor (not TorqueNormalizer's map)
+    u = normalized_mix(told) @ np.array([0.0, 0.0, 0.0, *hover])
+    moment = _sih_effectiveness() @ u
+    assert faulty.moment((0.0, 0.0, 0.0), hover) == pytest.approx(tuple(moment), abs=1e-9)
+    authority = 0.1 * np.array(nominal.full_scale)   # the airframe scenario's 10% fault
+    assert np.abs(moment[:2]) == pytest.approx(authority[:2], rel=0.02)
+    assert abs(moment[2]) == pytest.approx(0.028, abs=1e-3)
+    assert u[0] / u[1] == pytest.approx(0.5, rel=0.01)   # rotor 1 gets half its share
 
 
 def test_sih_quadx_normalizes_to_px4s_quad_x_mixer_table():

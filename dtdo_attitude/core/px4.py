@@ -77,6 +77,35 @@ def frd_flu(v):
     return (float(v[0]), -float(v[1]), -float(v[2]))
 
 
+def attitude_setpoint(angles):
+    """
+    Return PX4's ``q_d`` (w, x, y, z: FRD to NED) of a reference's ZYX angles (rad, ENU / FLU).
+
+    The angles are the controller's (``attitude_reference``: roll, pitch, yaw of the
+    FLU body in ENU); PX4's ``vehicle_attitude_setpoint`` takes the same rotation in
+    its frames.
+    """
+    from .euler import quaternion_from_euler
+
+    return enu_flu_to_ned_frd(quaternion_from_euler(*(float(a) for a in angles)))
+
+
+def altitude_hold(altitude, climb_rate, target, hover, kp, kd, ceiling=0.95):
+    r"""
+    Return the normalized collective of a PD on altitude, clipped to [0, ceiling].
+
+    .. math:: T = T_h + k_p (h^* - h) - k_d \dot h
+
+    ``altitude`` and ``climb_rate`` are up-positive (m, m/s). A non-finite
+    collective returns ``hover`` (clipped): a bad odometry sample never reaches
+    PX4 as thrust.
+    """
+    collective = hover + kp * (target - altitude) - kd * climb_rate
+    if not math.isfinite(collective):
+        collective = hover
+    return min(ceiling, max(0.0, collective))
+
+
 @dataclass(frozen=True)
 class RotorSet:
     """
@@ -333,5 +362,5 @@ class ClockMap:
 
 
 __all__ = ['ClockMap', 'RotorSet', 'SIH_QUADX_ALLOCATION', 'SIH_QUADX_VEHICLE',
-           'TorqueNormalizer', 'enu_flu_to_ned_frd', 'frd_flu', 'ned_frd_to_enu_flu',
-           'normalized_mix']
+           'TorqueNormalizer', 'altitude_hold', 'attitude_setpoint', 'enu_flu_to_ned_frd',
+           'frd_flu', 'ned_frd_to_enu_flu', 'normalized_mix']

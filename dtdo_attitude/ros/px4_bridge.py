@@ -39,7 +39,8 @@ from std_srvs.srv import Trigger
 from . import messages as m
 from .params import declare
 from .spinning import run
-from ..core.px4 import ClockMap, RotorSet, TorqueNormalizer, frd_flu, ned_frd_to_enu_flu
+from ..core.px4 import (ClockMap, RotorSet, TorqueNormalizer, altitude_hold, frd_flu,
+                        ned_frd_to_enu_flu)
 from ..params.nodes import BRIDGE_PARAMETERS
 
 # PX4's publishers are best effort (transient local); its subscribers best effort.
@@ -192,11 +193,9 @@ class Px4Bridge(Node):
         if collective is None and v['altitude_hold'] and self.odom is not None \
                 and self.z0 is not None:
             o = self.odom
-            alt, up = -(o.position[2] - self.z0), -o.velocity[2]
-            collective = v['hover_thrust'] + v['altitude_hold.kp'] * (
-                v['altitude_hold.target'] - alt) - v['altitude_hold.kd'] * up
-            if not math.isfinite(collective):
-                collective = None
+            return (0.0, 0.0, -altitude_hold(
+                -(o.position[2] - self.z0), -o.velocity[2], v['altitude_hold.target'],
+                v['hover_thrust'], v['altitude_hold.kp'], v['altitude_hold.kd']))
         if collective is None:
             collective = v['hover_thrust']
         return (0.0, 0.0, -min(0.95, max(0.0, collective)))

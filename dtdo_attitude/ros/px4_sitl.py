@@ -1,17 +1,25 @@
 """
-``dtdo bench px4 --px4 DIR``: the controller flies PX4 SITL's SIH quadrotor through ``px4_bridge``.
+``dtdo bench px4 --px4 DIR``: our controller and PX4's own fly PX4 SITL's SIH quadrotor.
 
 ``DIR`` holds a PX4 SITL build and a Micro XRCE-DDS Agent as ``docs/px4.md``
 describes (``PX4-Autopilot/build/px4_sitl_sihlite/bin/px4``,
-``agent-build/MicroXRCEAgent``). This starts the agent, PX4 (``sihsim_quadx``,
-its parameters for arming without RC), ``px4_bridge`` (``altitude_hold`` to 2 m)
-and ``controller`` (``config/airframes/px4_sih.yaml``), each its own process; it
-sends offboard, then arm, through the bridge's services; it holds level while
-climbing, then publishes the airframe scenario's reference (0.2 rad waves, yaw
-erf to 0.5 rad, around the heading PX4 started with) and, 5 s later, the
-bridge adds a moment fault of 10% of each axis' authority. Figures: RMS and peak
-of PX4's own attitude estimate (``vehicle_odometry``) against the reference,
-from 1 s after the fault; the odometry's rate and gaps; exit codes on SIGINT.
+``agent-build/MicroXRCEAgent``). Each flight starts the agent and a fresh PX4
+(``sihsim_quadx``, its parameters for arming without RC), sends offboard, then
+arm, holds level while climbing to 2 m, then flies the airframe scenario's
+reference (0.2 rad waves, yaw erf to 0.5 rad, around the heading PX4 started
+with); 5 s later a rotor fault strikes (``ROTOR_FAULT``). Two flights:
+
+- ``dtdo``: ``px4_bridge`` (``altitude_hold``) and ``controller``
+  (``config/airframes/px4_sih.yaml`` and ``config/px4/offboard.yaml``), each its
+  own process, offboard
+  ``thrust_and_torque``; offboard and arm through the bridge's services;
+- ``px4``: PX4's attitude and rate controllers with its shipped gains, offboard
+  ``attitude`` (:class:`~dtdo_attitude.ros.px4_native.NativePilot`), the same
+  reference, altitude hold and fault: the native anchor.
+
+Figures per flight: RMS and peak of PX4's own attitude estimate
+(``vehicle_odometry``) against the reference, from 1 s after the fault; the
+odometry's rate and gaps; the acks; exit codes on SIGINT.
 """
 
 import math
@@ -27,6 +35,11 @@ PX4_PARAMS = {'COM_RC_IN_MODE': '4', 'NAV_DLL_ACT': '0', 'NAV_RCL_ACT': '0',
               'COM_RCL_EXCEPT': '4', 'COM_DISARM_PRFLT': '-1', 'COM_OF_LOSS_T': '1.0',
               'UXRCE_DDS_PTCFG': '2'}
 SCHEDULE = {'offboard': 1.5, 'arm': 2.5, 'wave': 10.0, 'fault': 15.0, 'end': 26.0}  # s
+# PX4's allocator is told rotor 1 is twice as strong as the others (CA_ROTOR0_CT 6.5
+# shipped): it gets half its share of the thrust, as a damaged propeller would give. Both
+# pilots fly through that allocator. At SIH's hover it makes 0.28 / 0.28 / 0.028 N m
+# (FLU), about the airframe scenario's 10% moment fault (0.28 / 0.28 / 0.020 N m).
+ROTOR_FAULT = ('CA_ROTOR0_CT', 13.0)
 
 
 def _env(domain):
@@ -61,96 +74,141 @@ def _start_px4(px4_dir, run_dir, env):
     return procs
 
 
-def _fault_moment():
-    """Return the 10% moment fault (N m, FLU) of the airframe scenario on px4_sih."""
-    from ..params.scenario import load
+def _set_fault(board, rootfs):
+    """Start ``px4-param set`` of the rotor fault on the running PX4; return the process."""
+    from .ros_bench import popen
 
-    s = load('airframe', {}, 'px4_sih')
-    return tuple(float(v) for v in s.model.torque(tuple(0.1 * c for c in s.gains.command_limit)))
+    name, value = ROTOR_FAULT
+    return popen([os.path.join(board, 'bin', 'px4-param'), 'set', name, repr(value)],
+                 cwd=rootfs, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None,
-                  params_file=None):
+                  params_file=None, native=True):
     """
-    Fly the schedule above; return the figures (see the module docstring).
+    Fly the schedule above with our controller, then PX4's; return the figures.
 
     ``record`` names a bag directory: the recorder records the contract's topics
     from before the controller starts (``dtdo identify`` reads such a flight when
     ``controller_args`` turn ``sysid.amplitude`` on). ``params_file`` replaces
-    ``config/airframes/px4_sih.yaml`` as the controller's parameters (an identified
-    airframe, a tuned file).
+    ``config/airframes/px4_sih.yaml`` and ``config/px4/offboard.yaml`` (its override of
+    the input delay) as the controller's parameters (an identified airframe, a tuned
+    file). ``native`` false skips PX4's own flight.
     """
+    files = (params_file,) if params_file else (
+        os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml'),
+        os.path.join(ROOT, 'config', 'px4', 'offboard.yaml'))
+    args = tuple(a for f in files for a in ('--params-file', f)) + tuple(controller_args)
+    out = {'fault': f'{ROTOR_FAULT[0]} {ROTOR_FAULT[1]!r} at {SCHEDULE["fault"]:g} s',
+           'controller_args': list(args),
+           'dtdo': _flight(px4_dir, domain, boot, 'dtdo', args, record)}
+    if native:
+        out['px4'] = _flight(px4_dir, domain, boot, 'px4', (), None)
+        a, b = out['dtdo'].get('post_fault_rms'), out['px4'].get('post_fault_rms')
+        if a and b:
+            out['px4_over_dtdo'] = [pb / pa if pa > 0 else None for pa, pb in zip(a, b)]
+    return out
+
+
+class _BridgePilot:
+    """Our controller's side of a flight: the reference topic and the bridge's services."""
+
+    def __init__(self, node):
+        from std_srvs.srv import Trigger
+
+        from . import messages as m
+
+        self.node, self.answers, self._futures, self._request = node, {}, {}, Trigger.Request
+        self.pub = node.create_publisher(m.Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
+        self.clients = {n: node.create_client(Trigger, f'px4_bridge/{n}')
+                        for n in ('offboard', 'arm')}
+
+    def step(self, angles, yaw_rate=0.0):
+        """Publish the reference; collect the services' answers."""
+        from . import messages as m
+
+        self.pub.publish(m.vector3_stamped(self.node.get_clock().now().to_msg(), angles))
+        for name, future in self._futures.items():
+            if future.done() and name not in self.answers:
+                self.answers[name] = future.result().message
+
+    def command(self, name):
+        """Call ``px4_bridge/<name>``."""
+        self._futures[name] = self.clients[name].call_async(self._request())
+
+
+def _start_dtdo(env, run_dir, controller_args, record):
+    """Start the recorder (when recording), the bridge and the controller; return them."""
+    from .entry import NODE_COMMAND
+    from .ros_bench import popen
+
+    def start(exe, args):
+        return popen([*NODE_COMMAND, exe, '--ros-args', *args], env=env,
+                     stdout=open(os.path.join(run_dir, f'{exe}.log'), 'w'),
+                     stderr=subprocess.STDOUT)
+    recorder = []
+    if record is not None:
+        from ..params.nodes import CONTRACT_TOPICS
+        topics = ','.join((*CONTRACT_TOPICS, '/fmu/out/vehicle_odometry'))  # PX4's raw stamps
+        recorder = [start('recorder', ('-p', f'output:={record}', '-p', f'topics:={topics}'))]
+    return recorder, [start('px4_bridge', ('-p', 'altitude_hold:=true')),
+                      start('controller', controller_args)]
+
+
+def _flight(px4_dir, domain, boot, pilot, controller_args, record):
+    """Fly one pilot (``dtdo`` through the bridge, or ``px4``'s own) on a fresh PX4."""
     import rclpy
-    from geometry_msgs.msg import Vector3Stamped
     from px4_msgs.msg import OffboardControlMode, VehicleOdometry
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
-    from std_srvs.srv import Trigger
 
-    from . import messages as m
-    from .entry import NODE_COMMAND
     from .px4_bridge import PX4_IN_QOS, PX4_OUT_QOS
-    from .ros_bench import interrupt, popen
+    from .px4_native import NativePilot
+    from .ros_bench import interrupt
     from ..core.euler import euler_nearest
     from ..core.px4 import ned_frd_to_enu_flu
     from ..sim.references import make_reference
 
     env = _env(domain)
-    run_dir = os.path.join(ROOT, 'runs', 'px4_sitl')
+    run_dir = os.path.join(ROOT, 'runs', 'px4_sitl', pilot)
+    board = os.path.join(px4_dir, 'PX4-Autopilot', 'build', 'px4_sitl_sihlite')
     stack = _start_px4(px4_dir, run_dir, env)
-    recorder = []
-    if record is not None:
-        from ..params.nodes import CONTRACT_TOPICS
-        topics = ','.join((*CONTRACT_TOPICS, '/fmu/out/vehicle_odometry'))  # PX4's raw stamps
-        recorder = [popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={record}',
-                           '-p', f'topics:={topics}'], env=env,
-                          stdout=open(os.path.join(run_dir, 'recorder.log'), 'w'),
-                          stderr=subprocess.STDOUT)]
+    recorder, nodes = [], []
+    if pilot == 'dtdo':
+        recorder, nodes = _start_dtdo(env, run_dir, controller_args, record)
     time.sleep(boot)
-    path = params_file or os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml')
-    fault = _fault_moment()
-    nodes = [popen([*NODE_COMMAND, exe, '--ros-args', *args], env=env,
-                   stdout=open(os.path.join(run_dir, f'{exe}.log'), 'w'),
-                   stderr=subprocess.STDOUT)
-             for exe, args in (
-                 ('px4_bridge', ('-p', 'altitude_hold:=true', '-p',
-                                 f'fault.moment:=[{fault[0]!r}, {fault[1]!r}, {fault[2]!r}]',
-                                 '-p', f'fault.onset_time:={SCHEDULE["fault"]!r}')),
-                 ('controller', ('--params-file', path, *controller_args)))]
     os.environ.update({k: env[k] for k in ('FASTDDS_BUILTIN_TRANSPORTS', 'RMW_IMPLEMENTATION')})
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node('px4_bench', context=ctx)
-    odom, beats, answers = [], [], {}
+    odom, beats = [], []
     node.create_subscription(VehicleOdometry, '/fmu/out/vehicle_odometry', lambda msg: odom.append(
         (time.monotonic(), tuple(msg.q), tuple(msg.position))), PX4_OUT_QOS)
     node.create_subscription(OffboardControlMode, '/fmu/in/offboard_control_mode',
                              lambda msg: beats.append(time.monotonic()), PX4_IN_QOS)
-    pub = node.create_publisher(Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
-    clients = {n: node.create_client(Trigger, f'px4_bridge/{n}') for n in ('offboard', 'arm')}
+    flier = _BridgePilot(node) if pilot == 'dtdo' else NativePilot(node)
     wave = make_reference('wave', (0.2, 0.2, 0.5), 0.3, 0.5, 0.0, (0.5, 0.35))
     executor = EventsExecutor(context=ctx)
     executor.add_node(node)
-    refs, calls, state = [], {}, {'yaw0': None, 'done': False}
+    refs, calls, state = [], {}, {'yaw0': None, 'done': False, 'fault': None}
 
-    def tick():  # 100 Hz: the reference, the schedule's calls, their answers
+    def tick():  # 100 Hz: the reference, the schedule's calls and fault, their answers
         now = time.monotonic()
         if odom and state['yaw0'] is None:
             state['yaw0'] = euler_nearest(ned_frd_to_enu_flu(odom[-1][1]))[2]
         if state['yaw0'] is None:
             return
         t = now - beats[0] if beats else -1.0
-        angles = (0.0, 0.0, 0.0) if t < SCHEDULE['wave'] else \
-            tuple(wave.sample(t - SCHEDULE['wave'])[0])
+        angles, rates = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0)) if t < SCHEDULE['wave'] else \
+            wave.sample(t - SCHEDULE['wave'])
         angles = (angles[0], angles[1], angles[2] + state['yaw0'])
-        pub.publish(m.vector3_stamped(node.get_clock().now().to_msg(), angles))
+        flier.step(angles, rates[2])
         refs.append((now, *angles))
         for name in ('offboard', 'arm'):
             if t >= SCHEDULE[name] and name not in calls:
-                calls[name] = clients[name].call_async(Trigger.Request())
-        for name, future in calls.items():
-            if future.done() and name not in answers:
-                answers[name] = future.result().message
+                calls[name] = flier.command(name)
+        if t >= SCHEDULE['fault'] and state['fault'] is None:
+            state['fault'] = _set_fault(board, os.path.join(run_dir, 'rootfs'))
         state['done'] = t >= SCHEDULE['end']
     # A timer, not a polling loop: the probe took 40% of a core polling every 2 ms.
     node.create_timer(0.01, tick)
@@ -164,7 +222,8 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    out = _figures(odom, refs, beats, answers, codes[:2])
+    out = _figures(odom, refs, beats, dict(flier.answers), codes[:len(nodes)])
+    out['fault_set'] = None if state['fault'] is None else state['fault'].wait(10.0)
     if record is not None:
         out.update(bag=record, recorder_exit_code=codes[-1])
     return out
