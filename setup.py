@@ -17,6 +17,7 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
         ('share/' + package_name + '/config/scenarios', glob('config/scenarios/*.yaml')),
         ('share/' + package_name + '/config/airframes', glob('config/airframes/*.yaml')),
+        ('share/' + package_name + '/config/px4', glob('config/px4/*')),
         ('share/' + package_name, ['LICENSE', 'CHANGELOG.rst']),
         ('share/' + package_name + '/launch', glob('launch/*.launch.py')),
     ],

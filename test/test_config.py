@@ -81,3 +81,28 @@ def test_launch_file_names_the_contract_nodes():
                       ('reference', 'attitude_reference'), ('recorder', 'mcap_recorder')]:
         assert f"'{exe}'" in text and f"'{name}'" in text
     compile(text, 'sim.launch.py', 'exec')
+
+
+def test_the_px4_offboard_file_layers_its_delay_on_the_airframe_file():
+    """``--params-file px4_sih.yaml --params-file px4/offboard.yaml``: physics and the delay."""
+    import rclpy
+    from rclpy.context import Context
+
+    from dtdo_attitude.ros.controller_node import ControllerNode
+
+    files = [os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml'),
+             os.path.join(ROOT, 'config', 'px4', 'offboard.yaml')]
+    with open(files[1], encoding='utf-8') as fh:
+        layer = flatten(yaml.safe_load(fh)['/**']['ros__parameters'])
+    assert set(layer) == {'model.input_delay'}  # an override with its reason, nothing else
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=232,
+               args=['--ros-args', '--params-file', files[0], '--params-file', files[1]])
+    try:
+        node = ControllerNode(context=ctx, parameter_overrides=[])
+        assert node.get_parameter('model.input_delay').value == layer['model.input_delay']
+        assert node.get_parameter('model.ixx').value == 0.025   # the airframe's, unchanged
+        assert node.loop.controller.model.input_delay == pytest.approx(0.03, abs=1e-12)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)

@@ -179,7 +179,7 @@ def _flight(px4_dir, domain, boot, pilot, controller_args, record):
     time.sleep(boot)
     os.environ.update({k: env[k] for k in ('FASTDDS_BUILTIN_TRANSPORTS', 'RMW_IMPLEMENTATION')})
     ctx = Context()
-    rclpy.init(context=ctx, domain_id=domain)
+    rclpy.init(args=[], context=ctx, domain_id=domain)  # not dtdo's own -p arguments
     node = rclpy.create_node('px4_bench', context=ctx)
     odom, beats = [], []
     node.create_subscription(VehicleOdometry, '/fmu/out/vehicle_odometry', lambda msg: odom.append(
