@@ -57,6 +57,14 @@ ACK_RESULTS = {0: 'accepted', 1: 'temporarily rejected', 2: 'denied', 3: 'unsupp
                4: 'failed', 5: 'in progress', 6: 'cancelled'}
 
 
+def vehicle_command(name, timestamp_us):
+    """Return the VehicleCommand of ``name`` (a key of ``COMMANDS``), from outside PX4."""
+    cmd, p1, p2 = COMMANDS[name]
+    return VehicleCommand(timestamp=timestamp_us, command=cmd, param1=p1, param2=p2,
+                          target_system=1, target_component=1, source_system=1,
+                          source_component=1, from_external=True)
+
+
 def normalizer(values):
     """Return the :class:`TorqueNormalizer` of the bridge's ``allocation.*`` and ``vehicle.*``."""
     t, q = values['vehicle.thrust_max'], values['vehicle.moment_max']
@@ -224,12 +232,10 @@ class Px4Bridge(Node):
 
     def _command(self, name, response):
         """Send PX4 command ``name``; answer with its ack (or that none came)."""
-        cmd, p1, p2 = COMMANDS[name]
+        cmd = COMMANDS[name][0]
         with self._ack_event:
             self._acks.pop(cmd, None)
-        self.pub_cmd.publish(VehicleCommand(
-            timestamp=self._px4_us(), command=cmd, param1=p1, param2=p2, target_system=1,
-            target_component=1, source_system=1, source_component=1, from_external=True))
+        self.pub_cmd.publish(vehicle_command(name, self._px4_us()))
         with self._ack_event:
             self._ack_event.wait_for(lambda: cmd in self._acks, self.values['ack_timeout'])
             result = self._acks.get(cmd)

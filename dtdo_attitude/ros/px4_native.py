@@ -20,7 +20,7 @@ import math
 from px4_msgs.msg import (OffboardControlMode, VehicleAttitudeSetpoint, VehicleCommand,
                           VehicleCommandAck, VehicleOdometry)
 
-from .px4_bridge import ACK_RESULTS, COMMANDS, PX4_IN_QOS, PX4_OUT_QOS
+from .px4_bridge import ACK_RESULTS, COMMANDS, PX4_IN_QOS, PX4_OUT_QOS, vehicle_command
 from ..core.px4 import altitude_hold, attitude_setpoint
 from ..params.nodes import BRIDGE_PARAMETERS
 
@@ -78,11 +78,8 @@ class NativePilot:
 
     def command(self, name):
         """Send PX4 command ``name`` (arm, disarm, offboard); its ack goes to answers."""
-        cmd, p1, p2 = COMMANDS[name]
-        self._sent[name] = cmd
-        self.pub_cmd.publish(VehicleCommand(
-            timestamp=self._us(), command=cmd, param1=p1, param2=p2, target_system=1,
-            target_component=1, source_system=1, source_component=1, from_external=True))
+        self._sent[name] = COMMANDS[name][0]
+        self.pub_cmd.publish(vehicle_command(name, self._us()))
 
 
 __all__ = ['NativePilot']
