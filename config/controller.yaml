@@ -21,6 +21,7 @@
     autostart: true
     thread_priority: 0
     state_timeout: 0.05
+    warm_restart: 0.5
     reference_timeout: 0.2
     max_rate: 50.0
     stamp_tolerance: 0.5

@@ -83,26 +83,33 @@ def test_launch_file_names_the_contract_nodes():
     compile(text, 'sim.launch.py', 'exec')
 
 
-def test_the_px4_offboard_file_layers_its_delay_on_the_airframe_file():
-    """``--params-file px4_sih.yaml --params-file px4/offboard.yaml``: physics and the delay."""
+def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
+    """``--params-file px4_sih.yaml --params-file px4/offboard.yaml``: physics, then overrides."""
     import rclpy
     from rclpy.context import Context
 
+    from dtdo_attitude.params.scenario import load
     from dtdo_attitude.ros.controller_node import ControllerNode
 
     files = [os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml'),
              os.path.join(ROOT, 'config', 'px4', 'offboard.yaml')]
     with open(files[1], encoding='utf-8') as fh:
         layer = flatten(yaml.safe_load(fh)['/**']['ros__parameters'])
-    assert set(layer) == {'model.input_delay'}  # an override with its reason, nothing else
+    assert set(layer) == {'model.input_delay', 'state_timeout', 'gains', 'a1', 'zeta',
+                          'lag_compensation', 'observer.bandwidth',
+                          'command_limit'}   # no physics here
+    designed = load('airframe', {}, 'px4_sih').gains.command_limit
+    assert layer['command_limit'] == pytest.approx(list(designed), abs=1e-6)  # the design's
     ctx = Context()
     rclpy.init(context=ctx, domain_id=232,
                args=['--ros-args', '--params-file', files[0], '--params-file', files[1]])
     try:
         node = ControllerNode(context=ctx, parameter_overrides=[])
-        assert node.get_parameter('model.input_delay').value == layer['model.input_delay']
         assert node.get_parameter('model.ixx').value == 0.025   # the airframe's, unchanged
-        assert node.loop.controller.model.input_delay == pytest.approx(0.03, abs=1e-12)
+        flown = node.loop.controller
+        assert flown.model.input_delay == pytest.approx(0.03, abs=1e-12)
+        assert flown.gains.a1 == tuple(layer['a1']) and flown.gains.zeta == tuple(layer['zeta'])
+        assert flown.gains.observer_bandwidth == 6.0
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

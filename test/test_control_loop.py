@@ -144,3 +144,42 @@ def test_an_imu_gap_in_the_paper_scenario_does_not_lose_the_vehicle(gap):
     late = flight.error[flight.t > 5.0 + gap + 1.0]
     assert np.max(np.abs(late)) < 1e-4
     assert math.isfinite(float(np.max(np.abs(flight.torque))))
+
+
+def _fault_hold(**changes):
+    """Return the paper model, continuous, held, with a constant fault and a 2 Hz Q-filter."""
+    return sc.load('paper', {'plant': 'continuous', 'discretization': 'zoh', 'a1': -0.9,
+                             'zeta': -0.9, 'observer.bandwidth': 2.0, 'reference.type': 'hold',
+                             'reference.amplitude': [0.2, -0.1, 0.3],
+                             'initial.attitude': [0.2, -0.1, 0.3], 'disturbance.enabled': False,
+                             'fault.onset_time': 0.5, 'fault.time_constant': 0.0,
+                             'fault.magnitude': [2.0, -1.0, 0.5], 'duration': 4.0, **changes})
+
+
+def test_a_short_stale_gap_keeps_the_fault_estimate_a_long_one_starts_afresh():
+    # 60 ms without an Imu (50 ms state_timeout): 10 ms of zero torque, then the DTDO again.
+    # Kept, the estimate flies the fault at once; started afresh, the Q-filter takes its
+    # time constant to rebuild it. Measured: peak 0.011 against 0.045 rad, RMS over the
+    # second after 0.0043 against 0.021 rad (roll).
+    flights = {warm: fly(_fault_hold(), TimingSpec(rate=100.0),
+                         LoopOptions(recovery_enabled=False, warm_restart=warm),
+                         gaps=[(2.5, 0.06)], seed=4) for warm in (0.5, 0.0)}
+    peaks = {w: np.max(np.abs(f.error[f.t > 2.56]), axis=0) for w, f in flights.items()}
+    assert np.all(peaks[0.5] < 0.4 * peaks[0.0]), peaks
+    assert (flights[0.5].loop.warm_restarts, flights[0.0].loop.warm_restarts) == (1, 0)
+    assert flights[0.5].loop.restarts == flights[0.0].loop.restarts  # both restarted
+
+
+@pytest.mark.parametrize('gap_ticks, kept', [(7, True), (60, False)])
+def test_the_estimate_is_kept_across_a_gap_no_longer_than_warm_restart(gap_ticks, kept):
+    loop = _loop(state_timeout=0.05, warm_restart=0.3)
+    for k in range(5):
+        _tick(loop, k)
+    loop.controller.estimate = loop.controller._filtered = ((0.1, 0.2, 0.3), (0.4, 0.5, 0.6))
+    for k in range(5, 5 + gap_ticks):
+        _tick(loop, k, samples=False)
+    assert loop.last.flag is Flag.ZERO
+    back = _tick(loop, 5 + gap_ticks)
+    assert back.flag is Flag.FLY and back.restarted and loop.last_restart_warm is kept
+    held = ((0.1, 0.2, 0.3), (0.4, 0.5, 0.6)) if kept else ((0.0,) * 3, (0.0,) * 3)
+    assert loop.controller.estimate == held

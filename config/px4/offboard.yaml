@@ -1,12 +1,39 @@
 # Layer on an airframe file when the controller flies a PX4 vehicle through px4_bridge:
 #   controller --ros-args --params-file config/airframes/px4_sih.yaml \
 #                         --params-file config/px4/offboard.yaml
-# Override, with its reason: the loop through uXRCE-DDS (odometry -> agent -> px4_bridge ->
-# controller tick -> px4_bridge -> agent -> PX4's allocator) adds a delay between a torque
-# command and its moment that the airframe's physics do not hold. The gains: auto design
-# for 3 ms (the airframe file's default) lost SIH in offboard on 2 of 2 SITL flights;
-# designed for 30 ms it held (docs/px4.md, `dtdo bench px4`). 30 ms was the best of 20 and
-# 30 ms over single SITL flights, not a measurement of this machine's loop.
+# Overrides, with their reasons (flown on PX4 SITL SIH, `dtdo bench px4`, docs/px4.md):
+# - model.input_delay 30 ms: the loop through uXRCE-DDS (odometry -> agent -> px4_bridge ->
+#   controller tick -> px4_bridge -> agent -> PX4's allocator) delays a torque command's
+#   moment more than the airframe's physics say. Designed for the file's 3 ms the controller
+#   lost SIH on both flights that tried it. 30 ms flew better than 20 ms; it is not a
+#   measurement of the loop.
+# - state_timeout 0.1 s: SIH's odometry, its stamps mapped onto our clock (ClockMap), reached
+#   50-80 ms of age 66 times in one flight on this 2-core machine; each was zero torque with
+#   the fault acting and (before warm_restart) a cold observer, and that flight was lost.
+#   The prediction flies such a sample. 0.25 s was tried: on a starved machine the
+#   controller then flew on stamps 250-350 ms old and lost the vehicle before the fault.
+#   PX4's own failsafe (COM_OF_LOSS_T) takes over if the controller stops.
+# - gains: manual. The auto design's margins count neither measurement noise nor PX4's
+#   allocator, and on SITL both decided the result:
+#   * lag_compensation 0.001 (off): the design's 0.7 inverts SIH's 50 ms motors and turned
+#     the 100 Hz odometry's noise into a torque alternating tick to tick (38-50 Hz, 0.7 N m
+#     std in roll); off, the wave is tracked 4-5x tighter;
+#   * yaw poles 0.99 (a1, zeta), roll and pitch 0.95 as the design's: after a rotor fault
+#     PX4's allocator turns yaw torque into roll and pitch (a normalized yaw of 1 also made
+#     0.5 N m of roll), and a yaw loop as fast as roll banged its limit and kept roll and
+#     pitch oscillating at 1 Hz (0.1-0.35 rad); slower, yaw never reached its limit;
+#   * observer.bandwidth 6 Hz: with the lag compensation off, the faster Q-filter held the
+#     fault best of 1, 2 and 6 Hz;
+#   * command_limit: the design's for SIH's rotors (control units; 1.96 / 1.96 / 0.196 N m).
+# Chosen over about twenty SITL flights of the bench's own scenario; PX4's controller in
+# the same bench flies its shipped gains, untuned.
 /**:
   ros__parameters:
     model: {input_delay: 0.03}
+    state_timeout: 0.1
+    gains: manual
+    a1: [-0.95, -0.95, -0.99]
+    zeta: [-0.95, -0.95, -0.99]
+    lag_compensation: 0.001
+    observer: {bandwidth: 6.0}
+    command_limit: [6.936718, 6.936718, 0.1962]

@@ -250,13 +250,22 @@ class DtdoController:
             ctrl._bandwidth = bw[:, None]
         return ctrl
 
-    def reset(self):
-        """Forget the observer memory, the Q-filter, the commands flown and the time."""
-        self.observer.reset()
+    def reset(self, warm=False):
+        """
+        Forget the observer memory, the Q-filter, the commands flown and the time.
+
+        ``warm`` keeps the disturbance estimate (the Q-filter's too) and the
+        commands flown, and forgets only the last measurement: across a short gap
+        in the measurements a fault does not go away, and a cold start would fly
+        without its estimate until the observer has two samples again.
+        """
+        self.observer.reset(warm)
+        self._tick = None
+        if warm:
+            return
         self.timeline.reset()
         self.estimate = (self._zero, self._zero)  # (D1_hat, D2_hat) the law uses (Q-filtered)
         self._filtered = None
-        self._tick = None
         self.status = ControllerStatus()
 
     def set_gains(self, gains: DtdoGains):
@@ -308,7 +317,9 @@ class DtdoController:
         last = self.observer.last
         d1, d2 = self.observer.update(t_ns, x1, x2, self.timeline)
         bw = self._bandwidth
-        if last is not None and (np.any(bw) if self.runs else bw):  # the Q-filter
+        if last is None and self._filtered is not None:  # primed after a warm reset
+            d1, d2 = self._filtered
+        elif last is not None and (np.any(bw) if self.runs else bw):  # the Q-filter
             span = (int(t_ns) - last[0]) * 1e-9
             q = np.exp(-2.0 * np.pi * bw * span) if self.runs else \
                 math.exp(-2.0 * math.pi * bw * span)

@@ -117,7 +117,8 @@ class DisturbanceObserver:
     and the :class:`~dtdo_attitude.core.timeline.InputTimeline` of the inputs
     flown; it returns :math:`(\hat D_1, \hat D_2)` per period :math:`T_0`. The
     first measurement after :meth:`reset` only primes the memory: its estimate
-    is zero, not a spike of the size of the state.
+    is zero, not a spike of the size of the state (after ``reset(warm=True)``,
+    the estimate held before).
 
     Parameters
     ----------
@@ -137,10 +138,17 @@ class DisturbanceObserver:
         self.zoh = bool(zoh)
         self.reset()
 
-    def reset(self):
-        """Forget the memory: the next estimate is zero."""
+    def reset(self, warm=False):
+        """
+        Forget the memory: the next estimate is zero.
+
+        ``warm`` forgets only the last measurement and keeps the estimate: the
+        next measurement primes the memory and the estimate held stays (a short
+        gap in the measurements, the disturbance taken to persist).
+        """
         self.last = None  # (t_ns, X1, X2) of the newest measurement
-        self.estimate = None
+        if not warm:
+            self.estimate = None
 
     @property
     def primed(self):
@@ -157,8 +165,9 @@ class DisturbanceObserver:
         last = self.last
         if last is None:
             self.last = (t_ns, x1, x2)
-            zero = (0.0, 0.0, 0.0) if type(x1) is tuple else x1 * 0.0
-            self.estimate = (zero, zero)
+            if self.estimate is None:
+                zero = (0.0, 0.0, 0.0) if type(x1) is tuple else x1 * 0.0
+                self.estimate = (zero, zero)
             return self.estimate
         t_p, x1p, x2p = last
         if t_ns <= t_p:

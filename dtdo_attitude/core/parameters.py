@@ -269,6 +269,9 @@ CONTROLLER_NODE_PARAMETERS = (
               '(1-99, as ros2_control\'s controller manager sets 50); 0 = normal scheduling. '
               'Needs root or an rtprio limit; refused, the node warns and runs normally', 0, 99),
     ParamSpec('state_timeout', 'float', 0.05, 'imu older than this -> zero torque (s)', 1e-3, 10.),
+    ParamSpec('warm_restart', 'float', 0.5, 'after stale inputs (zero torque) for no longer '
+              'than this the observer keeps its disturbance estimate and only re-primes; '
+              'longer, or 0, it starts from zero (s)', 0.0, 10.0),
     ParamSpec('reference_timeout', 'float', 0.2, 'reference older than this -> zero torque (s)',
               1e-3, 100.0),
     ParamSpec('max_rate', 'float', 50.0, 'imu body rates beyond this are clipped to it; beyond '

@@ -94,6 +94,7 @@ class LoopOptions:
     recovery: RecoveryGains = field(default_factory=RecoveryGains)
     imu_window: float = 0.0
     sysid: ExcitationSpec = field(default_factory=ExcitationSpec)
+    warm_restart: float = 0.5
 
     @classmethod
     def from_values(cls, values):
@@ -101,7 +102,8 @@ class LoopOptions:
         return cls(float(values['state_timeout']), float(values['reference_timeout']),
                    float(values['max_rate']), float(values['stamp_tolerance']),
                    bool(values['recovery.enabled']), RecoveryGains.from_values(values),
-                   float(values['imu_window']), ExcitationSpec.from_values(values))
+                   float(values['imu_window']), ExcitationSpec.from_values(values),
+                   float(values.get('warm_restart', cls.warm_restart)))  # older bags lack it
 
 
 def _rewrap(attitude, target):
@@ -133,6 +135,9 @@ class ControlLoop:
         self.imu_ns = self.ref_ns = 0       # newest stamps taken (accepted or not)
         self.faulted, self.faults, self.restarts, self.predicted = True, 0, 0, 0
         self._restart, self._recovered = True, False
+        # A gap of stale inputs no longer than options.warm_restart keeps the estimate.
+        self._zero_since, self._warm, self.warm_restarts = None, False, 0
+        self.last_restart_warm = False
         self._interval = None               # smoothed interval between accepted samples (s)
         self.last = TickResult(ZERO3, Flag.ZERO, 'not started')
 
@@ -171,7 +176,7 @@ class ControlLoop:
 
     def activate(self):
         """Start afresh at the next flying tick (activation, after a deactivation)."""
-        self._restart = True
+        self._restart, self._warm = True, False
 
     def _apply_pending(self):
         model, gains = self.pending
@@ -181,7 +186,7 @@ class ControlLoop:
             self.controller = DtdoController(model, gains)
             self.controller.timeline = old.timeline
             self.controller.timeline.tau = model.motor_time_constant
-            self._restart = True
+            self._restart, self._warm = True, False
         else:
             old.set_gains(gains)  # observer memory kept
         if model != old.model or gains.command_limit != old.gains.command_limit:
@@ -266,6 +271,8 @@ class ControlLoop:
             return self._zero(now_ns, reason)
         if self.faulted:
             self.faulted, self._restart = False, True
+            self._warm = self._zero_since is not None and self.controller.observer.primed \
+                and now_ns - self._zero_since <= self.options.warm_restart * 1e9
         ctrl = self.controller
         period = ctrl.model.sample_period
         preview = self.refs.preview(now_ns + ctrl._delay_ns, period)
@@ -339,16 +346,18 @@ class ControlLoop:
 
     def _restart_on(self, measurement, preview):
         """
-        Start the DTDO afresh on ``measurement``.
+        Start the DTDO afresh on ``measurement`` (warm: its estimate kept, after a short gap).
 
         Its Euler angles keep the branch the continuous tracking (or, across a
         gap, the model's prediction) chose, each angle taken the whole turns
         nearest the reference: the short way back, on the paper's Euler-angle
         plants as on a rigid body.
         """
-        self._restart = False
+        warm, self._restart, self._warm = self._warm, False, False
         self.restarts += 1
-        self.controller.reset()
+        self.warm_restarts += warm
+        self.last_restart_warm = warm
+        self.controller.reset(warm=warm)
         if measurement is None:
             return None
         m = self.gate.last = _replace_attitude(measurement, _rewrap(measurement.attitude,
@@ -365,6 +374,7 @@ class ControlLoop:
         """Zero torque, flown as such; the observer restarts when inputs return."""
         if not self.faulted:
             self.faults += 1
+            self._zero_since = now_ns
         self.faulted = True
         ctrl = self.controller
         ctrl.timeline.apply(now_ns + ctrl._delay_ns, ZERO3)
@@ -432,6 +442,7 @@ class ControlLoop:
                   'imu_dropped': sum(gate.dropped.values()),
                   'reference_dropped': sum(self.refs.dropped.values()),
                   'stale_events': self.faults, 'observer_restarts': self.restarts,
+                  'warm_restarts': self.warm_restarts,
                   'predicted_ticks': self.predicted, 'imu_rate_clipped': gate.clipped,
                   'recovery_engagements': rec.engagements, 'recovery_ticks': rec.ticks,
                   'discretization': self.controller.gains.discretization,
@@ -448,7 +459,7 @@ class ControlLoop:
         """Record zero torque as flown from ``now_ns`` (the node stopped publishing)."""
         ctrl = self.controller
         ctrl.timeline.apply(now_ns + ctrl._delay_ns, ZERO3)
-        self._restart = True
+        self._restart, self._warm = True, False
 
 
 def _ms(value):

@@ -302,7 +302,9 @@ class ControllerNode(LifecycleNode):
             self._flown, self.monitor = True, TickMonitor(self.monitor.period)
             self.monitor.tick(now)
         if res.restarted:
-            self.get_logger().info('inputs fresh: observer reset, flying')
+            self.get_logger().info('inputs fresh: observer re-primed, estimate kept, flying'
+                                   if loop.last_restart_warm else
+                                   'inputs fresh: observer reset, flying')
         out = self._out
         self.pub_torque.publish(out['torque'].write(now_ns, res.torque))
         self.pub_inputs.publish(out['inputs'].write(loop.record(now, now_ns)))
