@@ -151,6 +151,7 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
             ('max_rate', 20.0, lambda: ctrl.loop.gate.max_rate == 20.0),
             ('stamp_tolerance', 0.25, lambda: ctrl.loop.gate.stamp_tolerance_ns == 250_000_000),
             ('imu_window', 0.004, lambda: ctrl.loop.options.imu_window == 0.004),
+            ('warm_restart', 0.2, lambda: ctrl.loop.options.warm_restart == 0.2),
             ('stability_check.delay', 0.0, lambda: ctrl.opts['stability_check.delay'] == 0.0),
             ('stability_check.inertia_ratio', [0.8, 1.25],
              lambda: ctrl.opts['stability_check.inertia_ratio'] == (0.8, 1.25)),
