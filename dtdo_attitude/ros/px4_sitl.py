@@ -31,9 +31,12 @@ import time
 from ..core.exceptions import ParameterError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# Arming without RC needs NAV_RCL_ACT 0; PX4's offboard-loss action (COM_OBL_RC_ACT 0,
+# position mode) then falls back to NAV_RCL_ACT without RC, and nothing happens: PX4 stayed
+# in offboard with the signal lost (failsafe_flags said so). Hold (5) acts on its own.
 PX4_PARAMS = {'COM_RC_IN_MODE': '4', 'NAV_DLL_ACT': '0', 'NAV_RCL_ACT': '0',
               'COM_RCL_EXCEPT': '4', 'COM_DISARM_PRFLT': '-1', 'COM_OF_LOSS_T': '1.0',
-              'UXRCE_DDS_PTCFG': '2'}
+              'COM_OBL_RC_ACT': '5', 'UXRCE_DDS_PTCFG': '2'}
 SCHEDULE = {'offboard': 1.5, 'arm': 2.5, 'wave': 10.0, 'fault': 15.0, 'end': 26.0}  # s
 # PX4's allocator is told rotor 1 is twice as strong as the others (CA_ROTOR0_CT 6.5
 # shipped): it gets half its share of the thrust, as a damaged propeller would give. Both
@@ -158,7 +161,7 @@ def _start_dtdo(env, run_dir, controller_args, record):
 def _flight(px4_dir, domain, boot, pilot, controller_args, record):
     """Fly one pilot (``dtdo`` through the bridge, or ``px4``'s own) on a fresh PX4."""
     import rclpy
-    from px4_msgs.msg import OffboardControlMode, VehicleOdometry
+    from px4_msgs.msg import OffboardControlMode, VehicleOdometry, VehicleStatus
     from rclpy.context import Context
     from rclpy.experimental import EventsExecutor
 
@@ -186,6 +189,10 @@ def _flight(px4_dir, domain, boot, pilot, controller_args, record):
         (time.monotonic(), tuple(msg.q), tuple(msg.position))), PX4_OUT_QOS)
     node.create_subscription(OffboardControlMode, '/fmu/in/offboard_control_mode',
                              lambda msg: beats.append(time.monotonic()), PX4_IN_QOS)
+    modes = []  # (time, nav_state, arming_state, failsafe): does PX4 leave offboard?
+    node.create_subscription(VehicleStatus, '/fmu/out/vehicle_status_v2', lambda msg: modes.append(
+        (time.monotonic(), int(msg.nav_state), int(msg.arming_state), bool(msg.failsafe))),
+        PX4_OUT_QOS)
     flier = _BridgePilot(node) if pilot == 'dtdo' else NativePilot(node)
     wave = make_reference('wave', (0.2, 0.2, 0.5), 0.3, 0.5, 0.0, (0.5, 0.35))
     executor = EventsExecutor(context=ctx)
@@ -217,16 +224,46 @@ def _flight(px4_dir, domain, boot, pilot, controller_args, record):
         while time.monotonic() < deadline and not state['done']:
             executor.spin_once(timeout_sec=0.1)
     finally:  # our nodes first (PX4 then sees the heartbeat stop), then PX4, then the agent
-        codes = [interrupt([p])[0] for p in nodes + stack[::-1]]
+        codes = [interrupt([p])[0] for p in nodes]
+        stopped = time.monotonic()
+        if nodes:  # PX4's failsafe: out of offboard within COM_OF_LOSS_T of the last beat
+            wait = float(PX4_PARAMS['COM_OF_LOSS_T']) + 3.0
+            while time.monotonic() - stopped < wait:
+                executor.spin_once(timeout_sec=0.05)
+        codes += [interrupt([p])[0] for p in stack[::-1]]
         codes += [interrupt(recorder, timeout=30.0)[0]] if recorder else []
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
     out = _figures(odom, refs, beats, dict(flier.answers), codes[:len(nodes)])
     out['fault_set'] = None if state['fault'] is None else state['fault'].wait(10.0)
+    if nodes:
+        out['after_our_nodes_stopped'] = _left_offboard(modes, stopped, beats)
     if record is not None:
         out.update(bag=record, recorder_exit_code=codes[-1])
     return out
+
+
+def _left_offboard(modes, stopped, beats):
+    """
+    Say what PX4 did once our nodes stopped: its mode before, and when it left offboard.
+
+    ``modes`` holds (time, nav_state, arming_state, failsafe) of each
+    ``vehicle_status``; leaving offboard is the first one after ``stopped`` in
+    another mode or in failsafe (PX4 holds for ``COM_FAIL_ACT_T`` before its
+    failsafe action).
+    """
+    offboard = 14  # VehicleStatus.NAVIGATION_STATE_OFFBOARD
+    before = [m for m in modes if m[0] <= stopped]
+    after = [m for m in modes if m[0] > stopped and (m[1] != offboard or m[3])]
+    last_beat = max((b for b in beats if b <= stopped), default=None)
+    return {'nav_state_before': before[-1][1] if before else None,
+            'nav_state_after': after[0][1] if after else None,
+            'failsafe_after': after[0][3] if after else None,
+            'left_offboard_s_after_last_heartbeat': None if not after or last_beat is None
+            else round(after[0][0] - last_beat, 3),
+            'armed_after': after[-1][2] == 2 if after else None,
+            'status_messages_after': sum(m[0] > stopped for m in modes)}
 
 
 def _rms(e):

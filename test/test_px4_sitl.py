@@ -1,0 +1,72 @@
+"""
+The SITL bench's figures (ros/px4_sitl.py) from what its probe records, without PX4.
+
+The flights themselves need a PX4 SITL build (``dtdo bench px4 --px4 DIR``,
+docs/px4.md); these check that the figures the bench reports are the error of
+PX4's attitude against the reference, in the reference's frames and times.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from dtdo_attitude.core.euler import euler_nearest
+from dtdo_attitude.core.px4 import attitude_setpoint, ned_frd_to_enu_flu
+from dtdo_attitude.ros.px4_sitl import SCHEDULE, _figures, _left_offboard
+
+T0 = 1000.0  # the probe's monotonic clock at the first heartbeat (s)
+
+
+def _flight(offset, rate=100.0):
+    """Odometry of a vehicle ``offset`` (rad, roll pitch yaw) off a wave reference."""
+    t = np.arange(0.0, SCHEDULE['end'] + 0.5, 1.0 / rate)
+    refs, odom = [], []
+    for k in t:
+        angles = (0.1 * math.sin(k), -0.05 * math.cos(2 * k), 0.3 + 0.2 * math.sin(0.5 * k))
+        refs.append((T0 + k, *angles))
+        flown = tuple(a + o for a, o in zip(angles, offset))
+        odom.append((T0 + k, attitude_setpoint(flown), (0.0, 0.0, -2.0 - 0.01 * k)))
+    return odom, refs
+
+
+@pytest.mark.parametrize('offset', [(0.0, 0.0, 0.0), (0.01, -0.02, 0.03)])
+def test_the_figures_are_the_attitude_error_against_the_reference(offset):
+    odom, refs = _flight(offset)
+    out = _figures(odom, refs, [T0], {'arm': 'arm: accepted'}, [0, 0])
+    assert out['flown'] and out['answers'] == {'arm': 'arm: accepted'}
+    # ZYX angles of the same rotation: the offsets come back per axis (to the angles' coupling
+    # at these small tilts, well under 1%)
+    assert out['post_fault_rms'] == pytest.approx(np.abs(offset), abs=2e-4)
+    assert out['post_fault_peak'] == pytest.approx(np.abs(offset), abs=3e-4)
+    assert out['odometry_hz'] == pytest.approx(100.0, rel=1e-6)
+    assert out['altitude_max'] == pytest.approx(0.01 * (len(odom) - 1) / 100.0, rel=1e-6)
+
+
+def test_a_flight_without_heartbeats_or_odometry_is_not_flown():
+    odom, refs = _flight((0.0, 0.0, 0.0))
+    assert not _figures(odom, refs, [], {}, [0, 0])['flown']
+    assert not _figures(odom[:50], refs, [T0], {}, [0, 0])['flown']
+
+
+@pytest.mark.parametrize('angles', [(0.2, -0.1, 1.0), (-0.4, 0.3, -2.9), (0.0, 0.0, 3.1)])
+def test_the_attitude_setpoint_round_trips_through_the_odometry_conversion(angles):
+    # what the native pilot sends is what the bench reads back from PX4's odometry
+    back = euler_nearest(ned_frd_to_enu_flu(attitude_setpoint(angles)), angles)
+    assert back == pytest.approx(angles, abs=1e-12)
+
+
+def test_px4_leaving_offboard_after_the_heartbeat_stops_is_timed_from_the_last_beat():
+    beats = [T0 + 0.05 * k for k in range(100)]           # the last at T0 + 4.95
+    stopped = T0 + 5.0
+    modes = [(T0 + 1.0, 14, 2, False), (T0 + 4.0, 14, 2, False), (T0 + 5.5, 14, 2, False),
+             (T0 + 6.1, 4, 2, True), (T0 + 7.0, 4, 2, True)]
+    got = _left_offboard(modes, stopped, beats)
+    assert got == {'nav_state_before': 14, 'nav_state_after': 4, 'failsafe_after': True,
+                   'left_offboard_s_after_last_heartbeat': 1.15, 'armed_after': True,
+                   'status_messages_after': 3}
+    never = _left_offboard(modes[:3], stopped, beats)
+    assert never['nav_state_after'] is None and never['left_offboard_s_after_last_heartbeat'] \
+        is None and never['status_messages_after'] == 1
+    # still offboard by its mode, but in failsafe: that is leaving it
+    held = _left_offboard(modes[:2] + [(T0 + 6.0, 14, 2, True)], stopped, beats)
+    assert held['failsafe_after'] and held['left_offboard_s_after_last_heartbeat'] == 1.05
