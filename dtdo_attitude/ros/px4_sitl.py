@@ -94,9 +94,9 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
     ``record`` names a bag directory: the recorder records the contract's topics
     from before the controller starts (``dtdo identify`` reads such a flight when
     ``controller_args`` turn ``sysid.amplitude`` on). ``params_file`` replaces
-    ``config/airframes/px4_sih.yaml`` and ``config/px4/offboard.yaml`` (its override of
-    the input delay) as the controller's parameters (an identified airframe, a tuned
-    file). ``native`` false skips PX4's own flight.
+    ``config/airframes/px4_sih.yaml`` and ``config/px4/offboard.yaml`` (its overrides
+    for PX4: delay, ``state_timeout``, gains) as the controller's parameters (an
+    identified airframe, a tuned file). ``native`` false skips PX4's own flight.
     """
     files = (params_file,) if params_file else (
         os.path.join(ROOT, 'config', 'airframes', 'px4_sih.yaml'),
@@ -122,15 +122,14 @@ class _BridgePilot:
         from . import messages as m
 
         self.node, self.answers, self._futures, self._request = node, {}, {}, Trigger.Request
+        self._stamped = m.vector3_stamped
         self.pub = node.create_publisher(m.Vector3Stamped, 'attitude_reference', m.RELIABLE_QOS)
         self.clients = {n: node.create_client(Trigger, f'px4_bridge/{n}')
                         for n in ('offboard', 'arm')}
 
     def step(self, angles, yaw_rate=0.0):
         """Publish the reference; collect the services' answers."""
-        from . import messages as m
-
-        self.pub.publish(m.vector3_stamped(self.node.get_clock().now().to_msg(), angles))
+        self.pub.publish(self._stamped(self.node.get_clock().now().to_msg(), angles))
         for name, future in self._futures.items():
             if future.done() and name not in self.answers:
                 self.answers[name] = future.result().message
@@ -197,7 +196,7 @@ def _flight(px4_dir, domain, boot, pilot, controller_args, record):
     wave = make_reference('wave', (0.2, 0.2, 0.5), 0.3, 0.5, 0.0, (0.5, 0.35))
     executor = EventsExecutor(context=ctx)
     executor.add_node(node)
-    refs, calls, state = [], {}, {'yaw0': None, 'done': False, 'fault': None}
+    refs, sent, state = [], set(), {'yaw0': None, 'done': False, 'fault': None}
 
     def tick():  # 100 Hz: the reference, the schedule's calls and fault, their answers
         now = time.monotonic()
@@ -212,8 +211,9 @@ def _flight(px4_dir, domain, boot, pilot, controller_args, record):
         flier.step(angles, rates[2])
         refs.append((now, *angles))
         for name in ('offboard', 'arm'):
-            if t >= SCHEDULE[name] and name not in calls:
-                calls[name] = flier.command(name)
+            if t >= SCHEDULE[name] and name not in sent:
+                sent.add(name)
+                flier.command(name)
         if t >= SCHEDULE['fault'] and state['fault'] is None:
             state['fault'] = _set_fault(board, os.path.join(run_dir, 'rootfs'))
         state['done'] = t >= SCHEDULE['end']
