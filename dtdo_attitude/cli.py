@@ -228,10 +228,12 @@ def _print_identification(res, source):
                                   ('input_delay', res.input_delay, res.input_delay_ci, 's')):
         print(f'  {name:<20} {1e3 * value:.2f} ms   95% [{1e3 * ci[0]:.2f}, '
               f'{1e3 * ci[1]:.2f}] ms')
-    if res.extra.get('command_time') == 'arrival':
+    where = {'arrival': "arrival (median, the recorder's receive time)",
+             'applied': "the plant applying it (median, its applied_torque)"}
+    if res.extra.get('command_time') in where:
         after = 1e3 * res.extra['delay_after_arrival']
-        print(f'  input_delay = {1e3 * res.extra["transport_median"]:.2f} ms stamp to arrival '
-              f'(median, the recorder\'s receive time) + {after:.2f} ms after it')
+        print(f'  input_delay = {1e3 * res.extra["transport_median"]:.2f} ms stamp to '
+              f'{where[res.extra["command_time"]]} + {after:.2f} ms after it')
     if res.extra.get('actuator'):
         print(f'  actuator model: {res.extra["actuator"]}')
     if res.extra.get('note'):
@@ -310,7 +312,7 @@ def _identify_flight(root):
     if os.path.exists(bag):
         import shutil
         shutil.rmtree(bag)
-    codes = record_flight(190 + random.randrange(10), bag, *ros_args(vehicle), seconds=28.0)
+    codes = record_flight(190 + random.randrange(10), bag, *ros_args(vehicle))
     res, _ = identify_bag(bag)
     return {'exit_codes': codes, **res.as_json()}
 

@@ -280,3 +280,34 @@ def test_recovering_a_non_bag_is_one_error_line(tmp_path, capsys):
     assert main(['bag', 'recover', str(p)]) == 2
     err = capsys.readouterr().err
     assert err.count('\n') == 1 and 'not an MCAP file' in err
+
+
+def test_the_controller_started_with_every_parameter_it_declared_whichever_event_came_first():
+    # A node declares each parameter in an event of its own; the recorder's snapshot
+    # declares them all again. A bag whose first controller event held one parameter read
+    # as the defaults (an identification then fitted the wrong actuator).
+    from types import SimpleNamespace
+
+    from rcl_interfaces.msg import Parameter as ParameterMsg, ParameterValue
+
+    from dtdo_attitude.bags.mcap_io import TopicData
+
+    def param(name, value):
+        return ParameterMsg(name=name, value=ParameterValue(type=3, double_value=value))
+
+    def event(node, new=(), changed=()):
+        return SimpleNamespace(node=node, new_parameters=list(new),
+                               changed_parameters=list(changed))
+
+    raw = [event('/dtdo_controller', [param('rotor.k_f', 5.57e-6)]),
+           event('/quad_plant_sim', [param('model.ixx', 9.0)]),
+           event('/dtdo_controller', [param('model.ixx', 0.00584), param('rotor.k_f', 5.57e-6)]),
+           event('/dtdo_controller', changed=[param('model.ixx', 0.02)])]  # later: a change
+    events = TopicData('rcl_interfaces/msg/ParameterEvent', np.arange(4) * 10, np.arange(4),
+                       raw=raw)
+    assert analysis.declared_parameters(events, '/dtdo_controller') == {
+        'rotor.k_f': 5.57e-6, 'model.ixx': 0.00584}
+    assert analysis.declared_parameters(None, '/dtdo_controller') == {}
+    run = analysis.BagRun('x', {'/parameter_events': events}, 0)
+    values = run.controller_values()
+    assert values['rotor.k_f'] == 5.57e-6 and values['model.ixx'] == 0.00584

@@ -22,8 +22,7 @@ def _record(folder):
     vehicle = folder / 'vehicle.yaml'
     vehicle.write_text(airframe_yaml())
     out = str(folder / 'bag')
-    codes = record_flight(170 + random.randrange(20), out, *ros_args(str(vehicle)),
-                          seconds=28.0)
+    codes = record_flight(170 + random.randrange(20), out, *ros_args(str(vehicle)))
     assert codes == [0, 0, 0, 0]
     return out
 
@@ -39,16 +38,16 @@ def test_identify_and_tune_read_the_vehicle_from_a_recorded_flight(tmp_path):
     out = _run('identify', bag, '--json', '-', '--out-airframe', str(airframe))
     assert out.returncode == 0, out.stderr
     est = json.loads(out.stdout)
-    # Over DDS on a shared machine (each command acts when it arrives, timed by the
-    # recorder's receipt): four flights on an idle machine put roll's inertia 2%, 5%, 7% and
-    # 18% low, so within 25%; the motor lag within 15% (offline, test_sysid.py holds the 5%
-    # and 10% of the issue, and the rotor model reaches 1%).
+    # Over DDS on a shared machine: the plant's applied_torque times each command from the
+    # instant it acted, and the controller's parameters come from all its declarations.
+    # Five flights (two beside a busy process) put every inertia within 1.4% and the motor
+    # lag within 0.5%; held to the issue's 5% and 10%.
     for key in ('ixx', 'iyy', 'izz'):
-        assert est[key] == pytest.approx(TRUTH[key], rel=0.25), est
+        assert est[key] == pytest.approx(TRUTH[key], rel=0.05), est
         lo, hi = est[f'{key}_ci']
         assert lo < est[key] < hi
-    assert est['motor_time_constant'] == pytest.approx(0.04, rel=0.15), est
-    assert 0.5e-3 < est['input_delay'] < 10e-3 and est['command_time'] == 'arrival'
+    assert est['motor_time_constant'] == pytest.approx(0.04, rel=0.10), est
+    assert 0.5e-3 < est['input_delay'] < 10e-3 and est['command_time'] == 'applied'
     assert est['actuator'].startswith('rotors')
     # The airframe file: physics only, what the node reads.
     values = load_airframe(str(airframe))
@@ -135,3 +134,23 @@ def test_the_tuned_file_flies_the_true_vehicle_within_one_and_a_half_of_its_true
                     controller=lambda loop: loop.request(model, gains))
     a, b = (r.rms_after(s.fault_time + 1.0) for r in (true_run, tuned_run))
     assert np.all(np.isfinite(a)) and np.all(b <= 1.5 * a), (a, b)
+
+
+def test_the_plant_s_applied_torque_times_each_command_from_when_it_acted():
+    # Commands sent every 10 ms; the plant applied them 2-30 ms later (its executor's turn,
+    # uneven): the fit reads the applied instants, and the transport is their median lag.
+    from dtdo_attitude.bags.identify import _applied_times
+    from dtdo_attitude.bags.mcap_io import TopicData
+
+    sent = np.arange(20, dtype=np.int64) * 10_000_000
+    lag = np.array([2, 3, 30, 2, 4] * 4, dtype=np.int64) * 1_000_000
+    torque = TopicData('geometry_msgs/msg/WrenchStamped', sent + 1_000_000, sent,
+                       np.zeros((20, 3)))
+    applied = TopicData('geometry_msgs/msg/WrenchStamped', sent + lag, sent + lag,
+                        np.zeros((20, 3)))
+    t, transport, clock = _applied_times(torque, applied, lambda ns: np.asarray(ns) * 1e-9)
+    assert clock == 'applied'
+    np.testing.assert_allclose(t, (sent + lag) * 1e-9, rtol=0, atol=1e-12)
+    # Each against the newest command sent before it (the 30 ms one: 0 ms after the
+    # third command after its own), so one late command cannot drag the median.
+    assert transport == pytest.approx(2e-3, abs=1e-9)

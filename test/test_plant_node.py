@@ -213,19 +213,34 @@ def test_a_250_hz_imu_is_stamped_at_its_own_instants_and_the_plant_wakes_for_the
                                             Parameter('disturbance.enabled', value=False)])))
     probe = ros.node('probe')
     imus = _recorder(ros, 'imu', Imu)
+    applied = _recorder(ros, 'quad_plant_sim/applied_torque', WrenchStamped)
     pub = probe.create_publisher(WrenchStamped, 'torque_command', m.RELIABLE_QOS)
     sent = [0.0]
+    stamps = {}
 
-    def push():  # a small roll moment at 100 Hz
+    def push():  # a small roll moment at 100 Hz, each its own value
         if time.monotonic() - sent[0] >= 0.01:
             sent[0] = time.monotonic()
-            pub.publish(m.wrench_stamped(probe.get_clock().now().to_msg(), (2e-6, 0.0, 0.0)))
+            k = len(stamps) + 1
+            stamp = probe.get_clock().now().to_msg()
+            stamps[k] = m.stamp_nanoseconds(stamp)
+            pub.publish(m.wrench_stamped(stamp, (2e-6 * k, 0.0, 0.0)))
         return len(imus) >= 250
     assert ros.spin(30.0, push)
     gaps = np.diff([m.stamp_nanoseconds(msg.header.stamp) for _, msg in imus]) * 1e-9
     # 250 Hz, not 1 kHz; the instants exactly 4 ms apart, the clocks read beside them to µs
     assert np.all(np.abs(gaps - 0.004) < 1e-4), gaps
     assert plant.commands > 20 and plant.truth()[1][0] > 1e-3  # the moment acted
+    # Each command as flown: its torque, stamped when it began to act, after it was sent
+    # and before the plant's clock had gone on by more than the callback's wait.
+    assert ros.spin(5.0, until=lambda: len(applied) >= plant.commands)
+    for received, msg in applied:
+        k = round(msg.wrench.torque.x / 2e-6)
+        acted = m.stamp_nanoseconds(msg.header.stamp)
+        assert msg.header.frame_id == 'base_link' and msg.wrench.torque.y == 0.0
+        assert 0 < acted - stamps[k] < 0.2e9, (k, acted - stamps[k])
+    acts = [m.stamp_nanoseconds(msg.header.stamp) for _, msg in applied]
+    assert np.all(np.diff(acts) > 0)
 
 
 def test_imu_timing_parameters_shape_the_stream_as_configured(ros):

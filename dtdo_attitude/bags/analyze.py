@@ -25,13 +25,14 @@ TOPICS = {
     'estimate': 'dtdo_controller/disturbance_estimate', 'torque': 'torque_command',
     'truth': 'quad_plant_sim/true_disturbance', 'attitude': 'quad_plant_sim/attitude',
     'inputs': 'dtdo_controller/loop_inputs', 'imu': 'imu',
-    'sysid': 'dtdo_controller/sysid_excitation',
+    'sysid': 'dtdo_controller/sysid_excitation', 'applied': 'quad_plant_sim/applied_torque',
     'diagnostics': '/diagnostics', 'parameters': '/parameter_events'}
 REQUIRED = ('error',)
 _V3 = 'geometry_msgs/msg/Vector3Stamped'
 TYPES = {'reference': _V3, 'error': _V3, 'estimate': _V3, 'truth': _V3, 'attitude': _V3,
          'sysid': _V3,
-         'torque': 'geometry_msgs/msg/WrenchStamped', 'inputs': 'std_msgs/msg/Int64MultiArray',
+         'torque': 'geometry_msgs/msg/WrenchStamped',
+         'applied': 'geometry_msgs/msg/WrenchStamped', 'inputs': 'std_msgs/msg/Int64MultiArray',
          'imu': 'sensor_msgs/msg/Imu',
          'diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
          'parameters': 'rcl_interfaces/msg/ParameterEvent'}
@@ -74,6 +75,26 @@ def node_parameters(events, node):
     return out
 
 
+def declared_parameters(events, node):
+    """
+    Return ``{name: value}`` as ``node`` declared its parameters at its start.
+
+    From /parameter_events: a node declares each parameter in an event of its own as it
+    starts, and the
+    recorder's snapshot (:mod:`dtdo_attitude.ros.param_snapshot`) declares them all
+    again in one: every declaration counts, in order, whichever came first (a bag
+    whose first controller event held one parameter read as the defaults before).
+    Later changes (``changed_parameters``) are not the start's.
+    """
+    out = {}
+    if events is None:
+        return out
+    for _, ev in sorted(zip(events.log_ns, events.raw), key=lambda pair: int(pair[0])):
+        if ev.node == node:
+            out.update({p.name: parameter_value(p.value) for p in ev.new_parameters})
+    return out
+
+
 @dataclass
 class BagRun:
     """What one bag holds, as time series relative to the reference start."""
@@ -107,11 +128,10 @@ class BagRun:
         from ..params.nodes import controller_defaults
 
         values = controller_defaults()
-        events = node_parameters(self.series('parameters'),
-                                 _name(self.namespace, '/dtdo_controller'))
-        if events:
-            known = {p.name for p in CONTROLLER_PARAMETERS}
-            values.update({k: v for k, v in events[0][1].items() if k in known})
+        known = {p.name for p in CONTROLLER_PARAMETERS}
+        values.update({k: v for k, v in declared_parameters(
+            self.series('parameters'), _name(self.namespace, '/dtdo_controller')).items()
+            if k in known})
         return values
 
     def plant_mode(self):

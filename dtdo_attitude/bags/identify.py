@@ -4,10 +4,12 @@ A bag for identification: the flight in, an airframe file out.
 :func:`read_flight` takes what :func:`~dtdo_attitude.analysis.sysid.identify` needs
 from a bag recorded by the recorder (any plant behind ``imu`` and
 ``torque_command``): the Imu's stamps and body rates, the torque commands with
-their arrival, and the identification signal (``dtdo_controller/sysid_excitation``)
-where it was recorded. :func:`airframe_text` writes the identified physics (and a
-:class:`TuneCheck`'s figures) as an airframe file. ``dtdo identify`` and ``dtdo
-tune`` run them through :mod:`dtdo_attitude.bench.identify`.
+their arrival (or, where the plant reports them, the instants they started to
+act: ``quad_plant_sim/applied_torque``), and the identification signal
+(``dtdo_controller/sysid_excitation``) where it was recorded. :func:`airframe_text`
+writes the identified physics (and a :class:`TuneCheck`'s figures) as an airframe
+file. ``dtdo identify`` and ``dtdo tune`` run them through
+:mod:`dtdo_attitude.bench.identify`.
 """
 
 from dataclasses import dataclass
@@ -17,7 +19,8 @@ import numpy as np
 from ..analysis.sysid import AXES
 from .analyze import load, node_parameters, _name
 
-FLIGHT_ROLES = ('imu', 'torque', 'sysid', 'reference', 'attitude', 'error', 'parameters')
+FLIGHT_ROLES = ('imu', 'torque', 'applied', 'sysid', 'reference', 'attitude', 'error',
+                'parameters')
 
 
 @dataclass(frozen=True)
@@ -56,7 +59,12 @@ def read_flight(path, namespace=''):
 
     events = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
     from .replay import _options
-    cmd_t, transport, clock = _command_times(torque, seconds)
+    applied = run.series('applied')
+    if applied is not None and len(applied.stamp_ns) >= len(torque.stamp_ns) // 2:
+        cmd_t, transport, clock = _applied_times(torque, applied, seconds)
+        torque = applied
+    else:
+        cmd_t, transport, clock = _command_times(torque, seconds)
     return Flight(seconds(imu.stamp_ns), w, cmd_t, torque.values,
                   series('sysid'), run.controller_values(), _options(events),
                   series('reference'), series('attitude'), series('error'), t0, transport,
@@ -84,6 +92,24 @@ def _command_times(torque, seconds):
     if 0.0 <= median <= MAX_TRANSPORT and np.percentile(lag, 1) >= -1e-3:
         return seconds(torque.log_ns), median, 'arrival'
     return seconds(torque.stamp_ns), 0.0, 'stamp'
+
+
+def _applied_times(torque, applied, seconds):
+    """
+    Return when each command started to act as the plant reports it, and the transport.
+
+    The plant's ``applied_torque`` is stamped with the instant each command began
+    to act on it: no transport jitter, no executor's turn (a Python plant on two
+    busy cores took a command up to 11 ms after it reached the recorder at p95,
+    24 ms at p99, and the fit read the difference as motor lag). The transport is
+    the median of each application less the stamp of the command before it.
+    """
+    sent = np.sort(torque.stamp_ns.astype(np.int64))
+    at = applied.stamp_ns.astype(np.int64)
+    before = np.searchsorted(sent, at, side='right') - 1
+    ok = before >= 0
+    lag = (at[ok] - sent[before[ok]]) * 1e-9
+    return seconds(at), float(np.median(lag)) if len(lag) else 0.0, 'applied'
 
 
 def with_transport(result, flight):

@@ -209,9 +209,9 @@ def render(results, command='dtdo bench identify'):
                   'The same vehicle in real time: `quad_plant_sim` (Imu 250 Hz, 1 mrad '
                   'noise), `controller` (`sysid.amplitude:=0.2`, 6 s per axis), `reference` '
                   'and `recorder`, each its own process on two cores; `dtdo identify` on the '
-                  'bag. Commands act when they arrive (the recorder\'s receive time): their '
-                  f'transport from the tick was {1e3 * ros.get("transport_median", 0):.2f} ms '
-                  '(median).', '', '| quantity | truth | identified | 95% interval |',
+                  'bag. ' + _timed_by(ros) + ': their transport from the tick was '
+                  f'{1e3 * ros.get("transport_median", 0):.2f} ms (median).', '',
+                  '| quantity | truth | identified | 95% interval |',
                   '|---|---|---|---|']
         for k in ('ixx', 'iyy', 'izz', 'motor_time_constant', 'input_delay'):
             ci = ros.get(f'{k}_ci')
@@ -222,6 +222,14 @@ def render(results, command='dtdo bench identify'):
         lines += ['', 'The delay over DDS has no truth to compare with: it is what the '
                   'controller should be designed for (`model.input_delay`).']
     return '\n'.join(lines) + '\n'
+
+
+def _timed_by(ros):
+    """Say what timed the commands of the DDS flight's fit."""
+    if ros.get('command_time') == 'applied':
+        return ('Each command is timed from the instant the plant began to fly it (its '
+                '`quad_plant_sim/applied_torque`)')
+    return 'Commands act when they arrive (the recorder\'s receive time)'
 
 
 def readme_table(results):

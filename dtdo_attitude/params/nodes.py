@@ -70,7 +70,7 @@ REFERENCE_PARAMETERS = tuple(ALL_PARAMETERS[f'reference.{n}'] for n in
 CONTRACT_TOPICS = ('imu', 'attitude_reference', 'torque_command',
                    'dtdo_controller/disturbance_estimate', 'dtdo_controller/tracking_error',
                    'dtdo_controller/loop_inputs', 'dtdo_controller/sysid_excitation',
-                   'quad_plant_sim/true_disturbance',
+                   'quad_plant_sim/true_disturbance', 'quad_plant_sim/applied_torque',
                    'quad_plant_sim/attitude', '/diagnostics', '/parameter_events', '/tf')
 RECORDER_PARAMETERS = (
     ParamSpec('topics', 'str', ','.join(CONTRACT_TOPICS),

@@ -78,9 +78,15 @@ class PlantNode(Node):
                                              m.RELIABLE_QOS)
         self.pub_dist = self.create_publisher(Vector3Stamped, 'quad_plant_sim/true_disturbance',
                                               m.RELIABLE_QOS)
+        # Each command as flown: stamped with the instant it started to act on the plant.
+        self.pub_applied = self.create_publisher(WrenchStamped, 'quad_plant_sim/applied_torque',
+                                                 m.RELIABLE_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, '/diagnostics', 10)
         self.pub_tf = self._tf_publisher()
         # The truth as serialized bytes (frames are read-only): a message object cost ~50 µs.
+        applied = m.wrench_stamped(ClockMsg().clock, _NO_NOISE)
+        applied.header.frame_id = self.frame
+        self._applied = m.StampedWriter(applied, (3, 3))
         self._truth_writers = (
             m.StampedWriter(m.vector3_stamped(ClockMsg().clock, _NO_NOISE, self.frame), (0, 3)),
             None if self.pub_tf is None else m.TfWriter(self.values['world_frame_id'],
@@ -311,9 +317,15 @@ class PlantNode(Node):
             period_ns = int(round(self.plant.model.sample_period * 1e9))
             self._publish_paper(self._command_ns + period_ns)
         elif self.lockstep is not None:
-            self.stream.command(self.plant.time, u)
+            self._fly(self.plant.time, u, torque)
         else:  # from the instant it arrived, on the plant's time
-            self.stream.command(self._command_rx - self._origin, u)
+            self._fly(self._command_rx - self._origin, u, torque)
+
+    def _fly(self, at, u, torque):
+        """Fly ``u`` from plant time ``at`` (now, if past); publish it as applied."""
+        at = max(at, self.plant.time)
+        self.stream.command(at, u)
+        self.pub_applied.publish(self._applied.write(self._stamp_ns(at), torque))
 
     @locked
     def _inject(self, request, response):

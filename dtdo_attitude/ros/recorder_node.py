@@ -49,6 +49,7 @@ TOPIC_TYPES = {  # relative name -> (type, QoS) of params.nodes.CONTRACT_TOPICS
     'dtdo_controller/sysid_excitation': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     'quad_plant_sim/true_disturbance': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
     'quad_plant_sim/attitude': ('geometry_msgs/msg/Vector3Stamped', m.RELIABLE_QOS),
+    'quad_plant_sim/applied_torque': ('geometry_msgs/msg/WrenchStamped', m.RELIABLE_QOS),
     '/diagnostics': ('diagnostic_msgs/msg/DiagnosticArray', 10),
     '/parameter_events': ('rcl_interfaces/msg/ParameterEvent', 10),
     '/tf': ('tf2_msgs/msg/TFMessage', m.TF_QOS),  # skipped, with an error, without tf2_msgs
@@ -126,9 +127,10 @@ class RecorderNode(Node):
         self._queue.put(('add', topic, type_name, _qos_spec(qos)))  # before its messages
         # The bag names the topic's QoS; the recorder's own queue is deeper: a burst of Imu
         # samples (a late wake of the plant) must not lose what the controller took.
+        # So must a node's start, which declares its parameters in one burst of events.
         deep = QoSProfile(depth=max(qos.depth, 200), reliability=qos.reliability,
                           durability=qos.durability, history=HistoryPolicy.KEEP_LAST) \
-            if isinstance(qos, QoSProfile) else qos
+            if isinstance(qos, QoSProfile) else QoSProfile(depth=max(int(qos), 1000))
         self.create_subscription(cls, topic,
                                  lambda data, topic=topic: self._on_message(topic, data),
                                  deep, raw=True)

@@ -341,13 +341,16 @@ def fly_stack(domain, plant_args, controller_args, reference_args=AIRFRAME_WAVE,
 
 def record_flight(domain, output, plant_args, controller_args, reference_args=('-p',
                   'reference.type:=step', '-p', 'reference.amplitude:=[0.0, 0.0, 0.0]'),
-                  seconds=30.0):
+                  seconds=24.0, startup=120.0):
     """
     Fly the plant, controller and reference with a recorder; return the exit codes.
 
-    Each node is its own process, for ``seconds`` of wall time; the bag is ``output``.
-    With ``-p sysid.amplitude:=...`` among ``controller_args`` this is the flight
-    ``dtdo identify`` reads. The recorder starts first, so the bag holds the controller's
+    Each node is its own process; the flight lasts ``seconds`` of wall time from the
+    first ``torque_command`` (four Python processes starting on two busy cores took
+    10 s to get there; a fixed span from their start lost the last axis' excitation),
+    waiting up to ``startup`` s for it. The bag is ``output``. With ``-p
+    sysid.amplitude:=...`` among ``controller_args`` this is the flight ``dtdo
+    identify`` reads. The recorder starts first, so the bag holds the controller's
     parameters from its start.
     """
     recorder = popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={output}'],
@@ -359,11 +362,38 @@ def record_flight(domain, output, plant_args, controller_args, reference_args=('
                                       ('controller', controller_args),
                                       ('reference', reference_args))]
     try:
+        _first_command(domain, startup)
         time.sleep(seconds)
     finally:
         codes = interrupt(procs)
         codes.append(interrupt([recorder], timeout=30.0)[0])
     return codes
+
+
+def _first_command(domain, timeout):
+    """Return once a ``torque_command`` is seen on ``domain`` (or after ``timeout`` s)."""
+    import rclpy
+    from geometry_msgs.msg import WrenchStamped
+    from rclpy.context import Context
+    from rclpy.experimental import EventsExecutor
+
+    from . import messages as m
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain)
+    node = rclpy.create_node('first_command_probe', context=ctx)
+    seen = []
+    node.create_subscription(WrenchStamped, 'torque_command', seen.append, m.RELIABLE_QOS)
+    executor = EventsExecutor(context=ctx)
+    executor.add_node(node)
+    end = time.monotonic() + timeout
+    try:
+        while not seen and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        executor.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
 
 
 def run_airframes_bench(airframes=('paper', 'hummingbird', 'px4_sih', 'crazyflie'),
