@@ -131,12 +131,21 @@ def summarize(rows):
 
 
 def ros_args(vehicle):
-    """Return (plant args, controller args) of the DDS flight, its airframe file ``vehicle``."""
+    """
+    Return (plant args, controller args) of the DDS flight, its airframe file ``vehicle``.
+
+    The excitation's abort bound is 0.5 rad, not 0.2: the Python plant on two shared
+    cores now and then takes its commands 40-200 ms late (its ``applied_torque`` shows
+    it), a kick no vehicle's autopilot gives, which swung the vehicle 0.2 rad and ended
+    the excitation before yaw in two flights of five. The fit times each command by
+    when it acted, so the late ones do not bias it.
+    """
     return (('--params-file', vehicle, '-p', 'noise.angle_std:=0.001', '-p',
              'noise.rate_std:=0.001', '-p', 'disturbance.enabled:=false', '-p',
              'imu_rate:=250.0'),
             ('--params-file', vehicle, '-p', 'sysid.amplitude:=0.2', '-p',
-             'sysid.duration:=6.0', '-p', 'design.imu_rate:=250.0'))
+             'sysid.duration:=6.0', '-p', 'design.imu_rate:=250.0', '-p',
+             'sysid.abort_error:=0.5'))
 
 
 def airframe_yaml():
