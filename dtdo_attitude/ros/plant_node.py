@@ -323,9 +323,8 @@ class PlantNode(Node):
 
     def _fly(self, at, u, torque):
         """Fly ``u`` from plant time ``at`` (now, if past); publish it as applied."""
-        at = max(at, self.plant.time)
-        self.stream.command(at, u)
-        self.pub_applied.publish(self._applied.write(self._stamp_ns(at), torque))
+        acts = self.stream.command(at, u)  # the step boundary it acts from
+        self.pub_applied.publish(self._applied.write(self._stamp_ns(acts), torque))
 
     @locked
     def _inject(self, request, response):

@@ -14,6 +14,8 @@ exact for the state they carry; commands act at most one step late.
 seconds.
 """
 
+import math
+
 from ..core.euler import euler_rates_to_body, quaternion_from_euler
 from .sensor import ImuTiming, TimingSpec
 
@@ -66,10 +68,16 @@ class ImuStream:
         return self.plant.time
 
     def command(self, at, u):
-        """Fly ``u`` from plant time ``at`` on (now, if ``at`` has passed)."""
+        """
+        Fly ``u`` from plant time ``at`` on (now, if ``at`` has passed).
+
+        Returns the plant time it acts from: the first step boundary at or after ``at``.
+        """
         at = max(float(at), self.plant.time)
         self._pending = [(t, c) for t, c in self._pending if t < at]
         self._pending.append((at, tuple(u)))
+        steps = math.ceil((at - self.plant.time - 1e-9) / self.step)
+        return self.plant.time + max(steps, 0) * self.step
 
     def hold(self, u):
         """Fly ``u`` from now on, dropping any command not yet in effect (the dead-man)."""
