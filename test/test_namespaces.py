@@ -28,10 +28,13 @@ def _vehicle(ns, target, env):
     # Their state_timeout is 0.2 s: in a fresh-clone suite the Imu stamps reached 51-58 ms of
     # age now and then, each a zero-torque tick and an observer restart that dropped uav1's
     # fault estimate to zero (offline, the tick flies 60 ms of Imu latency within 3e-4 rad).
+    # The Imu at 250 Hz, not 1 kHz: two 1 kHz streams through six processes starved them on
+    # a slower pair of cores (the plant's input zeroed by its 50 ms dead-man, the Imu 200 ms
+    # stale; 2 of 4 runs lost a vehicle, with the code before or after the change that met it).
     return [_start('quad_plant_sim', ns, env, '-p', 'fault.time_constant:=0.0',
-                   '-p', 'fault.magnitude:=[1.0, 1.0, 1.0]'),
+                   '-p', 'fault.magnitude:=[1.0, 1.0, 1.0]', '-p', 'imu_rate:=250.0'),
             _start('controller', ns, env, '-p', 'model.input_delay:=0.01', '-p',
-                   'state_timeout:=0.2'),
+                   'state_timeout:=0.2', '-p', 'design.imu_rate:=250.0'),
             _start('reference', ns, env, '-p', 'reference.type:=erf',
                    '-p', 'reference.rate:=0.5', '-p', f'reference.amplitude:={target}')]
 

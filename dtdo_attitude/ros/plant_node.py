@@ -91,7 +91,7 @@ class PlantNode(Node):
             m.StampedWriter(m.vector3_stamped(ClockMsg().clock, _NO_NOISE, self.frame), (0, 3)),
             None if self.pub_tf is None else m.TfWriter(self.values['world_frame_id'],
                                                         self.frame))
-        self.create_subscription(WrenchStamped, 'torque_command', self._on_command,
+        self.create_subscription(WrenchStamped, 'torque_command', self._take_command,
                                  m.RELIABLE_QOS)
         self.create_service(Trigger, 'quad_plant_sim/inject_fault', self._inject)
         self.create_service(Trigger, 'quad_plant_sim/clear_fault', self._clear)
@@ -317,14 +317,20 @@ class PlantNode(Node):
             period_ns = int(round(self.plant.model.sample_period * 1e9))
             self._publish_paper(self._command_ns + period_ns)
         elif self.lockstep is not None:
-            self._fly(self.plant.time, u, torque)
+            return self._fly(self.plant.time, u, torque)
         else:  # from the instant it arrived, on the plant's time
-            self._fly(self._command_rx - self._origin, u, torque)
+            return self._fly(self._command_rx - self._origin, u, torque)
 
     def _fly(self, at, u, torque):
-        """Fly ``u`` from plant time ``at`` (now, if past); publish it as applied."""
+        """Fly ``u`` from plant time ``at`` (now, if past); return it as applied (bytes)."""
         acts = self.stream.command(at, u)  # the step boundary it acts from
-        self.pub_applied.publish(self._applied.write(self._stamp_ns(acts), torque))
+        return self._applied.write(self._stamp_ns(acts), torque)
+
+    def _take_command(self, msg):
+        """Fly a command, then publish it as applied, outside the physics lock."""
+        applied = self._on_command(msg)
+        if applied is not None:
+            self.pub_applied.publish(applied)
 
     @locked
     def _inject(self, request, response):
@@ -411,6 +417,11 @@ class PlantNode(Node):
                   'plant': self.scenario.plant}
         if hasattr(self.plant, 'saturated'):  # rigid body: periods a rotor limit cut the moment
             values['rotor_saturations'] = int(self.plant.saturated[0])
+        loop = self._physics
+        if hasattr(loop, 'longest_step'):  # the physics thread's own perf counters
+            values['physics_step_max_ms'] = f'{1e3 * loop.longest_step:.3f}'
+            values['physics_wake_late_max_ms'] = f'{1e3 * loop.latest_wake:.3f}'
+            values['physics_rebased'] = loop.rebased
         if self.command_lateness:  # commands the physics had already passed when taken
             late = sorted(self.command_lateness)
             values['command_late_p50_ms'] = f'{1e3 * late[len(late) // 2]:.3f}'
