@@ -80,11 +80,10 @@ def declared_parameters(events, node):
     Return ``{name: value}`` as ``node`` declared its parameters at its start.
 
     From /parameter_events: a node declares each parameter in an event of its own as it
-    starts, and the
-    recorder's snapshot (:mod:`dtdo_attitude.ros.param_snapshot`) declares them all
-    again in one: every declaration counts, in order, whichever came first (a bag
-    whose first controller event held one parameter read as the defaults before).
-    Later changes (``changed_parameters``) are not the start's.
+    starts, and the recorder's snapshot (:mod:`dtdo_attitude.ros.param_snapshot`)
+    declares them all again in one: every declaration counts, in order, whichever
+    came first (a bag whose first controller event held one parameter read as the
+    defaults before). Later changes (``changed_parameters``) are not the start's.
     """
     out = {}
     if events is None:
