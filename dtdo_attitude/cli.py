@@ -204,7 +204,7 @@ def cmd_montecarlo(args):
     names = args.controller or list(mc.NAMES)
     from .bench.benchmark import tuned_gains
 
-    gains = tuned_gains()
+    gains = tuned_gains(getattr(args, 'airframe', None))  # the vehicle's own tuning
     out = []
     for name in names:
         res = mc.run(name, args.runs, args.seed, gains.get(name), args.duration,

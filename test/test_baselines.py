@@ -115,7 +115,8 @@ def test_every_controller_rejects_a_constant_fault_within_its_authority(name):
     gains = tuned_gains()[name]  # the gains BENCHMARKS.md reports
     res = _constant_fault(name, gains)  # 20% of the authority, a step at 1 s
     t, e = res.history['t'], np.abs(res.history['error'][:, 0, :])
-    assert not res.diverged[0] and np.max(res.peak_command) < 30.0
+    assert not res.diverged[0]
+    assert np.max(np.abs(res.history['command'][t >= 4.0])) < 30.0  # off the limit by then
     assert np.max(e[t >= 1.0 + 3.0]) < 1e-4, np.max(e[t >= 4.0], axis=0)  # within 3 s
     assert np.max(e[(t >= 1.0) & (t < 1.5)]) > 1e-4  # the fault did push it off first
     assert rejects_constant_fault(name, {k: np.array([v]) for k, v in gains.items()})[0]
@@ -130,3 +131,47 @@ def test_without_its_observer_the_law_keeps_a_steady_error_under_a_constant_faul
     assert np.min(e) > 1e-3 and np.ptp(e, axis=0).max() < 0.1 * np.min(e)
     assert not rejects_constant_fault('dtdo_none',
                                       {k: np.array([v]) for k, v in gains.items()})[0]
+
+
+@pytest.mark.parametrize('cutoff,gain', [(20.0, 1.0 / np.sqrt(2.0)), (5.0, None)])
+def test_pid_filters_are_px4s_butterworth_low_pass(cutoff, gain):
+    from dtdo_attitude.bench.baselines import _Biquad
+
+    t0 = 1.0 / 800.0
+    f = _Biquad(np.array(cutoff), t0)
+    f.reset(np.zeros(1))
+    t = np.arange(8000) * t0
+    x = np.sin(2 * np.pi * 20.0 * t)
+    y = np.array([f.step(np.array([v]))[0] for v in x])
+    amp = np.max(np.abs(y[4000:]))
+    if gain is None:  # a quarter of the frequency: -24 dB past the cutoff (2nd order)
+        assert amp < 0.08
+    else:  # -3 dB at the cutoff, to the bilinear transform's prewarping
+        assert amp == pytest.approx(gain, rel=0.02)
+    step = _Biquad(np.array(cutoff), t0)
+    out = [step.step(np.ones(1))[0] for _ in range(4000)]
+    assert out[-1] == pytest.approx(1.0, abs=1e-9)  # unit gain at DC
+
+
+def test_pid_filter_at_or_past_half_the_sample_rate_is_off_as_px4_does():
+    from dtdo_attitude.bench.baselines import _Biquad
+
+    f = _Biquad(np.array([60.0, 0.0]), 0.01)  # 60 Hz at 100 Hz; 0 = off
+    x = np.array([0.3, -2.0])
+    assert np.array_equal(f.step(x), x)
+
+
+def test_pid_i_factor_stops_integrating_at_400_degrees_per_second_of_error():
+    m = QuadModel()
+    pid = make('pid', m, {'ki_rate': 100.0, 'kp_att': 0.0, 'ref_rate_ff': 1.0,
+                          'rate_limit': 100.0})
+    pid.reset(1)
+    rate = np.zeros((3, 1, 3))
+    rate[:, 0, 0] = np.radians(400.0)
+    for _ in range(5):
+        pid.applied(pid.update(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((3, 1, 3)), rate))
+    assert abs(pid.integ[0, 0]) < 1e-12
+    rate[:, 0, 0] = np.radians(100.0)  # 1 - (1/4)^2 of the gain
+    pid.update(np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((3, 1, 3)), rate)
+    assert pid.integ[0, 0] == pytest.approx(100.0 * np.radians(100.0) * 0.01 * (1 - 1 / 16),
+                                            rel=1e-9)

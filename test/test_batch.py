@@ -150,3 +150,54 @@ def test_rigid_body_runs_in_one_batch_equal_the_runs_alone():
         # One run takes the plain-float path, three runs the array path: the same equations,
         # different rounding (1e-10 rad after 2 s of a 1e-4 rad error).
         assert np.max(np.abs(both.history['error'][:, i] - alone.history['error'][:, 0])) < 1e-9
+
+
+def _stream(rate=100.0, latency=0.0, jitter=0.0, drop=0.0, start=0.0):
+    from dtdo_attitude.sim.sensor import TimingSpec
+
+    return TimingSpec(rate=rate, latency=latency, jitter=jitter, drop=drop), 3, start
+
+
+def test_an_imu_in_phase_with_the_tick_is_the_engine_measuring_on_the_tick():
+    m = QuadModel()
+    cond = Conditions.nominal(2, fault_onset=5.0, fault_type=ADDITIVE,
+                              fault_magnitude=[[5.0, 5.0, 5.0]] * 2, noise_angle=1e-4,
+                              noise_rate=1e-3)
+    on_tick = simulate_batch(make('dtdo', m), m, cond, 8.0, seed=2)
+    stream = simulate_batch(make('dtdo', m), m, cond, 8.0, seed=2, imu=_stream())
+    np.testing.assert_allclose(stream.rms_post, on_tick.rms_post, rtol=1e-12, atol=0)
+
+
+def test_each_tick_measures_the_newest_delivered_sample_at_its_instant():
+    from dtdo_attitude.sim.batch import _Sampler
+    from dtdo_attitude.sim.noise import SensorNoise
+
+    sampler = _Sampler(_stream(start=0.0037, latency=0.002), SensorNoise(0.0, 0.0))
+    slope = np.array([[1.0, 2.0, 3.0]])
+    got = [sampler.at(t, slope * t, -slope * t) for t in np.arange(5) * 0.01]
+    # Samples at 3.7, 13.7, 23.7 ms reach the controller 2 ms later; a tick before the
+    # first delivery holds the state at rest.
+    assert [g[2] for g in got] == pytest.approx([0.0, 0.0037, 0.0137, 0.0237, 0.0337],
+                                                abs=1e-12)
+    for x1, x2, instant in got:
+        np.testing.assert_allclose(x1, slope * instant, rtol=1e-12, atol=1e-15)
+        np.testing.assert_allclose(x2, -slope * instant, rtol=1e-12, atol=1e-15)
+
+
+def test_the_dtdo_is_told_each_samples_instant_and_rejects_the_fault_through_the_stream():
+    from dtdo_attitude.bench.baselines import BatchDtdo
+
+    m = QuadModel()
+    cond = Conditions.nominal(1, fault_onset=10.0, fault_type=ADDITIVE,
+                              fault_magnitude=[[5.0, 5.0, 5.0]])
+    imu = _stream(latency=0.004, jitter=0.009, drop=0.007, start=0.0037)
+    told = simulate_batch(BatchDtdo(m), m, cond, 20.0, imu=imu)
+
+    class Untold(BatchDtdo):  # flies the same samples as if measured on the tick
+        def __setattr__(self, key, value):
+            super().__setattr__(key, None if key == 'sample_instant' else value)
+
+    blind = simulate_batch(Untold(m), m, cond, 20.0, imu=imu)
+    # Measured 2026-12-18: 8.8e-4 rad (yaw) told the instants, 0.17 rad without them.
+    assert told.rms_post.max() < 1e-3 and not told.diverged[0]
+    assert blind.rms_post.max() > 1.5 * told.rms_post.max()

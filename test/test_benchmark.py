@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from dtdo_attitude.bench import benchmark as bm
+from dtdo_attitude.bench import benchmark as bm, render
 from dtdo_attitude.sim.batch import Conditions
 
 pytestmark = pytest.mark.slow  # whole flights and tuning runs: make test, not test-fast
@@ -24,8 +24,8 @@ def results():
 
 def test_benchmarks_md_is_exactly_the_rendering_of_the_results(results):
     text = open(os.path.join(ROOT, 'BENCHMARKS.md'), encoding='utf-8').read()
-    assert text == bm.render_markdown(results, list(bm.PLOTS))
-    assert all(os.path.getsize(os.path.join(ROOT, p)) > 10_000 for p in bm.PLOTS)
+    assert text == render.render_markdown(results, bm.plot_paths())
+    assert all(os.path.getsize(os.path.join(ROOT, p)) > 10_000 for p in bm.plot_paths())
 
 
 def test_every_kept_twin_is_measured_and_pays_on_one_run(results):
@@ -38,49 +38,93 @@ def test_every_kept_twin_is_measured_and_pays_on_one_run(results):
 
 
 def test_shipped_tuned_gains_are_the_benchmark_results(results):
-    assert bm.tuned_gains() == {k: v['gains'] for k, v in results['tuned'].items()}
+    assert set(results['tuned']) == set(bm.vehicles())
+    for vehicle, tuned in results['tuned'].items():
+        assert bm.tuned_gains(vehicle) == {k: v['gains'] for k, v in tuned.items()}
 
 
-@pytest.mark.parametrize('name', ['dtdo_q', 'pid', 'indi'])
-def test_recorded_test_figures_are_what_the_code_computes(results, name):
-    cases = [c for c in bm.test_set() if c.name in ('paper_fault', 'delay_50pct',
-                                                    'airframe_px4_sih')]
-    rows = bm._rows(name, results['tuned'][name]['gains'], cases, results['protocol']['seed'])
-    for case in cases:
+@pytest.mark.parametrize('name,cases', [
+    ('dtdo_q', ('paper_fault', 'delay_50pct', 'airframe_px4_sih')),
+    ('pid', ('paper_fault', 'delay_50pct', 'airframe_px4_sih')),
+    ('indi', ('paper_fault', 'airframe_crazyflie')),
+    ('pid_px4', ('airframe_px4_sih',)),            # the anchors, at 800 and 500 Hz
+    ('pid_crazyflie', ('airframe_crazyflie',))])
+def test_recorded_test_figures_are_what_the_code_computes(results, name, cases):
+    chosen = [c for c in bm.test_set() if c.name in cases]
+    for case in chosen:
+        gains = results['tuned'][case.vehicle][name]['gains']  # the case's vehicle's gains
+        row = bm._rows(name, gains, [case], results['protocol']['seed'])[case.name]
         recorded = results['table'][name][case.name]
-        assert rows[case.name]['rms'] == pytest.approx(recorded['rms'], rel=1e-6)
-        assert rows[case.name]['peak_command'] == pytest.approx(recorded['peak_command'],
-                                                                rel=1e-6)
+        assert row['rms'] == pytest.approx(recorded['rms'], rel=1e-6)
+        assert row['peak_command'] == pytest.approx(recorded['peak_command'], rel=1e-6)
+        assert recorded['rms_seeds'][0] == pytest.approx(recorded['rms'], rel=1e-12)
+        assert len(recorded['rms_seeds']) == results['protocol']['draws']
 
 
-@pytest.mark.parametrize('name', ['dtdo_q', 'indi'])
-def test_recorded_training_objective_is_the_worst_case_over_the_training_set(results, name):
+@pytest.mark.parametrize('name,vehicle', [('dtdo_q', 'paper'), ('indi', 'paper'),
+                                          ('dtdo_q', 'hummingbird')])
+def test_recorded_training_objective_is_the_worst_case_over_the_training_set(results, name,
+                                                                             vehicle):
     # Admissible ones only: a run that sits on the command limit is chaotic in the last bits,
     # so a candidate's figure there moves (1.5% measured) with the size of its tuning batch.
-    tu = results['tuned'][name]
+    tu = results['tuned'][vehicle][name]
     assert tu['admissible']
     one = {k: np.array([v]) for k, v in tu['gains'].items()}
-    score = bm.score_candidates(name, one, bm.training_set(), results['protocol']['seed'])[0]
+    score = bm.score_candidates(name, one, bm.training_set(vehicle),
+                                results['protocol']['seed'])[0]
     assert score == pytest.approx(tu['objective'], rel=1e-6)
-    worst = max(r['rms'] for r in results['training'][name].values())
+    worst = max(r['rms'] for r in results['training'][vehicle][name].values())
     assert worst >= tu['objective']  # worst axis >= mean over axes, in the worst scenario
 
 
-def test_every_controller_gets_the_same_budget(results):
-    budgets = {results['tuned'][n]['evaluations'] for n in bm.CONTROLLERS}
+def test_every_controller_gets_the_same_budget_on_every_vehicle(results):
+    budgets = {results['tuned'][v][n]['evaluations'] for v in bm.vehicles()
+               for n in bm.CONTROLLERS}
     assert budgets == {sum(results['protocol']['budget'])}  # exact: counts of evaluations
+    for v in bm.vehicles():  # the untuned ones: the node's values and the shipped anchors
+        assert all(results['tuned'][v][n]['evaluations'] == 0
+                   for n in ('dtdo_default', *bm.anchors_of(v)))
 
 
-def test_the_test_set_is_held_out_from_tuning():
-    train, test = bm.training_set(), bm.test_set()
+@pytest.mark.parametrize('vehicle', ['paper', 'crazyflie', 'hummingbird', 'px4_sih'])
+def test_the_test_set_is_held_out_from_tuning(vehicle):
+    train, test = bm.training_set(vehicle), bm.test_set()
     assert not {c.name for c in train} & {c.name for c in test}
     assert all(math.isinf(c.cond.fault_onset[0]) for c in train)  # tuning sees no fault
+    assert {c.vehicle for c in train} == {vehicle}
     assert max(c.cond.delay[0] for c in train) < min(
         c.cond.delay[0] for c in test if c.cond.delay[0] > 0)
     names = {c.name for c in test}
     assert {f'airframe_{a}' for a in bm.airframe_names()} <= names
     assert {'paper_fault', 'torque_step', 'loss_50_roll', 'noise_1mrad', 'delay_50pct',
-            'inertia_+30pct', 'rotor_loss_30'} <= names
+            'inertia_+30pct', 'rotor_loss_30', 'paper_fault_imu_100hz', 'px4_sih_imu_100hz',
+            'crazyflie_imu_250hz', 'noise_bmi088_100hz'} <= names
+    assert all(c.imu is None for c in train)  # tuning samples on the tick
+
+
+def test_sensor_cases_measure_through_their_streams_with_the_datasheets_noise():
+    cases = {c.name: c for c in bm.test_set()}
+    # BMI088: 0.014 deg/s/sqrt(Hz); a rate sample at 100 Hz carries sqrt(50) of it, an
+    # attitude that integrates the gyro one sample of its angle random walk.
+    density = math.radians(0.014)
+    assert bm.bmi088_noise(100.0) == pytest.approx((density * 0.1, density * math.sqrt(50.0)),
+                                                   rel=1e-12)
+    px4 = cases['px4_sih_imu_100hz']
+    spec, _, start = px4.imu
+    assert (spec.rate, spec.jitter, spec.drop) == (100.0, 0.009, 0.007)
+    assert 0.0 < start < 0.01  # not the tick's phase
+    assert px4.cond.noise_rate[0] == pytest.approx(density * math.sqrt(50.0), rel=1e-12)
+    assert cases['crazyflie_imu_250hz'].imu[0].rate == 250.0
+    assert set(bm.FAULT_SCENARIOS) | set(bm.NOISE_SCENARIOS) <= set(cases)
+
+
+def test_every_test_case_is_flown_by_its_vehicles_anchors_only(results):
+    t = results['table']
+    for scen, _, vehicle in results['scenarios']:
+        for anchor in bm.ANCHORS:
+            assert (scen in t[anchor]) == (anchor in bm.anchors_of(vehicle)), (scen, anchor)
+    assert bm.anchors_of('px4_sih') == ['pid_px4']
+    assert bm.anchors_of('crazyflie') == ['pid_crazyflie']
 
 
 def test_a_candidate_flying_on_the_command_limit_is_rejected():
@@ -112,9 +156,28 @@ def test_goals_name_the_best_variant_and_every_fault_scenario(results):
     assert best in bm.DTDO_VARIANTS
     for s in ('paper_fault', 'torque_step', 'rotor_loss_30', 'airframe_crazyflie'):
         assert any(t.startswith(f'{s}: {best}') for t in texts)
+    assert any(t.startswith('paper_fault: the tuned pid') for t in texts)
+    # The anchors compete where they fly: px4_sih's best baseline is taken over pid_px4 too.
+    assert 'pid_px4' in bm._opponents(results, 'rotor_loss_30')
+    assert 'pid_px4' not in bm._opponents(results, 'airframe_crazyflie')
+
+
+def test_a_ratios_spread_is_taken_over_the_noise_draws():
+    table = {'dtdo_default': {'s': {'rms': 1.0, 'rms_seeds': [1.0, 2.0]}},
+             'pid': {'s': {'rms': 4.0, 'rms_seeds': [4.0, 3.0]}},
+             'indi': {'s': {'rms': 5.0, 'rms_seeds': [5.0, 1.0]}},
+             'ladrc': {'s': {'rms': 9.0, 'rms_seeds': [9.0, 9.0]}}}
+    base, r, lo, hi = bm.ratio({'table': table}, 's', 'dtdo_default')
+    assert base == 'pid' and r == pytest.approx(4.0, rel=1e-12)
+    assert (lo, hi) == pytest.approx((0.5, 4.0), rel=1e-12)  # draw 1: indi's 1.0 over 2.0
 
 
 def test_monte_carlo_conditions_run_on_the_paper_model():
     cond = Conditions.nominal(2, fault_onset=np.inf)
     res = bm.evaluate('pid', {'kp_att': np.array([6.0, 8.0])}, cond)
     assert res.rms_pre.shape == (2, 3) and not res.diverged.any()
+
+
+def test_the_readme_shows_the_benchmark_table_of_the_results(results):
+    text = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
+    assert '\n'.join(render.readme_table(results)) in text

@@ -86,15 +86,26 @@ class BatchDtdo:
 
     def reset(self, n):
         """Start afresh for ``n`` runs."""
-        self.n, self._k = n, 0
+        self.n, self._k, self._measured = n, 0, None
+        self.sample_instant = None
         self.ctrl = DtdoController.for_runs(self.model, self.gains, n, a1=self.a1, zeta=self.zeta,
                                             observer_bandwidth=self.bandwidth)
 
     def update(self, x1, x2, ref, ref_rate):
-        """Return U(k) (paper Table 3) for the measurement at tick k."""
+        """
+        Return U(k) (paper Table 3) for tick k.
+
+        The measurement is stamped with ``sample_instant`` (s) when the engine
+        samples through an Imu stream, else with the tick; the law flies the
+        state predicted from it to the tick (the node's one tick), and a sample
+        already measured is not measured again.
+        """
         t = self._k * self.ctrl.period_ns
         self._k += 1
-        self.ctrl.measure(t, x1, x2)
+        stamp = t if self.sample_instant is None else int(round(self.sample_instant * 1e9))
+        if stamp != self._measured:
+            self.ctrl.measure(stamp, x1, x2)
+            self._measured = stamp
         return self.ctrl.command(t, ReferencePreview(ref, ref_rate))
 
     def applied(self, u):
@@ -102,65 +113,178 @@ class BatchDtdo:
         self.ctrl.applied(u)
 
 
+class _Biquad:
+    """
+    PX4's ``math::LowPassFilter2p``: a 2nd-order Butterworth low-pass by the bilinear transform.
+
+    Per-run cutoffs (Hz) broadcast over (n, 3); a cutoff <= 0 or >= half the
+    sample rate passes the signal through, as PX4 disables the filter there.
+    """
+
+    def __init__(self, cutoff, t0):
+        fc = np.asarray(cutoff, dtype=float)
+        fs = 1.0 / t0
+        self.on = (fc > 0.0) & (fc < 0.5 * fs)
+        ohm = np.tan(math.pi * np.where(self.on, fc, 0.25 * fs) / fs)
+        c = 1.0 + 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm
+        self.b0 = ohm * ohm / c
+        self.a1 = 2.0 * (ohm * ohm - 1.0) / c
+        self.a2 = (1.0 - 2.0 * math.cos(math.pi / 4.0) * ohm + ohm * ohm) / c
+        self.d1 = self.d2 = None
+
+    def reset(self, y0):
+        """Start at rest on ``y0`` (PX4's ``reset``)."""
+        dc = y0 / (self.b0 * 4.0)  # delay elements of a steady input: out = 4 b0 d
+        self.d1, self.d2 = dc, dc
+
+    def step(self, u):
+        """Return the filtered sample."""
+        if self.d1 is None:
+            self.reset(np.asarray(u, dtype=float))
+        d0 = u - self.d1 * self.a1 - self.d2 * self.a2
+        out = self.b0 * (d0 + 2.0 * self.d1 + self.d2)
+        self.d2, self.d1 = self.d1, d0
+        return np.where(self.on, out, u)
+
+
 class BatchPid:
     r"""
-    PX4-structured cascaded P / PID attitude controller, vectorized.
+    PX4's multicopter attitude and rate controllers, vectorized.
 
-    Parameters (broadcast over runs): ``kp_att`` (1/s), ``kp_rate``, ``ki_rate``
-    (1/s² and 1/s³ after the inertia scaling), ``kd_rate``, ``kff_rate``,
-    ``rate_limit`` (rad/s), ``d_cutoff`` (Hz), ``command_limit`` (control units,
-    for the anti-windup) and the integrator limit, per axis, as PX4 sets it
-    (``MC_ROLLRATE_INT_LIM`` and its siblings, default 0.3): ``integrator_fraction``
+    Attitude P -> rate setpoint (``mc_att_control``: the reference rate fed
+    forward per axis by ``ref_rate_ff``, PX4 feeds yaw only; rate limit), rate
+    PID (``src/lib/rate_control``): P and feed-forward on the rate filtered by
+    ``gyro_cutoff`` (``IMU_GYRO_CUTOFF``), D on the angular acceleration filtered
+    by ``d_cutoff`` (``IMU_DGYRO_CUTOFF``), both PX4's 2nd-order low-pass; the
+    integrator with PX4's I-factor (less gain at large rate errors), its limit
+    and anti-windup that stops integrating into saturation; the yaw output
+    through ``yaw_torque_cutoff`` (``MC_YAW_TQ_CUTOFF``, first order). A cutoff
+    of 0 turns its filter off.
+
+    Gains broadcast over runs and axes: ``kp_att`` (1/s), ``kp_rate``, ``ki_rate``
+    (1/s and 1/s² after the inertia scaling), ``kd_rate``, ``kff_rate``,
+    ``rate_limit`` (rad/s), ``command_limit`` (control units, for the
+    anti-windup) and the integrator limit, per axis, as PX4 sets it
+    (``MC_RR_INT_LIM`` and its siblings, default 0.3): ``integrator_fraction``
     of that axis' authority :math:`\beta_i U_{max}` (rad/s²). ``integrator_limit``
-    (rad/s², every axis) overrides it; without a finite command limit it is the
-    only limit.
+    (rad/s², per axis) overrides it; without a finite command limit it is the
+    only limit. :func:`~dtdo_attitude.bench.anchors.px4_defaults` converts PX4's
+    shipped parameters to these units.
     """
 
     def __init__(self, model: QuadModel, kp_att=6.0, kp_rate=25.0, ki_rate=20.0, kd_rate=0.3,
-                 kff_rate=0.0, rate_limit=10.0, integrator_fraction=0.3, d_cutoff=30.0,
-                 command_limit=math.inf, integrator_limit=None):
+                 kff_rate=0.0, rate_limit=10.0, integrator_fraction=0.3, d_cutoff=20.0,
+                 command_limit=math.inf, integrator_limit=None, gyro_cutoff=0.0,
+                 yaw_torque_cutoff=0.0, ref_rate_ff=1.0):
         self.model, self.t0 = model, model.sample_period
         self.beta = np.asarray(model.beta)
         self.kp_att, self.kp_rate, self.ki_rate, self.kd_rate = kp_att, kp_rate, ki_rate, kd_rate
-        self.kff_rate, self.rate_limit = kff_rate, rate_limit
+        self.kff_rate, self.rate_limit, self.ref_rate_ff = kff_rate, rate_limit, ref_rate_ff
         if integrator_limit is None:  # a fraction of each axis' authority (rad/s²)
             frac = np.asarray(integrator_fraction, dtype=float)
             authority = self.beta * np.asarray(command_limit, dtype=float)
             integrator_limit = (frac[..., None] if frac.ndim == 1 and frac.shape[0] != 3
                                 else frac) * authority
         self.i_limit = integrator_limit
-        self.alpha_d = 1.0 - math.exp(-2.0 * math.pi * d_cutoff * self.t0)
+        self.cutoffs = (gyro_cutoff, d_cutoff, yaw_torque_cutoff)
         self.limit = command_limit
         self.n = None
 
     def reset(self, n):
-        """Zero the integrator and the derivative filter."""
-        self.n, self.integ, self.prev, self.dfilt = n, np.zeros((n, 3)), None, np.zeros((n, 3))
+        """Zero the integrator and the filters."""
+        self.n, self.integ, self.prev = n, np.zeros((n, 3)), None
+        gyro, dgyro, yaw = self.cutoffs
+        self.f_gyro, self.f_accel = _Biquad(_g(gyro, n), self.t0), _Biquad(_g(dgyro, n), self.t0)
+        fc = np.asarray(_g(yaw, n), dtype=float)
+        # PX4's AlphaFilter: alpha = dt / (dt + 1 / (2 pi fc)); 1 (no filter) for fc <= 0.
+        tau = 1.0 / (2.0 * math.pi * np.maximum(fc, 1e-9))
+        self.alpha_yaw = np.where(fc > 0.0, self.t0 / (self.t0 + tau), 1.0)
+        self.yaw_out = None
         self.sat_hi = self.sat_lo = np.zeros((n, 3), dtype=bool)
 
     def update(self, x1, x2, ref, ref_rate):
         """Return U(k): attitude P -> rate setpoint -> rate PID (PX4 structure)."""
         n, t0 = self.n, self.t0
-        rate_sp = _g(self.kp_att, n) * (ref[0] - x1) + ref_rate[0]
+        rate_sp = _g(self.kp_att, n) * (ref[0] - x1) + _g(self.ref_rate_ff, n) * ref_rate[0]
         lim = _g(self.rate_limit, n)
         rate_sp = np.clip(rate_sp, -lim, lim)
-        err = rate_sp - x2
+        rate = self.f_gyro.step(x2)
         raw_d = np.zeros_like(x2) if self.prev is None else (x2 - self.prev) / t0
         self.prev = x2
-        self.dfilt = self.dfilt + self.alpha_d * (raw_d - self.dfilt)   # D on the measurement
-        # Anti-windup: no integration further into a saturated direction (PX4 rate control).
-        grow = ~((self.sat_hi & (err > 0)) | (self.sat_lo & (err < 0)))
+        accel = self.f_accel.step(raw_d)
+        err = rate_sp - rate
+        # Anti-windup: no integration further into a saturated direction (PX4 rate control),
+        # and the I-factor: max(0, 1 - (e / 400 deg/s)^2).
+        e_i = np.where(self.sat_hi, np.minimum(err, 0.0), err)
+        e_i = np.where(self.sat_lo, np.maximum(e_i, 0.0), e_i)
+        i_factor = np.maximum(0.0, 1.0 - (e_i / math.radians(400.0)) ** 2)
         ilim = _g(self.i_limit, n)
-        self.integ = np.clip(self.integ + np.where(grow, _g(self.ki_rate, n) * err * t0, 0.0),
-                             -ilim, ilim)
-        acc = (_g(self.kp_rate, n) * err + self.integ - _g(self.kd_rate, n) * self.dfilt
+        acc = (_g(self.kp_rate, n) * err + self.integ - _g(self.kd_rate, n) * accel
                + _g(self.kff_rate, n) * rate_sp)
+        self.integ = np.clip(self.integ + i_factor * _g(self.ki_rate, n) * e_i * t0,
+                             -ilim, ilim)
+        if self.yaw_out is None:
+            self.yaw_out = acc[:, 2].copy()
+        alpha = self.alpha_yaw if np.ndim(self.alpha_yaw) == 0 else np.broadcast_to(
+            self.alpha_yaw, acc.shape)[:, 2]
+        self.yaw_out = self.yaw_out + alpha * (acc[:, 2] - self.yaw_out)
+        acc = np.concatenate([acc[:, :2], self.yaw_out[:, None]], axis=1)
         return acc / self.beta
 
     def applied(self, u):
         """Remember which axes saturated (anti-windup)."""
         lim = np.broadcast_to(np.asarray(self.limit, dtype=float), u.shape)
         self.sat_hi, self.sat_lo = u >= lim * (1 - 1e-12), u <= -lim * (1 - 1e-12)
+
+
+class BatchCrazyfliePid:
+    r"""
+    The Crazyflie firmware's cascaded PID (``controller_pid``), in its own units, vectorized.
+
+    Per axis, as ``attitude_pid_controller.c`` and ``pid.c`` run it: an attitude
+    PID on the error in degrees (yaw wrapped to ±180) gives the rate setpoint in
+    deg/s, a rate PID on the rate error gives the output, saturated to int16;
+    each PID has P, I on the integral of its error clamped to its integration
+    limit, and D on the error's difference (no filter: the firmware's LPF
+    defaults are off). ``ref_rate_ff`` of the reference rate (deg/s) is added
+    to the rate setpoint (the firmware has none; 0 flies it so). ``unit`` (per
+    axis) is the control units one output count makes on this vehicle, through
+    the legacy mixer (:func:`~dtdo_attitude.bench.anchors.crazyflie_defaults`).
+    """
+
+    def __init__(self, model: QuadModel, kp_att, ki_att, kd_att, att_i_limit, kp_rate, ki_rate,
+                 kd_rate, rate_i_limit, unit, ref_rate_ff=0.0):
+        self.model, self.t0 = model, model.sample_period
+        self.gains = [np.asarray(v, dtype=float) for v in (
+            kp_att, ki_att, kd_att, att_i_limit, kp_rate, ki_rate, kd_rate, rate_i_limit)]
+        self.unit = np.asarray(unit, dtype=float)
+        self.ref_rate_ff = ref_rate_ff
+        self.n = None
+
+    def reset(self, n):
+        """Zero both PIDs' integrals and previous errors (``pidReset``)."""
+        self.n = n
+        self.state = {k: np.zeros((n, 3)) for k in ('ia', 'ea', 'ir', 'er')}
+
+    def _pid(self, err, kp, ki, kd, i_limit, ikey, ekey):
+        s = self.state
+        deriv = (err - s[ekey]) / self.t0
+        s[ikey] = np.clip(s[ikey] + err * self.t0, -i_limit, i_limit)
+        s[ekey] = err
+        return kp * err + kd * deriv + ki * s[ikey]
+
+    def update(self, x1, x2, ref, ref_rate):
+        """Return U(k) from the firmware's two PIDs (degrees in, int16 counts out)."""
+        kpa, kia, kda, lia, kpr, kir, kdr, lir = self.gains
+        e = np.degrees(ref[0] - x1)
+        e[:, 2] = (e[:, 2] + 180.0) % 360.0 - 180.0
+        rate_sp = (self._pid(e, kpa, kia, kda, lia, 'ia', 'ea')
+                   + _g(self.ref_rate_ff, self.n) * np.degrees(ref_rate[0]))
+        out = self._pid(rate_sp - np.degrees(x2), kpr, kir, kdr, lir, 'ir', 'er')
+        return np.clip(out, -32767.0, 32767.0) * self.unit
+
+    def applied(self, u):
+        """Ignore the applied command: the firmware has no anti-windup but its I limits."""
 
 
 class _SecondOrderFilter:
@@ -287,8 +411,11 @@ def make(name, model, gains=None, command_limit=math.inf):
         return BatchIndi(model, **gains)
     if name == 'ladrc':
         return BatchLadrc(model, **gains)
+    if name == 'pid_crazyflie':
+        return BatchCrazyfliePid(model, **gains)
     from ..core.exceptions import ParameterError
-    raise ParameterError(f'controller: expected one of {", ".join(CONTROLLERS)}, got {name!r}')
+    raise ParameterError(f'controller: expected one of {", ".join(CONTROLLERS)}, pid_crazyflie, '
+                         f'got {name!r}')
 
 
 @dataclass

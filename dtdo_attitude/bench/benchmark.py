@@ -4,19 +4,24 @@ Head-to-head benchmark of the DTDO law against PID (PX4), INDI and LADRC.
 Protocol (also written into BENCHMARKS.md):
 
 1. Same conditions for every controller: 10 ms control period, the same
-   per-axis command limit, the same sensor noise, the same plants.
-2. Same tuning budget: :data:`BUDGET` candidate gain sets per controller,
-   drawn by a seeded search over that controller's own box (:data:`SEARCH`).
-   The objective is robust: the worst, over the **training set**
-   (:func:`training_set`), of the mean RMS tracking error over the axes. A
-   candidate that diverges or reaches the command limit in any training
-   scenario is rejected; DTDO candidates are screened by the linear analysis
-   on the training conditions before any simulation.
+   per-axis command limit, the same sensor noise, the same plants. The
+   anchors (:mod:`.anchors`: PX4's and the Crazyflie firmware's shipped gains,
+   untuned) fly at their sources' loop rates, 800 and 500 Hz.
+2. Same tuning budget, per vehicle: :data:`BUDGET` candidate gain sets per
+   controller and vehicle (:func:`vehicles`), drawn by a seeded search over that
+   controller's own box (:data:`SEARCH`). The objective is robust: the worst,
+   over that vehicle's **training set** (:func:`training_set`), of the mean RMS
+   tracking error over the axes. A candidate that diverges or reaches the
+   command limit in any training scenario is rejected; DTDO candidates are
+   screened by the linear analysis on the training conditions before any
+   simulation.
 3. The **test set** (:func:`test_set`) is never seen in tuning: faults, noise,
    delay and inertia beyond the training range, every airframe of
-   ``config/airframes/`` and a per-rotor loss on the rigid-body plant.
+   ``config/airframes/`` and a per-rotor loss on the rigid-body plant; each
+   case is flown with the gains tuned for its vehicle.
 """
 
+import dataclasses
 import functools
 import json
 import math
@@ -35,7 +40,11 @@ TUNING_NOISE = 1e-4                        # rad (and 10x that in rad/s), in eve
 TUNING_DURATION = 15.0
 DURATION = 30.0
 FAULT_TIME = 10.0
-LAG_AIRFRAME = 'px4_sih'                   # the lagging airframe of the training set
+LAG_AIRFRAME = 'px4_sih'                   # the airframe of the rotor-loss case
+DRAWS = 5                                  # sensor-noise draws of each test figure's spread
+AIRFRAME_TUNING_DURATION = 10.0            # s: an airframe's training runs
+TUNING_STEP = 5e-3                         # s: their RK4 step (rotor lag exact; 1e-4 rel. of 1 ms)
+AIRFRAME_STEP = 2.5e-3                     # s: the airframe test cases' RK4 step (1e-5 rel.)
 BUDGET = (64, 32)                          # random draws, then local draws around the best
 SATURATION_BUDGET = 0.02                   # fraction of periods a candidate may sit at the limit
 CONTROLLERS = ('dtdo', 'dtdo_q', 'dtdo_none', 'pid', 'indi', 'ladrc')
@@ -45,8 +54,8 @@ SEARCH = {  # name: {gain: (low, high, 'lin' | 'log')}
     'dtdo_q': {'a1': (-0.95, 0.0, 'lin'), 'zeta': (-0.95, 0.0, 'lin'),
                'observer_bandwidth': (1.0, 50.0, 'log')},
     'dtdo_none': {'a1': (-0.95, 0.0, 'lin'), 'zeta': (-0.95, 0.0, 'lin')},
-    'pid': {'kp_att': (1.0, 30.0, 'log'), 'kp_rate': (5.0, 150.0, 'log'),
-            'ki_rate': (1.0, 500.0, 'log'), 'kd_rate': (0.01, 3.0, 'log'),
+    'pid': {'kp_att': (1.0, 30.0, 'log'), 'kp_rate': (5.0, 300.0, 'log'),
+            'ki_rate': (1.0, 3000.0, 'log'), 'kd_rate': (0.01, 3.0, 'log'),
             'integrator_fraction': (0.05, 1.0, 'lin')},
     'indi': {'kp_att': (1.0, 40.0, 'log'), 'kp_rate': (5.0, 150.0, 'log'),
              'cutoff': (10.0, 140.0, 'log')},
@@ -54,13 +63,47 @@ SEARCH = {  # name: {gain: (low, high, 'lin' | 'log')}
 }
 # Untuned: the ROS configuration (node defaults; an airframe file's gains on its airframe).
 EXTRA = {'dtdo_default': ('dtdo', {'a1': D.NODE_A1[0], 'zeta': D.NODE_ZETA[0]})}
-FAULT_SCENARIOS = ('paper_fault', 'torque_step', 'loss_50_roll', 'rotor_loss_30')
-NOISE_SCENARIOS = ('noise_1mrad',)
+# Untuned: the gains shipped for one vehicle (bench/anchors.py), flown only on it.
+ANCHORS = {'pid_px4': 'pid', 'pid_crazyflie': 'pid_crazyflie'}
+FAULT_SCENARIOS = ('paper_fault', 'torque_step', 'loss_50_roll', 'rotor_loss_30',
+                   'paper_fault_imu_100hz', 'px4_sih_imu_100hz', 'crazyflie_imu_250hz')
+NOISE_SCENARIOS = ('noise_1mrad', 'noise_bmi088_100hz')
+# Bosch BMI088 (Crazyflie 2.1, many Pixhawks), data sheet BST-BMI088-DS001: gyroscope rate
+# noise density 0.014 deg/s/sqrt(Hz). At a sample rate r a rate sample's white noise is
+# density * sqrt(r / 2); the attitude of an estimator that integrates the gyro (EKF2, the
+# Crazyflie's) carries its angle random walk over one sample, density * sqrt(1 / r). Its slow
+# errors (bias, the accelerometer's corrections) are not modelled.
+BMI088 = {'gyro_density_dps': 0.014}
+# PX4's vehicle_odometry over uXRCE-DDS as measured on SITL (issue #27: 99.3 Hz, gaps p95
+# 12.4 ms, stamps 10 ms apart with 3.5 ms sd): 100 Hz, uniform jitter 9 ms, 0.7% lost,
+# 4 ms to the controller; the phase is not the tick's.
+PX4_ODOMETRY = dict(rate=100.0, latency=0.004, jitter=0.009, drop=0.007)
+CRAZYFLIE_IMU = dict(rate=250.0, latency=0.002, jitter=0.002, drop=0.01)
+
+
+def bmi088_noise(rate):
+    """Return (attitude, rate) noise std (rad, rad/s) of one BMI088 sample at ``rate`` Hz."""
+    density = math.radians(BMI088['gyro_density_dps'])
+    return density * math.sqrt(1.0 / rate), density * math.sqrt(rate / 2.0)
+
+
+def imu_stream(timing, seed=7, start=0.0037):
+    """Return a case's Imu stream: the timing, its seed and its first sample's phase (s)."""
+    from ..sim.sensor import TimingSpec
+
+    return TimingSpec(**timing), seed, start
 
 
 def controller_kind(name):
-    """Return the batch controller that ``name`` (a protocol or extra name) runs."""
+    """Return the batch controller that ``name`` (a protocol, extra or anchor name) runs."""
+    if name in ANCHORS:
+        return ANCHORS[name]
     return EXTRA[name][0] if name in EXTRA else 'dtdo' if name == 'dtdo_q' else name
+
+
+def vehicles():
+    """Return the vehicles tuned for: the paper's model, then each other airframe file."""
+    return ['paper', *[a for a in airframe_names() if a != 'paper']]
 
 
 @dataclass(frozen=True)
@@ -80,42 +123,70 @@ class Case:
     airframe: str = None
     motor_scale: float = 1.0
     duration: float = DURATION
+    step: float = 1e-3
+    imu: tuple = None
+
+    @property
+    def vehicle(self):
+        """Name the vehicle whose tuned gains fly this case (``paper`` for the paper's model)."""
+        return self.airframe or 'paper'
 
 
-def _paper(name, description, duration=DURATION, **kw):
+def _paper(name, description, duration=DURATION, imu=None, **kw):
     kw.setdefault('noise_angle', TUNING_NOISE)
     kw.setdefault('noise_rate', 10 * TUNING_NOISE)
     return Case(name, description, Conditions.nominal(1, fault_onset=kw.pop('fault_onset',
                                                                             FAULT_TIME), **kw),
-                duration=duration)
+                duration=duration, imu=imu)
 
 
-def training_set():
-    """Return the :class:`Case` list tuning sees (no fault; whole-run RMS)."""
+def training_set(vehicle='paper'):
+    """
+    Return the :class:`Case` list tuning sees for ``vehicle`` (no fault; whole-run RMS).
+
+    The paper's model: nominal, 0.3 T0 of input delay, inertia 20% low. An
+    airframe: the same on its rigid body with its scenario's waves, and its
+    motors 2x slower than its model where they lag.
+    """
     none = math.inf
-    return [
-        _paper('nominal', 'nominal, 0.1 mrad / 1 mrad/s noise', TUNING_DURATION,
-               fault_onset=none),
-        _paper('delay_30pct', 'input delay 0.3 T0', TUNING_DURATION, fault_onset=none,
-               delay=0.3),
-        _paper('inertia_-20pct', 'true inertia 20% below the model', TUNING_DURATION,
-               fault_onset=none, inertia_scale=0.8),
-        _airframe('px4_sih_lag_2x', f'{LAG_AIRFRAME} rigid body, motors 2x slower than the '
-                  'model', LAG_AIRFRAME, fault=False, motor_scale=2.0),
-    ]
+    if vehicle == 'paper':
+        return [
+            _paper('nominal', 'nominal, 0.1 mrad / 1 mrad/s noise', TUNING_DURATION,
+                   fault_onset=none),
+            _paper('delay_30pct', 'input delay 0.3 T0', TUNING_DURATION, fault_onset=none,
+                   delay=0.3),
+            _paper('inertia_-20pct', 'true inertia 20% below the model', TUNING_DURATION,
+                   fault_onset=none, inertia_scale=0.8),
+        ]
+    kw = dict(fault=False, training=True)
+    out = [_airframe(f'{vehicle}_nominal', f'{vehicle} rigid body, waves, 0.1 mrad noise',
+                     vehicle, **kw),
+           _airframe(f'{vehicle}_delay_30pct', f'{vehicle}: input delay 0.3 T0', vehicle,
+                     delay=0.3, **kw),
+           _airframe(f'{vehicle}_inertia_-20pct', f'{vehicle}: true inertia 20% below the '
+                     'model', vehicle, inertia_scale=0.8, **kw)]
+    if _scenario(vehicle).model.motor_time_constant > 0.0:
+        out.append(_airframe(f'{vehicle}_motors_2x', f'{vehicle}: motors 2x slower than the '
+                             'model', vehicle, motor_scale=2.0, **kw))
+    return out
 
 
-def _airframe(name, description, airframe, fault=True, rotor_loss=None, motor_scale=1.0):
+def _airframe(name, description, airframe, fault=True, rotor_loss=None, motor_scale=1.0,
+              training=False, imu=None, **conditions):
     scen = _scenario(airframe, motor_scale)
     kw = dict(fault_onset=scen.fault.onset_time if fault or rotor_loss else math.inf,
-              disturbance_amplitude=0.0, noise_angle=TUNING_NOISE, noise_rate=10 * TUNING_NOISE)
+              disturbance_amplitude=0.0, noise_angle=TUNING_NOISE, noise_rate=10 * TUNING_NOISE,
+              **conditions)
     if fault:
         kw.update(fault_type=ADDITIVE, fault_magnitude=[scen.fault.magnitude],
                   fault_time_constant=scen.fault.time_constant)
     if rotor_loss is not None:
         kw['rotor_loss'] = [rotor_loss]
+    if training:
+        return Case(name, description, Conditions.nominal(1, **kw), airframe, motor_scale,
+                    AIRFRAME_TUNING_DURATION, TUNING_STEP)
     return Case(name, description, Conditions.nominal(1, **kw), airframe, motor_scale,
-                scen.duration)
+                scen.duration, AIRFRAME_STEP, imu)
 
 
 def test_set():
@@ -139,7 +210,30 @@ def test_set():
     out.append(_airframe('rotor_loss_30', f'{LAG_AIRFRAME} rigid body: rotor 1 loses 30% of '
                          'its thrust at 5 s', LAG_AIRFRAME, fault=False,
                          rotor_loss=[0.3, 0.0, 0.0, 0.0]))
-    return out
+    return out + _sensor_cases()
+
+
+def _sensor_cases():
+    """Return the cases measured through real Imu streams with BMI088 noise."""
+    px4, cf = imu_stream(PX4_ODOMETRY), imu_stream(CRAZYFLIE_IMU)
+    a100, r100 = bmi088_noise(PX4_ODOMETRY['rate'])
+    a250, r250 = bmi088_noise(CRAZYFLIE_IMU['rate'])
+    odometry = "PX4's odometry stream (100 Hz, asynchronous, 9 ms jitter, 0.7% lost)"
+    out = [
+        _paper('paper_fault_imu_100hz', f"the paper's fault through {odometry}, BMI088 noise",
+               imu=px4, fault_type=ADDITIVE, fault_magnitude=[[5.0, 5.0, 5.0]],
+               noise_angle=a100, noise_rate=r100),
+        _paper('noise_bmi088_100hz', f'paper disturbances through {odometry}, BMI088 noise',
+               imu=px4, noise_angle=a100, noise_rate=r100)]
+    px = _airframe('px4_sih_imu_100hz', f'px4_sih: the 10% moment fault through {odometry}, '
+                   'BMI088 noise', 'px4_sih', imu=px4)
+    crazy = _airframe('crazyflie_imu_250hz', 'crazyflie: the 10% moment fault through a 250 Hz '
+                      'Imu (asynchronous, 2 ms jitter, 1% lost), BMI088 noise', 'crazyflie',
+                      imu=cf)
+    for case, (a, r) in ((px, (a100, r100)), (crazy, (a250, r250))):
+        case.cond.noise_angle[:] = a
+        case.cond.noise_rate[:] = r
+    return out + [px, crazy]
 
 
 def airframe_names():
@@ -183,20 +277,33 @@ def _gains_for(name, gains, options):
     return out
 
 
+def _flown_model(name, model):
+    """Return ``model`` at the loop period controller ``name`` flies (an anchor's source's)."""
+    if name not in ANCHORS:
+        return model
+    from .anchors import period
+
+    return dataclasses.replace(model, sample_period=period(name))
+
+
 def evaluate(name, gains, case, seed=0, history=False, n=None):
     """
     Simulate controller ``name`` with per-run ``gains`` (arrays) on ``case``.
 
     ``case`` is a :class:`Case` (repeated ``n`` times, one run per candidate)
     or, for the Monte Carlo, plain :class:`Conditions` on the paper's model.
+    An anchor flies at its source's loop period.
     """
     if isinstance(case, Conditions):
         case = Case('draws', '', case)
     cond = case.cond if n is None else Conditions.concat([case.cond] * n)
     model, airframe, ref, limit, options = _setting(case)
+    model = _flown_model(name, model)
     ctrl = make(controller_kind(name), model, _gains_for(name, gains, options), limit)
+    # An anchor flies on its own gyro at its loop rate: PX4's rate loop never sees the odometry.
     return simulate_batch(ctrl, model, cond, case.duration, reference=ref,
-                          command_limit=limit, seed=seed, history=history, airframe=airframe)
+                          command_limit=limit, seed=seed, history=history, airframe=airframe,
+                          integration_step=case.step, imu=None if name in ANCHORS else case.imu)
 
 
 def draw_candidates(space, n, rng, center=None, spread=0.3):
@@ -222,14 +329,16 @@ def feasible(name, gains, cases=None):
     from ..core.controller import DtdoGains
     from ..analysis.stability import analyze
 
-    checks = [(QuadModel(), 1.0, 0.0, None, 1.0)]
+    checks = [] if cases else [(QuadModel(), 1.0, 0.0, None, 1.0)]
     for case in cases or ():
         if case.airframe is None:
             checks.append((QuadModel(), float(case.cond.inertia_scale[0]),
                            float(case.cond.delay[0]), None, 1.0))
         else:
             s = _scenario(case.airframe)
-            checks.append((s.model, 1.0, 0.0, s.model.motor_time_constant * case.motor_scale,
+            checks.append((s.model, float(case.cond.inertia_scale[0]),
+                           float(case.cond.delay[0]),
+                           s.model.motor_time_constant * case.motor_scale,
                            s.gains.lag_compensation))
     ok = np.zeros(n, dtype=bool)
     for i in range(n):
@@ -255,16 +364,17 @@ def _grouped(name, gains, cases, seed, n):
     """
     groups = {}
     for case in cases:
-        groups.setdefault((case.airframe, case.motor_scale, case.duration), []).append(case)
+        groups.setdefault((case.airframe, case.motor_scale, case.duration, case.step,
+                           case.imu), []).append(case)
     for members in groups.values():
         first = members[0]
+        k = n * first.cond.n  # runs per case: n candidates (or draws) x the case's runs
         cond = Conditions.concat([c.cond for c in members for _ in range(n)])
-        per_run = {k: np.tile(np.asarray(v, dtype=float), len(members))
-                   for k, v in gains.items()}
-        res = evaluate(name, per_run, Case(first.name, '', cond, first.airframe,
-                                           first.motor_scale, first.duration), seed=seed)
+        per_run = {key: np.concatenate([np.asarray(v, dtype=float)] * (len(members) * k // n))
+                   for key, v in gains.items()}  # (n,) or per axis (n, 3)
+        res = evaluate(name, per_run, dataclasses.replace(first, cond=cond), seed=seed)
         for i, case in enumerate(members):
-            rows = slice(i * n, (i + 1) * n)
+            rows = slice(i * k, (i + 1) * k)
             yield case, {k: getattr(res, k)[rows] for k in (
                 'rms_pre', 'rms_post', 'peak_post', 'recovery_time', 'peak_command',
                 'diverged', 'saturated_fraction')}
@@ -279,93 +389,133 @@ def score_candidates(name, gains, cases, seed=1, allow_saturation=False):
     periods (a reference start may touch the limit; flying on it is rejected),
     unless ``allow_saturation``.
     """
+    return _scored(name, gains, cases, seed, allow_saturation)[0]
+
+
+def _scored(name, gains, cases, seed, allow_saturation=False):
+    """Return :func:`score_candidates`' objective and ``[(case, figures)]`` of the candidates."""
     n = len(next(iter(gains.values())))
-    score = np.zeros(n)
+    score, figures = np.zeros(n), []
     for case, res in _grouped(name, gains, cases, seed, n):
         bad = res['diverged'] | (~allow_saturation
                                  & (res['saturated_fraction'] > SATURATION_BUDGET))
         score = np.maximum(score, np.where(bad, math.inf, res['rms_pre'].mean(axis=1)))
-    return score
+        figures.append((case, res))
+    return score, figures
 
 
-CONSTANT_FAULT = (6.0, -6.0, 6.0)   # control units: 20% of the authority on every axis
+def _row(case, res, i, post):
+    """Return the table row of run ``i`` of ``res`` (figures of one case)."""
+    limit = np.asarray(_setting(case)[3])
+    rms = np.max(res['rms_post'] if post else res['rms_pre'], axis=1)
+    return {'rms': float(rms[i]),
+            'peak': float(np.max(res['peak_post'][i])) if post else None,
+            'recovery': float(res['recovery_time'][i]) if post else None,
+            'peak_command': float(np.max(res['peak_command'][i] / limit)),
+            'diverged': bool(res['diverged'][i]),
+            'saturated_fraction': float(res['saturated_fraction'][i])}
+
+
+CONSTANT_FAULT = (0.2, -0.2, 0.2)   # fraction of the authority on each axis (6 units: paper)
 FAULT_HOLD = (0.1, -0.1, 0.05)      # rad: the attitude held against it
 
 
-def constant_fault_run(name, gains, within=3.0):
+def constant_fault_run(name, gains, within=3.0, vehicle='paper'):
     """
     Simulate the constant-fault check of :func:`rejects_constant_fault`; return the result.
 
-    The paper's model holds :data:`FAULT_HOLD`; :data:`CONSTANT_FAULT` steps in at
+    ``vehicle`` (the paper's model, or an airframe's rigid body) holds
+    :data:`FAULT_HOLD`; :data:`CONSTANT_FAULT` of its command limit steps in at
     1 s, with no disturbance or noise; the run lasts ``within`` + 2 s, with history.
     """
     from ..sim.references import HoldReference
 
     n = len(next(iter(gains.values())))
-    model = QuadModel()
+    case = Case('constant_fault', '', Conditions.nominal(n), None if vehicle == 'paper'
+                else vehicle, step=1e-3 if vehicle == 'paper' else TUNING_STEP)
+    model, airframe, _, limit, options = _setting(case)
+    model = _flown_model(name, model)
+    fault = np.asarray(CONSTANT_FAULT) * limit
     cond = Conditions.nominal(n, fault_onset=1.0, fault_type=ADDITIVE,
-                              fault_magnitude=[CONSTANT_FAULT] * n, fault_time_constant=0.0,
+                              fault_magnitude=[fault] * n, fault_time_constant=0.0,
                               disturbance_amplitude=0.0)
-    ctrl = make(controller_kind(name), model, dict(gains), COMMAND_LIMIT)
+    ctrl = make(controller_kind(name), model, _gains_for(name, gains, options), limit)
     return simulate_batch(ctrl, model, cond, 1.0 + within + 1.0,
-                          reference=HoldReference(FAULT_HOLD), command_limit=COMMAND_LIMIT,
-                          history=True)
+                          reference=HoldReference(FAULT_HOLD), command_limit=limit,
+                          history=True, airframe=airframe, integration_step=case.step)
 
 
-def rejects_constant_fault(name, gains, within=3.0, bound=1e-4):
+def rejects_constant_fault(name, gains, within=3.0, bound=1e-4, vehicle='paper'):
     """
     Tell per candidate whether it rejects a constant additive fault within its authority.
 
-    A candidate of :func:`constant_fault_run` passes when it stays bounded and off
-    the limit and its error is below ``bound`` (rad) on every axis from ``within``
-    seconds after the step on (the benchmark's admissibility rule: a controller
-    that cannot hold attitude against a constant moment is not flown).
+    A candidate of :func:`constant_fault_run` passes when it stays bounded and,
+    from ``within`` seconds after the step on, holds every axis off the command
+    limit with its error below ``bound`` (rad): the benchmark's admissibility
+    rule, a controller that cannot hold attitude against a constant moment
+    within its authority is not flown. The start (a 0.1 rad step from rest) and
+    the fault's step may touch the limit.
     """
-    res = constant_fault_run(name, gains, within)
+    res = constant_fault_run(name, gains, within, vehicle)
+    limit = np.asarray(_setting(Case('', '', None, None if vehicle == 'paper'
+                                     else vehicle))[3])
     t, e = res.history['t'], np.abs(res.history['error'])
-    late = e[t >= 1.0 + within].max(axis=(0, 2))
-    return ~res.diverged & (np.max(res.peak_command, axis=1) < COMMAND_LIMIT) & (late < bound)
+    late = t >= 1.0 + within
+    err = e[late].max(axis=(0, 2))
+    held = np.all(np.abs(res.history['command'][late]) < limit * (1 - 1e-9), axis=(0, 2))
+    return ~res.diverged & held & (err < bound)
 
 
-def tune(name, seed=1, budget=BUDGET, cases=None):
+def tune(name, seed=1, budget=BUDGET, cases=None, vehicle='paper'):
     """
-    Return ``(best gains, objective, evaluations, admissible)`` for ``name``.
+    Return ``(best gains, objective, evaluations, admissible, training rows)`` for ``name``.
 
-    The objective is :func:`score_candidates` on the training set; a candidate
+    The objective is :func:`score_candidates` on the vehicle's training set (or
+    ``cases``); a candidate
     must also pass :func:`rejects_constant_fault` (except ``dtdo_none``, which
     has no integral action by design: it is the observer's ablation). When no
     candidate is admissible (every one diverged or saturated somewhere), the
     best bounded one is returned with ``admissible`` False, so that the tables
-    show what the controller does instead of a box centre.
+    show what the controller does instead of a box centre. The training rows
+    (``{case: row}``) are the chosen candidate's, from its tuning batch.
     """
-    cases = training_set() if cases is None else cases
+    cases = training_set(vehicle) if cases is None else cases
     rng = np.random.default_rng(seed)
     best, best_score, evals = None, math.inf, 0
     fallback, fallback_score = None, math.inf
+    best_rows = fallback_rows = None
     for stage, n in enumerate(budget):
         center = best if best is not None else fallback
         gains = draw_candidates(SEARCH[name], n, rng, None if stage == 0 else center)
         ok = feasible(name, gains, cases)
         score, loose = np.full(n, math.inf), np.full(n, math.inf)
+        index = np.flatnonzero(ok)  # candidate -> its run in the simulated batch
+        figures = None
         if ok.any():
             sub = {k: v[ok] for k, v in gains.items()}
             holds = (np.ones(int(ok.sum()), dtype=bool) if name == 'dtdo_none'
-                     else rejects_constant_fault(name, sub))
-            score[ok] = np.where(holds, score_candidates(name, sub, cases, seed), math.inf)
-            if not np.isfinite(score).any():
-                loose[ok] = np.where(holds | ~holds.any(), score_candidates(
-                    name, sub, cases, seed, allow_saturation=True), math.inf)
+                     else rejects_constant_fault(name, sub, vehicle=vehicle))
+            strict, figures = _scored(name, sub, cases, seed)
+            score[ok] = np.where(holds, strict, math.inf)
+            if not np.isfinite(score).any():  # the same runs, the limit rules waived
+                waived = np.max([np.where(r['diverged'], math.inf, r['rms_pre'].mean(axis=1))
+                                 for _, r in figures], axis=0)
+                loose[ok] = np.where(holds | ~holds.any(), waived, math.inf)
         evals += n
         i = int(np.argmin(score))
         if score[i] < best_score:
             best_score, best = float(score[i]), {k: float(v[i]) for k, v in gains.items()}
+            r = int(np.searchsorted(index, i))
+            best_rows = {c.name: _row(c, f, r, False) for c, f in figures}
         j = int(np.argmin(loose))
         if loose[j] < fallback_score:
             fallback_score = float(loose[j])
             fallback = {k: float(v[j]) for k, v in gains.items()}
+            r = int(np.searchsorted(index, j))
+            fallback_rows = {c.name: _row(c, f, r, False) for c, f in figures}
     if best is None:
-        return fallback, fallback_score, evals, False
-    return best, best_score, evals, True
+        return fallback, fallback_score, evals, False, fallback_rows
+    return best, best_score, evals, True, best_rows
 
 
 @dataclass
@@ -379,75 +529,175 @@ class Row:
     diverged: bool
 
 
-def _rows(name, gains, cases, seed, post=True):
+def _draws(case, draws):
+    """Return ``case`` flown ``draws`` times, each under its own sensor noise (run ids 0..)."""
+    cond = Conditions.concat([case.cond] * draws)
+    cond.run_id[:] = np.arange(draws)
+    return dataclasses.replace(case, cond=cond)
+
+
+def _rows(name, gains, cases, seed, post=True, draws=1):
+    """
+    Return ``{case: row}``: the figures of one gain set on each case.
+
+    With ``draws`` > 1 each case flies once per sensor-noise draw in one batch;
+    the row holds draw 0's figures and ``rms_seeds``, the RMS of every draw.
+    """
     out = {}
-    for case, res in _grouped(name, {k: np.array([v]) for k, v in gains.items()}, cases,
-                              seed, 1):
-        limit = np.asarray(_setting(case)[3])
-        out[case.name] = {
-            'rms': float(np.max((res['rms_post'] if post else res['rms_pre'])[0])),
-            'peak': float(np.max(res['peak_post'][0])) if post else None,
-            'recovery': float(res['recovery_time'][0]) if post else None,
-            'peak_command': float(np.max(res['peak_command'][0] / limit)),
-            'diverged': bool(res['diverged'][0]),
-            'saturated_fraction': float(res['saturated_fraction'][0])}
+    one = {k: np.array([v]) for k, v in gains.items()}
+    for case, res in _grouped(name, one, [_draws(c, draws) for c in cases], seed, 1):
+        out[case.name] = _row(case, res, 0, post)
+        if draws > 1:
+            rms = np.max(res['rms_post'] if post else res['rms_pre'], axis=1)
+            out[case.name]['rms_seeds'] = [float(v) for v in rms]
     return out
 
 
-def run(seed=1, budget=BUDGET):
-    """Tune every controller on the training set, then run the training and test sets."""
-    train, test = training_set(), test_set()
-    tuned = {}
+def _anchor_gains(name, vehicle):
+    """Return the shipped gains of anchor ``name``, converted for ``vehicle``."""
+    from . import anchors
+
+    s = _scenario(vehicle)
+    if name == 'pid_px4':
+        return anchors.px4_defaults(s.model)
+    return anchors.crazyflie_defaults(s.model, s.airframe)
+
+
+def anchors_of(vehicle):
+    """Return the anchors shipped for ``vehicle`` (bench/anchors.py)."""
+    from .anchors import VEHICLES
+
+    return [a for a, v in VEHICLES.items() if v == vehicle]
+
+
+def _untuned(name, gains, train, seed, vehicle):
+    """Return the tuning record and the training rows of a gain set flown as shipped."""
+    one = {k: np.array([v]) for k, v in gains.items()}
+    strict, figures = _scored(name, one, train, seed)
+    waived = max(math.inf if r['diverged'][0] else float(r['rms_pre'][0].mean())
+                 for _, r in figures)
+    admissible = bool(np.isfinite(strict[0])) and bool(
+        rejects_constant_fault(name, one, vehicle=vehicle)[0])
+    rows = {c.name: _row(c, f, 0, False) for c, f in figures}
+    return {'gains': dict(gains), 'evaluations': 0, 'admissible': admissible,
+            'objective': float(strict[0]) if admissible else waived}, rows
+
+
+def run_vehicle(vehicle, seed=1, budget=BUDGET, draws=DRAWS):
+    """
+    Tune every controller for ``vehicle``; fly its training set and its test cases.
+
+    Returns ``(tuned, training, table)``: per controller its gains and tuning
+    record, its training rows, and its rows on the vehicle's test cases (the
+    figures of sensor-noise draw 0 of ``seed``, and ``rms_seeds``: the RMS under
+    each of ``draws`` noise draws).
+    """
+    train = training_set(vehicle)
+    tuned, training = {}, {}
     for name in CONTROLLERS:
-        gains, score, evals, admissible = tune(name, seed, budget, train)
+        gains, score, evals, admissible, rows = tune(name, seed, budget, train, vehicle)
         if gains is None:  # not one bounded candidate: the box centre, flagged
             gains = {k: float(math.sqrt(lo * hi) if kind == 'log' else 0.5 * (lo + hi))
                      for k, (lo, hi, kind) in SEARCH[name].items()}
+            rows = _rows(name, gains, train, seed, post=False)
         tuned[name] = {'gains': gains, 'objective': score, 'evaluations': evals,
                        'admissible': admissible}
-    for name, (_, gains) in EXTRA.items():
-        one = {k: np.array([v]) for k, v in gains.items()}
-        score = float(score_candidates(name, one, train, seed)[0])
-        if not rejects_constant_fault(name, one)[0]:
-            score = math.inf
-        tuned[name] = {'gains': dict(gains), 'evaluations': 0,
-                       'admissible': math.isfinite(score),
-                       'objective': score if math.isfinite(score) else float(
-                           score_candidates(name, one, train, seed, allow_saturation=True)[0])}
-    training = {n: _rows(n, tuned[n]['gains'], train, seed, post=False) for n in tuned}
-    table = {n: _rows(n, tuned[n]['gains'], test, seed) for n in tuned}
+        training[name] = rows
+    shipped = [(n, g) for n, (_, g) in EXTRA.items()]
+    shipped += [(n, _anchor_gains(n, vehicle)) for n in anchors_of(vehicle)]
+    for name, gains in shipped:
+        tuned[name], training[name] = _untuned(name, gains, train, seed, vehicle)
+    test = [c for c in test_set() if c.vehicle == vehicle]
+    table = {n: _rows(n, tuned[n]['gains'], test, seed, draws=draws) for n in tuned}
+    return tuned, training, table
+
+
+def _run_vehicle(args):
+    return run_vehicle(*args)
+
+
+def run(seed=1, budget=BUDGET, draws=DRAWS, workers=2):
+    """Tune every controller per vehicle, then run each vehicle's training and test cases."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    names = vehicles()
+    # The vehicles with anchors (flown at 500-800 Hz) take longest: start them first.
+    order = sorted(names, key=lambda v: -len(anchors_of(v)))
+    jobs = [(v, seed, budget, draws) for v in order]
+    if workers > 1:
+        with ProcessPoolExecutor(workers) as pool:
+            done = dict(zip(order, pool.map(_run_vehicle, jobs)))
+    else:
+        done = {v: _run_vehicle(j) for v, j in zip(order, jobs)}
+    out = [done[v] for v in names]
+    table = {}
+    for _, _, rows in out:
+        for n, cases in rows.items():
+            table.setdefault(n, {}).update(cases)
+    test = test_set()
     return {'protocol': {'command_limit': COMMAND_LIMIT, 'tuning_noise': TUNING_NOISE,
                          'tuning_duration': TUNING_DURATION, 'duration': DURATION,
                          'fault_time': FAULT_TIME, 'budget': list(budget), 'seed': seed,
-                         'search': SEARCH, 'lag_airframe': LAG_AIRFRAME},
-            'training_set': [[c.name, c.description] for c in train],
-            'scenarios': [[c.name, c.description] for c in test],
-            'tuned': tuned, 'training': training, 'table': table}
+                         'draws': draws, 'search': SEARCH, 'vehicles': names,
+                         'lag_airframe': LAG_AIRFRAME},
+            'training_set': {v: [[c.name, c.description] for c in training_set(v)]
+                             for v in names},
+            'scenarios': [[c.name, c.description, c.vehicle] for c in test],
+            'tuned': {v: o[0] for v, o in zip(names, out)},
+            'training': {v: o[1] for v, o in zip(names, out)}, 'table': table}
 
 
 DTDO_VARIANTS = ('dtdo', 'dtdo_q', 'dtdo_default')
 BASELINES = ('pid', 'indi', 'ladrc')
+PID_PAPER_FAULT_GOAL = 1.05e-3  # rad: a hand-set PX4-structured PID's worst axis there
 
 
 def _fault_scenarios(results):
-    return [s for s, _ in results['scenarios']
-            if s in FAULT_SCENARIOS or s.startswith('airframe_')]
+    return [s[0] for s in results['scenarios']
+            if s[0] in FAULT_SCENARIOS or s[0].startswith('airframe_')]
+
+
+def _admissible(results, name):
+    """Tell whether ``name`` was tuned (or shipped) within the rules on every vehicle."""
+    return all(t[name]['admissible'] for t in results['tuned'].values() if name in t)
+
+
+SHIPPED = 'dtdo_default'  # what `ros2 run dtdo_attitude controller` flies, untuned
 
 
 def best_variant(results):
     """
-    Return the DTDO variant with the lowest geometric-mean RMS over the fault scenarios.
+    Return the DTDO configuration the goals are held to: the shipped one, untuned.
 
-    Only admissible variants (tuned within the rules) compete, unless none is.
+    ``dtdo_default`` is the node as it ships (``gains: auto`` from an airframe
+    file's physics, the node's values on the paper's model); the tuned variants
+    stand beside it in the ratio table.
+    """
+    return SHIPPED if SHIPPED in results['table'] else DTDO_VARIANTS[0]
+
+
+def _opponents(results, scenario):
+    """Return the baselines flown on ``scenario``: the tuned ones and its vehicle's anchors."""
+    t = results['table']
+    return [b for b in (*BASELINES, *ANCHORS) if scenario in t.get(b, {})]
+
+
+def ratio(results, scenario, variant):
+    """
+    Return ``(best baseline, ratio, low, high)`` on ``scenario`` for a DTDO ``variant``.
+
+    ``ratio`` is the best baseline's RMS over the variant's (noise draw 0);
+    ``low`` and ``high`` the least and largest such ratio over the noise draws,
+    the best baseline taken per draw.
     """
     t = results['table']
-    faults = _fault_scenarios(results)
-    pool = [v for v in DTDO_VARIANTS if v in t and results['tuned'][v]['admissible']]
-
-    def gm(name):
-        return float(np.exp(np.mean([math.log(max(t[name][s]['rms'], 1e-12)) for s in faults])))
-
-    return min(pool or [v for v in DTDO_VARIANTS if v in t], key=gm)
+    opp = _opponents(results, scenario)
+    base = min(opp, key=lambda b: t[b][scenario]['rms'])
+    r = t[base][scenario]['rms'] / t[variant][scenario]['rms']
+    mine = t[variant][scenario].get('rms_seeds', [t[variant][scenario]['rms']])
+    per = [min(t[b][scenario].get('rms_seeds', [t[b][scenario]['rms']])[i] for b in opp) / m
+           for i, m in enumerate(mine)]
+    return base, r, min(per), max(per)
 
 
 def goals(results):
@@ -455,190 +705,26 @@ def goals(results):
     t = results['table']
     best = best_variant(results)
     out = []
+    pid = t['pid']['paper_fault']['rms']
+    out.append((f'paper_fault: the tuned pid at or below {PID_PAPER_FAULT_GOAL:.3g} rad '
+                f'(worst axis): {pid:.3g}', pid <= PID_PAPER_FAULT_GOAL))
     for s in _fault_scenarios(results):
-        base = min(BASELINES, key=lambda b: t[b][s]['rms'])
-        r = t[base][s]['rms'] / t[best][s]['rms']
+        base, r, lo, hi = ratio(results, s, best)
         out.append((f'{s}: {best} RMS >= 2x lower than the best baseline ({base}): '
-                    f'ratio {r:.2f}x', r >= 2.0))
+                    f'ratio {r:.2f}x (draws {lo:.2f}-{hi:.2f})', lo >= 2.0))
     for s in NOISE_SCENARIOS:
-        ref = min(t[n][s]['rms'] for n in BASELINES)
-        r = t[best][s]['rms'] / ref
-        out.append((f'{s}: {best} within 1.2x of the best baseline: {r:.2f}x', r <= 1.2))
+        base, r, lo, hi = ratio(results, s, best)
+        out.append((f'{s}: {best} at or below the best baseline ({base}): ratio {r:.2f}x '
+                    f'(draws {lo:.2f}-{hi:.2f})', lo >= 1.0))
     div = [s for s, row in t[best].items() if row['diverged']]
     out.append((f'no divergence of {best} in any test scenario' +
                 (f' (diverged: {", ".join(div)})' if div else ''), not div))
     return out
 
 
-def _fmt(v, kind):
-    if kind == 'diverged':
-        return 'yes' if v else 'no'
-    if v is None or (isinstance(v, float) and math.isinf(v)):
-        return 'never' if kind == 'recovery' else 'inf'
-    if kind == 'recovery':
-        return f'{v:.2f}'
-    if kind == 'peak_command':
-        return f'{v:.2f}'
-    return f'{v:.2e}'
-
-
-def _names(results):
-    return [n for n in (*CONTROLLERS, *EXTRA) if n in results['table']]
-
-
-def render_markdown(results, plots=()):
-    """Return BENCHMARKS.md text for ``results`` (deterministic: tests re-render it)."""
-    p = results['protocol']
-    names = _names(results)
-    best = best_variant(results)
-    lines = ['# Benchmarks: DTDO against the controllers people fly today', '',
-             'Generated by `dtdo bench controllers` from `benchmarks/results.json`; do not edit',
-             'by hand (a test re-renders this file from the results and compares).', '',
-             '## Protocol', '',
-             f'- Paper model: continuous plant (RK4, 1 ms), 10 ms control period, |U| <= '
-             f'{p["command_limit"]:g} control units per axis for every controller, the '
-             "paper's erf reference and d1/d2 disturbances. Airframes: each file of "
-             '`config/airframes/` (rigid body where the file says so, motor lag, mixer), its '
-             'own command limit and the airframe scenario (0.2 rad waves, yaw erf to 0.5 rad).',
-             f'- Same tuning budget for every controller: {sum(p["budget"])} candidate gain '
-             f'sets ({p["budget"][0]} seeded random draws in its own box, then '
-             f'{p["budget"][1]} around the best). Objective: the worst, over the training '
-             'set, of the mean RMS tracking error over the axes. A candidate that diverges '
-             'or saturates (sits at the command limit for more than '
-             f'{100 * SATURATION_BUDGET:g}% of the periods) in any training scenario is '
-             'rejected; DTDO '
-             'candidates are screened by the linear analysis on the training conditions '
-             'first. Every candidate (but `dtdo_none`, the ablation without integral action) '
-             'must also reject a constant additive fault of 20% of the authority, holding '
-             '(0.1, -0.1, 0.05) rad: error below 1e-4 rad on every axis 3 s after the step. '
-             'The test set is never seen in tuning.',
-             '- Baselines as their real implementations have them: PID with PX4\'s per-axis '
-             'integrator limit as a fraction of the axis authority (tuned, PX4 default 0.3) '
-             'and anti-windup; LADRC with Gao\'s observer bandwidth omega_o = k omega_c, k in '
-             '[3, 10]; INDI with the actuator model (the airframe\'s motor lag) in the input '
-             'feedback (Smeur et al. 2016).',
-             '- DTDO variants: `dtdo` (the paper\'s exact estimate), `dtdo_q` (with the '
-             '`observer.bandwidth` Q-filter, tuned), `dtdo_none` (no observer), '
-             '`dtdo_default` (not tuned: a1 = zeta = '
-             f'{D.NODE_A1[0]:g}, the `gains: manual` node values, on the paper\'s model; on '
-             'each lagging airframe the `gains: auto` design from the file\'s physics, as '
-             'the node flies it). On lagging airframes every '
-             'DTDO variant uses that design\'s `lag_compensation`.',
-             f'- Test figures over t >= the event ({p["fault_time"]:g} s on the paper model, '
-             '5 s on airframes): RMS and peak of the worst axis (rad), recovery time (s until '
-             'the error stays within 1 mrad), peak |U| as a fraction of the limit, diverged '
-             '(state beyond 1e3). Ratios are the controller\'s RMS over the best DTDO '
-             f'variant\'s (`{best}`, the lowest geometric mean over the fault scenarios).',
-             '', '## Tuned gains', '',
-             '| controller | gains | training objective (rad) | admissible | evaluations |',
-             '|---|---|---|---|---|']
-    for n in names:
-        tu = results['tuned'][n]
-        g = ', '.join(f'{k}={v:.4g}' for k, v in sorted(tu['gains'].items()))
-        lines.append(f'| {n} | {g} | {_fmt(tu["objective"], "rms")} | '
-                     f'{"yes" if tu["admissible"] else "no"} | '
-                     f'{tu["evaluations"]} |')
-    lines += ['', 'A controller marked not admissible had no candidate that kept every rule '
-              '(off the command limit in every training scenario, and the constant fault '
-              'rejected); it is shown with its best bounded candidate, the rules on the limit '
-              'waived (a figure taken on the limit moves by a few percent with the size of the '
-              'tuning batch: such runs are chaotic in the last bits).',
-              '', '## Training set (seen in tuning): whole-run RMS, worst axis (rad), and the '
-              'fraction of periods at the command limit', '',
-              '| controller | ' + ' | '.join(s for s, _ in results['training_set']) + ' |',
-              '|---|' + '---|' * len(results['training_set'])]
-    for n in names:
-        row = results['training'][n]
-        lines.append(f'| {n} | ' + ' | '.join(
-            ('diverged' if row[s]['diverged'] else
-             f'{_fmt(row[s]["rms"], "rms")} ({100 * row[s]["saturated_fraction"]:.0f}%)')
-            for s, _ in results['training_set']) + ' |')
-    lines += ['', 'Training scenarios: ' + '; '.join(f'`{s}`: {d}'
-                                                     for s, d in results['training_set']) + '.',
-              '', '## Test set (held out)', '']
-    for scen, desc in results['scenarios']:
-        lines += [f'### {scen}: {desc}', '',
-                  f'| controller | RMS (rad) | x {best} | peak (rad) | recovery (s) | '
-                  'peak U / limit | diverged |', '|---|---|---|---|---|---|---|']
-        d = results['table'][best][scen]['rms']
-        for n in names:
-            row = results['table'][n][scen]
-            ratio = row['rms'] / d if d and math.isfinite(row['rms']) else math.inf
-            lines.append(f'| {n} | {_fmt(row["rms"], "rms")} | {ratio:.2f} | '
-                         f'{_fmt(row["peak"], "peak")} | {_fmt(row["recovery"], "recovery")} | '
-                         f'{_fmt(row["peak_command"], "peak_command")} | '
-                         f'{_fmt(row["diverged"], "diverged")} |')
-        lines.append('')
-    lines += ['## Goals (measured, met or not)', '']
-    lines += [f'- {"met" if ok else "NOT met"}: {text}' for text, ok in goals(results)]
-    t = results['table']
-    faults = _fault_scenarios(results)
-    variants = [v for v in DTDO_VARIANTS if v in t]
-    lines += ['', 'Every DTDO variant against the best baseline on each scenario (best baseline '
-              'RMS / variant RMS; the goal is >= 2 on faults, >= 1/1.2 on noise):', '',
-              '| scenario | ' + ' | '.join(
-                  f'{v}{"" if results["tuned"][v]["admissible"] else " (not admissible)"}'
-                  for v in variants) + ' |', '|---|' + '---|' * len(variants)]
-    for s in [*faults, *NOISE_SCENARIOS]:
-        ref = min(t[b][s]['rms'] for b in BASELINES)
-        lines.append(f'| {s} | ' + ' | '.join(
-            'diverged' if t[v][s]['diverged'] else f'{ref / t[v][s]["rms"]:.2f}'
-            for v in variants) + ' |')
-    if 'twins' in results:
-        from .twins import render
-        lines += [''] + render(results['twins'])
-    if plots:
-        lines += ['', '## Plots', ''] + [f'![{os.path.basename(q)}]({q})' for q in plots]
-    return '\n'.join(lines) + '\n'
-
-
-def plots(results, folder, seed=1):
-    """Write the comparison plots; return their paths relative to the repository."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
-    os.makedirs(folder, exist_ok=True)
-    names = _names(results)
-    scen = [s for s, _ in results['scenarios']]
-    fig, ax = plt.subplots(figsize=(12, 4.8))
-    width = 0.8 / len(names)
-    for i, n in enumerate(names):
-        vals = [min(results['table'][n][s]['rms'], 10.0) for s in scen]
-        ax.bar(np.arange(len(scen)) + i * width, vals, width, label=n)
-    ax.set_yscale('log')
-    ax.set_xticks(np.arange(len(scen)) + 0.4)
-    ax.set_xticklabels(scen, rotation=30, ha='right')
-    ax.set_ylabel('post-event RMS, worst axis (rad)')
-    ax.set_title('Held-out test set, robust-tuned controllers')
-    ax.legend(ncol=4)
-    ax.grid(alpha=0.3, axis='y')
-    fig.tight_layout()
-    bar = os.path.join(folder, 'rms_by_scenario.png')
-    fig.savefig(bar, dpi=100)
-    plt.close(fig)
-    case = test_set()[0]
-    fig, ax = plt.subplots(figsize=(9, 4))
-    for n in names:
-        g = {k: np.array([v]) for k, v in results['tuned'][n]['gains'].items()}
-        res = evaluate(n, g, case, seed=seed, history=True)
-        e = np.abs(res.history['error'][:, 0, :]).max(axis=1)
-        ax.semilogy(res.history['t'], e + 1e-9, lw=0.9, label=n)
-    ax.axvline(FAULT_TIME, color='0.5', ls=':')
-    ax.set_xlabel('time (s)')
-    ax.set_ylabel('|tracking error|, worst axis (rad)')
-    ax.set_title("Paper fault scenario, continuous plant, robust-tuned controllers")
-    ax.legend()
-    ax.grid(alpha=0.3, which='both')
-    fig.tight_layout()
-    ts = os.path.join(folder, 'paper_fault_error.png')
-    fig.savefig(ts, dpi=100)
-    plt.close(fig)
-    return [bar, ts]
-
-
 def regenerate(root, seed=1, budget=BUDGET):
     """Run everything and write ``benchmarks/results.json``, the plots and BENCHMARKS.md."""
+    from .render import plots
     from .twins import measure
 
     results = run(seed, budget)
@@ -655,13 +741,18 @@ def regenerate(root, seed=1, budget=BUDGET):
 
 def _write_results(results, root, plot_paths):
     """Write ``benchmarks/results.json`` and render BENCHMARKS.md from it."""
+    from .render import render_markdown
+
     with open(os.path.join(root, 'benchmarks', 'results.json'), 'w', encoding='utf-8') as fh:
         json.dump(results, fh, indent=1, sort_keys=True)
     with open(os.path.join(root, 'BENCHMARKS.md'), 'w', encoding='utf-8') as fh:
         fh.write(render_markdown(results, plot_paths))
 
 
-PLOTS = ('benchmarks/rms_by_scenario.png', 'benchmarks/paper_fault_error.png')
+def plot_paths():
+    """Return the plots BENCHMARKS.md shows, relative to the repository."""
+    cases = [f'benchmarks/case_{c.name}.png' for c in test_set()]
+    return ['benchmarks/rms_by_scenario.png', *cases]
 
 
 def record_twins(root, repeats=2000):
@@ -671,7 +762,7 @@ def record_twins(root, repeats=2000):
     with open(os.path.join(root, 'benchmarks', 'results.json'), encoding='utf-8') as fh:
         results = json.load(fh)
     results['twins'] = measure(repeats)
-    _write_results(results, root, list(PLOTS))
+    _write_results(results, root, plot_paths())
     return results['twins']
 
 
@@ -679,21 +770,22 @@ TUNED_GAINS_FILE = 'tuned_gains.json'
 
 
 def write_tuned_gains(results, path):
-    """Write ``{controller: gains}`` of a benchmark run (package data of the CLI)."""
-    gains = {k: v['gains'] for k, v in results['tuned'].items()}
+    """Write ``{vehicle: {controller: gains}}`` of a benchmark run (package data of the CLI)."""
+    gains = {v: {k: row['gains'] for k, row in tuned.items()}
+             for v, tuned in results['tuned'].items()}
     with open(path, 'w', encoding='utf-8') as fh:
         json.dump({'seed': results['protocol']['seed'], 'gains': gains}, fh, indent=1,
                   sort_keys=True)
         fh.write('\n')
 
 
-def tuned_gains():
-    """Return the benchmark-tuned gains installed with the package (``{}`` if absent)."""
+def tuned_gains(vehicle='paper'):
+    """Return ``vehicle``'s benchmark-tuned gains installed with the package (``{}`` if absent)."""
     path = os.path.join(os.path.dirname(os.path.abspath(__file__)), TUNED_GAINS_FILE)
     try:
         with open(path, encoding='utf-8') as fh:
-            return json.load(fh)['gains']
-    except (OSError, KeyError, ValueError):
+            return json.load(fh)['gains'].get(vehicle or 'paper', {})
+    except (OSError, KeyError, ValueError, AttributeError):
         return {}
 
 

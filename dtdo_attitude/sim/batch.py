@@ -11,6 +11,7 @@ batch reproduces ``dtdo sim`` to 1e-12 (tested). Figures are accumulated on
 line (no (n, k, 3) history unless asked), so 10 000 runs fit in memory.
 """
 
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -23,6 +24,7 @@ from .faults import AdditiveFault, FaultChain, LossOfEffectiveness, NoFault, Stu
 from .noise import SensorNoise
 from .plants import ContinuousPlant, InputDelay
 from .rigid_body import RigidBodyPlant, RotorFault
+from .sensor import ImuTiming
 from .references import ErfReference
 
 NONE, ADDITIVE, LOSS, STUCK = range(4)
@@ -194,7 +196,7 @@ def _reference_table(reference, k_total, t0):
 
 def simulate_batch(controller, model: QuadModel, cond: Conditions, duration=30.0,
                    reference=None, command_limit=30.0, integration_step=1e-3, seed=0,
-                   history=False, airframe=None):
+                   history=False, airframe=None, imu=None):
     """
     Run ``controller`` (a :class:`~dtdo_attitude.bench.baselines.BatchController`) on n runs.
 
@@ -221,15 +223,54 @@ def simulate_batch(controller, model: QuadModel, cond: Conditions, duration=30.0
     airframe : Airframe, optional
         Fly the rigid-body plant of this vehicle (its inertia scaled per run)
         instead of the continuous model.
+    imu : (TimingSpec, seed, start), optional
+        Measure through this Imu stream (:class:`~dtdo_attitude.sim.sensor.ImuTiming`,
+        shared by the runs) instead of on the tick: each tick gets the newest sample
+        delivered by then, the plant's state at its measurement instant (linear
+        between the ticks), its noise drawn once per sample; a controller with a
+        ``sample_instant`` attribute is told that instant (s).
 
     """
     with np.errstate(over='ignore', invalid='ignore'):  # diverging runs are caught below
         return _simulate(controller, model, cond, duration, reference, command_limit,
-                         integration_step, seed, history, airframe)
+                         integration_step, seed, history, airframe, imu)
+
+
+class _Sampler:
+    """The newest delivered Imu sample at each tick: state at its instant, noise per sample."""
+
+    def __init__(self, imu, noise):
+        spec, seed, start = imu
+        self.timing, self.noise = ImuTiming(spec, seed=seed, start=start), noise
+        self.hist = deque(maxlen=256)  # (t, attitude, rates) of the recent ticks
+        self.count, self.instant, self.sample = 0, None, None
+
+    def _state_at(self, instant):
+        hist = self.hist
+        for (ta, a1, a2), (tb, b1, b2) in zip(reversed(list(hist)[:-1]), reversed(hist)):
+            if ta <= instant <= tb:
+                w = (instant - ta) / (tb - ta) if tb > ta else 1.0
+                return a1 + w * (b1 - a1), a2 + w * (b2 - a2)
+        return hist[0][1], hist[0][2]
+
+    def at(self, t, x1, x2):
+        """Return ``(attitude, rates, instant)`` the controller measures at tick ``t``."""
+        self.hist.append((t, x1.copy(), x2.copy()))
+        tm = self.timing
+        while tm.next_instant() <= t + 1e-12:
+            tm.capture(tm.next_instant(), tm.next_instant())
+        due = tm.due(t)
+        if due or self.sample is None:
+            self.instant = due[-1] if due else t  # before the first: the state at rest
+            m1, m2 = self._state_at(self.instant)
+            na, nr = self.noise.sample(self.count)
+            self.count += 1
+            self.sample = (m1 + na, m2 + nr)
+        return self.sample[0], self.sample[1], self.instant
 
 
 def _simulate(controller, model, cond, duration, reference, command_limit, integration_step,
-              seed, history, airframe):
+              seed, history, airframe, imu=None):
     n, t0 = cond.n, model.sample_period
     k_total = int(round(duration / t0))
     ref_a, ref_r = _reference_table(reference or ErfReference(), k_total, t0)
@@ -241,6 +282,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
                                integration_step, n, inertia_scale=cond.inertia_scale)
     plant.disturbance = cond.disturbance(plant.beta)
     noise = SensorNoise(cond.noise_angle, cond.noise_rate, seed, cond.run_id)
+    sampler = None if imu is None else _Sampler(imu, noise)
     delay = InputDelay(cond.delay, n, t0)
     lim = np.broadcast_to(np.asarray(command_limit, dtype=float), (3,))
     controller.reset(n)
@@ -263,9 +305,12 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         n_post += post[:, None]
         peak_post = np.where(post[:, None], np.maximum(peak_post, ae), peak_post)
         last_out = np.where(post & (ae.max(axis=1) > RECOVERY_BAND), t, last_out)
-        na, nr = noise.sample(k)
-        u = controller.update(x1 + na, x2 + nr, ref_a[k:k + 3][:, None, :],
-                              ref_r[k:k + 3][:, None, :])
+        if sampler is None:  # measured on the tick
+            na, nr = noise.sample(k)
+            m1, m2 = x1 + na, x2 + nr
+        else:
+            m1, m2, controller.sample_instant = sampler.at(t, x1, x2)
+        u = controller.update(m1, m2, ref_a[k:k + 3][:, None, :], ref_r[k:k + 3][:, None, :])
         u = np.clip(np.nan_to_num(u, nan=0.0, posinf=lim.max(), neginf=-lim.max()), -lim, lim)
         controller.applied(u)
         peak_u = np.maximum(peak_u, np.abs(u))
