@@ -198,7 +198,8 @@ class BatchPid:
         fc = np.asarray(_g(yaw, n), dtype=float)
         # PX4's AlphaFilter: alpha = dt / (dt + 1 / (2 pi fc)); 1 (no filter) for fc <= 0.
         tau = 1.0 / (2.0 * math.pi * np.maximum(fc, 1e-9))
-        self.alpha_yaw = np.where(fc > 0.0, self.t0 / (self.t0 + tau), 1.0)
+        alpha = np.where(fc > 0.0, self.t0 / (self.t0 + tau), 1.0)
+        self.alpha_yaw = np.broadcast_to(alpha, (n, 3))[:, 2]  # per run, the yaw axis
         self.yaw_out = None
         self.sat_hi = self.sat_lo = np.zeros((n, 3), dtype=bool)
 
@@ -225,9 +226,7 @@ class BatchPid:
                              -ilim, ilim)
         if self.yaw_out is None:
             self.yaw_out = acc[:, 2].copy()
-        alpha = self.alpha_yaw if np.ndim(self.alpha_yaw) == 0 else np.broadcast_to(
-            self.alpha_yaw, acc.shape)[:, 2]
-        self.yaw_out = self.yaw_out + alpha * (acc[:, 2] - self.yaw_out)
+        self.yaw_out = self.yaw_out + self.alpha_yaw * (acc[:, 2] - self.yaw_out)
         acc = np.concatenate([acc[:, :2], self.yaw_out[:, None]], axis=1)
         return acc / self.beta
 

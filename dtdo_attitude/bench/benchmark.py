@@ -420,6 +420,13 @@ CONSTANT_FAULT = (0.2, -0.2, 0.2)   # fraction of the authority on each axis (6 
 FAULT_HOLD = (0.1, -0.1, 0.05)      # rad: the attitude held against it
 
 
+def _vehicle_case(vehicle, cond=None):
+    """Return a case on ``vehicle``'s plant (the paper's model, or an airframe's rigid body)."""
+    paper = vehicle == 'paper'
+    return Case('constant_fault', '', cond, None if paper else vehicle,
+                step=1e-3 if paper else TUNING_STEP)
+
+
 def constant_fault_run(name, gains, within=3.0, vehicle='paper'):
     """
     Simulate the constant-fault check of :func:`rejects_constant_fault`; return the result.
@@ -431,8 +438,7 @@ def constant_fault_run(name, gains, within=3.0, vehicle='paper'):
     from ..sim.references import HoldReference
 
     n = len(next(iter(gains.values())))
-    case = Case('constant_fault', '', Conditions.nominal(n), None if vehicle == 'paper'
-                else vehicle, step=1e-3 if vehicle == 'paper' else TUNING_STEP)
+    case = _vehicle_case(vehicle, Conditions.nominal(n))
     model, airframe, _, limit, options = _setting(case)
     model = _flown_model(name, model)
     fault = np.asarray(CONSTANT_FAULT) * limit
@@ -457,8 +463,7 @@ def rejects_constant_fault(name, gains, within=3.0, bound=1e-4, vehicle='paper')
     the fault's step may touch the limit.
     """
     res = constant_fault_run(name, gains, within, vehicle)
-    limit = np.asarray(_setting(Case('', '', None, None if vehicle == 'paper'
-                                     else vehicle))[3])
+    limit = np.asarray(_setting(_vehicle_case(vehicle))[3])
     t, e = res.history['t'], np.abs(res.history['error'])
     late = t >= 1.0 + within
     err = e[late].max(axis=(0, 2))
