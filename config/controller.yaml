@@ -39,3 +39,4 @@
       bit_time: 0.0
       start_delay: 2.0
       abort_error: 0.2
+    tune: {file: '', test_window: 5.0, revert_error: 0.1}

@@ -251,7 +251,7 @@ def cmd_identify(args):
     from .bags.identify import airframe_text
     from .bench.identify import identify_bag
 
-    res, flight = identify_bag(args.bag, args.namespace)
+    res, flight = identify_bag(args.bag, args.namespace, args.damping)
     if args.json != '-':
         _print_identification(res, args.bag)
     if args.json:
@@ -268,7 +268,7 @@ def cmd_tune(args):
     from .bags.identify import airframe_text
     from .bench.identify import identify_bag, tune
 
-    res, flight = identify_bag(args.bag, args.namespace)
+    res, flight = identify_bag(args.bag, args.namespace, args.damping)
     check = tune(res, flight)
     if args.json != '-':
         _print_identification(res, args.bag)
@@ -317,6 +317,39 @@ def _identify_flight(root):
     return {'exit_codes': codes, **res.as_json()}
 
 
+def _rotorpy_flight(root):
+    """
+    Identify RotorPy's crazyflie over DDS, tune from the bag, fly the tune on RotorPy.
+
+    Returns the identification, the tune's check and the post-fault RMS of the tuned
+    file and of the crazyflie's own file, both flown on RotorPy (``dtdo bench identify``).
+    """
+    import random
+    import shutil
+
+    from .bags.identify import airframe_text
+    from .bench.identify import fly_on_rotorpy, identify_bag, rotorpy_ros_args, tune
+    from .ros.ros_bench import record_flight
+
+    folder = os.path.join(root, 'build', 'identify_rotorpy')
+    bag = os.path.join(folder, 'bag')
+    shutil.rmtree(bag, ignore_errors=True)
+    os.makedirs(folder, exist_ok=True)
+    vehicle = os.path.join(root, 'config', 'airframes', 'crazyflie.yaml')
+    codes = record_flight(200 + random.randrange(10), bag, *rotorpy_ros_args(vehicle))
+    res, flight = identify_bag(bag)
+    check = tune(res, flight)
+    out = {'exit_codes': codes, **res.as_json(), 'tune_passed': bool(check.passed),
+           'tune_reason': check.reason, 'with_damping': identify_bag(bag, damping=True)[0]
+           .as_json()}
+    if check.passed:
+        tuned = os.path.join(folder, 'tuned.yaml')
+        _write_text(airframe_text(res, flight.values, bag, check), tuned)
+        out['true_file_rms'] = fly_on_rotorpy(vehicle).tolist()
+        out['tuned_file_rms'] = fly_on_rotorpy(vehicle, tuned).tolist()
+    return out
+
+
 def cmd_bench(args):
     """Run a benchmark and print its figures (percentiles, ratios) as JSON."""
     if args.what == 'core':
@@ -343,7 +376,8 @@ def cmd_bench(args):
     elif args.what == 'identify':
         from .bench.identify import readme_table, regenerate
         root = args.root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-        result = regenerate(root, seeds=args.seeds_identify, ros=_identify_flight(root))
+        result = regenerate(root, seeds=args.seeds_identify, ros=_identify_flight(root),
+                            rotorpy=_rotorpy_flight(root))
         result = {'summary': result['summary'], 'readme_table': readme_table(result),
                   'written': os.path.join(root, 'docs', 'identify.md')}
     elif args.what == 'timing':
@@ -506,6 +540,8 @@ def build_parser():
     s.add_argument('--json', help="write the estimates as JSON ('-' for stdout only)")
     s.add_argument('--out-airframe', help='write an airframe file with the identified physics')
     s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
+    s.add_argument('--damping', action='store_true', help='fit a rate damping per axis too '
+                   '(rotor drag large against the inertia: small vehicles); wider intervals')
     s.set_defaults(func=cmd_identify)
 
     s = sub.add_parser('tune', help='identify a bag, design the gains, check them before they '
@@ -514,6 +550,7 @@ def build_parser():
     s.add_argument('--out', help='airframe file to write when the check passes')
     s.add_argument('--json', help="write estimates and check as JSON ('-' for stdout only)")
     s.add_argument('--namespace', default='', help='vehicle namespace, e.g. /uav1')
+    s.add_argument('--damping', action='store_true', help='as for identify')
     s.set_defaults(func=cmd_tune)
 
     s = sub.add_parser('search', help='search gains over a Monte Carlo scenario distribution')

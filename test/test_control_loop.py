@@ -183,3 +183,44 @@ def test_the_estimate_is_kept_across_a_gap_no_longer_than_warm_restart(gap_ticks
     assert back.flag is Flag.FLY and back.restarted and loop.last_restart_warm is kept
     held = ((0.1, 0.2, 0.3), (0.4, 0.5, 0.6)) if kept else ((0.0,) * 3, (0.0,) * 3)
     assert loop.controller.estimate == held
+
+
+def _trial_flight(changes, bound, window=3.0):
+    """Fly the hummingbird's waves; at 2 s put ``changes`` on trial; return (result, trial)."""
+    values = {**controller_defaults(), **sc.load_airframe('hummingbird')}
+    trial_core = sc.build_core({**values, **changes})
+    s = sc.load('airframe', {'duration': 8.0, 'fault.type': 'none'}, 'hummingbird')
+    trials = []
+
+    def hook(loop):
+        step = loop.step
+
+        def wrapped(now, now_ns, *args):
+            if not trials and now >= 2.0:
+                trials.append(loop.trial_gains(*trial_core, window, bound, 'tuned.yaml'))
+            return step(now, now_ns, *args)
+        loop.step = wrapped
+    res = fly(s, TimingSpec(rate=250.0), controller=hook, transport=0.003)
+    return res, trials[0]
+
+
+def test_a_gain_trial_that_loses_the_reference_flies_the_previous_gains_back():
+    # Slow poles (a1 0.9) lag the 0.2 rad waves: past the 0.02 rad bound within a second,
+    # and the loop flies what it flew before; the plant's truth comes back to the
+    # reference (the shipped design holds 5e-3 before the trial).
+    res, trial = _trial_flight({'gains': 'manual', 'a1': (0.9, 0.9, 0.9)}, 0.02)
+    assert trial.state == 'reverted' and 'tune.revert_error 0.02' in trial.reason
+    assert res.loop.controller.gains == trial.previous[1]
+    assert res.loop.model == trial.previous[0]
+    error = np.abs(res.attitude - res.reference)
+    assert np.max(error[res.t > 6.0]) < 0.01
+    assert not np.any(res.flag == Flag.RECOVERY)
+
+
+def test_a_gain_trial_that_holds_is_kept_and_flies_on():
+    # The shipped design from inertia 5% high: it holds the 0.02 rad bound for the window.
+    ixx, iyy = (sc.load_airframe('hummingbird')[k] for k in ('model.ixx', 'model.iyy'))
+    res, trial = _trial_flight({'model.ixx': 1.05 * ixx, 'model.iyy': 1.05 * iyy}, 0.02)
+    assert trial.state == 'kept' and 'held 3 s' in trial.reason, trial.reason
+    assert res.loop.model.ixx == pytest.approx(1.05 * ixx, rel=1e-12)
+    assert trial.worst < 0.02

@@ -1,6 +1,7 @@
 """In-process tests of ``dtdo_controller`` over real DDS (private context and domain)."""
 
 import math
+import os
 import time
 
 import numpy as np
@@ -16,6 +17,8 @@ from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.controller_node import ControllerNode
 from dtdo_attitude.ros.plant_node import PlantNode
 from dtdo_attitude.ros.reference_node import ReferenceNode
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 
 def _closed_loop(ros, use_observer, fault_time=4.0, duration=12.0):
@@ -300,3 +303,56 @@ def test_an_excitation_a_vehicle_without_command_limits_cannot_fly_is_refused(ro
     assert ctrl.get_parameter('sysid.amplitude').value == 0.0
     ok = ctrl.set_parameters([Parameter('command_limit', value=[1.0, 1.0, 0.5])])[0]
     assert ok.successful, ok.reason  # the node still takes parameters
+
+
+def _paper_file(folder, name, extra='', ixx='0.03'):
+    src = open(os.path.join(ROOT, 'config', 'airframes', 'paper.yaml'), encoding='utf-8').read()
+    path = folder / name
+    path.write_text(src.replace('ixx: 0.03,', f'ixx: {ixx},') + extra)
+    return str(path)
+
+
+def test_apply_tuned_flies_a_file_on_trial_then_keeps_it_or_flies_the_old_gains_back(
+        ros, tmp_path):
+    from std_srvs.srv import Trigger
+
+    sim = [Parameter('use_sim_time', value=True)]
+    plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+        Parameter('publish_clock', value=True), Parameter('fault.onset_time', value=1e3)]))
+    ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=sim + [
+        Parameter('tune.test_window', value=1.0), Parameter('tune.revert_error', value=0.02)]))
+    ros.add(ReferenceNode(context=ros.context, parameter_overrides=sim))
+    client = ros.node('tune_client').create_client(Trigger, 'dtdo_controller/apply_tuned')
+    assert ros.spin(60.0, until=lambda: plant.plant.time > 1.0)
+    empty = ros.call(client, Trigger.Request())
+    assert not empty.success and empty.message.startswith('tune.file is empty')
+    ctrl.set_parameters([Parameter('tune.file', value=str(tmp_path / 'missing.yaml'))])
+    missing = ros.call(client, Trigger.Request())
+    assert not missing.success and 'missing.yaml' in missing.message
+    # A file whose roll inertia is 3% off: flown for the window, kept, and then the node's
+    # parameters are the file's.
+    ok_file = _paper_file(tmp_path, 'ok.yaml', ixx='0.031')
+    ctrl.set_parameters([Parameter('tune.file', value=ok_file)])
+    ok = ros.call(client, Trigger.Request())
+    assert ok.success and 'model.ixx' in ok.message, ok.message  # and the file's limit
+    assert ros.spin(60.0, until=lambda: ctrl.get_parameter('model.ixx').value == 0.031)
+    assert ctrl.loop.trial.state == 'kept' and ctrl.loop.model.ixx == 0.031
+    # A file the live check finds unstable is refused with the reason, and nothing flies.
+    ctrl.set_parameters([Parameter('tune.file', value=_paper_file(
+        tmp_path, 'slow.yaml', '    gains: manual\n    a1: [0.97, 0.97, 0.97]\n'))])
+    unstable = ros.call(client, Trigger.Request())
+    assert not unstable.success and 'spectral radius 3.2' in unstable.message, unstable.message
+    # A file that does worse than the bound (here 1e-5 rad, under what the erf's tracking
+    # error reaches): the old gains fly again and the parameters never left them.
+    before = ctrl.loop.controller.gains, ctrl.loop.model
+    set_ = ctrl.set_parameters([Parameter('tune.revert_error', value=1e-5), Parameter(
+        'tune.file', value=_paper_file(tmp_path, 'off.yaml', ixx='0.04'))])
+    assert all(r.successful for r in set_), set_
+    off = ros.call(client, Trigger.Request())
+    assert off.success, off.message
+    assert ros.spin(60.0, until=lambda: ctrl.loop.trial.state != 'testing')
+    assert ctrl.loop.trial.state == 'reverted', ctrl.loop.trial.reason
+    assert 'tune.revert_error 1e-05' in ctrl.loop.trial.reason
+    assert ros.spin(5.0, until=lambda: (ctrl.loop.controller.gains, ctrl.loop.model) == before)
+    assert ctrl.get_parameter('model.ixx').value == 0.031
+    assert ctrl.trials.status()['tune.trial'] == 'reverted'

@@ -55,15 +55,16 @@ def test_a_large_tracking_error_aborts_a_running_excitation_with_the_reason():
     assert exc.sample(10 * MS) is None
 
 
-def _loop(amplitude):
+def _loop(amplitude, airframe='hummingbird', duration=1.0):
     from dtdo_attitude.bench.liveloop import fly
     from dtdo_attitude.live.control_loop import LoopOptions
     from dtdo_attitude.params.scenario import load
     from dtdo_attitude.sim.sensor import TimingSpec
 
-    s = load('airframe', {'fault.type': 'none', 'duration': 6.0,
-                          'reference.amplitude': [0.0, 0.0, 0.0]}, 'hummingbird')
-    opts = LoopOptions(sysid=ExcitationSpec(amplitude=amplitude, duration=1.0, start_delay=1.0))
+    s = load('airframe', {'fault.type': 'none', 'duration': 2.0 + 3.0 * duration,
+                          'reference.amplitude': [0.0, 0.0, 0.0]}, airframe)
+    opts = LoopOptions(sysid=ExcitationSpec(amplitude=amplitude, duration=duration,
+                                            start_delay=1.0))
     estimates = []
 
     def record(loop):  # the observer's estimate after every tick
@@ -99,6 +100,20 @@ def test_the_tick_flies_the_signal_and_the_observer_takes_it_as_a_flown_command(
     assert np.all(np.max(np.abs(during), axis=0) < 0.1 * 0.2 * limit)
     # And the vehicle keeps flying its reference: the plant's truth stays near it.
     assert np.max(np.abs(res.error)) < 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize('airframe', ['crazyflie', 'hummingbird', 'px4_sih'])
+def test_every_airframe_keeps_flying_through_a_whole_excitation_at_one_fifth(airframe):
+    # Each shipped file (physics only, gains auto), 4 s of PRBS per axis at 0.2 of the
+    # command limit, Imu 250 Hz, the torque acting 3 ms after its tick: the plant's truth
+    # stays within 0.05 rad of the reference on every axis, and the excitation runs to its
+    # end on all three axes (no abort at its 0.2 rad bound).
+    res, _ = _loop(0.2, airframe, duration=4.0)
+    assert res.loop.excitation.state == 'done'
+    on = np.any(res.excitation != 0.0, axis=0)
+    assert np.all(on), on
+    assert np.all(np.isfinite(res.error)) and np.max(np.abs(res.error)) < 0.05
 
 
 def test_without_an_amplitude_nothing_is_added():

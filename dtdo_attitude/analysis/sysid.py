@@ -8,24 +8,34 @@ moment, for small signals):
 
 .. math::
 
-    J_i \dot\omega_i = x_i(t) + \delta_i(t), \qquad
+    J_i \dot\omega_i = x_i(t) - c_i \omega_i + \delta_i(t), \qquad
     \tau \dot x_i = u_i(t - d) - x_i,
 
-with :math:`\delta_i` a slowly varying remainder (the gyroscopic term, a
+with :math:`c_i` the aerodynamic rate damping (rotor drag and blade flapping
+oppose a body rate: RotorPy's rotor drag gives its crazyflie
+:math:`c_i / J_i` of 0.3-0.5 /s; a rigid body in vacuum has none) and
+:math:`\delta_i` a slowly varying remainder (the gyroscopic term, a
 disturbance, a trim error). Integrated, the Imu's rate at its stamp
-:math:`t_k` is linear in :math:`1/J_i` for given :math:`(\tau, d)`:
+:math:`t_k` is linear in :math:`1/J_i` and :math:`c_i/J_i` for given :math:`(\tau, d)`:
 
 .. math::
 
-    \omega_i(t_k) = \omega_{0,s} + b_s (t_k - t_s) + J_i^{-1} C_\tau(t_k - d) + e_k,
-    \qquad C_\tau(t) = \int_0^t x_i,
+    \omega_i(t_k) = \omega_{0,s} + b_s (t_k - t_s) + J_i^{-1} C_\tau(t_k - d)
+    - \gamma_i D_\tau(t_k - d) + e_k,
+    \qquad C_\tau(t) = \int_0^t x_i, \quad D_\tau(t) = \int_0^t C_\tau,
 
 over segments :math:`s` of ``segment`` seconds, each with its own start value
-and drift (they absorb :math:`\delta_i`). This output-error form needs no
+and drift (they absorb :math:`\delta_i`). Within a segment the damping's
+:math:`-(c_i/J_i)\int\omega_i` is, to first order in :math:`c_i/J_i` times the
+segment, :math:`-\gamma_i D_\tau` less a line, :math:`\gamma_i = c_i / J_i^2`: a
+regressor made of commands only, so the rate's noise cannot bias it (a sum of the
+measured rates did: 4% low on the inertia). Left out, the damping of RotorPy's
+crazyflie put its inertia 2.3% high and its motor time constant 2.4% low, each
+truth outside its interval. This output-error form needs no
 derivative of a noisy rate; in closed loop it stays unbiased because a
 command never depends on the noise of a sample measured after it was sent.
-:math:`1/J_i` is solved in closed form; :math:`(\tau, d)`, shared by the axes (one
-set of motors, one link), minimize the profile likelihood
+:math:`1/J_i` and :math:`\gamma_i` are solved in closed form; :math:`(\tau, d)`, shared
+by the axes (one set of motors, one link), minimize the profile likelihood
 :math:`\sum_i (N_i / 2) \ln \mathrm{RSS}_i(\tau, d)` (each axis its own noise).
 Each 95% interval comes from the cluster-robust (sandwich) covariance over
 :math:`\tau, d` and every :math:`1/J_i` together, the segments as clusters: a
@@ -88,6 +98,8 @@ class Identification:
         RMS of the fit's residual per axis (rad/s): about the gyro noise when the model holds.
     imu_rate : float
         Median Imu rate of the flight (Hz).
+    damping : ndarray (3,)
+        The aerodynamic rate damping :math:`c_i` (N m s/rad); NaN where not identified.
 
     """
 
@@ -102,6 +114,7 @@ class Identification:
     rows: np.ndarray
     residual_rms: np.ndarray
     imu_rate: float
+    damping: np.ndarray = field(default_factory=lambda: np.full(3, math.nan))
     extra: dict = field(default_factory=dict, compare=False)
 
     def as_json(self):
@@ -120,6 +133,8 @@ class Identification:
         out['rows'] = dict(zip(AXES, map(int, self.rows)))
         out['residual_rms'] = dict(zip(AXES, map(float, self.residual_rms)))
         out['imu_rate_hz'] = float(self.imu_rate)
+        out['damping'] = dict(zip(AXES, (float(v) if ok and math.isfinite(v) else None
+                                         for v, ok in zip(self.damping, self.identified))))
         for key in ('actuator', 'command_time', 'transport_median', 'delay_after_arrival'):
             if key in self.extra:
                 out[key] = self.extra[key]
@@ -220,14 +235,29 @@ class _Axis:
         slope = self._sum(self._tc * vc) / np.where(self._stt > 0, self._stt, 1.0)
         return vc - slope[self.seg] * self._tc
 
-    def fit(self, x):
-        """Return (theta, rss, sxx) of the rates on ``x`` (the integrated command)."""
+    def fit(self, x, z=None):
+        """
+        Return (theta, rss, sxx, gamma) of the rates on ``x`` (C) and ``z`` (D).
+
+        ``theta`` is 1/J, ``gamma`` the damping's c/J^2 (it enters with a minus),
+        ``sxx`` the sum of squares of C once D is partialled out (what theta's
+        precision rests on).
+        """
         xr = self._detrend(x)
         sxx, sxy = float(xr @ xr), float(xr @ self.yr)
         if sxx <= 0.0:
-            return 0.0, self.syy, 0.0
-        theta = sxy / sxx
-        return theta, max(self.syy - theta * sxy, 1e-300), sxx
+            return 0.0, self.syy, 0.0, 0.0
+        if z is not None:
+            zr = self._detrend(z)
+            sxz, szz, szy = float(xr @ zr), float(zr @ zr), float(zr @ self.yr)
+            det = sxx * szz - sxz * sxz
+        if z is None or szz <= 0.0 or det <= 1e-12 * sxx * szz:
+            theta = sxy / sxx
+            return theta, max(self.syy - theta * sxy, 1e-300), sxx, 0.0
+        theta = (szz * sxy - sxz * szy) / det
+        minus_gamma = (sxx * szy - sxz * sxy) / det
+        rss = self.syy - theta * sxy - minus_gamma * szy
+        return theta, max(rss, 1e-300), det / szz, -minus_gamma
 
 
 class _Problem:
@@ -235,6 +265,7 @@ class _Problem:
 
     def __init__(self, imu_t, imu_w, cmd_t, cmd_u, windows, segment, actuator):
         self.t0, self.actuator = float(cmd_t[0]), actuator
+        self.damped = set()  # the axes whose rate damping (gamma) is fitted too
         cmd_u = actuator.commanded(cmd_u)
         grid = np.arange(self.t0, float(imu_t[-1]) + GRID_STEP, GRID_STEP)
         # The exact cumulative integral of the piecewise-constant command, at the grid.
@@ -252,7 +283,7 @@ class _Problem:
         self._cache = {}
 
     def integral(self, tau):
-        """Return C_tau on the grid (3 columns): the integral of the lagged command."""
+        """Return (C_tau, D_tau) on the grid (3 columns each): the lagged command's integrals."""
         key = round(tau, 12)
         if key in self._cache:
             return self._cache[key]
@@ -265,23 +296,31 @@ class _Problem:
             x = signal.lfilter([0.0, 1.0 - a], [1.0, -a], u - u0, axis=0) + u0  # at cell starts
             per_cell = self.actuator.cell_integrals(u, tau, x)
         c = np.vstack([np.zeros(3), np.cumsum(per_cell, axis=0)])
+        d = np.vstack([np.zeros(3), np.cumsum(0.5 * GRID_STEP * (c[1:] + c[:-1]), axis=0)])
         if len(self._cache) > 64:
             self._cache.clear()
-        self._cache[key] = c
-        return c
+        self._cache[key] = c, d
+        return c, d
 
     def regressor(self, tau, delay, j):
-        """Return C_tau(t_k - delay) of axis ``j`` at its rows (linear on the uniform grid)."""
-        c = self.integral(tau)[:, j]
+        """Return (C_tau, D_tau) at t_k - delay of axis ``j``'s rows (linear on the grid)."""
         pos = (self.axes[j].t - delay - self.grid[0]) / GRID_STEP
-        i = np.clip(pos.astype(np.int64), 0, len(c) - 2)
-        return c[i] + (pos - i) * (c[i + 1] - c[i])
+        out = []
+        for v in self.integral(tau):
+            v = v[:, j]
+            i = np.clip(pos.astype(np.int64), 0, len(v) - 2)
+            out.append(v[i] + (pos - i) * (v[i + 1] - v[i]))
+        return out
 
     def fits(self, tau, delay, axes=None):
-        """Return {axis: (theta, rss, sxx)} at (tau, delay), 1/J solved per axis with rows."""
+        """Return {axis: (theta, rss, sxx, gamma)} at (tau, delay), solved per axis."""
         if axes is None:
             axes = [j for j in range(3) if self.axes[j] is not None and self.axes[j].n]
-        return {j: self.axes[j].fit(self.regressor(tau, delay, j)) for j in axes}
+        out = {}
+        for j in axes:
+            c, d = self.regressor(tau, delay, j)
+            out[j] = self.axes[j].fit(c, d if j in self.damped else None)
+        return out
 
     def nll(self, tau, delay, axes):
         """Return the profile negative log-likelihood over ``axes``."""
@@ -309,7 +348,7 @@ MIN_SEGMENT, SEGMENT_SAMPLES = 0.03, 8  # s, and Imu samples: the default segmen
 
 
 def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0.3,
-             actuator=None):
+             actuator=None, damping=False):
     """
     Identify per-axis inertia, and the motor time constant and input delay, from one flight.
 
@@ -337,6 +376,12 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
         Seconds after an axis' last excitation sample still fitted (the response dies out).
     actuator : LinearActuator or RotorActuator, optional
         How the command becomes a moment (default: :class:`LinearActuator`).
+    damping : bool
+        Fit a rate damping :math:`c_i` on each axis too (``dtdo identify --damping``):
+        for a vehicle whose rotor drag is large against its inertia (RotorPy's
+        crazyflie: :math:`c_i/J_i` 0.3-0.5 /s). It is nearly collinear with the motor
+        lag over short segments, so it costs interval width (about +-3% on the
+        inertia where +-0.6% without).
 
     Returns
     -------
@@ -383,20 +428,23 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
     if strong and strong != usable:
         tau, delay = _search(prob, strong)
     joint = strong or usable
+    if damping:  # the same search with a damping on every axis that sets (tau, delay)
+        prob.damped = set(joint)
+        tau, delay = _search(prob, joint)
     fits = prob.fits(tau, delay)
     thetas = [fits[j][0] for j in joint]
-    sd, clusters = _sandwich(prob, joint, tau, delay, thetas)
+    sd, clusters = _sandwich(prob, joint, tau, delay, thetas, [fits[j][3] for j in joint])
     half = math.sqrt(CHI2)
     tau_ci = (max(0.0, tau - half * sd[0]), tau + half * sd[0])
     delay_ci = (max(0.0, delay - half * sd[1]), delay + half * sd[1])
     inertia, inertia_ci = np.full(3, math.nan), np.full((3, 2), math.nan)
     identified = [False] * 3
-    rms = np.full(3, math.nan)
+    rms, damping = np.full(3, math.nan), np.full(3, math.nan)
     for j in usable:
-        theta, rss, sxx = fits[j]
+        theta, rss, sxx, beta = fits[j]
         rms[j] = math.sqrt(rss / max(prob.axes[j].dof, 1))
         s_theta = sd[2 + joint.index(j)] if j in joint else \
-            _sandwich(prob, [j], tau, delay, [theta], fixed=True)[0][0]
+            _sandwich(prob, [j], tau, delay, [theta], [beta], fixed=True)[0][2]
         lo_hi = (theta - half * s_theta, theta + half * s_theta)
         if theta <= 0.0 or not math.isfinite(s_theta) or lo_hi[0] <= 0.0:
             notes[j] = (f'the rate does not answer the torque (1/J = {theta:.3g}): excitation '
@@ -409,6 +457,8 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
                         'sysid.duration')
             continue
         inertia[j], inertia_ci[j], identified[j] = j_hat, (j_lo, j_hi), True
+        if j in prob.damped:
+            damping[j] = beta * j_hat * j_hat  # gamma = c / J^2
     if not any(identified):
         raise IdentificationError('identify: no axis identified: ' + '; '.join(
             f'{AXES[j]}: {notes[j]}' for j in range(3) if notes[j]))
@@ -416,13 +466,14 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
     return Identification(inertia, inertia_ci, tau, tuple(tau_ci), delay, tuple(delay_ci),
                           tuple(identified), tuple(notes),
                           np.array([0 if a is None else a.n for a in prob.axes]), rms,
-                          float(1.0 / np.median(gaps[gaps > 0])),
-                          {'segments': [0 if a is None else a.segments for a in prob.axes],
+                          float(1.0 / np.median(gaps[gaps > 0])), damping,
+                          {'damped': sorted(AXES[j] for j in prob.damped),
+                           'segments': [0 if a is None else a.segments for a in prob.axes],
                            'clusters': clusters})
 
 
 def _t_stat(prob, tau, delay, j):
-    theta, rss, sxx = prob.fits(tau, delay, (j,))[j]
+    theta, rss, sxx, _ = prob.fits(tau, delay, (j,))[j]
     dof = max(prob.axes[j].dof, 1)
     return abs(theta) * math.sqrt(sxx) / math.sqrt(rss / dof) if rss > 0 and sxx > 0 else 0.0
 
@@ -444,7 +495,7 @@ def _search(prob, axes):
     return max(tau, 0.0), max(d, 0.0)
 
 
-def _sandwich(prob, axes, tau, delay, thetas, fixed=False):
+def _sandwich(prob, axes, tau, delay, thetas, betas, fixed=False):
     """
     Return the standard errors of (tau, delay, 1/J per axis), robust over segments.
 
@@ -455,29 +506,40 @@ def _sandwich(prob, axes, tau, delay, thetas, fixed=False):
     their speed, near saturation; unmodelled modes) correlates the residuals
     within a segment and makes them larger than the noise; the intervals widen
     with it instead of claiming the white-noise precision. With ``fixed``, only
-    1/J of the one axis given (tau and delay held). Also returns the cluster count.
+    1/J and gamma of the one axis given (tau and delay held). The parameters are
+    ordered (tau, delay, 1/J per axis, gamma per axis). Also returns the cluster count.
     """
-    p0 = np.array([tau, delay, *thetas], float)
+    m = len(axes)
+    p0 = np.array([tau, delay, *thetas, *betas], float)
     p0[0], p0[1] = max(p0[0], 2e-4), max(p0[1], 5e-5)  # differences inside the box
-    xr = {j: prob.axes[j]._detrend(prob.regressor(p0[0], p0[1], j)) for j in axes}
-    res = {j: prob.axes[j].yr - th * xr[j] for j, th in zip(axes, p0[2:])}
+
+    def residual(j, th, ga, tau_, delay_):
+        ax = prob.axes[j]
+        x, z = (ax._detrend(v) for v in prob.regressor(tau_, delay_, j))
+        return ax.yr - th * x + ga * z, x, z
+
+    res, xr, zr = {}, {}, {}
+    gammas = [ga if j in prob.damped else 0.0 for j, ga in zip(axes, p0[2 + m:])]
+    for j, th, ga in zip(axes, p0[2:2 + m], gammas):
+        res[j], xr[j], zr[j] = residual(j, th, ga, p0[0], p0[1])
     sigma2 = {j: float(res[j] @ res[j]) / max(prob.axes[j].dof, 1) for j in axes}
     n = len(p0)
     jac = {j: np.zeros((prob.axes[j].n, n)) for j in axes}
-    for i, j in enumerate(axes):  # d r / d(1/J): minus the regressor
+    for i, j in enumerate(axes):  # d r / d(1/J): minus C; d r / d(gamma): D
         jac[j][:, 2 + i] = -xr[j]
+        jac[j][:, 2 + m + i] = zr[j] if j in prob.damped else 0.0
     if not fixed:
         for i, h in ((0, 2e-4), (1, 5e-5)):
-            for j, th in zip(axes, p0[2:]):
+            for j, th, ga in zip(axes, p0[2:2 + m], gammas):
                 a, b = p0[:2].copy(), p0[:2].copy()
                 a[i] += h
                 b[i] -= h
-                ax = prob.axes[j]
-                ra = ax.yr - th * ax._detrend(prob.regressor(a[0], a[1], j))
-                rb = ax.yr - th * ax._detrend(prob.regressor(b[0], b[1], j))
+                ra = residual(j, th, ga, *a)[0]
+                rb = residual(j, th, ga, *b)[0]
                 jac[j][:, i] = (ra - rb) / (2.0 * h)
-    keep = slice(0, n) if not fixed else slice(2, n)
-    hess = np.zeros((n, n))[keep, keep]
+    keep = [c for c in range(0 if not fixed else 2, n)  # no column for an undamped gamma
+            if c < 2 + m or axes[c - 2 - m] in prob.damped]
+    hess = np.zeros((len(keep), len(keep)))
     meat = np.zeros_like(hess)
     clusters = 0
     for j in axes:
@@ -488,14 +550,15 @@ def _sandwich(prob, axes, tau, delay, thetas, fixed=False):
                                              minlength=ax.segments) for c in range(jj.shape[1])])
         meat += score.T @ score / sigma2[j] ** 2
         clusters += ax.segments
+    sd = np.full(n, math.inf)
     try:
         hinv = np.linalg.inv(hess)
     except np.linalg.LinAlgError:
-        return np.full(n, math.inf), clusters
+        return sd, clusters
     cov = hinv @ meat @ hinv * clusters / max(clusters - 1, 1)
     var = np.diag(cov)
-    sd = np.where(var > 0, np.sqrt(np.abs(var)), math.inf)
-    return (np.concatenate([[math.inf, math.inf], sd]) if fixed else sd), clusters
+    sd[keep] = np.where(var > 0, np.sqrt(np.abs(var)), math.inf)
+    return sd, clusters
 
 
 __all__ = ['AXES', 'Identification', 'KEYS', 'LinearActuator', 'RotorActuator', 'identify']

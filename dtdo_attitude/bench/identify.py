@@ -161,8 +161,60 @@ def airframe_yaml():
             f'w_max: {v["rotor.w_max"]}, directions: [1.0, -1.0, 1.0, -1.0]}}\n')
 
 
-def run(seeds=20, workers=2, ros=None):
-    """Fly every case; return the results (rows, summary, and ``ros``: a DDS flight's)."""
+ROTORPY_VEHICLE = 'crazyflie'  # RotorPy's own parameter set, rotor drag included
+
+
+def rotorpy_truth():
+    """Return RotorPy's crazyflie as ``dtdo identify`` keys (its ``quad_params``)."""
+    from ..sim.rotorpy_plant import rotorpy_params
+
+    p = rotorpy_params(None, ROTORPY_VEHICLE)
+    return {'ixx': float(p['Ixx']), 'iyy': float(p['Iyy']), 'izz': float(p['Izz']),
+            'motor_time_constant': float(p['tau_m'])}
+
+
+def rotorpy_ros_args(vehicle_file, rate=250.0):
+    """
+    Return (plant args, controller args): RotorPy's crazyflie behind the topics, real time.
+
+    ``quad_plant_sim`` steps RotorPy's own equations (rotor drag included) in 4 ms RK4
+    steps woken at 250 Hz (its derivative costs 0.35-0.45 ms a call: no 1 kHz real-time
+    plant), each command acting from the step boundary its ``applied_torque`` gives.
+    The controller flies ``vehicle_file`` (the crazyflie's physics) with the excitation.
+    """
+    plant, controller = ros_args(vehicle_file)
+    plant = (*plant, '-p', 'plant:=rotorpy', '-p', f'rotorpy.vehicle:={ROTORPY_VEHICLE}',
+             '-p', 'integration_step:=0.004', '-p', 'physics_rate:=250.0',
+             '-p', f'imu_rate:={rate}')
+    return plant, (*controller, '-p', f'design.imu_rate:={rate}')
+
+
+def fly_on_rotorpy(airframe_file, tuned_file=None, rate=250.0, transport=0.004):
+    """
+    Fly RotorPy's crazyflie in the airframe scenario; return the post-fault RMS (3,).
+
+    The node's tick (``bench/liveloop.py``) with ``airframe_file``'s gains, or with
+    those ``tuned_file`` designs; errors from RotorPy's truth, 1 s after the fault.
+    """
+    from ..params.nodes import controller_defaults
+    from ..params.scenario import build_core, load, load_airframe
+    from ..sim.sensor import TimingSpec
+    from .liveloop import fly
+
+    s = load('airframe', {'plant': 'rotorpy', 'rotorpy.vehicle': ROTORPY_VEHICLE,
+                          'design.imu_rate': rate, 'integration_step': 0.001}, airframe_file)
+    tuned = None if tuned_file is None else build_core(
+        {**controller_defaults(), **load_airframe(tuned_file), 'design.imu_rate': rate})
+
+    def request(loop):  # the tuned design, asked for as the node does on a parameter change
+        loop.request(*tuned)
+    run_ = fly(s, TimingSpec(rate=rate), transport=transport,
+               controller=None if tuned is None else request)
+    return run_.rms_after(s.fault_time + 1.0)
+
+
+def run(seeds=20, workers=2, ros=None, rotorpy=None):
+    """Fly every case; return the results (rows, summary; ``ros``, ``rotorpy``: DDS flights)."""
     jobs = [(rate, seed, False) for rate in RATES for seed in range(seeds)]
     jobs += [(250.0, seed, True) for seed in range(max(1, seeds // 4))]
     with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -170,6 +222,8 @@ def run(seeds=20, workers=2, ros=None):
     out = {'truth': TRUTH, 'rows': rows, 'summary': summarize(rows), 'seeds': seeds}
     if ros:
         out['ros'] = ros
+    if rotorpy:
+        out['rotorpy'] = {**rotorpy, 'truth': rotorpy_truth()}
     return out
 
 
@@ -230,7 +284,52 @@ def render(results, command='dtdo bench identify'):
                          f'{"n/a" if ci is None else f"[{ci[0]:.5g}, {ci[1]:.5g}]"} |')
         lines += ['', 'The delay over DDS has no truth to compare with: it is what the '
                   'controller should be designed for (`model.input_delay`).']
+    if results.get('rotorpy'):
+        lines += _render_rotorpy(results['rotorpy'])
     return '\n'.join(lines) + '\n'
+
+
+def _render_rotorpy(r):
+    """Return the lines of the section on RotorPy's crazyflie behind the topics."""
+    t = r['truth']
+    lines = ['', f'## Someone else\'s physics: RotorPy\'s {ROTORPY_VEHICLE} behind the topics', '',
+             f'`quad_plant_sim` with `plant: rotorpy`, `rotorpy.vehicle: {ROTORPY_VEHICLE}` '
+             '(RotorPy 3.0.0\'s own equations, rotor drag included, 4 ms RK4 steps at 250 Hz '
+             'in real time, Imu 250 Hz, 1 mrad noise); the controller flies '
+             '`config/airframes/crazyflie.yaml` with `sysid.amplitude:=0.2`; `dtdo identify` '
+             'on the bag, against RotorPy\'s `crazyflie_params`, and `dtdo identify '
+             '--damping` (a rate damping per axis fitted too).', '',
+             '| quantity | RotorPy | identified | 95% interval | error | with --damping | '
+             'its interval |', '|---|---|---|---|---|---|---|']
+    d = r.get('with_damping') or {}
+    for k in ('ixx', 'iyy', 'izz', 'motor_time_constant'):
+        row = [k, f'{t[k]:.5g}']
+        for est in (r, d):
+            v, ci = est.get(k), est.get(f'{k}_ci')
+            if v is None:
+                row += ['not identified', '', ''] if est is r else ['not identified', '']
+                continue
+            holds = 'holds' if ci[0] <= t[k] <= ci[1] else 'misses'
+            cell = f'[{ci[0]:.5g}, {ci[1]:.5g}] ({holds} the truth)'
+            row += [f'{v:.5g}', cell, _pct(v / t[k] - 1.0)] if est is r else \
+                [f'{v:.5g} ({_pct(v / t[k] - 1.0)})', cell]
+        lines.append('| ' + ' | '.join(row) + ' |')
+    damping = d.get('damping') or {}
+    lines += ['', 'Damping fitted with `--damping` (N m s/rad; RotorPy\'s rotor drag gives about '
+              '5e-6 on roll and pitch and 1.4e-5 on yaw at hover, from its k_z, k_d and arm): '
+              + ', '.join(f'{a} {v:.3g}' for a, v in damping.items() if v is not None) + '.']
+    if r.get('tune_passed'):
+        a, b = r['true_file_rms'], r['tuned_file_rms']
+        ratio = max(bb / aa for aa, bb in zip(a, b))
+        lines += ['', '`dtdo tune` on the same bag: check passed. Its file and the crazyflie\'s '
+                  'own, each flown on RotorPy\'s crazyflie through the node\'s tick in the '
+                  'airframe scenario (10% moment fault), post-fault RMS roll / pitch / yaw '
+                  f'(rad) from RotorPy\'s truth: own file {a[0]:.3g} / {a[1]:.3g} / {a[2]:.3g}, '
+                  f'tuned file {b[0]:.3g} / {b[1]:.3g} / {b[2]:.3g}: {ratio:.2f}x at worst '
+                  '(the goal: within 1.5x).']
+    else:
+        lines += ['', f'`dtdo tune` refused the bag: {r.get("tune_reason")}.']
+    return lines
 
 
 def _timed_by(ros):
@@ -257,9 +356,9 @@ def readme_table(results):
     return '\n'.join(lines)
 
 
-def regenerate(root, seeds=20, workers=2, ros=None):
+def regenerate(root, seeds=20, workers=2, ros=None, rotorpy=None):
     """Run the benchmark and write benchmarks/identify.json and docs/identify.md."""
-    results = run(seeds, workers, ros)
+    results = run(seeds, workers, ros, rotorpy)
     for folder in ('benchmarks', 'docs'):
         os.makedirs(os.path.join(root, folder), exist_ok=True)
     with open(os.path.join(root, 'benchmarks', 'identify.json'), 'w', encoding='utf-8') as fh:
@@ -288,13 +387,13 @@ def actuator_of(values):
     return RotorActuator(build.plant(from_values(base, 'identify')))
 
 
-def identify_bag(path, namespace=''):
+def identify_bag(path, namespace='', damping=False):
     """Identify the vehicle of a bag; return ``(Identification, Flight)``."""
     flight = read_flight(path, namespace)
     actuator = actuator_of(flight.values)
     try:
         result = identify(flight.imu_t, flight.imu_w, flight.cmd_t, flight.cmd_u,
-                          flight.excitation, actuator=actuator)
+                          flight.excitation, actuator=actuator, damping=damping)
     except IdentificationError as exc:
         hint = '' if flight.excitation is not None else (
             ' (the bag has no dtdo_controller/sysid_excitation: fly with sysid.amplitude > 0)')
@@ -412,6 +511,7 @@ def _recorded_rms(flight):
     return None
 
 
-__all__ = ['MODEL_OFF', 'TRUTH', 'VEHICLE', 'actuator_of', 'airframe_yaml', 'flight',
+__all__ = ['MODEL_OFF', 'ROTORPY_VEHICLE', 'TRUTH', 'VEHICLE', 'actuator_of',
+           'airframe_yaml', 'flight', 'fly_on_rotorpy', 'rotorpy_ros_args', 'rotorpy_truth',
            'identify_bag', 'readme_table', 'regenerate', 'render', 'ros_args', 'run',
            'summarize', 'tune', 'wilson']

@@ -321,6 +321,13 @@ CONTROLLER_NODE_PARAMETERS = (
               'first bit', 0.0, 600.0),
     ParamSpec('sysid.abort_error', 'float', 0.2, 'identification: the excitation ends early '
               'when a tracking error passes this (rad)', 1e-3, 3.2),
+    ParamSpec('tune.file', 'str', '', 'an airframe file (dtdo tune writes one) that the '
+              'dtdo_controller/apply_tuned service flies on trial; empty = none'),
+    ParamSpec('tune.test_window', 'float', 5.0, 'apply_tuned: seconds the new gains must hold '
+              'for before they are kept', 0.1, 600.0),
+    ParamSpec('tune.revert_error', 'float', 0.1, 'apply_tuned: a tracking error past this '
+              '(rad, any axis) or recovery engaging during the window flies the previous '
+              'gains back', 1e-6, 3.2),
 )
 
 

@@ -35,6 +35,7 @@ from ..core.euler import quaternion_from_euler
 from ..core.exceptions import StateError
 from ..core.excitation import Excitation, ExcitationSpec, auto_bit_time
 from ..core.recovery import RecoveryController, RecoveryGains, RecoverySupervisor
+from ..core.trial import GainTrial
 from ..core.types import ZERO3
 from .loop import ImuGate, ReferenceBuffer
 
@@ -131,6 +132,7 @@ class ControlLoop:
         self.recovery = self._recovery()
         self.excitation = self._excitation(options.sysid)
         self.pending = None
+        self.trial = None                   # a GainTrial of new gains, while one runs or ran
         self.state_rx = self.ref_rx = None  # arrival (loop clock, s) of the newest accepted
         self.imu_ns = self.ref_ns = 0       # newest stamps taken (accepted or not)
         self.faulted, self.faults, self.restarts, self.predicted = True, 0, 0, 0
@@ -162,6 +164,25 @@ class ControlLoop:
     def request(self, model, gains):
         """Fly ``model`` and ``gains`` from the next tick (the caller checked them)."""
         self.pending = (model, gains)
+
+    def trial_gains(self, model, gains, window, bound, source=''):
+        """
+        Fly ``model`` and ``gains`` from the next tick on trial (the caller checked them).
+
+        For ``window`` s the tracking error must stay within ``bound`` rad and recovery
+        must not engage, or the loop flies what it flew before (:class:`GainTrial`).
+        """
+        trial = GainTrial(window, bound, (self.controller.model, self.controller.gains),
+                          source)
+        self.request(model, gains)
+        self.trial = trial
+        return trial
+
+    def _judge_trial(self, now_ns, recovering):
+        trial = self.trial
+        if trial is not None and trial.judge(now_ns, self.controller.status.tracking_error
+                                             if self.controller.status else ZERO3, recovering):
+            self.request(*trial.previous)
 
     def set_options(self, options):
         """Apply node options now (timeouts, limits, recovery)."""
@@ -289,6 +310,7 @@ class ControlLoop:
             if u is not None:  # tumbling: the quaternion/body-rate loop flies it back
                 self.excitation.abort('recovery engaged')
                 ctrl.timeline.apply(now_ns + ctrl._delay_ns, u)
+                self._judge_trial(now_ns, True)
                 return self._done(ctrl.model.torque(u), Flag.RECOVERY, restarted)
             if self.recovery.handed_back:  # back near the reference: the DTDO afresh
                 self._rebase(preview)
@@ -301,6 +323,7 @@ class ControlLoop:
         if flag is Flag.PREDICT:
             self.predicted += 1
         u, excitation = self._excite(now_ns, u)
+        self._judge_trial(now_ns, False)
         return self._done(ctrl.model.torque(u), flag, restarted, excitation)
 
     def _excite(self, now_ns, u):

@@ -27,6 +27,7 @@ from sensor_msgs.msg import Imu
 from std_msgs.msg import Int64MultiArray
 
 from . import messages as m
+from .gain_trial import TrialService
 from .latest import LatestReader
 from .params import changes_of, declare
 from .spinning import locked, loop_clock, run, start_loop
@@ -66,6 +67,7 @@ class ControllerNode(LifecycleNode):
         self.tick_error, self.active = None, False
         self.checks = (0, 0.0)  # live stability checks run, the longest (s)
         self.latencies, self.cpu = deque(maxlen=6000), deque(maxlen=6000)
+        self.trials = TrialService(self)  # dtdo_controller/apply_tuned
         if self.opts['autostart']:
             self.trigger_configure()
             self.trigger_activate()
@@ -358,7 +360,7 @@ class ControllerNode(LifecycleNode):
             'tick_step_max_ms': _ms(getattr(self._loop, 'longest_step', None)),
             'parameter_checks': self.checks[0],
             'parameter_check_max_ms': _ms(self.checks[1] if self.checks[0] else None),
-            'thread_priority': getattr(self, 'thread_priority', 0)})
+            'thread_priority': getattr(self, 'thread_priority', 0), **self.trials.status()})
         self.pub_diag.publish(m.diagnostics(stamp, f'{self.get_fully_qualified_name()}: control '
                                             'loop', level, message, values))
 

@@ -341,37 +341,51 @@ def fly_stack(domain, plant_args, controller_args, reference_args=AIRFRAME_WAVE,
 
 def record_flight(domain, output, plant_args, controller_args, reference_args=('-p',
                   'reference.type:=step', '-p', 'reference.amplitude:=[0.0, 0.0, 0.0]'),
-                  seconds=24.0, startup=120.0):
+                  seconds=24.0, startup=120.0, sim_time=False, wall_limit=900.0):
     """
     Fly the plant, controller and reference with a recorder; return the exit codes.
 
-    Each node is its own process; the flight lasts ``seconds`` of wall time from the
-    first ``torque_command`` (four Python processes starting on two busy cores took
+    Each node is its own process; the flight lasts ``seconds`` from the first
+    ``torque_command`` (four Python processes starting on two busy cores took
     10 s to get there; a fixed span from their start lost the last axis' excitation),
     waiting up to ``startup`` s for it. The bag is ``output``. With ``-p
     sysid.amplitude:=...`` among ``controller_args`` this is the flight ``dtdo
     identify`` reads. The recorder starts first, so the bag holds the controller's
     parameters from its start.
+
+    ``sim_time``: the plant is the time source (``publish_clock``, lockstep) and every
+    other node, the recorder included, runs on ``use_sim_time``; ``seconds`` are then
+    simulated, counted on the commands' stamps, for at most ``wall_limit`` s of wall time.
     """
-    recorder = popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={output}'],
+    sim = ('-p', 'use_sim_time:=true') if sim_time else ()
+    recorder = popen([*NODE_COMMAND, 'recorder', '--ros-args', '-p', f'output:={output}', *sim],
                      env=_env(domain), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     time.sleep(2.0)
+    clock = ('-p', 'publish_clock:=true') if sim_time else ()
     procs = [popen([*NODE_COMMAND, executable, '--ros-args', *args], env=_env(domain),
                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-             for executable, args in (('quad_plant_sim', plant_args),
-                                      ('controller', controller_args),
-                                      ('reference', reference_args))]
+             for executable, args in (('quad_plant_sim', (*plant_args, *clock)),
+                                      ('controller', (*controller_args, *sim)),
+                                      ('reference', (*reference_args, *sim)))]
     try:
-        _first_command(domain, startup)
-        time.sleep(seconds)
+        if sim_time:
+            _first_command(domain, startup, span=seconds, limit=wall_limit)
+        else:
+            _first_command(domain, startup)
+            time.sleep(seconds)
     finally:
         codes = interrupt(procs)
         codes.append(interrupt([recorder], timeout=30.0)[0])
     return codes
 
 
-def _first_command(domain, timeout):
-    """Return once a ``torque_command`` is seen on ``domain`` (or after ``timeout`` s)."""
+def _first_command(domain, timeout, span=0.0, limit=0.0):
+    """
+    Return once a ``torque_command`` is seen on ``domain`` (or after ``timeout`` s).
+
+    With ``span`` > 0, return once the commands' stamps span ``span`` s from the
+    first (simulated time, however slowly it runs), or after ``limit`` s more.
+    """
     import rclpy
     from geometry_msgs.msg import WrenchStamped
     from rclpy.context import Context
@@ -382,13 +396,18 @@ def _first_command(domain, timeout):
     ctx = Context()
     rclpy.init(context=ctx, domain_id=domain)
     node = rclpy.create_node('first_command_probe', context=ctx)
-    seen = []
-    node.create_subscription(WrenchStamped, 'torque_command', seen.append, m.RELIABLE_QOS)
+    stamps = []
+    node.create_subscription(WrenchStamped, 'torque_command', lambda msg: stamps.append(
+        msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec), m.RELIABLE_QOS)
     executor = EventsExecutor(context=ctx)
     executor.add_node(node)
     end = time.monotonic() + timeout
     try:
-        while not seen and time.monotonic() < end:
+        while not stamps and time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + limit
+        while span > 0.0 and stamps and stamps[-1] - stamps[0] < span \
+                and time.monotonic() < end:
             executor.spin_once(timeout_sec=0.05)
     finally:
         executor.shutdown()
