@@ -15,7 +15,12 @@ def test_a_randomized_soak_keeps_the_invariant():
     r = run_soak(40.0, seed=3)
     assert r['dead_nodes'] == 0, r['dead']
     assert r['torque_violations'] == 0 and r['max_torque_ratio'] <= 1.0 + 1e-9
-    assert r['error_violations'] == 0, (r['max_valid_error'], r['events'])
+    # On failure: the first violation's trace, and whether the harness starved the loop (the
+    # plant's physics thread stalled or rebased, the controller missed ticks).
+    assert r['error_violations'] == 0, (r['max_valid_error'], r['events'],
+                                        r.get('first_violation'), r['plant_physics'],
+                                        r['plant_command_timeouts'],
+                                        {k: v for k, v in r.items() if 'miss' in k})
     assert r['error_checks'] > 300 and r['torques'] > 2000  # most of 40 s at 100 Hz
     assert sum(r['events'].values()) >= 15   # it really threw things at the loop
     # The controller ran as its own process, as ros2 run starts it, and left cleanly on

@@ -355,6 +355,10 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
         output = log.read()
         log.close()
         floor = _floor(floor_proc)
+        loop = plant._physics  # the plant's physics thread: did the harness starve it?
+        physics = {'step_max_ms': round(1e3 * getattr(loop, 'longest_step', 0.0), 3),
+                   'wake_late_max_ms': round(1e3 * getattr(loop, 'latest_wake', 0.0), 3),
+                   'rebased': getattr(loop, 'rebased', 0)}
         for n in nodes:
             executor.remove_node(n)
             n.destroy_node()
@@ -365,7 +369,7 @@ def run_soak(seconds=60.0, seed=0, error_bound=0.05, settle=1.5, domain=None,
     stats.update({'seconds': seconds, 'seed': seed, 'airframe': airframe,
                   'dead_nodes': 0 if dead is None else 1, 'dead': dead,
                   'controller_exit_code': exit_code,
-                  'plant_command_timeouts': plant.command_timeouts,
+                  'plant_command_timeouts': plant.command_timeouts, 'plant_physics': physics,
                   **_controller_status(status), 'machine_floor': floor})
     stats['violations'] = stats['torque_violations'] + stats['error_violations']
     return stats
