@@ -208,7 +208,8 @@ def cmd_montecarlo(args):
     out = []
     for name in names:
         res = mc.run(name, args.runs, args.seed, gains.get(name), args.duration,
-                     args.batch_size, args.scheduler, args.workers, args.airframe)
+                     args.batch_size, args.scheduler, args.workers, args.airframe,
+                     sensors=args.sensors)
         out.append(mc.summary(res))
     _write_json(json.dumps(out, indent=2), args.json)
     return 0
@@ -228,6 +229,13 @@ def _print_identification(res, source):
                                   ('input_delay', res.input_delay, res.input_delay_ci, 's')):
         print(f'  {name:<20} {1e3 * value:.2f} ms   95% [{1e3 * ci[0]:.2f}, '
               f'{1e3 * ci[1]:.2f}] ms')
+    damping = res.as_json()['damping']
+    if any(v is not None for v in damping.values()):
+        print('  damping              ' + ', '.join(
+            f'{axis} {v:.3g}' for axis, v in damping.items() if v is not None) + ' N m s/rad')
+        if any(v is not None and v < 0.0 for v in damping.values()):
+            print('  note: a negative damping is not the air (the bag\'s timing or noise): '
+                  'identify without --damping')
     where = {'arrival': "arrival (median, the recorder's receive time)",
              'applied': "the plant applying it (median, its applied_torque)"}
     if res.extra.get('command_time') in where:
@@ -380,6 +388,13 @@ def cmd_bench(args):
                             rotorpy=_rotorpy_flight(root))
         result = {'summary': result['summary'], 'readme_table': readme_table(result),
                   'written': os.path.join(root, 'docs', 'identify.md')}
+    elif args.what == 'montecarlo':
+        from .bench.montecarlo import regenerate
+        root = args.root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+        out = regenerate(root, runs=args.runs_montecarlo)
+        keys = ('controller', 'sensors', 'success_rate', 'success_interval_95')
+        result = {'rows': [{k: r[k] for k in keys} for r in out['rows']],
+                  'written': os.path.join(root, 'docs', 'montecarlo.md')}
     elif args.what == 'timing':
         from .bench.timing import regenerate, summary_line
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -528,6 +543,8 @@ def build_parser():
                    help='repeatable; default: all (benchmark-tuned gains, dtdo_default = ROS)')
     s.add_argument('--airframe', help='fly a shipped airframe (config/airframes) instead of '
                    "the paper's model; fault sizes scale to its command limit")
+    s.add_argument('--sensors', action='store_true', help="measure through real Imu streams "
+                   "(PX4's 100 Hz odometry, a 250 Hz Imu: jitter, drops) with BMI088 noise")
     s.add_argument('--batch-size', type=int, default=500)
     s.add_argument('--workers', type=int, default=2, help='local processes')
     s.add_argument('--scheduler', help='Dask scheduler address (tcp://host:8786)')
@@ -568,11 +585,11 @@ def build_parser():
 
     s = sub.add_parser('bench', help='benchmarks: core | controllers | ros | recorder | analysis '
                        '| airframes | soak | flood | observer | bagwriter | rigid | plant '
-                       '| twins | timing | identify | px4')
+                       '| twins | timing | identify | montecarlo | px4')
     s.add_argument('what', nargs='?', default='core',
                    choices=('core', 'controllers', 'ros', 'recorder', 'analysis', 'airframes',
                             'soak', 'flood', 'observer', 'bagwriter', 'rigid', 'plant',
-                            'twins', 'timing', 'identify', 'px4'))
+                            'twins', 'timing', 'identify', 'montecarlo', 'px4'))
     s.add_argument('--root', help='controllers, twins, timing: where the generated files go')
     s.add_argument('--px4', help='px4: the folder of a PX4 SITL build and agent (docs/px4.md)')
     s.add_argument('--record', help='px4: record the flight to this bag directory')
@@ -586,6 +603,8 @@ def build_parser():
                    help="px4: one more controller parameter (repeatable), as after ros2 run's -p")
     s.add_argument('--seeds-identify', type=int, default=20, dest='seeds_identify',
                    help='identify: flights per Imu rate')
+    s.add_argument('--runs-montecarlo', type=int, default=1000, dest='runs_montecarlo',
+                   help='montecarlo: draws per controller')
     s.add_argument('--seed', type=int, default=1,
                    help='controllers: tuning and noise seed; timing: the Imu timing draws')
     s.add_argument('--repeats', type=int, default=20000, help='core: controller steps timed')

@@ -186,3 +186,21 @@ def test_rotorpys_crazyflie_is_identified_and_tuned_from_a_bag_recorded_over_dds
     tuned.write_text(airframe_text(res, flight.values, bag, check))
     own, mine = fly_on_rotorpy(vehicle), fly_on_rotorpy(vehicle, str(tuned))
     assert np.all(np.isfinite(own)) and np.all(mine <= 1.5 * own), (own, mine)
+
+
+def test_identify_with_damping_reports_a_damping_per_identified_axis():
+    # The recorded DDS flight of our own rigid body (no aerodynamics): with --damping each
+    # axis gets a damping figure, and the inertia stays within 15% of the truth, its
+    # interval wider than without (the damping trades against the motor lag).
+    plain = _run('identify', os.path.join(ROOT, 'test', 'fixtures', 'sysid_bag'), '--json', '-')
+    damped = _run('identify', os.path.join(ROOT, 'test', 'fixtures', 'sysid_bag'), '--damping',
+                  '--json', '-')
+    assert plain.returncode == damped.returncode == 0, damped.stderr
+    a, b = json.loads(plain.stdout), json.loads(damped.stdout)
+    assert all(v is None for v in a['damping'].values())
+    assert all(isinstance(b['damping'][axis], float) for axis in ('roll', 'pitch', 'yaw'))
+    for key in ('ixx', 'iyy', 'izz'):
+        assert b[key] == pytest.approx(TRUTH[key], rel=0.15), b
+        lo_a, hi_a = a[f'{key}_ci']
+        lo_b, hi_b = b[f'{key}_ci']
+        assert hi_b - lo_b > hi_a - lo_a

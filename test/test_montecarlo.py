@@ -96,3 +96,54 @@ def test_airframe_draws_scale_to_its_authority_and_fly_the_rigid_body():
     assert np.allclose(cf.fault_magnitude[add], paper.fault_magnitude[add] * limit / 30.0)
     out = mc.run('dtdo_default', 4, seed=3, duration=6.0, workers=1, airframe='crazyflie')
     assert out['airframe'] == 'crazyflie' and not out['diverged'].all()
+
+
+def test_sensor_draws_keep_the_faults_and_take_the_bmi088_noise_of_their_stream():
+    from dtdo_attitude.bench.benchmark import bmi088_noise
+
+    plain = mc.draw(200, seed=4)
+    cond, stream = mc.sensor_draw(200, seed=4)
+    np.testing.assert_array_equal(cond.fault_type, plain.fault_type)
+    np.testing.assert_array_equal(cond.fault_magnitude, plain.fault_magnitude)
+    np.testing.assert_array_equal(cond.delay, plain.delay)
+    assert set(stream.tolist()) == {0, 1}  # both streams drawn
+    for k, timing in enumerate(mc.STREAMS.values()):
+        angle, rate = bmi088_noise(timing['rate'])
+        factor = cond.noise_rate[stream == k] / rate  # rel 1e-12: one product each
+        assert np.all((factor >= 0.5) & (factor <= 2.0))
+        np.testing.assert_allclose(cond.noise_angle[stream == k] / angle, factor, rtol=1e-12)
+
+
+def test_sensor_runs_come_back_in_the_draws_order_whatever_their_batches():
+    # The runs are batched by stream (one realization per SENSOR_BATCH draws): each figure
+    # must come back to its own draw. Flown again alone in its batch's stream, a draw gives
+    # the same RMS (the noise is keyed by run id, the stream by the batch).
+    from dtdo_attitude.bench.benchmark import Case, evaluate
+
+    res = mc.run('dtdo_default', 12, seed=2, duration=4.0, workers=1, sensors=True)
+    cond, stream = mc.sensor_draw(12, seed=2)
+    parts = list(mc._sensor_jobs(cond, stream, 2))
+    assert sorted(np.concatenate([idx for idx, _ in parts]).tolist()) == list(range(12))
+    gains = {k: np.full(1, v) for k, v in mc.DEFAULT_GAINS['dtdo_default'].items()}
+    idx, imu = parts[-1]
+    i = int(idx[-1])
+    alone = evaluate('dtdo_default', {k: np.full(len(idx), v[0]) for k, v in gains.items()},
+                     Case('draws', '', cond.take(idx), duration=4.0, imu=imu), seed=2)
+    np.testing.assert_allclose(res['rms_post'][i], alone.rms_post.max(axis=1)[-1],
+                               rtol=1e-9, equal_nan=True)
+    assert res['streams'][i] == list(mc.STREAMS)[stream[i]]
+    s = mc.summary(res)
+    per_stream = sum(v['survivable_runs'] for v in s['by_stream'].values())
+    assert s['sensors'] and per_stream == s['survivable_runs']  # exact: counts of runs
+
+
+def test_the_monte_carlo_figures_are_rendered_from_their_results():
+    import json
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, 'benchmarks', 'montecarlo.json'), encoding='utf-8') as fh:
+        results = json.load(fh)
+    with open(os.path.join(root, 'docs', 'montecarlo.md'), encoding='utf-8') as fh:
+        assert fh.read() == mc.render(results)
+    assert results['runs'] == 1000 and len(results['rows']) == 2 * len(mc.NAMES)

@@ -20,13 +20,12 @@ over DDS (each node its own process, the recorder writing the bag, ``dtdo
 identify`` reading it) adds the figures of a real-time run.
 """
 
-import json
 import math
-import os
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from . import write_figures
 from ..analysis.sysid import LinearActuator, RotorActuator, identify
 from ..bags.identify import TuneCheck, physics, read_flight, with_transport
 from ..core.exceptions import IdentificationError
@@ -359,12 +358,7 @@ def readme_table(results):
 def regenerate(root, seeds=20, workers=2, ros=None, rotorpy=None):
     """Run the benchmark and write benchmarks/identify.json and docs/identify.md."""
     results = run(seeds, workers, ros, rotorpy)
-    for folder in ('benchmarks', 'docs'):
-        os.makedirs(os.path.join(root, folder), exist_ok=True)
-    with open(os.path.join(root, 'benchmarks', 'identify.json'), 'w', encoding='utf-8') as fh:
-        json.dump(results, fh, indent=1)
-    with open(os.path.join(root, 'docs', 'identify.md'), 'w', encoding='utf-8') as fh:
-        fh.write(render(results))
+    write_figures(root, 'identify', results, render(results))
     return results
 
 

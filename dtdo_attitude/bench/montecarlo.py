@@ -23,7 +23,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from ..sim.batch import ADDITIVE, LOSS, NONE, STUCK, Conditions
-from .benchmark import COMMAND_LIMIT, CONTROLLERS, EXTRA, Case, evaluate, feasible
+from .benchmark import (COMMAND_LIMIT, CONTROLLERS, CRAZYFLIE_IMU, EXTRA, PX4_ODOMETRY, Case,
+                        bmi088_noise, evaluate, feasible, imu_stream)
 from ..core import defaults as D
 
 SUCCESS_RMS = 1e-2  # rad: a run succeeds if it stays bounded with post-fault RMS below this
@@ -32,6 +33,9 @@ DEFAULT_GAINS = {'dtdo': _NODE, 'dtdo_q': {**_NODE, 'observer_bandwidth': 10.0},
                  'dtdo_none': _NODE, 'pid': {}, 'indi': {}, 'ladrc': {},
                  **{k: g for k, (_, g) in EXTRA.items()}}
 NAMES = (*CONTROLLERS, *EXTRA)
+# The Imu streams of the sensor draws (the benchmark's): PX4's odometry and a 250 Hz Imu.
+STREAMS = {'px4_odometry_100hz': PX4_ODOMETRY, 'imu_250hz': CRAZYFLIE_IMU}
+SENSOR_BATCH = 50  # runs per realization of an Imu stream (its timing is one per batch)
 
 
 def draw(runs, seed=0, command_limit=COMMAND_LIMIT):
@@ -65,6 +69,36 @@ def draw(runs, seed=0, command_limit=COMMAND_LIMIT):
         inertia_scale=rng.uniform(0.8, 1.2, n), run_id=np.arange(n))
 
 
+def sensor_draw(runs, seed=0, command_limit=COMMAND_LIMIT):
+    """
+    Return (:class:`Conditions`, stream index per run): :func:`draw` through real Imu streams.
+
+    Each run is measured through one of :data:`STREAMS` (asynchronous, jittered, lossy),
+    with the BMI088's gyro noise at that stream's rate (:func:`bmi088_noise`) times a
+    factor drawn in [0.5, 2] (part to part, vibration) in place of :func:`draw`'s white
+    noise. The fault, delay and inertia draws are :func:`draw`'s for the same seed.
+    """
+    cond = draw(runs, seed, command_limit)
+    rng = np.random.default_rng([seed, 7919])
+    stream = rng.integers(0, len(STREAMS), cond.n)
+    rates = np.array([t['rate'] for t in STREAMS.values()])[stream]
+    angle, rate = (np.array(v) for v in zip(*(bmi088_noise(r) for r in rates)))
+    factor = rng.uniform(0.5, 2.0, cond.n)
+    cond.noise_angle[:], cond.noise_rate[:] = angle * factor, rate * factor
+    return cond, stream
+
+
+def _sensor_jobs(cond, stream, seed):
+    """Yield (run indices, Imu stream) per batch: one stream realization per batch."""
+    rng = np.random.default_rng([seed, 104729])
+    for k, timing in enumerate(STREAMS.values()):
+        idx = np.flatnonzero(stream == k)
+        for chunk in np.array_split(idx, max(1, math.ceil(len(idx) / SENSOR_BATCH))):
+            if len(chunk):
+                yield chunk, imu_stream(timing, int(rng.integers(2 ** 31)),
+                                        float(rng.uniform(0.0, 1.0 / timing['rate'])))
+
+
 def survivable(cond):
     """
     Tell per draw whether any attitude controller can survive it.
@@ -93,21 +127,23 @@ def wilson(successes, trials, z=1.959963984540054):
 
 def _batch(args):
     """Worker: simulate one batch; return (index, worst-axis RMS, diverged)."""
-    index, name, gains, cond, duration, seed, airframe = args
+    index, name, gains, cond, duration, seed, airframe, imu = args
     per_run = {k: np.full(cond.n, v) if np.ndim(v) == 0 else v for k, v in gains.items()}
-    res = evaluate(name, per_run, Case('draws', '', cond, airframe, duration=duration),
-                   seed=seed)
+    res = evaluate(name, per_run, Case('draws', '', cond, airframe, duration=duration,
+                                       imu=imu), seed=seed)
     return index, res.rms_post.max(axis=1), res.diverged
 
 
 def run(name, runs=1000, seed=0, gains=None, duration=20.0, batch_size=500, scheduler=None,
-        workers=2, airframe=None):
+        workers=2, airframe=None, sensors=False):
     """
     Return per-run figures of controller ``name`` over ``runs`` draws.
 
     ``scheduler``: None for a local process pool of ``workers`` processes, a Dask
     scheduler address, or a ``distributed.Client``. ``airframe``: a shipped
     airframe name (config/airframes) to fly instead of the paper's model.
+    ``sensors``: the draws of :func:`sensor_draw` (real Imu streams, BMI088 noise),
+    in batches of :data:`SENSOR_BATCH` runs, each batch its own stream realization.
     """
     if name not in NAMES:
         from ..core.exceptions import ParameterError
@@ -116,10 +152,16 @@ def run(name, runs=1000, seed=0, gains=None, duration=20.0, batch_size=500, sche
     if airframe is not None:
         from .benchmark import _scenario
         limit = _scenario(airframe).gains.command_limit  # validates the name, one message
-    cond = draw(runs, seed, limit)
     gains = DEFAULT_GAINS[name] if gains is None else gains
-    jobs = [(i, name, gains, cond.take(slice(s, s + batch_size)), duration, seed, airframe)
-            for i, s in enumerate(range(0, cond.n, batch_size))]
+    if sensors:
+        cond, stream = sensor_draw(runs, seed, limit)
+        parts = list(_sensor_jobs(cond, stream, seed))
+    else:
+        cond, stream = draw(runs, seed, limit), None
+        parts = [(np.arange(s, min(s + batch_size, cond.n)), None)
+                 for s in range(0, cond.n, batch_size)]
+    jobs = [(i, name, gains, cond.take(idx), duration, seed, airframe, imu)
+            for i, (idx, imu) in enumerate(parts)]
     t = time.perf_counter()
     if scheduler is None:
         if workers <= 1 or len(jobs) == 1:
@@ -139,12 +181,13 @@ def run(name, runs=1000, seed=0, gains=None, duration=20.0, batch_size=500, sche
             if client is not scheduler:
                 client.close()
     wall = time.perf_counter() - t
-    out.sort(key=lambda r: r[0])
-    rms = np.concatenate([r[1] for r in out])
-    diverged = np.concatenate([r[2] for r in out])
+    rms, diverged = np.full(cond.n, np.nan), np.zeros(cond.n, dtype=bool)
+    for i, r, d in out:  # back to the draws' order
+        rms[parts[i][0]], diverged[parts[i][0]] = r, d
     steps = int(cond.n * round(duration / 0.01) * 10)
     return {'controller': name, 'rms_post': rms, 'diverged': diverged, 'conditions': cond,
-            'wall_s': wall, 'integration_steps': steps, 'airframe': airframe}
+            'wall_s': wall, 'integration_steps': steps, 'airframe': airframe,
+            'streams': None if stream is None else [list(STREAMS)[k] for k in stream]}
 
 
 def summary(result):
@@ -166,8 +209,16 @@ def summary(result):
            for q in (50, 90, 99)}
     wins, trials = int(ok[alive].sum()), int(alive.sum())
     low, high = wilson(wins, trials)
+    streams = result.get('streams')
+    by_stream = {}
+    for name in ([] if streams is None else STREAMS):  # success per Imu stream
+        on = alive & (np.asarray(streams) == name)
+        k, n = int(ok[on].sum()), int(on.sum())
+        by_stream[name] = {'survivable_runs': n, 'success_rate': k / n if n else None,
+                           'success_interval_95': list(wilson(k, n))}
     return {'controller': result['controller'], 'airframe': result.get('airframe'),
-            'runs': int(len(rms)), 'survivable_runs': trials,
+            'runs': int(len(rms)), 'sensors': streams is not None, 'by_stream': by_stream,
+            'survivable_runs': trials,
             'success_rate': wins / trials if trials else None,
             'success_interval_95': [low, high],
             'unsurvivable_runs': int(dead.sum()),
@@ -202,3 +253,67 @@ def tune(name='dtdo', runs=64, budget=16, seed=0, duration=20.0):
     score = np.median(worst, axis=1)
     best = int(np.argmin(score))
     return {k: float(v[idx[best]]) for k, v in cand.items()}, float(score[best])
+
+
+def regenerate(root, runs=1000, seed=0, workers=2, duration=20.0):
+    """
+    Fly every controller over the draws, then through real Imu streams; write the figures.
+
+    Writes ``benchmarks/montecarlo.json`` and ``docs/montecarlo.md``; each controller
+    flies the paper model's tuned gains (``bench/tuned_gains.json``), ``dtdo_default``
+    the node's.
+    """
+    from . import write_figures
+    from .benchmark import tuned_gains
+
+    gains = tuned_gains('paper')
+    out = {'runs': runs, 'seed': seed, 'duration': duration, 'rows': []}
+    for sensors in (False, True):
+        for name in NAMES:
+            res = run(name, runs, seed, gains.get(name), duration, workers=workers,
+                      sensors=sensors)
+            out['rows'].append(summary(res))
+    write_figures(root, 'montecarlo', out, render(out))
+    return out
+
+
+def _pct(v):
+    return 'n/a' if v is None else f'{100 * v:.1f}%'
+
+
+def render(results, command='dtdo bench montecarlo'):
+    """Return docs/montecarlo.md from :func:`regenerate`'s results."""
+    streams = ', '.join(f'{k} ({v["rate"]:g} Hz, {1e3 * v["jitter"]:g} ms jitter, '
+                        f'{100 * v["drop"]:g}% lost)' for k, v in STREAMS.items())
+    lines = ['# Monte Carlo: fault, delay, inertia and sensor draws', '',
+             f'Generated by `{command}` from `benchmarks/montecarlo.json`; do not edit by hand.',
+             '',
+             f'{results["runs"]} draws (seed {results["seed"]}, {results["duration"]:g} s each) '
+             "on the paper's model: fault type, onset, axis and size, delay up to 0.3 T0, "
+             'inertia +-20%. Success: bounded and post-fault RMS (worst axis) below '
+             f'{SUCCESS_RMS:g} rad, over the draws some controller can survive (a stuck '
+             'actuator or a total loss leaves its axis no authority: counted apart). Each '
+             "controller flies the paper model's tuned gains, `dtdo_default` the node's.", '']
+    for sensors, title, text in (
+            (False, 'On the tick', 'Every tick measures the state at the tick, with white '
+             'noise up to 1 mrad / 10 mrad/s.'),
+            (True, 'Through real Imu streams', f'Each draw is measured through one of {streams}'
+             f', one stream realization per {SENSOR_BATCH} draws, with the BMI088\'s gyro '
+             'noise at its rate times a factor in [0.5, 2].')):
+        rows = [r for r in results['rows'] if bool(r.get('sensors')) == sensors]
+        lines += [f'## {title}', '', text, '',
+                  '| controller | success | Wilson 95% | diverged | RMS p50 | p90 | p99 |' +
+                  (' ' + ' | '.join(STREAMS) + ' |' if sensors else ''),
+                  '|---|---|---|---|---|---|---|' + ('---|' * len(STREAMS) if sensors else '')]
+        for r in rows:
+            lo, hi = r['success_interval_95']
+            p = r['rms_post_worst_axis']
+            rms = ['n/a' if p[k] is None else f'{p[k]:.2e}' for k in ('p50', 'p90', 'p99')]
+            cells = [r['controller'], _pct(r['success_rate']), f'[{_pct(lo)}, {_pct(hi)}]',
+                     str(r['diverged']), *rms]
+            if sensors:
+                cells += [f'{_pct(s["success_rate"])} of {s["survivable_runs"]}'
+                          for s in r['by_stream'].values()]
+            lines.append('| ' + ' | '.join(cells) + ' |')
+        lines.append('')
+    return '\n'.join(lines)

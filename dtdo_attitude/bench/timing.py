@@ -19,10 +19,9 @@ The results go to ``benchmarks/timing.json`` and ``docs/timing.md``
 (:func:`render`, re-rendered and re-simulated by ``test/test_timing.py``).
 """
 
-import json
-import os
 import time
 
+from . import write_figures
 from ..live.control_loop import LoopOptions
 from ..sim.sensor import TimingSpec
 
@@ -172,7 +171,11 @@ def render(results, command='dtdo bench timing'):
                          if not (row['diverged'] or base['diverged']) else float('inf'))
                 cells += [_fmt(row), f'{ratio:.1f}']
             lines.append(f'| {a} | {r:g} Hz | ' + ' | '.join(cells) + ' |')
-    lines += ['', summary_line(results), '']
+    lines += ['', summary_line(results), '',
+              'The 50 Hz bursts on the crazyflie and px4_sih, far off the goal, fly chaotic '
+              'paths: their figures move with the processor and its floating point '
+              '(`px4_sih/50/bursts` re-flew 7-20% off on an AMD EPYC, `crazyflie/50/bursts` '
+              '2-7%); the others reproduce to 1e-7 there.', '']
     return '\n'.join(lines)
 
 
@@ -213,12 +216,7 @@ def readme_table(results):
 def regenerate(root, seed=0):
     """Fly everything; write ``benchmarks/timing.json`` and ``docs/timing.md``."""
     results = run(seed)
-    os.makedirs(os.path.join(root, 'benchmarks'), exist_ok=True)
-    os.makedirs(os.path.join(root, 'docs'), exist_ok=True)
-    with open(os.path.join(root, 'benchmarks', 'timing.json'), 'w', encoding='utf-8') as fh:
-        json.dump(results, fh, indent=1, sort_keys=True)
-    with open(os.path.join(root, 'docs', 'timing.md'), 'w', encoding='utf-8') as fh:
-        fh.write(render(results))
+    write_figures(root, 'timing', results, render(results), sort_keys=True)
     return results
 
 
