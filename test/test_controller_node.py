@@ -337,6 +337,9 @@ def test_apply_tuned_flies_a_file_on_trial_then_keeps_it_or_flies_the_old_gains_
     assert ok.success and 'model.ixx' in ok.message, ok.message  # and the file's limit
     assert ros.spin(60.0, until=lambda: ctrl.get_parameter('model.ixx').value == 0.031)
     assert ctrl.loop.trial.state == 'kept' and ctrl.loop.model.ixx == 0.031
+    # the file's limit too (a designed parameter under gains auto: the trial checked it)
+    assert ros.spin(5.0, until=lambda: list(ctrl.get_parameter('command_limit').value) ==
+                    [30.0, 30.0, 30.0])
     # A file the live check finds unstable is refused with the reason, and nothing flies.
     ctrl.set_parameters([Parameter('tune.file', value=_paper_file(
         tmp_path, 'slow.yaml', '    gains: manual\n    a1: [0.97, 0.97, 0.97]\n'))])

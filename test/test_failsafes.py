@@ -170,7 +170,11 @@ def test_node_options_take_effect_live_and_diagnostics_carry_the_namespace(ros):
             ('sysid.bit_time', 0.02, lambda: exc().bit_time == 0.02),
             ('sysid.start_delay', 30.0, lambda: exc().spec.start_delay == 30.0),
             ('sysid.abort_error', 0.3, lambda: exc().spec.abort_error == 0.3),
-            ('sysid.amplitude', 0.05, lambda: exc().state == 'armed')]  # a new run, armed
+            ('sysid.amplitude', 0.05, lambda: exc().state == 'armed'),  # a new run, armed
+            # read by dtdo_controller/apply_tuned at each request
+            ('tune.file', 'tuned.yaml', lambda: ctrl.opts['tune.file'] == 'tuned.yaml'),
+            ('tune.test_window', 2.0, lambda: ctrl.opts['tune.test_window'] == 2.0),
+            ('tune.revert_error', 0.05, lambda: ctrl.opts['tune.revert_error'] == 0.05)]
     for name, value, check in live:
         result = ctrl.set_parameters([Parameter(name, value=value)])[0]
         assert result.successful and check(), name

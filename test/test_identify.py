@@ -160,9 +160,10 @@ def test_the_plant_s_applied_torque_times_each_command_from_when_it_acted():
 def test_rotorpys_crazyflie_is_identified_and_tuned_from_a_bag_recorded_over_dds(tmp_path):
     # Someone else's physics behind the topics in real time: quad_plant_sim steps RotorPy's
     # own crazyflie (rotor drag included); the controller flies the crazyflie's file with the
-    # excitation on. Four flights here put each inertia within 2.1-3.4% of RotorPy's
-    # quad_params and the motor time constant within 2.8-3.5% (held to the 5% and
-    # 10%); the intervals missed those truths (docs/identify.md says so).
+    # excitation on. Three flights here put each inertia 2.2-3.4% above RotorPy's
+    # quad_params and the motor time constant 2.8-3.5% below (held to the 5% and
+    # 10%); the intervals missed those truths (docs/identify.md says so). With --damping:
+    # 1.2-3.8% off, inside the intervals in two of the three.
     from dtdo_attitude.bags.identify import airframe_text
     from dtdo_attitude.bench.identify import (fly_on_rotorpy, identify_bag, rotorpy_ros_args,
                                               rotorpy_truth, tune)

@@ -234,6 +234,8 @@ class ControllerNode(LifecycleNode):
                            self._now()))
 
     def _on_set_parameters(self, params):
+        if getattr(self, 'trials', None) is not None and self.trials.committing:
+            return SetParametersResult(successful=True)  # a kept trial: checked and flying
         try:
             options = {k: self._specs[k].coerce(v)
                        for k, v in changes_of(params, NODE_PARAMETERS).items()}

@@ -29,6 +29,7 @@ class TrialService:
     def __init__(self, node):
         self.node = node
         self._trial, self._changes, self._base = None, {}, None
+        self.committing = False  # a kept trial's values going into the parameters
         node.create_service(Trigger, 'dtdo_controller/apply_tuned', self._on_request)
         node.create_timer(0.1, self._on_timer)
 
@@ -87,8 +88,14 @@ class TrialService:
             n.get_logger().warn(f'apply_tuned: reverted {trial.source}: {trial.reason}')
             return
         n.get_logger().info(f'apply_tuned: kept {trial.source}: {trial.reason}')
-        n.set_parameters([Parameter(k, value=list(v) if isinstance(v, tuple) else v)
-                          for k, v in self._changes.items()])
+        # Checked when the trial began and flown since (the tick took them as the node's
+        # values): the parameters only catch up, a designed one under gains auto included.
+        self.committing = True
+        try:
+            n.set_parameters([Parameter(k, value=list(v) if isinstance(v, tuple) else v)
+                              for k, v in self._changes.items()])
+        finally:
+            self.committing = False
 
     def status(self):
         """Return the diagnostics values of the newest trial."""
