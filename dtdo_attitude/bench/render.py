@@ -92,6 +92,8 @@ def _tuned_lines(results):
         for n in _names(results, v):
             tu = results['tuned'][v][n]
             g = ', '.join(f'{k}={_gain(val)}' for k, val in sorted(tu['gains'].items()))
+            if n == 'dtdo_default':
+                g = _flown_default(v, g)
             lines.append(f'| {v} | {n} | {g} | {_fmt(tu["objective"], "rms")} | '
                          f'{"yes" if tu["admissible"] else "no"} | {tu["evaluations"]} |')
     lines += ['', 'A controller marked not admissible had no candidate that kept every rule '
@@ -101,6 +103,18 @@ def _tuned_lines(results):
               'tuning batch: such runs are chaotic in the last bits). An anchor is not tuned: '
               'its row says whether its shipped gains keep the rules.']
     return lines
+
+
+def _flown_default(vehicle, gains):
+    """Return what ``dtdo_default`` flies on ``vehicle``: the design on an airframe."""
+    if vehicle == 'paper':
+        return f'{gains} (the gains: manual node values)'
+    from .benchmark import _scenario
+
+    d = _scenario(vehicle).gains  # the gains: auto design from the file's physics
+    return (f'a1={_gain(d.a1[0])}, zeta={_gain(d.zeta[0])}, observer.bandwidth='
+            f'{_gain(d.observer_bandwidth)} Hz, lag_compensation={_gain(d.lag_compensation)} '
+            '(the gains: auto design of the file)')
 
 
 def _gain(value):
