@@ -251,17 +251,27 @@ def _scenario(airframe, motor_scale=1.0):
     return load('airframe', {'rotor.time_constant_scale': motor_scale}, airframe=airframe)
 
 
+@functools.lru_cache(maxsize=1)
+def _paper_design():
+    """Return what a node started with no parameters flies on the paper's model (gains: auto)."""
+    from ..params.nodes import controller_defaults
+    from ..params.scenario import design_of
+
+    g = design_of({**controller_defaults(), 'command_limit': (COMMAND_LIMIT,) * 3}).gains
+    return {'a1': g.a1[0], 'zeta': g.zeta[0], 'observer_bandwidth': g.observer_bandwidth}
+
+
 def _setting(case):
     """Return (model, airframe, reference, command limit, dtdo options) of a case."""
-    if case.airframe is None:
-        return QuadModel(), None, None, COMMAND_LIMIT, {}
+    if case.airframe is None:  # the node's gains: auto design on the paper's model
+        return QuadModel(), None, None, COMMAND_LIMIT, {'default': _paper_design()}
     from ..sim.build import reference
 
     s = _scenario(case.airframe, case.motor_scale)
-    options = {'lag_compensation': s.gains.lag_compensation}
-    if s.model.motor_time_constant > 0.0:  # the airframe file's own gains (ROS configuration)
-        options['default'] = {'a1': s.gains.a1[0], 'zeta': s.gains.zeta[0],
-                              'observer_bandwidth': s.gains.observer_bandwidth}
+    options = {'lag_compensation': s.gains.lag_compensation,
+               # the airframe file's own gains: auto design (the ROS configuration)
+               'default': {'a1': s.gains.a1[0], 'zeta': s.gains.zeta[0],
+                           'observer_bandwidth': s.gains.observer_bandwidth}}
     return (s.model, s.airframe, reference(s.reference), np.asarray(s.gains.command_limit),
             options)
 

@@ -10,10 +10,9 @@ import os
 
 import numpy as np
 
-from ..core import defaults as D
 from .benchmark import (ANCHORS, CONTROLLERS, DTDO_VARIANTS, EXTRA, NOISE_SCENARIOS,
-                        SATURATION_BUDGET, _admissible, _fault_scenarios, best_variant,
-                        evaluate, goals, ratio, test_set)
+                        SATURATION_BUDGET, _admissible, _fault_scenarios, _paper_design,
+                        best_variant, evaluate, goals, ratio, test_set)
 
 
 def _fmt(v, kind):
@@ -72,10 +71,11 @@ def _protocol_lines(results, best):
         'every controller here does.',
         "- DTDO variants: `dtdo` (the paper's exact estimate), `dtdo_q` (with the "
         '`observer.bandwidth` Q-filter, tuned), `dtdo_none` (no observer), `dtdo_default` '
-        f'(not tuned: a1 = zeta = {D.NODE_A1[0]:g}, the `gains: manual` node values, on the '
-        "paper's model; on each airframe the `gains: auto` design from the file's physics, "
-        'as the node flies it). On lagging airframes every DTDO variant uses that design\'s '
-        '`lag_compensation`.',
+        "(not tuned: the node's `gains: auto` design, as a node started without parameters "
+        f"flies it: on the paper's model a1 = zeta = {_paper_design()['a1']:g} with a "
+        f"{_paper_design()['observer_bandwidth']:g} Hz `observer.bandwidth`, on "
+        "each airframe the design from the file's physics). On lagging airframes every DTDO "
+        "variant uses that design's `lag_compensation`.",
         f'- Test figures over t >= the event ({p["fault_time"]:g} s on the paper model, 5 s on '
         'airframes): RMS and peak of the worst axis (rad), recovery time (s until the error '
         'stays within 1 mrad), peak |U| as a fraction of the limit, diverged (state beyond '
@@ -107,10 +107,12 @@ def _tuned_lines(results):
 
 def _flown_default(vehicle, gains):
     """Return what ``dtdo_default`` flies on ``vehicle``: the design on an airframe."""
-    if vehicle == 'paper':
-        return f'{gains} (the gains: manual node values)'
     from .benchmark import _scenario
 
+    if vehicle == 'paper':
+        d = _paper_design()
+        return (f'a1={_gain(d["a1"])}, zeta={_gain(d["zeta"])}, observer.bandwidth='
+                f'{_gain(d["observer_bandwidth"])} Hz (the node\'s gains: auto design)')
     d = _scenario(vehicle).gains  # the gains: auto design from the file's physics
     return (f'a1={_gain(d.a1[0])}, zeta={_gain(d.zeta[0])}, observer.bandwidth='
             f'{_gain(d.observer_bandwidth)} Hz, lag_compensation={_gain(d.lag_compensation)} '
