@@ -16,7 +16,8 @@ oppose a body rate: RotorPy's rotor drag gives its crazyflie
 :math:`c_i / J_i` of 0.3-0.5 /s; a rigid body in vacuum has none) and
 :math:`\delta_i` a slowly varying remainder (the gyroscopic term, a
 disturbance, a trim error). Integrated, the Imu's rate at its stamp
-:math:`t_k` is linear in :math:`1/J_i` and :math:`c_i/J_i` for given :math:`(\tau, d)`:
+:math:`t_k` is linear in :math:`1/J_i` and :math:`\gamma_i = c_i/J_i^2` for given
+:math:`(\tau, d)`:
 
 .. math::
 
@@ -441,10 +442,10 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
     identified = [False] * 3
     rms, damping = np.full(3, math.nan), np.full(3, math.nan)
     for j in usable:
-        theta, rss, sxx, beta = fits[j]
+        theta, rss, sxx, gamma = fits[j]
         rms[j] = math.sqrt(rss / max(prob.axes[j].dof, 1))
         s_theta = sd[2 + joint.index(j)] if j in joint else \
-            _sandwich(prob, [j], tau, delay, [theta], [beta], fixed=True)[0][2]
+            _sandwich(prob, [j], tau, delay, [theta], [gamma], fixed=True)[0][2]
         lo_hi = (theta - half * s_theta, theta + half * s_theta)
         if theta <= 0.0 or not math.isfinite(s_theta) or lo_hi[0] <= 0.0:
             notes[j] = (f'the rate does not answer the torque (1/J = {theta:.3g}): excitation '
@@ -458,7 +459,7 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
             continue
         inertia[j], inertia_ci[j], identified[j] = j_hat, (j_lo, j_hi), True
         if j in prob.damped:
-            damping[j] = beta * j_hat * j_hat  # gamma = c / J^2
+            damping[j] = gamma * j_hat * j_hat  # gamma = c / J^2
     if not any(identified):
         raise IdentificationError('identify: no axis identified: ' + '; '.join(
             f'{AXES[j]}: {notes[j]}' for j in range(3) if notes[j]))
@@ -495,7 +496,7 @@ def _search(prob, axes):
     return max(tau, 0.0), max(d, 0.0)
 
 
-def _sandwich(prob, axes, tau, delay, thetas, betas, fixed=False):
+def _sandwich(prob, axes, tau, delay, thetas, gammas, fixed=False):
     """
     Return the standard errors of (tau, delay, 1/J per axis), robust over segments.
 
@@ -510,7 +511,7 @@ def _sandwich(prob, axes, tau, delay, thetas, betas, fixed=False):
     ordered (tau, delay, 1/J per axis, gamma per axis). Also returns the cluster count.
     """
     m = len(axes)
-    p0 = np.array([tau, delay, *thetas, *betas], float)
+    p0 = np.array([tau, delay, *thetas, *gammas], float)
     p0[0], p0[1] = max(p0[0], 2e-4), max(p0[1], 5e-5)  # differences inside the box
 
     def residual(j, th, ga, tau_, delay_):

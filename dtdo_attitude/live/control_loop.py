@@ -180,8 +180,10 @@ class ControlLoop:
 
     def _judge_trial(self, now_ns, recovering):
         trial = self.trial
-        if trial is not None and trial.judge(now_ns, self.controller.status.tracking_error
-                                             if self.controller.status else ZERO3, recovering):
+        if trial is None or trial.state != 'testing':  # no work on the tick once it ended
+            return
+        status = self.controller.status
+        if trial.judge(now_ns, status.tracking_error if status else ZERO3, recovering):
             self.request(*trial.previous)
 
     def set_options(self, options):
