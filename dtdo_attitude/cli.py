@@ -202,9 +202,12 @@ def cmd_montecarlo(args):
     from .bench import montecarlo as mc
 
     names = args.controller or list(mc.NAMES)
-    from .bench.benchmark import tuned_gains
+    from .bench.benchmark import STREAM, tuned_gains
 
-    gains = tuned_gains(getattr(args, 'airframe', None))  # the vehicle's own tuning
+    vehicle = getattr(args, 'airframe', None) or 'paper'
+    # The vehicle's own tuning; through the streams, its tuning through its stream where
+    # the benchmark has one.
+    gains = (args.sensors and tuned_gains(vehicle + STREAM)) or tuned_gains(vehicle)
     out = []
     for name in names:
         res = mc.run(name, args.runs, args.seed, gains.get(name), args.duration,

@@ -45,7 +45,7 @@ def test_shipped_tuned_gains_are_the_benchmark_results(results):
 
 @pytest.mark.parametrize('name,cases', [
     ('dtdo_q', ('paper_fault', 'delay_50pct', 'airframe_px4_sih')),
-    ('pid', ('paper_fault', 'delay_50pct', 'airframe_px4_sih')),
+    ('pid', ('paper_fault', 'delay_50pct', 'airframe_px4_sih', 'px4_sih_imu_100hz')),
     ('indi', ('paper_fault', 'airframe_crazyflie')),
     ('pid_px4', ('airframe_px4_sih',)),            # the anchors, at 800 and 500 Hz
     ('pid_crazyflie', ('airframe_crazyflie',))])
@@ -62,7 +62,7 @@ def test_recorded_test_figures_are_what_the_code_computes(results, name, cases):
 
 
 @pytest.mark.parametrize('name,vehicle', [('dtdo_q', 'paper'), ('indi', 'paper'),
-                                          ('dtdo_q', 'hummingbird')])
+                                          ('dtdo_q', 'hummingbird'), ('pid', 'paper_stream')])
 def test_recorded_training_objective_is_the_worst_case_over_the_training_set(results, name,
                                                                              vehicle):
     # Admissible ones only: a run that sits on the command limit is chaotic in the last bits,
@@ -86,7 +86,8 @@ def test_every_controller_gets_the_same_budget_on_every_vehicle(results):
                    for n in ('dtdo_default', *bm.anchors_of(v)))
 
 
-@pytest.mark.parametrize('vehicle', ['paper', 'crazyflie', 'hummingbird', 'px4_sih'])
+@pytest.mark.parametrize('vehicle', ['paper', 'crazyflie', 'hummingbird', 'px4_sih',
+                                     'paper_stream', 'crazyflie_stream', 'px4_sih_stream'])
 def test_the_test_set_is_held_out_from_tuning(vehicle):
     train, test = bm.training_set(vehicle), bm.test_set()
     assert not {c.name for c in train} & {c.name for c in test}
@@ -99,7 +100,16 @@ def test_the_test_set_is_held_out_from_tuning(vehicle):
     assert {'paper_fault', 'torque_step', 'loss_50_roll', 'noise_1mrad', 'delay_50pct',
             'inertia_+30pct', 'rotor_loss_30', 'paper_fault_imu_100hz', 'px4_sih_imu_100hz',
             'crazyflie_imu_250hz', 'noise_bmi088_100hz'} <= names
-    assert all(c.imu is None for c in train)  # tuning samples on the tick
+    streamed = vehicle.endswith(bm.STREAM)
+    # A vehicle's own target samples on the tick; its stream target through the stream its
+    # test cases fly, in another realization (seed and phase) than theirs.
+    assert all((c.imu is not None) == streamed for c in train)
+    for case in (c for c in test if c.vehicle == vehicle and c.imu is not None):
+        assert all(t.imu[0] == case.imu[0] and t.imu[1:] != case.imu[1:] for t in train)
+        noise = case.cond.noise_rate[0]
+        assert all(t.cond.noise_rate[0] == noise for t in train)  # exact: one bmi088_noise
+    base = bm.training_set(bm.base_vehicle(vehicle))
+    assert [c.cond.delay[0] for c in train] == [c.cond.delay[0] for c in base]  # exact: copies
 
 
 def test_sensor_cases_measure_through_their_streams_with_the_datasheets_noise():
@@ -116,6 +126,17 @@ def test_sensor_cases_measure_through_their_streams_with_the_datasheets_noise():
     assert px4.cond.noise_rate[0] == pytest.approx(density * math.sqrt(50.0), rel=1e-12)
     assert cases['crazyflie_imu_250hz'].imu[0].rate == 250.0
     assert set(bm.FAULT_SCENARIOS) | set(bm.NOISE_SCENARIOS) <= set(cases)
+
+
+def test_a_stream_case_flies_gains_tuned_through_its_stream():
+    targets = bm.vehicles()
+    for case in bm.test_set():
+        assert case.vehicle in targets
+        assert case.vehicle.endswith(bm.STREAM) == (case.imu is not None), case.name
+    assert {bm.base_vehicle(v) for v in targets} == set(targets) - {
+        v for v in targets if v.endswith(bm.STREAM)}
+    assert [v for v in targets if v.endswith(bm.STREAM)] == [
+        'paper_stream', 'crazyflie_stream', 'px4_sih_stream']  # the vehicles with stream cases
 
 
 def test_every_test_case_is_flown_by_its_vehicles_anchors_only(results):

@@ -146,4 +146,6 @@ def test_the_monte_carlo_figures_are_rendered_from_their_results():
         results = json.load(fh)
     with open(os.path.join(root, 'docs', 'montecarlo.md'), encoding='utf-8') as fh:
         assert fh.read() == mc.render(results)
-    assert results['runs'] == 1000 and len(results['rows']) == 2 * len(mc.NAMES)
+    assert results['runs'] == 1000
+    # On the tick and through the streams, and there the baselines' tick gains as well.
+    assert [r['controller'] for r in results['rows']] == [*mc.NAMES, *mc.NAMES, *mc.TICKED]

@@ -96,14 +96,32 @@ def imu_stream(timing, seed=7, start=0.0037):
 
 def controller_kind(name):
     """Return the batch controller that ``name`` (a protocol, extra or anchor name) runs."""
+    if name.endswith(TICK):
+        return controller_kind(name[:-len(TICK)])
     if name in ANCHORS:
         return ANCHORS[name]
     return EXTRA[name][0] if name in EXTRA else 'dtdo' if name == 'dtdo_q' else name
 
 
+STREAM = '_stream'  # a tuning target's suffix: the vehicle measured through its Imu stream
+TICK = '_tick'      # a baseline on a stream target flying its vehicle's tick-tuned gains
+
+
 def vehicles():
-    """Return the vehicles tuned for: the paper's model, then each other airframe file."""
-    return ['paper', *[a for a in airframe_names() if a != 'paper']]
+    """
+    Return the tuning targets: each vehicle, then the streamed ones again.
+
+    The paper's model, then each other airframe file, then each vehicle measured
+    through its stack's Imu stream (``NAME_stream``) where a test case flies that stream.
+    """
+    names = ['paper', *[a for a in airframe_names() if a != 'paper']]
+    streamed = {c.vehicle for c in test_set() if c.imu is not None}
+    return names + [n + STREAM for n in names if n + STREAM in streamed]
+
+
+def base_vehicle(target):
+    """Return the vehicle of a tuning target (``px4_sih_stream`` -> ``px4_sih``)."""
+    return target[:-len(STREAM)] if target.endswith(STREAM) else target
 
 
 @dataclass(frozen=True)
@@ -128,8 +146,13 @@ class Case:
 
     @property
     def vehicle(self):
-        """Name the vehicle whose tuned gains fly this case (``paper`` for the paper's model)."""
-        return self.airframe or 'paper'
+        """
+        Name the tuning target whose gains fly this case.
+
+        The vehicle (``paper`` for the paper's model), with :data:`STREAM` when the case
+        measures through an Imu stream.
+        """
+        return (self.airframe or 'paper') + (STREAM if self.imu is not None else '')
 
 
 def _paper(name, description, duration=DURATION, imu=None, **kw):
@@ -146,8 +169,14 @@ def training_set(vehicle='paper'):
 
     The paper's model: nominal, 0.3 T0 of input delay, inertia 20% low. An
     airframe: the same on its rigid body with its scenario's waves, and its
-    motors 2x slower than its model where they lag.
+    motors 2x slower than its model where they lag. A stream target
+    (``NAME_stream``): the same scenarios measured through the Imu stream the
+    vehicle's stack delivers (:func:`training_stream`), with the BMI088's noise at
+    its rate, in another realization than the test cases'.
     """
+    if vehicle.endswith(STREAM):
+        return [_through_stream(c, base_vehicle(vehicle)) for c in
+                training_set(base_vehicle(vehicle))]
     none = math.inf
     if vehicle == 'paper':
         return [
@@ -169,6 +198,34 @@ def training_set(vehicle='paper'):
         out.append(_airframe(f'{vehicle}_motors_2x', f'{vehicle}: motors 2x slower than the '
                              'model', vehicle, motor_scale=2.0, **kw))
     return out
+
+
+TRAINING_STREAM_SEED = 11       # the training streams' realization (the test cases': 7)
+TRAINING_STREAM_PHASE = 0.0061   # s: their first sample (the test cases': 3.7 ms)
+
+
+def training_stream(vehicle):
+    """
+    Return ``(timing, label)``: the Imu stream a vehicle's stack delivers.
+
+    The crazyflie's own 250 Hz Imu; PX4's 100 Hz odometry over uXRCE-DDS on every
+    other vehicle, the paper's model included (the test set's sensor cases).
+    """
+    if vehicle == 'crazyflie':
+        return CRAZYFLIE_IMU, 'a 250 Hz Imu (asynchronous, 2 ms jitter, 1% lost)'
+    return PX4_ODOMETRY, "PX4's odometry stream (100 Hz, asynchronous, 9 ms jitter, 0.7% lost)"
+
+
+def _through_stream(case, vehicle):
+    """Return a training case measured through ``vehicle``'s stream with BMI088 noise."""
+    timing, label = training_stream(vehicle)
+    cond = dataclasses.replace(case.cond)
+    cond.noise_angle, cond.noise_rate = (np.full_like(case.cond.noise_angle, v)
+                                         for v in bmi088_noise(timing['rate']))
+    return dataclasses.replace(
+        case, name=f'{case.name}_stream_{timing["rate"]:g}hz',
+        description=f'{case.description}, through {label}, BMI088 noise', cond=cond,
+        imu=imu_stream(timing, seed=TRAINING_STREAM_SEED, start=TRAINING_STREAM_PHASE))
 
 
 def _airframe(name, description, airframe, fault=True, rotor_loss=None, motor_scale=1.0,
@@ -432,6 +489,7 @@ FAULT_HOLD = (0.1, -0.1, 0.05)      # rad: the attitude held against it
 
 def _vehicle_case(vehicle, cond=None):
     """Return a case on ``vehicle``'s plant (the paper's model, or an airframe's rigid body)."""
+    vehicle = base_vehicle(vehicle)  # the rule is checked on the tick, for every target
     paper = vehicle == 'paper'
     return Case('constant_fault', '', cond, None if paper else vehicle,
                 step=1e-3 if paper else TUNING_STEP)
@@ -572,7 +630,7 @@ def _anchor_gains(name, vehicle):
     """Return the shipped gains of anchor ``name``, converted for ``vehicle``."""
     from . import anchors
 
-    s = _scenario(vehicle)
+    s = _scenario(base_vehicle(vehicle))
     if name == 'pid_px4':
         return anchors.px4_defaults(s.model)
     return anchors.crazyflie_defaults(s.model, s.airframe)
@@ -582,7 +640,7 @@ def anchors_of(vehicle):
     """Return the anchors shipped for ``vehicle`` (bench/anchors.py)."""
     from .anchors import VEHICLES
 
-    return [a for a, v in VEHICLES.items() if v == vehicle]
+    return [a for a, v in VEHICLES.items() if v == base_vehicle(vehicle)]
 
 
 def _untuned(name, gains, train, seed, vehicle):
@@ -631,6 +689,31 @@ def _run_vehicle(args):
     return run_vehicle(*args)
 
 
+def tick_rows(target, base_tuned, seed=1, draws=DRAWS):
+    """
+    Fly each baseline with its vehicle's tick-tuned gains on a stream target's cases.
+
+    Returns ``(tuned, training, table)`` as :func:`run_vehicle` does, under the names
+    ``BASELINE_tick``: on a stream case the best baseline is the best of its two tunings
+    (the one through the stream trades fault rejection for noise), so that no ratio rests
+    on the weaker.
+    """
+    train = training_set(target)
+    test = [c for c in test_set() if c.vehicle == target]
+    tuned, training, table = {}, {}, {}
+    for b in BASELINES:
+        name = b + TICK
+        tuned[name], training[name] = _untuned(name, base_tuned[b]['gains'], train, seed,
+                                               target)
+        tuned[name]['tuned_for'] = base_vehicle(target)
+        table[name] = _rows(name, tuned[name]['gains'], test, seed, draws=draws)
+    return tuned, training, table
+
+
+def _tick_rows(args):
+    return tick_rows(*args)
+
+
 def run(seed=1, budget=BUDGET, draws=DRAWS, workers=2):
     """Tune every controller per vehicle, then run each vehicle's training and test cases."""
     from concurrent.futures import ProcessPoolExecutor
@@ -639,11 +722,18 @@ def run(seed=1, budget=BUDGET, draws=DRAWS, workers=2):
     # The vehicles with anchors (flown at 500-800 Hz) take longest: start them first.
     order = sorted(names, key=lambda v: -len(anchors_of(v)))
     jobs = [(v, seed, budget, draws) for v in order]
+    streams = [v for v in names if v.endswith(STREAM)]
     if workers > 1:
         with ProcessPoolExecutor(workers) as pool:
             done = dict(zip(order, pool.map(_run_vehicle, jobs)))
+            extra = dict(zip(streams, pool.map(_tick_rows, [
+                (v, done[base_vehicle(v)][0], seed, draws) for v in streams])))
     else:
         done = {v: _run_vehicle(j) for v, j in zip(order, jobs)}
+        extra = {v: tick_rows(v, done[base_vehicle(v)][0], seed, draws) for v in streams}
+    for v, more in extra.items():
+        for mine, theirs in zip(done[v], more):
+            mine.update(theirs)
     out = [done[v] for v in names]
     table = {}
     for _, _, rows in out:
@@ -664,6 +754,7 @@ def run(seed=1, budget=BUDGET, draws=DRAWS, workers=2):
 
 DTDO_VARIANTS = ('dtdo', 'dtdo_q', 'dtdo_default')
 BASELINES = ('pid', 'indi', 'ladrc')
+TICKED = tuple(b + TICK for b in BASELINES)  # on stream cases: the tick-tuned baselines
 PID_PAPER_FAULT_GOAL = 1.05e-3  # rad: a hand-set PX4-structured PID's worst axis there
 
 
@@ -694,7 +785,7 @@ def best_variant(results):
 def _opponents(results, scenario):
     """Return the baselines flown on ``scenario``: the tuned ones and its vehicle's anchors."""
     t = results['table']
-    return [b for b in (*BASELINES, *ANCHORS) if scenario in t.get(b, {})]
+    return [b for b in (*BASELINES, *TICKED, *ANCHORS) if scenario in t.get(b, {})]
 
 
 def ratio(results, scenario, variant):

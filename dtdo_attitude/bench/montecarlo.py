@@ -23,8 +23,8 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from ..sim.batch import ADDITIVE, LOSS, NONE, STUCK, Conditions
-from .benchmark import (COMMAND_LIMIT, CONTROLLERS, CRAZYFLIE_IMU, EXTRA, PX4_ODOMETRY, Case,
-                        bmi088_noise, evaluate, feasible, imu_stream)
+from .benchmark import (COMMAND_LIMIT, CONTROLLERS, CRAZYFLIE_IMU, EXTRA, PX4_ODOMETRY, TICK,
+                        TICKED, Case, bmi088_noise, evaluate, feasible, imu_stream)
 from ..core import defaults as D
 
 SUCCESS_RMS = 1e-2  # rad: a run succeeds if it stays bounded with post-fault RMS below this
@@ -145,14 +145,15 @@ def run(name, runs=1000, seed=0, gains=None, duration=20.0, batch_size=500, sche
     ``sensors``: the draws of :func:`sensor_draw` (real Imu streams, BMI088 noise),
     in batches of :data:`SENSOR_BATCH` runs, each batch its own stream realization.
     """
-    if name not in NAMES:
+    if name not in NAMES + TICKED:
         from ..core.exceptions import ParameterError
-        raise ParameterError(f'controller: expected one of {", ".join(NAMES)}, got {name!r}')
+        raise ParameterError(f'controller: expected one of {", ".join(NAMES + TICKED)}, '
+                             f'got {name!r}')
     limit = COMMAND_LIMIT
     if airframe is not None:
         from .benchmark import _scenario
         limit = _scenario(airframe).gains.command_limit  # validates the name, one message
-    gains = DEFAULT_GAINS[name] if gains is None else gains
+    gains = DEFAULT_GAINS[name.removesuffix(TICK)] if gains is None else gains
     if sensors:
         cond, stream = sensor_draw(runs, seed, limit)
         parts = list(_sensor_jobs(cond, stream, seed))
@@ -260,18 +261,21 @@ def regenerate(root, runs=1000, seed=0, workers=2, duration=20.0):
     Fly every controller over the draws, then through real Imu streams; write the figures.
 
     Writes ``benchmarks/montecarlo.json`` and ``docs/montecarlo.md``; each controller
-    flies the paper model's tuned gains (``bench/tuned_gains.json``), ``dtdo_default``
-    the node's.
+    flies the paper model's tuned gains (``bench/tuned_gains.json``): on the tick those
+    tuned on the tick (``paper``), through the streams those tuned through PX4's odometry
+    (``paper_stream``); ``dtdo_default`` the node's.
     """
     from . import write_figures
-    from .benchmark import tuned_gains
+    from .benchmark import STREAM, tuned_gains
 
-    gains = tuned_gains('paper')
     out = {'runs': runs, 'seed': seed, 'duration': duration, 'rows': []}
+    tick = tuned_gains('paper')
     for sensors in (False, True):
-        for name in NAMES:
-            res = run(name, runs, seed, gains.get(name), duration, workers=workers,
-                      sensors=sensors)
+        gains = tuned_gains('paper' + (STREAM if sensors else ''))
+        # Through the streams the baselines fly their tick-tuned gains too (``_tick``).
+        for name in NAMES + (TICKED if sensors else ()):
+            g = tick.get(name.removesuffix(TICK)) if name.endswith(TICK) else gains.get(name)
+            res = run(name, runs, seed, g, duration, workers=workers, sensors=sensors)
             out['rows'].append(summary(res))
     write_figures(root, 'montecarlo', out, render(out))
     return out
@@ -293,7 +297,10 @@ def render(results, command='dtdo bench montecarlo'):
              'inertia +-20%. Success: bounded and post-fault RMS (worst axis) below '
              f'{SUCCESS_RMS:g} rad, over the draws some controller can survive (a stuck '
              'actuator or a total loss leaves its axis no authority: counted apart). Each '
-             "controller flies the paper model's tuned gains, `dtdo_default` the node's.", '']
+             "controller flies the paper model's tuned gains (BENCHMARKS.md): on the tick "
+             'those tuned on the tick (`paper`), through the streams those tuned through '
+             "PX4's odometry (`paper_stream`), and again with the tick's (`pid_tick` ...); "
+             "`dtdo_default` flies the node's, untuned.", '']
     for sensors, title, text in (
             (False, 'On the tick', 'Every tick measures the state at the tick, with white '
              'noise up to 1 mrad / 10 mrad/s.'),

@@ -10,7 +10,7 @@ import os
 
 import numpy as np
 
-from .benchmark import (ANCHORS, CONTROLLERS, DTDO_VARIANTS, EXTRA, NOISE_SCENARIOS,
+from .benchmark import (ANCHORS, CONTROLLERS, DTDO_VARIANTS, EXTRA, NOISE_SCENARIOS, TICKED,
                         SATURATION_BUDGET, _admissible, _fault_scenarios, _paper_design,
                         best_variant, evaluate, goals, ratio, test_set)
 
@@ -30,7 +30,7 @@ def _fmt(v, kind):
 def _names(results, vehicle=None):
     tuned = (results['tuned'][vehicle] if vehicle else
              {n for t in results['tuned'].values() for n in t})
-    return [n for n in (*CONTROLLERS, *EXTRA, *ANCHORS) if n in tuned]
+    return [n for n in (*CONTROLLERS, *EXTRA, *ANCHORS, *TICKED) if n in tuned]
 
 
 def _protocol_lines(results, best):
@@ -51,7 +51,16 @@ def _protocol_lines(results, best):
         'first. Every candidate (but `dtdo_none`, the ablation without integral action) must '
         "also reject a constant additive fault of 20% of the vehicle's authority, holding "
         '(0.1, -0.1, 0.05) rad: error below 1e-4 rad on every axis 3 s after the step. Each '
-        "test case flies its vehicle's gains; the test set is never seen in tuning.",
+        "test case flies its vehicle's gains; the test set is never seen in tuning. Where a "
+        'test case measures through an Imu stream, its vehicle is tuned a second time with '
+        'the same budget (`NAME_stream`): the training set measured through the stream that '
+        "vehicle's stack delivers (PX4's 100 Hz odometry; the crazyflie's 250 Hz Imu), "
+        "another realization than the test cases', with the BMI088's noise, and the stream "
+        'cases fly those gains (a controller tuned on the tick is not what anyone flies on '
+        'a 100 Hz stream). Each baseline flies them with its vehicle\'s tick-tuned gains too '
+        '(`pid_tick`, `indi_tick`, `ladrc_tick`, untuned there): tuned through the stream a '
+        'baseline trades fault rejection for noise, so the best baseline of a stream case is '
+        'the best of both.',
         "- Baselines as their real implementations have them: `pid` is PX4's attitude and "
         'rate controllers (rate limit, PX4\'s 2nd-order low-pass on the D term at '
         "`IMU_DGYRO_CUTOFF` 20 Hz, its I-factor, per-axis integrator limit as a fraction of "
@@ -107,8 +116,9 @@ def _tuned_lines(results):
 
 def _flown_default(vehicle, gains):
     """Return what ``dtdo_default`` flies on ``vehicle``: the design on an airframe."""
-    from .benchmark import _scenario
+    from .benchmark import _scenario, base_vehicle
 
+    vehicle = base_vehicle(vehicle)
     if vehicle == 'paper':
         d = _paper_design()
         return (f'a1={_gain(d["a1"])}, zeta={_gain(d["zeta"])}, observer.bandwidth='
