@@ -1,7 +1,19 @@
 """Benchmarks: each writes its figures as ``benchmarks/<name>.json`` and ``docs/<name>.md``."""
 
 import json
+import math
 import os
+
+
+def wilson(successes, trials, z=1.959963984540054):
+    """Return the Wilson score interval (low, high) of a success rate (95% by default)."""
+    if trials == 0:
+        return (0.0, 1.0)
+    p = successes / trials
+    den = 1.0 + z * z / trials
+    centre = (p + z * z / (2 * trials)) / den
+    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
+    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def write_figures(root, name, results, markdown, sort_keys=False):
@@ -14,4 +26,4 @@ def write_figures(root, name, results, markdown, sort_keys=False):
         fh.write(markdown)
 
 
-__all__ = ['write_figures']
+__all__ = ['wilson', 'write_figures']

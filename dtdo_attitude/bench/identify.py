@@ -25,7 +25,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from . import write_figures
+from . import wilson, write_figures
 from ..analysis.sysid import LinearActuator, RotorActuator, identify
 from ..bags.identify import TuneCheck, physics, read_flight, with_transport
 from ..core.exceptions import IdentificationError
@@ -94,16 +94,6 @@ def _one(args):
             return None
     return {'rate': rate, 'seed': seed, 'model_off': bool(model), 'tracking_max': error,
             'rotors': _row(attempt(rotors)), 'torque_lag': _row(attempt(LinearActuator()))}
-
-
-def wilson(k, n, z=1.96):
-    """Return the Wilson score interval of k successes in n."""
-    if n == 0:
-        return (0.0, 1.0)
-    p = k / n
-    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def summarize(rows):

@@ -23,6 +23,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from ..sim.batch import ADDITIVE, LOSS, NONE, STUCK, Conditions
+from . import wilson
 from .benchmark import (COMMAND_LIMIT, CONTROLLERS, CRAZYFLIE_IMU, EXTRA, PX4_ODOMETRY, TICK,
                         TICKED, Case, bmi088_noise, evaluate, feasible, imu_stream)
 from ..core import defaults as D
@@ -112,17 +113,6 @@ def survivable(cond):
                                               axis=1)
     rotor = np.any(cond.rotor_loss >= 1.0, axis=1)
     return ~(stuck | lost | rotor)
-
-
-def wilson(successes, trials, z=1.959963984540054):
-    """Return the Wilson score interval (low, high) of a success rate (95% by default)."""
-    if trials == 0:
-        return (0.0, 1.0)
-    p = successes / trials
-    den = 1.0 + z * z / trials
-    centre = (p + z * z / (2 * trials)) / den
-    half = z * math.sqrt(p * (1 - p) / trials + z * z / (4 * trials * trials)) / den
-    return (max(0.0, centre - half), min(1.0, centre + half))
 
 
 def _batch(args):
