@@ -42,6 +42,18 @@ def test_the_figures_are_the_attitude_error_against_the_reference(offset):
     assert out['altitude_max'] == pytest.approx(0.01 * (len(odom) - 1) / 100.0, rel=1e-6)
 
 
+def test_the_longest_odometry_gap_is_timed_and_the_gaps_after_arming_counted():
+    odom, refs = _flight((0.0, 0.0, 0.0))
+    # 0.4 s without odometry ending 20 s after the first heartbeat, one of 60 ms before arming
+    odom = [o for o in odom if not 19.6 < o[0] - T0 < 20.0 and not 1.0 < o[0] - T0 < 1.06]
+    # and one of 0.3 s after the flight's end (the probe's teardown): not the flight's
+    odom = [o for o in odom if not SCHEDULE['end'] + 0.1 < o[0] - T0 < SCHEDULE['end'] + 0.4]
+    gaps = _figures(odom, refs, [T0], {}, [0, 0])['odometry_gap_ms']
+    assert gaps['max'] == pytest.approx(410.0, abs=1.0)  # from the sample before to the next
+    assert gaps['max_at_s'] == pytest.approx(20.0, abs=0.011)
+    assert gaps['over_50ms_after_arm'] == 1
+
+
 def test_a_flight_without_heartbeats_or_odometry_is_not_flown():
     odom, refs = _flight((0.0, 0.0, 0.0))
     assert not _figures(odom, refs, [], {}, [0, 0])['flown']

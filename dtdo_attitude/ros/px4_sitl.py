@@ -296,7 +296,9 @@ def _figures(odom, refs, beats, answers, codes):
     post = (t_o >= SCHEDULE['fault'] + 1.0) & (t_o <= SCHEDULE['end'])
     if not post.any():  # a schedule without a fault: the whole flight after the climb
         post = t_o >= SCHEDULE['arm'] + 5.0
-    gaps = np.diff([o[0] for o in odom]) * 1e3
+    # The flight's gaps: after its end the probe stops spinning while our nodes are stopped.
+    t_f = t_o[t_o <= SCHEDULE['end']]
+    gaps = np.diff(t_f) * 1e3
     alt = -(np.array([o[2][2] for o in odom]) - odom[0][2][2])
     return {'flown': True, 'answers': answers, 'exit_codes': codes,
             'post_fault_rms': np.sqrt(np.mean(e[post] ** 2, axis=0)).tolist(),
@@ -310,7 +312,11 @@ def _figures(odom, refs, beats, answers, codes):
             'odometry_hz': float(1e3 / np.mean(gaps)),
             'odometry_gap_ms': {'p50': float(np.percentile(gaps, 50)),
                                 'p95': float(np.percentile(gaps, 95)),
-                                'max': float(np.max(gaps))}}
+                                'max': float(np.max(gaps)),
+                                # when the longest gap ended (s from the first heartbeat)
+                                'max_at_s': float(t_f[1 + int(np.argmax(gaps))]),
+                                'over_50ms_after_arm': int(np.sum(
+                                    (gaps > 50.0) & (t_f[1:] > SCHEDULE['arm'])))}}
 
 
 __all__ = ['run_px4_bench']
