@@ -13,7 +13,7 @@
     discretization: zoh
     lag_compensation: 1.0
     command_limit: [0.0, 0.0, 0.0]
-    observer: {bandwidth: 0.0}
+    observer: {bandwidth: 0.0, order: 1}
     gains: auto
     design: {imu_rate: 100.0}
     airframe: {mass: 1.0, geometry: x}

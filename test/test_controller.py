@@ -1,5 +1,6 @@
 """Tests of the backstepping law (paper Table 3) and its options."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -243,3 +244,51 @@ def test_the_batch_of_runs_is_the_same_law_as_one_vehicle():
         b = many.command(k * one.period_ns, ReferencePreview(np.array(ref.angles)[:, None, :],
                                                              np.zeros((3, 1, 3))))
         assert np.allclose(b, np.tile(a, (4, 1)), rtol=1e-12, atol=1e-12)
+
+
+def _ramp_run(order, bandwidth=4.0, slope=2.0, periods=300):
+    """Hold zero on a double integrator while an additive fault ramps at ``slope`` units/s."""
+    from dtdo_attitude.sim.plants import ContinuousPlant
+    m = QuadModel(ixx=0.03, iyy=0.03, izz=0.03)
+    plant = ContinuousPlant(m, max_step=1e-3)
+    plant.reset(AttitudeState())
+    ctrl = DtdoController(m, DtdoGains(a1=(-0.7,) * 3, zeta=(-0.7,) * 3, discretization='zoh',
+                                       observer_bandwidth=bandwidth, observer_order=order))
+    hold = ReferencePreview.hold((0.0, 0.0, 0.0))
+    trail, error = [], []
+    for k in range(periods):
+        fault = slope * k * m.sample_period  # control units, held over the period
+        u = ctrl.update(plant.state, hold)
+        plant.advance(tuple(v + fault for v in u))
+        if k >= periods - 100:  # the ramp's steady state
+            trail.append(fault - ctrl.status.d2_hat_command[0])
+            error.append(abs(plant.state.attitude[0]))
+    return float(np.mean(trail)), max(error), ctrl
+
+
+def test_a_type_2_q_filter_follows_a_ramping_fault_without_the_low_pass_lag():
+    slope, t0 = 2.0, 0.01
+    q = math.exp(-2.0 * math.pi * 4.0 * t0)
+    lag1, err1, _ = _ramp_run(1, slope=slope)
+    lag2, err2, ctrl = _ramp_run(2, slope=slope)
+    # The exact estimate is one period old; the low-pass adds q / (1 - q) periods of the
+    # ramp (3.5 at 4 Hz), the type-2 filter none: 2 L - L^2 has a double zero at z = 1.
+    assert lag1 == pytest.approx(slope * t0 * (1.0 + q / (1.0 - q)), rel=1e-3)
+    assert lag2 == pytest.approx(slope * t0, rel=1e-3)
+    assert err2 < 0.25 * err1  # 1.5e-4 against 6.7e-4 rad measured
+    assert len(ctrl._filtered) == 4  # both low-passes of both estimates
+
+
+def test_the_q_filter_order_can_change_on_the_fly_without_a_jump():
+    _, _, ctrl = _ramp_run(1, periods=50)
+    before = ctrl.estimate
+    ctrl.set_gains(dataclasses.replace(ctrl.gains, observer_order=2))
+    ctrl.measure(ctrl.observer.last[0], ctrl.observer.last[1], ctrl.observer.last[2])
+    # the second low-pass starts where the first is: the same sample gives the same estimate
+    assert np.allclose(ctrl.estimate, before, rtol=0.0, atol=1e-12)
+
+
+@pytest.mark.parametrize('order', [0, 3, 1.5])
+def test_a_q_filter_order_other_than_1_or_2_is_refused(order):
+    with pytest.raises((ParameterError, ParameterTypeError), match='observer.order'):
+        DtdoGains(observer_order=order)

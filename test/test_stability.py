@@ -1,5 +1,6 @@
 """Tests of the sampled-data stability analysis (DESIGN.md §2 facts, property tests)."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -101,3 +102,31 @@ def test_analysis_and_long_simulation_agree_on_stability(a, z, disc, plant, obse
         assert not r.diverged and final < 1e-6, (radius, final)
     else:
         assert r.diverged or final > 1e-2, (radius, final)
+
+
+@settings(max_examples=15, deadline=None)
+@given(a=st.floats(-0.95, 0.3), bw=st.floats(1.0, 30.0), order=st.sampled_from([1, 2]))
+@pytest.mark.slow
+def test_the_analysis_carries_either_q_filter_and_agrees_with_a_long_simulation(a, bw, order):
+    g = DtdoGains(a1=(a,) * 3, zeta=(a,) * 3, discretization='zoh', observer_bandwidth=bw,
+                  observer_order=order)
+    radius = analyze(M, g, 'zoh', 0.6).spectral_radius  # with 0.6 T0 of delay: both sides
+    assume(abs(radius - 1.0) > 0.03)
+    scen = sc.load('paper', {
+        'plant': 'continuous', 'discretization': 'zoh', 'a1': a, 'zeta': a,
+        'observer.bandwidth': bw, 'observer.order': order, 'input_delay': 0.6,
+        'duration': 20.0, 'reference.type': 'hold', 'reference.amplitude': 0.0,
+        'disturbance.enabled': False, 'fault.type': 'none',
+        'initial.attitude': [1e-3, -1e-3, 1e-3]})
+    r = simulate(scen)
+    final = 0.0 if r.diverged else float(np.max(np.abs(r.tracking_error[-50:])))
+    if radius < 1.0:
+        assert not r.diverged and final < 1e-6, (radius, final)
+    else:
+        assert r.diverged or final > 1e-2, (radius, final)
+
+
+def test_the_type_2_q_filter_adds_its_second_low_pass_to_the_loop_state():
+    one = DtdoGains(discretization='zoh', observer_bandwidth=4.0)
+    two = dataclasses.replace(one, observer_order=2)
+    assert closed_loop_matrix(M, two).shape[0] == closed_loop_matrix(M, one).shape[0] + 2

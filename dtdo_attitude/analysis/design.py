@@ -171,15 +171,18 @@ def evaluate(model, gains, box=Box(), joint=False, stop=math.inf):
 
 
 @functools.lru_cache(maxsize=32)
-def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_observer=True):
+def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_observer=True,
+           observer_order=1):
     """
     Return the :class:`Design` for ``model`` (its inertia, arm, lag, delay and T0).
 
     ``command_limit`` (control units, 0 = none) is the vehicle's authority; the
     law's ``zoh`` discretization is always used (the sampled physical plant).
+    ``observer_order`` is the Q-filter's type the design searches the bandwidth of
+    (the user's ``observer.order``: it is not designed).
     """
     base = DtdoGains(discretization='zoh', command_limit=tuple(command_limit),
-                     use_observer=use_observer)
+                     use_observer=use_observer, observer_order=observer_order)
     fractions = LAG_FRACTIONS if model.motor_time_constant > 0.0 else (1.0,)
     scored = {}
 

@@ -76,14 +76,15 @@ def _controller_slots(model, gains, t0_ns, lead_ns=0):
     still reads (more when the measurement is older than its tick or the model
     has an input delay: ``lead_ns`` > 0); ``x3`` the actuator state at the start
     of the oldest of those, with a model motor lag; ``f1, f2`` the Q-filter
-    states, with an observer bandwidth.
+    states, with an observer bandwidth (and ``g1, g2`` the second low-pass of an
+    ``observer_order`` 2).
     """
     slots = ['x1', 'x2', 'x1p', 'x2p']
     slots += [f'u{i}' for i in range(1, _commands(t0_ns, lead_ns) + 1)]
     if model.motor_time_constant > 0.0:
         slots.append('x3')
     if gains.observer_bandwidth > 0.0:
-        slots += ['f1', 'f2']
+        slots += ['f1', 'f2'] + (['g1', 'g2'] if gains.observer_order == 2 else [])
     return slots
 
 
@@ -115,7 +116,8 @@ def _probe(ctrl, values, axis, age_ns=0):
         tl._commands.append(vec(f'u{i}'))
         tl._lagged.append(x3)
     ctrl._tick = age_ns
-    ctrl._filtered = (vec('f1'), vec('f2'))
+    ctrl._filtered = (vec('f1'), vec('f2')) + \
+        ((vec('g1'), vec('g2')) if ctrl.gains.observer_order == 2 else ())
     ctrl.measure(t0_ns, vec('x1'), vec('x2'))
     return ctrl.command(t0_ns + age_ns, _HOLD0), n
 
@@ -148,8 +150,7 @@ def _controller_rows(model, gains, axis, age_ns=0):
         after = {'u': u, 'x1p': ctrl.observer.last[1], 'x2p': ctrl.observer.last[2],
                  # the lag state at the start of the oldest segment the next tick reads
                  'x3': tl._lagged[-n],
-                 'f1': (ctrl._filtered or (ZERO3, ZERO3))[0],
-                 'f2': (ctrl._filtered or (ZERO3, ZERO3))[1]}
+                 **dict(zip(('f1', 'f2', 'g1', 'g2'), ctrl._filtered or (ZERO3,) * 4))}
         for name, row in rows.items():
             row.append(after[name][axis])
     out = {k: np.array(v) for k, v in rows.items()}

@@ -47,6 +47,18 @@ of both estimates: less noise, a slower answer to a fault. :math:`f_q = 0`
 is the paper's estimate exactly. The stability analysis carries the filter
 states.
 
+A first-order :math:`Q` follows a fault that ramps (a motor wearing, the
+paper's :math:`\mu(1 - e^{-t/\tau})`) a constant lag :math:`1/(2\pi f_q)`
+behind. With ``observer_order`` 2 the law uses
+
+.. math:: \bar D(k) = 2 L(k) - L_2(k), \qquad L_2(k) = q L_2(k-1) + (1 - q) L(k),
+
+:math:`L` the low-pass above: :math:`Q = 2L - L^2`, whose
+:math:`1 - Q = (1 - L)^2` has a double zero at :math:`z = 1`, so a ramp is
+followed without a lag (the type-2 Q-filter of the classical disturbance
+observer, :math:`Q(s) = (1 + 2\tau s)/(1 + \tau s)^2`), for twice the
+high-frequency noise of :math:`L` at the same :math:`f_q`.
+
 Discretizations
 ---------------
 ``euler``
@@ -87,7 +99,8 @@ __all__ = ['DISCRETIZATIONS', 'AttitudeController', 'ControllerStatus', 'DtdoCon
 _GAIN_PARAMETERS = (('a1', 'a1'), ('zeta', 'zeta'), ('rho', 'rho'), ('rho2', 'rho2'),
                     ('use_observer', 'use_observer'), ('discretization', 'discretization'),
                     ('command_limit', 'command_limit'), ('lag_compensation', 'lag_compensation'),
-                    ('observer_bandwidth', 'observer.bandwidth'))
+                    ('observer_bandwidth', 'observer.bandwidth'),
+                    ('observer_order', 'observer.order'))
 
 
 @dataclass(frozen=True)
@@ -117,6 +130,9 @@ class DtdoGains:
     observer_bandwidth : float
         Cut-off (Hz, >= 0) of the low-pass Q-filter on the DTDO estimates;
         0 = the paper's exact one-step estimate (no filter).
+    observer_order : int
+        The Q-filter's type: 1 the low-pass :math:`L`, 2 :math:`2L - L^2`
+        (follows a ramp fault without a lag).
 
     """
 
@@ -129,6 +145,7 @@ class DtdoGains:
     command_limit: tuple = ZERO3
     lag_compensation: float = D.LAG_COMPENSATION
     observer_bandwidth: float = D.OBSERVER_BANDWIDTH
+    observer_order: int = D.OBSERVER_ORDER
 
     def __post_init__(self):
         for name, key in _GAIN_PARAMETERS:  # the parameter table's ranges, nowhere else
@@ -275,6 +292,7 @@ class DtdoController:
         self._a1 = np.array(gains.a1) if arrays else gains.a1
         self._zeta = np.array(gains.zeta) if arrays else gains.zeta
         self._bandwidth = gains.observer_bandwidth
+        self._order = gains.observer_order
         # What the vehicle felt is the model's physics (its whole lag); the law inverts only
         # lag_compensation of it, the robustness choice (a smaller gamma).
         self._gamma = self.model.actuator_lag(gains.lag_compensation)[1]
@@ -318,13 +336,13 @@ class DtdoController:
         d1, d2 = self.observer.update(t_ns, x1, x2, self.timeline)
         bw = self._bandwidth
         if last is None and self._filtered is not None:  # primed after a warm reset
-            d1, d2 = self._filtered
+            d1, d2 = _q_output(self._filtered)
         elif last is not None and (np.any(bw) if self.runs else bw):  # the Q-filter
             span = (int(t_ns) - last[0]) * 1e-9
             q = np.exp(-2.0 * np.pi * bw * span) if self.runs else \
                 math.exp(-2.0 * math.pi * bw * span)
-            f1, f2 = self._filtered or (self._zero, self._zero)
-            self._filtered = d1, d2 = each(_low_pass, f1, f2, d1, d2, q)
+            self._filtered = _q_filter(self._filtered, d1, d2, q, self._order, self._zero)
+            d1, d2 = _q_output(self._filtered)
         self.estimate = (d1, d2)
 
     def predict(self, t_ns):
@@ -415,6 +433,35 @@ class DtdoController:
 
 def _low_pass(f1, f2, d1, d2, q):
     return q * f1 + (1.0 - q) * d1, q * f2 + (1.0 - q) * d2
+
+
+def _q_filter(state, d1, d2, q, order, zero):
+    """
+    Return the Q-filter's state after the estimates ``d1, d2``.
+
+    ``(L1, L2)``, with order 2 ``(L1, L2, M1, M2)`` (M the low-pass of L). A
+    first-order state entering order 2 (gains swapped on the fly) starts M at L, so
+    the output does not jump.
+    """
+    if state is None:
+        state = (zero,) * (2 * order)
+    elif order == 2 and len(state) == 2:
+        state = state + state
+    f1, f2 = each(_low_pass, state[0], state[1], d1, d2, q)
+    if order == 1:
+        return f1, f2
+    return (f1, f2) + each(_low_pass, state[2], state[3], f1, f2, q)
+
+
+def _q_output(state):
+    """Return the estimates the law uses from the Q-filter's state (2 L - M with order 2)."""
+    if len(state) == 2:
+        return state
+    return each(_ramp_follow, *state)
+
+
+def _ramp_follow(f1, f2, g1, g2):
+    return 2.0 * f1 - g1, 2.0 * f2 - g2
 
 
 def _rates(d1, d2, per_second):

@@ -31,6 +31,7 @@ RHO2 = 0.1
 DISCRETIZATION = 'euler'
 LAG_COMPENSATION = 1.0      # fraction of model.motor_time_constant the law inverts
 OBSERVER_BANDWIDTH = 0.0    # Hz; 0 = the paper's exact one-step estimate (no Q-filter)
+OBSERVER_ORDER = 1          # the Q-filter: 1 a low-pass, 2 one that follows a ramp
 
 # Table 4: the scenario.
 DURATION = 30.0                                  # s

@@ -175,6 +175,9 @@ CONTROLLER_PARAMETERS = (
     ParamSpec('observer.bandwidth', 'float', D.OBSERVER_BANDWIDTH,
               'low-pass Q-filter on the DTDO estimates (Hz); 0 = the paper\'s exact one-step '
               'estimate', 0.0, 1e4),
+    ParamSpec('observer.order', 'int', D.OBSERVER_ORDER,
+              'Q-filter type: 1 a first-order low-pass (a ramp fault is followed with a lag), '
+              '2 the low-pass 2 L - L^2 (a ramp is followed without one)', 1, 2),
     ParamSpec('gains', 'str', 'manual', 'auto: design a1, zeta, lag_compensation, '
               'observer.bandwidth and command_limit from the physics (model.*, and the rotors '
               'where given); manual: fly the gains as set', choices=('auto', 'manual')),

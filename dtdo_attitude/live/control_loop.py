@@ -474,6 +474,7 @@ class ControlLoop:
                   'a1': list(self.controller.gains.a1), 'zeta': list(self.controller.gains.zeta),
                   'lag_compensation': self.controller.gains.lag_compensation,
                   'observer_bandwidth_hz': self.controller.gains.observer_bandwidth,
+                  'observer_order': self.controller.gains.observer_order,
                   'command_limit': [round(v, 6) for v in self.controller.gains.command_limit],
                   'model_input_delay_ms': 1e3 * self.controller.model.input_delay,
                   **{f'imu_dropped.{k}': v for k, v in gate.dropped.items()},

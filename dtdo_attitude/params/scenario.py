@@ -197,7 +197,7 @@ def build_core(values):
     gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
                       values['use_observer'], values['discretization'],
                       values['command_limit'], values['lag_compensation'],
-                      values['observer.bandwidth'])
+                      values['observer.bandwidth'], values['observer.order'])
     return model, gains
 
 
@@ -216,7 +216,8 @@ def design_of(values, model=None):
     if values.get('rotor.k_f', 0.0) > 0.0:
         limit = command_limit_of(_rotors(values, model), model)
     age = min(1.0, 1.0 / (values.get('design.imu_rate', 100.0) * model.sample_period))
-    return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'])
+    return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'],
+                  observer_order=values.get('observer.order', 1))
 
 
 RIGID_PLANTS = ('rigid_body', 'rotorpy')  # plants of a vehicle with rotors (an Airframe)

@@ -1,0 +1,42 @@
+"""The gains: auto design: robust over its box, from physics, for either Q-filter."""
+
+import pytest
+
+from dtdo_attitude.analysis import design as dz
+from dtdo_attitude.analysis.stability import analyze, fault_response
+from dtdo_attitude.params.nodes import controller_defaults
+from dtdo_attitude.params.scenario import build_core, design_of, load_airframe
+
+AIRFRAMES = ['paper', 'crazyflie', 'hummingbird', 'px4_sih']
+
+
+def _node(airframe, **changes):
+    """Return the values and the model of a controller node started with an airframe file."""
+    values = {**controller_defaults(), **load_airframe(airframe), 'gains': 'auto', **changes}
+    return values, build_core({**values, 'gains': 'manual'})[0]
+
+
+@pytest.mark.parametrize('airframe', AIRFRAMES)
+def test_every_shipped_airframe_gets_a_design_robust_over_the_whole_box(airframe):
+    values, model = _node(airframe)
+    d = design_of(values)
+    assert d.robust and d.worst_radius <= dz.LIMIT
+    assert build_core(values)[1] == d.gains  # the node flies the design
+    # the analysis re-run over the box gives the reported worst corner and nominal radius
+    worst, where, nominal = dz.evaluate(model, d.gains, d.box)
+    assert worst == pytest.approx(d.worst_radius, rel=1e-9) and where == d.worst_case
+    assert analyze(model, d.gains).spectral_radius == pytest.approx(nominal, rel=1e-9)
+    assert 'spectral radius' in d.summary() and d.box.lag_ratio == (0.5, 2.0)
+
+
+@pytest.mark.parametrize('airframe', AIRFRAMES)
+def test_the_design_searches_the_q_filter_the_user_chose(airframe):
+    values, model = _node(airframe)
+    one, two = design_of(values), design_of({**values, 'observer.order': 2})
+    assert (one.gains.observer_order, two.gains.observer_order) == (1, 2)
+    assert two.robust and two.gains.observer_bandwidth > 0.0
+    if airframe == 'paper':  # instant actuators: the type-2 design rejects a fault step
+        # better (measured 3.38e-3 against 3.65e-3 rad s^0.5 per unit; px4_sih 1.02e-2
+        # against 1.37e-2, the crazyflie and the hummingbird worse: 1.6e1 against 1.3e1,
+        # 2.9e-2 against 2.6e-2)
+        assert fault_response(model, two.gains) < fault_response(model, one.gains)
