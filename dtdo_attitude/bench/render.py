@@ -83,8 +83,11 @@ def _protocol_lines(results, best):
         "(not tuned: the node's `gains: auto` design, as a node started without parameters "
         f"flies it: on the paper's model a1 = zeta = {_paper_design()['a1']:g} with a "
         f"{_paper_design()['observer_bandwidth']:g} Hz `observer.bandwidth`, on "
-        "each airframe the design from the file's physics). On lagging airframes every DTDO "
-        "variant uses that design's `lag_compensation`.",
+        "each airframe the design from the file's physics, as `dtdo sim --scenario airframe` "
+        'flies it: with no transport delay in its model, where a ROS node models 3 ms and '
+        'designs a 4 Hz Q-filter on the crazyflie (2 Hz here) and 8 Hz on the hummingbird '
+        "(4 Hz here)). On lagging airframes every DTDO variant uses that design's "
+        '`lag_compensation`.',
         f'- Test figures over t >= the event ({p["fault_time"]:g} s on the paper model, 5 s on '
         'airframes): RMS and peak of the worst axis (rad), recovery time (s until the error '
         'stays within 1 mrad), peak |U| as a fraction of the limit, diverged (state beyond '
