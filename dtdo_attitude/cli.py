@@ -335,29 +335,20 @@ def _rotorpy_flight(root):
     Returns the identification, the tune's check and the post-fault RMS of the tuned
     file and of the crazyflie's own file, both flown on RotorPy (``dtdo bench identify``).
     """
+    import functools
     import random
-    import shutil
 
-    from .bags.identify import airframe_text
-    from .bench.identify import fly_on_rotorpy, identify_bag, rotorpy_ros_args, tune
+    from .bench.identify import rotorpy_check
     from .ros.ros_bench import record_flight
 
-    folder = os.path.join(root, 'build', 'identify_rotorpy')
-    bag = os.path.join(folder, 'bag')
-    shutil.rmtree(bag, ignore_errors=True)
-    os.makedirs(folder, exist_ok=True)
-    vehicle = os.path.join(root, 'config', 'airframes', 'crazyflie.yaml')
-    codes = record_flight(200 + random.randrange(10), bag, *rotorpy_ros_args(vehicle))
-    res, flight = identify_bag(bag)
-    check = tune(res, flight)
-    out = {'exit_codes': codes, **res.as_json(), 'tune_passed': bool(check.passed),
-           'tune_reason': check.reason, 'with_damping': identify_bag(bag, damping=True)[0]
-           .as_json()}
-    if check.passed:
-        tuned = os.path.join(folder, 'tuned.yaml')
-        _write_text(airframe_text(res, flight.values, bag, check), tuned)
-        out['true_file_rms'] = fly_on_rotorpy(vehicle).tolist()
-        out['tuned_file_rms'] = fly_on_rotorpy(vehicle, tuned).tolist()
+    r = rotorpy_check(os.path.join(root, 'build', 'identify_rotorpy'),
+                      os.path.join(root, 'config', 'airframes', 'crazyflie.yaml'),
+                      functools.partial(record_flight, 200 + random.randrange(10)))
+    out = {'exit_codes': r.exit_codes, **r.plain.as_json(), 'tune_passed': bool(r.check.passed),
+           'tune_reason': r.check.reason, 'with_damping': r.damped.as_json()}
+    if r.check.passed:
+        out['true_file_rms'] = r.own_rms.tolist()
+        out['tuned_file_rms'] = r.tuned_rms.tolist()
     return out
 
 

@@ -1,5 +1,6 @@
 """``dtdo identify`` and ``dtdo tune`` on a bag recorded over DDS, as a user runs them."""
 
+import functools
 import json
 import os
 import random
@@ -164,28 +165,23 @@ def test_rotorpys_crazyflie_is_identified_and_tuned_from_a_bag_recorded_over_dds
     # quad_params and the motor time constant 2.8-3.5% below (held to the issue's 5% and
     # 10%); the intervals missed those truths (docs/identify.md says so). With --damping:
     # 1.2-3.8% off, inside the intervals in two of the three.
-    from dtdo_attitude.bags.identify import airframe_text
-    from dtdo_attitude.bench.identify import (fly_on_rotorpy, identify_bag, rotorpy_ros_args,
-                                              rotorpy_truth, tune)
+    from dtdo_attitude.bench.identify import rotorpy_check, rotorpy_truth
 
     vehicle = os.path.join(ROOT, 'config', 'airframes', 'crazyflie.yaml')
-    bag = str(tmp_path / 'bag')
-    assert record_flight(200 + random.randrange(20), bag, *rotorpy_ros_args(vehicle)) == \
-        [0, 0, 0, 0]
+    # dtdo bench identify's own sequence
+    r = rotorpy_check(str(tmp_path), vehicle,
+                      functools.partial(record_flight, 200 + random.randrange(20)))
+    assert r.exit_codes == [0, 0, 0, 0]
     truth = rotorpy_truth()
-    for damping in (False, True):  # --damping too: a rate damping per axis
-        res, flight = identify_bag(bag, damping=damping)
+    for res in (r.plain, r.damped):  # --damping too: a rate damping per axis
         est = res.as_json()
         for key in ('ixx', 'iyy', 'izz'):
-            assert est[key] == pytest.approx(truth[key], rel=0.05), (damping, est)
+            assert est[key] == pytest.approx(truth[key], rel=0.05), est
         assert est['motor_time_constant'] == pytest.approx(truth['motor_time_constant'],
-                                                           rel=0.10), (damping, est)
-    res, flight = identify_bag(bag)
-    check = tune(res, flight)
-    assert check.passed, check.reason
-    tuned = tmp_path / 'tuned.yaml'
-    tuned.write_text(airframe_text(res, flight.values, bag, check))
-    own, mine = fly_on_rotorpy(vehicle), fly_on_rotorpy(vehicle, str(tuned))
+                                                           rel=0.10), est
+    assert r.check.passed, r.check.reason
+    assert os.path.getsize(r.tuned_file) > 0
+    own, mine = r.own_rms, r.tuned_rms
     assert np.all(np.isfinite(own)) and np.all(mine <= 1.5 * own), (own, mine)
 
 

@@ -22,6 +22,7 @@ identify`` reading it) adds the figures of a real-time run.
 
 import math
 from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -200,6 +201,70 @@ def fly_on_rotorpy(airframe_file, tuned_file=None, rate=250.0, transport=0.004):
     run_ = fly(s, TimingSpec(rate=rate), transport=transport,
                controller=None if tuned is None else request)
     return run_.rms_after(s.fault_time + 1.0)
+
+
+@dataclass(frozen=True)
+class RotorpyCheck:
+    """
+    What :func:`rotorpy_check` found.
+
+    Attributes
+    ----------
+    exit_codes : list of int
+        The flight's processes (plant, controller, reference, recorder).
+    plain, damped : Identification
+        ``dtdo identify`` of the bag, without and with ``--damping``.
+    flight : Flight
+        The bag's flight as the identification read it.
+    check : TuneCheck
+        ``dtdo tune``'s check of the plain identification.
+    tuned_file : str or None
+        The tuned airframe file, written when the check passed.
+    own_rms, tuned_rms : ndarray or None
+        Post-fault RMS (3,) on RotorPy of the vehicle's own file and of the tuned one.
+
+    """
+
+    exit_codes: list
+    plain: object
+    damped: object
+    flight: object
+    check: TuneCheck
+    tuned_file: str = None
+    own_rms: np.ndarray = None
+    tuned_rms: np.ndarray = None
+
+
+def rotorpy_check(folder, vehicle_file, record):
+    """
+    Identify RotorPy's crazyflie over DDS, tune from the bag, fly the tune on RotorPy.
+
+    ``record(bag, plant_args, controller_args)`` records ``folder/bag`` over DDS and
+    returns the processes' exit codes (``ros.ros_bench.record_flight`` with a domain:
+    the bench layer does not import ROS). The flight is :func:`rotorpy_ros_args`'s, in
+    real time; the bag is identified with and without the damping, the tune checked, and
+    when it passes ``folder/tuned.yaml`` is written and it and ``vehicle_file`` flown on
+    RotorPy (:func:`fly_on_rotorpy`): ``dtdo bench identify`` and its test, one sequence.
+    """
+    import os
+    import shutil
+
+    from ..bags.identify import airframe_text
+
+    bag = os.path.join(folder, 'bag')
+    shutil.rmtree(bag, ignore_errors=True)
+    os.makedirs(folder, exist_ok=True)
+    codes = record(bag, *rotorpy_ros_args(vehicle_file))
+    plain, flight = identify_bag(bag)
+    damped = identify_bag(bag, damping=True)[0]
+    check = tune(plain, flight)
+    if not check.passed:
+        return RotorpyCheck(codes, plain, damped, flight, check)
+    tuned = os.path.join(folder, 'tuned.yaml')
+    with open(tuned, 'w', encoding='utf-8') as fh:
+        fh.write(airframe_text(plain, flight.values, bag, check))
+    return RotorpyCheck(codes, plain, damped, flight, check, tuned,
+                        fly_on_rotorpy(vehicle_file), fly_on_rotorpy(vehicle_file, tuned))
 
 
 def run(seeds=20, workers=2, ros=None, rotorpy=None):
@@ -495,7 +560,8 @@ def _recorded_rms(flight):
     return None
 
 
-__all__ = ['MODEL_OFF', 'ROTORPY_VEHICLE', 'TRUTH', 'VEHICLE', 'actuator_of',
-           'airframe_yaml', 'flight', 'fly_on_rotorpy', 'rotorpy_ros_args', 'rotorpy_truth',
+__all__ = ['MODEL_OFF', 'ROTORPY_VEHICLE', 'TRUTH', 'VEHICLE', 'RotorpyCheck', 'actuator_of',
+           'airframe_yaml', 'flight', 'fly_on_rotorpy', 'rotorpy_check', 'rotorpy_ros_args',
+           'rotorpy_truth',
            'identify_bag', 'readme_table', 'regenerate', 'render', 'ros_args', 'run',
            'summarize', 'tune', 'wilson']
