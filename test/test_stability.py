@@ -83,6 +83,19 @@ def test_bad_analysis_arguments_are_named(kwargs, match):
 gain = st.floats(-0.98, 0.98)
 
 
+def _assert_a_long_hold_agrees(radius, overrides):
+    """Hold zero for 20 s from 1 mrad off: it settles below 1e-6 iff the radius is < 1."""
+    r = simulate(sc.load('paper', {
+        'duration': 20.0, 'reference.type': 'hold', 'reference.amplitude': 0.0,
+        'disturbance.enabled': False, 'fault.type': 'none',
+        'initial.attitude': [1e-3, -1e-3, 1e-3], **overrides}))
+    final = 0.0 if r.diverged else float(np.max(np.abs(r.tracking_error[-50:])))
+    if radius < 1.0:
+        assert not r.diverged and final < 1e-6, (radius, final)
+    else:
+        assert r.diverged or final > 1e-2, (radius, final)
+
+
 @settings(max_examples=25, deadline=None)
 @given(a=gain, z=gain, disc=st.sampled_from(['euler', 'zoh']),
        plant=st.sampled_from(['euler', 'continuous']), observer=st.booleans())
@@ -91,17 +104,8 @@ def test_analysis_and_long_simulation_agree_on_stability(a, z, disc, plant, obse
     g = DtdoGains(a1=(a,) * 3, zeta=(z,) * 3, discretization=disc, use_observer=observer)
     radius = analyze(M, g, 'euler' if plant == 'euler' else 'zoh').spectral_radius
     assume(abs(radius - 1.0) > 0.03)
-    scen = sc.load('paper', {
-        'plant': plant, 'discretization': disc, 'use_observer': observer, 'a1': a, 'zeta': z,
-        'duration': 20.0, 'reference.type': 'hold', 'reference.amplitude': 0.0,
-        'disturbance.enabled': False, 'fault.type': 'none',
-        'initial.attitude': [1e-3, -1e-3, 1e-3]})
-    r = simulate(scen)
-    final = 0.0 if r.diverged else float(np.max(np.abs(r.tracking_error[-50:])))
-    if radius < 1.0:
-        assert not r.diverged and final < 1e-6, (radius, final)
-    else:
-        assert r.diverged or final > 1e-2, (radius, final)
+    _assert_a_long_hold_agrees(radius, {'plant': plant, 'discretization': disc,
+                                        'use_observer': observer, 'a1': a, 'zeta': z})
 
 
 @settings(max_examples=15, deadline=None)
@@ -112,18 +116,9 @@ def test_the_analysis_carries_either_q_filter_and_agrees_with_a_long_simulation(
                   observer_order=order)
     radius = analyze(M, g, 'zoh', 0.6).spectral_radius  # with 0.6 T0 of delay: both sides
     assume(abs(radius - 1.0) > 0.03)
-    scen = sc.load('paper', {
+    _assert_a_long_hold_agrees(radius, {
         'plant': 'continuous', 'discretization': 'zoh', 'a1': a, 'zeta': a,
-        'observer.bandwidth': bw, 'observer.order': order, 'input_delay': 0.6,
-        'duration': 20.0, 'reference.type': 'hold', 'reference.amplitude': 0.0,
-        'disturbance.enabled': False, 'fault.type': 'none',
-        'initial.attitude': [1e-3, -1e-3, 1e-3]})
-    r = simulate(scen)
-    final = 0.0 if r.diverged else float(np.max(np.abs(r.tracking_error[-50:])))
-    if radius < 1.0:
-        assert not r.diverged and final < 1e-6, (radius, final)
-    else:
-        assert r.diverged or final > 1e-2, (radius, final)
+        'observer.bandwidth': bw, 'observer.order': order, 'input_delay': 0.6})
 
 
 def test_the_type_2_q_filter_adds_its_second_low_pass_to_the_loop_state():

@@ -78,11 +78,10 @@ class BatchDtdo:
 
     def __init__(self, model: QuadModel, a1=D.NODE_A1[0], zeta=D.NODE_ZETA[0], use_observer=True,
                  discretization='zoh', lag_compensation=D.LAG_COMPENSATION,
-                 observer_bandwidth=D.OBSERVER_BANDWIDTH, observer_order=D.OBSERVER_ORDER):
+                 observer_bandwidth=D.OBSERVER_BANDWIDTH):
         self.model, self.a1, self.zeta, self.bandwidth = model, a1, zeta, observer_bandwidth
         self.gains = DtdoGains(use_observer=use_observer, discretization=discretization,
-                               lag_compensation=lag_compensation,
-                               observer_order=int(np.ravel(observer_order)[0]))
+                               lag_compensation=lag_compensation)
         self.n = None
 
     def reset(self, n):

@@ -21,6 +21,8 @@ identify`` reading it) adds the figures of a real-time run.
 """
 
 import math
+import os
+import shutil
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
@@ -246,9 +248,6 @@ def rotorpy_check(folder, vehicle_file, record):
     when it passes ``folder/tuned.yaml`` is written and it and ``vehicle_file`` flown on
     RotorPy (:func:`fly_on_rotorpy`): ``dtdo bench identify`` and its test, one sequence.
     """
-    import os
-    import shutil
-
     from ..bags.identify import airframe_text
 
     bag = os.path.join(folder, 'bag')
