@@ -14,6 +14,7 @@
     lag_compensation: 1.0
     command_limit: [0.0, 0.0, 0.0]
     observer: {bandwidth: 0.0, order: 1}
+    estimator: {angle_gain: 1.0, rate_gain: 1.0}
     gains: auto
     design: {imu_rate: 100.0}
     airframe: {mass: 1.0, geometry: x}

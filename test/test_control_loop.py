@@ -129,6 +129,7 @@ def test_a_slow_imu_is_named_in_the_diagnostics():
     level, message, values = loop.diagnostics(None, monitor)
     assert values['imu_rate_hz'] == '12.5'
     assert level in ('WARN', 'ERROR')
+    assert values['estimator_gains'] == [1.0, 1.0]   # whole measurements: the paper's DTDO
 
 
 @pytest.mark.parametrize('gap', [0.2, 1.0])
@@ -224,3 +225,20 @@ def test_a_gain_trial_that_holds_is_kept_and_flies_on():
     assert trial.state == 'kept' and 'held 3 s' in trial.reason, trial.reason
     assert res.loop.model.ixx == pytest.approx(1.05 * ixx, rel=1e-12)
     assert trial.worst < 0.02
+
+
+@pytest.mark.slow
+def test_the_estimator_blend_lowers_what_noise_costs_through_a_jittered_100_hz_imu():
+    # The paper's gains on the paper's vehicle (continuous plant), 1 mrad / 10 mrad/s noise,
+    # an asynchronous 100 Hz Imu with one period of jitter: 3.9e-3 rad RMS after the fault
+    # taking whole measurements, 1.2e-3 taking 30% of each (measured).
+    rms = {}
+    for gain in (1.0, 0.3):
+        s = sc.load('paper', {'plant': 'continuous', 'discretization': 'zoh',
+                              'noise.angle_std': 1e-3, 'noise.rate_std': 1e-2,
+                              'observer.bandwidth': 8.0, 'estimator.angle_gain': gain,
+                              'estimator.rate_gain': gain})
+        r = fly(s, TimingSpec(rate=100.0, jitter=0.01), LoopOptions(), seed=0)
+        assert not r.diverged
+        rms[gain] = float(np.max(r.rms_after(s.fault_time + 1.0)))
+    assert rms[0.3] < 0.5 * rms[1.0], rms

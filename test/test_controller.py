@@ -120,6 +120,13 @@ def test_set_gains_keeps_the_observer_memory_and_the_commands_flown():
     ({'rho': 0.0}, ParameterError, r'rho: expected a value in \[1e-09, 1e\+09\], got 0.0'),
     ({'lag_compensation': 0.0}, ParameterError, r'lag_compensation: expected a value in '
                                                 r'\[0.001, 1\]'),
+    ({'angle_gain': 0.0, 'observer_bandwidth': 4.0}, ParameterError,
+     r'estimator.angle_gain: expected a value in \[0.001, 1\], got 0.0'),
+    ({'rate_gain': 1.5, 'observer_bandwidth': 4.0}, ParameterError,
+     r'estimator.rate_gain: expected a value in \[0.001, 1\], got 1.5'),
+    ({'rate_gain': math.nan, 'observer_bandwidth': 4.0}, ParameterError,
+     'estimator.rate_gain: expected a finite number'),
+    ({'angle_gain': 0.5}, ParameterError, r'below 1 \(0.5, 1\) need observer.bandwidth > 0'),
 ])
 def test_bad_gains_are_rejected_with_the_value_named(kwargs, error, match):
     with pytest.raises(error, match=match):
@@ -229,10 +236,12 @@ def test_a_command_before_any_measurement_is_refused_with_the_reason():
         DtdoController().command(0, ReferencePreview.hold((0.0, 0.0, 0.0)))
 
 
-def test_the_batch_of_runs_is_the_same_law_as_one_vehicle():
+@pytest.mark.parametrize('blend', [(1.0, 1.0), (0.4, 0.6)])
+def test_the_batch_of_runs_is_the_same_law_as_one_vehicle(blend):
     m = QuadModel(motor_time_constant=0.03)
     gains = DtdoGains(a1=(-0.8,) * 3, zeta=(-0.6,) * 3, discretization='zoh',
-                      lag_compensation=0.7, observer_bandwidth=5.0, command_limit=(8.0,) * 3)
+                      lag_compensation=0.7, observer_bandwidth=5.0, command_limit=(8.0,) * 3,
+                      angle_gain=blend[0], rate_gain=blend[1])
     one = DtdoController(m, gains)
     many = DtdoController.for_runs(m, gains, 4, a1=-0.8, zeta=-0.6, observer_bandwidth=5.0)
     rng = np.random.default_rng(1)
@@ -292,3 +301,38 @@ def test_the_q_filter_order_can_change_on_the_fly_without_a_jump():
 def test_a_q_filter_order_other_than_1_or_2_is_refused(order):
     with pytest.raises((ParameterError, ParameterTypeError), match='observer.order'):
         DtdoGains(observer_order=order)
+
+
+def _noisy_paper(gain, bandwidth=8.0, seed=0):
+    """Fly the paper scenario at 1 mrad / 10 mrad/s noise; return the truth RMS after the fault."""
+    from dtdo_attitude.sim.simulate import simulate
+
+    r = simulate(sc.load('paper', {'noise.angle_std': 1e-3, 'noise.rate_std': 1e-2,
+                                   'seed': seed, 'observer.bandwidth': bandwidth,
+                                   'estimator.angle_gain': gain, 'estimator.rate_gain': gain}))
+    return float(np.max(r.metrics().rms_error_post_fault))
+
+
+@pytest.mark.slow
+def test_a_blend_of_the_measurement_and_the_prediction_lowers_what_noise_costs():
+    # The paper's gains fly the noise they measure: 2.3e-3 rad RMS at 1 mrad noise with an
+    # 8 Hz Q-filter; taking 30% of each measurement, 8.9e-4 (measured, two seeds).
+    for seed in (0, 1):
+        whole, blended = _noisy_paper(1.0, seed=seed), _noisy_paper(0.3, seed=seed)
+        assert blended < 0.5 * whole, (seed, whole, blended)
+
+
+def test_a_blend_still_leaves_no_error_under_a_constant_fault():
+    """The estimate stays unbiased: a constant additive fault is held to zero error."""
+    from dtdo_attitude.sim.plants import ContinuousPlant
+    m = QuadModel(ixx=0.03, iyy=0.03, izz=0.03)  # instant actuators, as the plant's
+    plant = ContinuousPlant(m, max_step=1e-3)
+    plant.reset(AttitudeState())
+    ctrl = DtdoController(m, DtdoGains(a1=(-0.7,) * 3, zeta=(-0.7,) * 3, discretization='zoh',
+                                       observer_bandwidth=4.0, angle_gain=0.2, rate_gain=0.3))
+    hold, fault = ReferencePreview.hold((0.0, 0.0, 0.0)), (2.0, -1.0, 0.5)  # control units
+    for _ in range(1500):
+        u = ctrl.update(plant.state, hold)
+        plant.advance(tuple(a + b for a, b in zip(u, fault)))
+    assert np.max(np.abs(plant.state.attitude)) < 1e-7
+    assert ctrl.status.d2_hat_command == pytest.approx(fault, rel=1e-5)

@@ -13,7 +13,8 @@ AIRFRAMES = ['paper', 'crazyflie', 'hummingbird', 'px4_sih']
 def _node(airframe, **changes):
     """Return the values and the model of a controller node started with an airframe file."""
     values = {**controller_defaults(), **load_airframe(airframe), 'gains': 'auto', **changes}
-    return values, build_core({**values, 'gains': 'manual'})[0]
+    return values, build_core({**values, 'gains': 'manual', 'estimator.angle_gain': 1.0,
+                               'estimator.rate_gain': 1.0})[0]   # the model alone
 
 
 @pytest.mark.parametrize('airframe', AIRFRAMES)
@@ -40,3 +41,14 @@ def test_the_design_searches_the_q_filter_the_user_chose(airframe):
         # against 1.37e-2, the crazyflie and the hummingbird worse: 1.6e1 against 1.3e1,
         # 2.9e-2 against 2.6e-2)
         assert fault_response(model, two.gains) < fault_response(model, one.gains)
+
+
+@pytest.mark.parametrize('airframe', AIRFRAMES)
+def test_the_design_flies_the_estimator_blend_the_user_chose_behind_a_q_filter(airframe):
+    values, model = _node(airframe, **{'estimator.angle_gain': 0.5,
+                                       'estimator.rate_gain': 0.5})
+    d = design_of(values)
+    assert (d.gains.angle_gain, d.gains.rate_gain) == (0.5, 0.5)
+    assert d.gains.observer_bandwidth > 0.0   # the blend predicts with the filtered estimate
+    assert d.robust and d.worst_radius <= dz.LIMIT
+    assert build_core(values)[1] == d.gains

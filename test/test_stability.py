@@ -121,6 +121,31 @@ def test_the_analysis_carries_either_q_filter_and_agrees_with_a_long_simulation(
         'observer.bandwidth': bw, 'observer.order': order, 'input_delay': 0.6})
 
 
+@settings(max_examples=15, deadline=None)
+@given(a=st.floats(-0.95, 0.3), bw=st.floats(1.0, 30.0), k1=st.floats(0.05, 1.0),
+       k2=st.floats(0.05, 1.0))
+@pytest.mark.slow
+def test_the_analysis_reads_the_estimator_blend_and_agrees_with_a_long_simulation(a, bw, k1, k2):
+    g = DtdoGains(a1=(a,) * 3, zeta=(a,) * 3, discretization='zoh', observer_bandwidth=bw,
+                  angle_gain=k1, rate_gain=k2)
+    radius = analyze(M, g, 'zoh', 0.6).spectral_radius
+    assume(abs(radius - 1.0) > 0.03)
+    _assert_a_long_hold_agrees(radius, {
+        'plant': 'continuous', 'discretization': 'zoh', 'a1': a, 'zeta': a,
+        'observer.bandwidth': bw, 'estimator.angle_gain': k1, 'estimator.rate_gain': k2,
+        'input_delay': 0.6})
+
+
+def test_a_blend_moves_the_loop_poles_the_analysis_reports():
+    """The blend is read off the controller, not assumed away: it changes the radius."""
+    whole = DtdoGains(a1=(-0.3,) * 3, zeta=(-0.3,) * 3, discretization='zoh',
+                      observer_bandwidth=8.0)
+    radii = [analyze(M, dataclasses.replace(whole, angle_gain=k, rate_gain=k), 'zoh')
+             .spectral_radius for k in (1.0, 0.5, 0.2)]
+    assert radii[0] < radii[1] < radii[2] < 1.0, radii   # slower to learn, still stable
+    assert radii[2] - radii[0] > 0.05, radii
+
+
 def test_the_type_2_q_filter_adds_its_second_low_pass_to_the_loop_state():
     one = DtdoGains(discretization='zoh', observer_bandwidth=4.0)
     two = dataclasses.replace(one, observer_order=2)

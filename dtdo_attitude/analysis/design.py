@@ -172,24 +172,29 @@ def evaluate(model, gains, box=Box(), joint=False, stop=math.inf):
 
 @functools.lru_cache(maxsize=32)
 def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_observer=True,
-           observer_order=1):
+           observer_order=1, estimator_gains=(1.0, 1.0)):
     """
     Return the :class:`Design` for ``model`` (its inertia, arm, lag, delay and T0).
 
     ``command_limit`` (control units, 0 = none) is the vehicle's authority; the
     law's ``zoh`` discretization is always used (the sampled physical plant).
     ``observer_order`` is the Q-filter's type the design searches the bandwidth of
-    (the user's ``observer.order``: it is not designed).
+    (the user's ``observer.order``: it is not designed), and ``estimator_gains``
+    the user's ``estimator.angle_gain`` and ``estimator.rate_gain`` (below 1 the
+    search leaves out the unfiltered estimate, which they need a Q-filter for).
     """
+    blend = tuple(float(k) for k in estimator_gains)
+    bandwidths = BANDWIDTHS if blend == (1.0, 1.0) else tuple(b for b in BANDWIDTHS if b > 0.0)
     base = DtdoGains(discretization='zoh', command_limit=tuple(command_limit),
-                     use_observer=use_observer, observer_order=observer_order)
+                     use_observer=use_observer, observer_order=observer_order,
+                     observer_bandwidth=bandwidths[0], angle_gain=blend[0], rate_gain=blend[1])
     fractions = LAG_FRACTIONS if model.motor_time_constant > 0.0 else (1.0,)
     scored = {}
 
-    def score(i, j, k):  # indices into POLES, BANDWIDTHS, fractions
+    def score(i, j, k):  # indices into POLES, bandwidths, fractions
         key = (i, j, k)
         if key not in scored:
-            p, bw, kappa = POLES[i], BANDWIDTHS[j], fractions[k]
+            p, bw, kappa = POLES[i], bandwidths[j], fractions[k]
             g = replace(base, a1=(p,) * 3, zeta=(p,) * 3, lag_compensation=kappa,
                         observer_bandwidth=bw)
             worst, where, nominal = evaluate(model, g, box, stop=LIMIT)
@@ -205,7 +210,7 @@ def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_obser
     # smooth in each gain): a few dozen analyses instead of every candidate.
     step = 1 if len(fractions) == 1 else 2  # instant actuators: every candidate is cheap
     grid = [(i, j, k) for i in range(0, len(POLES), step)
-            for j in range(0, len(BANDWIDTHS), step) for k in range(0, len(fractions), 2)]
+            for j in range(0, len(bandwidths), step) for k in range(0, len(fractions), 2)]
     for key in grid:
         score(*key)
     best = min(scored, key=rank)
@@ -213,7 +218,7 @@ def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_obser
         i, j, k = best
         for di, dj, dk in ((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)):
             n = (i + di, j + dj, k + dk)
-            if 0 <= n[0] < len(POLES) and 0 <= n[1] < len(BANDWIDTHS) and \
+            if 0 <= n[0] < len(POLES) and 0 <= n[1] < len(bandwidths) and \
                     0 <= n[2] < len(fractions):
                 score(*n)
         nxt = min(scored, key=rank)

@@ -27,7 +27,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from scipy.signal import cont2discrete
 
-from ..core.controller import DtdoController, DtdoGains
+from ..core.controller import DtdoController, DtdoGains, _q_output
 from ..core.model import QuadModel
 from ..core.types import ZERO3, ReferencePreview
 from ..core.validation import choice, positive
@@ -118,6 +118,8 @@ def _probe(ctrl, values, axis, age_ns=0):
     ctrl._tick = age_ns
     ctrl._filtered = (vec('f1'), vec('f2')) + \
         ((vec('g1'), vec('g2')) if ctrl.gains.observer_order == 2 else ())
+    if ctrl.gains.observer_bandwidth > 0.0:  # what the last tick flew (a blend predicts with it)
+        ctrl.estimate = _q_output(ctrl._filtered)
     ctrl.measure(t0_ns, vec('x1'), vec('x2'))
     return ctrl.command(t0_ns + age_ns, _HOLD0), n
 

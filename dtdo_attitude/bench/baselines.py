@@ -38,6 +38,7 @@ import numpy as np
 
 from ..core import defaults as D
 from ..core.controller import DtdoController, DtdoGains
+from ..core.exceptions import ParameterError
 from ..core.model import QuadModel
 from ..core.types import AttitudeState, ReferencePreview
 
@@ -65,6 +66,14 @@ def _g(value, n=None):
     return a
 
 
+def _one(name, value):
+    """Return the one value every run shares (a float, or equal per-run entries)."""
+    values = np.unique(np.asarray(value, dtype=float))
+    if values.size != 1:
+        raise ParameterError(f'{name}: expected one value for every run, got {values.tolist()}')
+    return float(values[0])
+
+
 class BatchDtdo:
     """
     The paper's law (Table 3) for n runs, behind the batch protocol.
@@ -73,15 +82,19 @@ class BatchDtdo:
     (:meth:`~dtdo_attitude.core.controller.DtdoController.for_runs`), measuring on
     the tick grid as the batch engine samples.
 
-    ``a1``, ``zeta`` and ``observer_bandwidth`` may be per-run arrays (candidate tunings).
+    ``a1``, ``zeta`` and ``observer_bandwidth`` may be per-run arrays (candidate tunings);
+    ``angle_gain`` and ``rate_gain`` are the ``estimator.*`` gains of every run.
     """
 
     def __init__(self, model: QuadModel, a1=D.NODE_A1[0], zeta=D.NODE_ZETA[0], use_observer=True,
                  discretization='zoh', lag_compensation=D.LAG_COMPENSATION,
-                 observer_bandwidth=D.OBSERVER_BANDWIDTH):
+                 observer_bandwidth=D.OBSERVER_BANDWIDTH, angle_gain=1.0, rate_gain=1.0):
         self.model, self.a1, self.zeta, self.bandwidth = model, a1, zeta, observer_bandwidth
         self.gains = DtdoGains(use_observer=use_observer, discretization=discretization,
-                               lag_compensation=lag_compensation)
+                               lag_compensation=lag_compensation,
+                               observer_bandwidth=float(np.min(observer_bandwidth)),
+                               angle_gain=_one('estimator.angle_gain', angle_gain),
+                               rate_gain=_one('estimator.rate_gain', rate_gain))
         self.n = None
 
     def reset(self, n):
@@ -412,7 +425,6 @@ def make(name, model, gains=None, command_limit=math.inf):
         return BatchLadrc(model, **gains)
     if name == 'pid_crazyflie':
         return BatchCrazyfliePid(model, **gains)
-    from ..core.exceptions import ParameterError
     raise ParameterError(f'controller: expected one of {", ".join(CONTROLLERS)}, pid_crazyflie, '
                          f'got {name!r}')
 

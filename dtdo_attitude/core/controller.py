@@ -85,7 +85,7 @@ from typing import Protocol
 import numpy as np
 
 from . import defaults as D
-from .exceptions import StateError
+from .exceptions import ParameterError, StateError
 from .model import QuadModel
 from .observer import DisturbanceObserver, propagate
 from .timeline import InputTimeline
@@ -100,7 +100,8 @@ _GAIN_PARAMETERS = (('a1', 'a1'), ('zeta', 'zeta'), ('rho', 'rho'), ('rho2', 'rh
                     ('use_observer', 'use_observer'), ('discretization', 'discretization'),
                     ('command_limit', 'command_limit'), ('lag_compensation', 'lag_compensation'),
                     ('observer_bandwidth', 'observer.bandwidth'),
-                    ('observer_order', 'observer.order'))
+                    ('observer_order', 'observer.order'),
+                    ('angle_gain', 'estimator.angle_gain'), ('rate_gain', 'estimator.rate_gain'))
 
 
 @dataclass(frozen=True)
@@ -133,6 +134,10 @@ class DtdoGains:
     observer_order : int
         The Q-filter's type: 1 the low-pass :math:`L`, 2 :math:`2L - L^2`
         (follows a ramp fault without a lag).
+    angle_gain, rate_gain : float
+        :math:`K_1, K_2` in (0, 1]: how much of a measurement the DTDO takes
+        (:meth:`DtdoController.measure`); 1 = the measurement itself, the paper.
+        Less than 1 needs a Q-filter (``observer_bandwidth`` > 0).
 
     """
 
@@ -146,10 +151,22 @@ class DtdoGains:
     lag_compensation: float = D.LAG_COMPENSATION
     observer_bandwidth: float = D.OBSERVER_BANDWIDTH
     observer_order: int = D.OBSERVER_ORDER
+    angle_gain: float = 1.0
+    rate_gain: float = 1.0
 
     def __post_init__(self):
         for name, key in _GAIN_PARAMETERS:  # the parameter table's ranges, nowhere else
             object.__setattr__(self, name, checked(key, getattr(self, name)))
+        if self.blends and self.observer_bandwidth == 0.0:
+            raise ParameterError(
+                f'estimator.angle_gain, estimator.rate_gain: below 1 ({self.angle_gain:g}, '
+                f'{self.rate_gain:g}) need observer.bandwidth > 0 (the prediction flies the '
+                f'Q-filtered estimate), got observer.bandwidth 0')
+
+    @property
+    def blends(self):
+        """Tell whether the DTDO takes less than the whole measurement (a gain below 1)."""
+        return self.angle_gain < 1.0 or self.rate_gain < 1.0
 
     def q_filter(self, sample_period):
         r"""Return the Q-filter pole :math:`q = e^{-2\pi f_q T_0}` (0: no filter)."""
@@ -317,6 +334,20 @@ class DtdoController:
         measurement (:class:`~dtdo_attitude.core.observer.DisturbanceObserver`),
         low-passed by the Q-filter with its pole over that interval.
 
+        With gains :math:`K_1, K_2 < 1` (``angle_gain``, ``rate_gain``) the DTDO
+        takes a blend of the measurement :math:`Y_i` and the state :math:`P_i`
+        predicted for its instant from the previous one (:meth:`predict`: the
+        model, the commands flown and the estimate), a steady-state Kalman
+        correction:
+
+        .. math:: X_i = P_i + K_i (Y_i - P_i), \qquad i = 1, 2.
+
+        Measurement noise then reaches the estimate and the law :math:`K_i`
+        times, and what the model does not know reaches the estimate over a few
+        samples instead of one; the estimate stays unbiased (a constant
+        disturbance still leaves no error). The stability analysis reads the
+        blend off this method as it reads the rest.
+
         Raises
         ------
         StateError
@@ -333,6 +364,10 @@ class DtdoController:
             raise StateError(f'controller input: expected finite state, got '
                              f'attitude={list(np.ravel(attitude))}, rates={list(np.ravel(rates))}')
         last = self.observer.last
+        if last is not None and self.gains.blends:
+            p1, p2 = self.predict(t_ns)
+            x1 = each(_blend, p1, x1, self.gains.angle_gain)
+            x2 = each(_blend, p2, x2, self.gains.rate_gain)
         d1, d2 = self.observer.update(t_ns, x1, x2, self.timeline)
         bw = self._bandwidth
         if last is None and self._filtered is not None:  # primed after a warm reset
@@ -462,6 +497,10 @@ def _q_output(state):
 
 def _ramp_follow(f1, f2, g1, g2):
     return 2.0 * f1 - g1, 2.0 * f2 - g2
+
+
+def _blend(predicted, measured, gain):
+    return predicted + gain * (measured - predicted)
 
 
 def _rates(d1, d2, per_second):

@@ -178,6 +178,14 @@ CONTROLLER_PARAMETERS = (
     ParamSpec('observer.order', 'int', D.OBSERVER_ORDER,
               'Q-filter type: 1 a first-order low-pass (a ramp fault is followed with a lag), '
               '2 the low-pass 2 L - L^2 (a ramp is followed without one)', 1, 2),
+    ParamSpec('estimator.angle_gain', 'float', 1.0,
+              'how much of a measured attitude the DTDO takes: K in x = p + K (y - p), p the '
+              "model's prediction from the previous state, the commands flown and the "
+              "estimate; 1 = the measurement (the paper); < 1 needs observer.bandwidth",
+              1e-3, 1.0),
+    ParamSpec('estimator.rate_gain', 'float', 1.0,
+              'the same for the measured body rates (1 = the measurement, the paper)',
+              1e-3, 1.0),
     ParamSpec('gains', 'str', 'manual', 'auto: design a1, zeta, lag_compensation, '
               'observer.bandwidth and command_limit from the physics (model.*, and the rotors '
               'where given); manual: fly the gains as set', choices=('auto', 'manual')),

@@ -475,6 +475,8 @@ class ControlLoop:
                   'lag_compensation': self.controller.gains.lag_compensation,
                   'observer_bandwidth_hz': self.controller.gains.observer_bandwidth,
                   'observer_order': self.controller.gains.observer_order,
+                  'estimator_gains': [self.controller.gains.angle_gain,
+                                      self.controller.gains.rate_gain],
                   'command_limit': [round(v, 6) for v in self.controller.gains.command_limit],
                   'model_input_delay_ms': 1e3 * self.controller.model.input_delay,
                   **{f'imu_dropped.{k}': v for k, v in gate.dropped.items()},

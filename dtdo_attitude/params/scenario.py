@@ -197,7 +197,8 @@ def build_core(values):
     gains = DtdoGains(values['a1'], values['zeta'], values['rho'], values['rho2'],
                       values['use_observer'], values['discretization'],
                       values['command_limit'], values['lag_compensation'],
-                      values['observer.bandwidth'], values['observer.order'])
+                      values['observer.bandwidth'], values['observer.order'],
+                      values['estimator.angle_gain'], values['estimator.rate_gain'])
     return model, gains
 
 
@@ -211,13 +212,16 @@ def design_of(values, model=None):
     if values.get('gains', 'manual') != 'auto':
         return None
     if model is None:
-        model = build_core({**values, 'gains': 'manual'})[0]
+        model = build_core({**values, 'gains': 'manual', 'estimator.angle_gain': 1.0,
+                            'estimator.rate_gain': 1.0})[0]  # the model alone
     limit = tuple(values['command_limit'])
     if values.get('rotor.k_f', 0.0) > 0.0:
         limit = command_limit_of(_rotors(values, model), model)
     age = min(1.0, 1.0 / (values.get('design.imu_rate', 100.0) * model.sample_period))
     return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'],
-                  observer_order=values.get('observer.order', 1))
+                  observer_order=values.get('observer.order', 1),
+                  estimator_gains=(values.get('estimator.angle_gain', 1.0),
+                                   values.get('estimator.rate_gain', 1.0)))
 
 
 RIGID_PLANTS = ('rigid_body', 'rotorpy')  # plants of a vehicle with rotors (an Airframe)
