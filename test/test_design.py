@@ -52,3 +52,16 @@ def test_the_design_flies_the_estimator_blend_the_user_chose_behind_a_q_filter(a
     assert d.gains.observer_bandwidth > 0.0   # the blend predicts with the filtered estimate
     assert d.robust and d.worst_radius <= dz.LIMIT
     assert build_core(values)[1] == d.gains
+
+
+@pytest.mark.parametrize('period,imu_rate,age', [(0.01, 100.0, 1.0), (0.01, 1000.0, 0.1),
+                                                 (0.004, 100.0, 2.5), (0.01, 20.0, 5.0)])
+def test_the_design_covers_samples_as_old_as_the_imu_period_says(period, imu_rate, age):
+    # A 250 Hz tick on PX4's 100 Hz odometry flies samples up to 2.5 ticks old: the design's
+    # box says so (it was cut at one tick, and the design then took no account of it).
+    values, model = _node('px4_sih', sample_period=period, **{'design.imu_rate': imu_rate})
+    d = design_of(values)
+    assert d.box.age == pytest.approx((0.0, age), rel=1e-12)
+    assert d.robust and d.worst_radius <= dz.LIMIT
+    worst, _, _ = dz.evaluate(model, d.gains, d.box)   # over the whole age range
+    assert worst <= dz.LIMIT

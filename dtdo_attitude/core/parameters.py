@@ -190,8 +190,9 @@ CONTROLLER_PARAMETERS = (
               'observer.bandwidth and command_limit from the physics (model.*, and the rotors '
               'where given); manual: fly the gains as set', choices=('auto', 'manual')),
     ParamSpec('design.imu_rate', 'float', 100.0, 'gains: auto designs for an Imu at least this '
-              'fast (Hz): its samples up to a period old at a tick (PX4 streams odometry at '
-              '100 Hz)', 1.0, 1e5),
+              'fast (Hz): its samples up to one Imu period old at a tick, however many ticks '
+              'that is (PX4 streams odometry at 100 Hz; a 250 Hz tick then flies samples up '
+              'to 2.5 ticks old)', 1.0, 1e5),
     ParamSpec('airframe.mass', 'float', 1.0, 'vehicle mass (kg): hover, and with the rotors the '
               'command limit', 1e-4, 1e4),
     ParamSpec('airframe.geometry', 'str', 'x', 'rotor layout', choices=('x', '+')),

@@ -217,7 +217,7 @@ def design_of(values, model=None):
     limit = tuple(values['command_limit'])
     if values.get('rotor.k_f', 0.0) > 0.0:
         limit = command_limit_of(_rotors(values, model), model)
-    age = min(1.0, 1.0 / (values.get('design.imu_rate', 100.0) * model.sample_period))
+    age = 1.0 / (values.get('design.imu_rate', 100.0) * model.sample_period)
     return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'],
                   observer_order=values.get('observer.order', 1),
                   estimator_gains=(values.get('estimator.angle_gain', 1.0),
