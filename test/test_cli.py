@@ -89,3 +89,20 @@ def test_params_lists_every_name(capsys):
     assert main(['params']) == 0
     out = capsys.readouterr().out
     assert all(name in out for name in ALL_PARAMETERS)
+
+
+def test_the_sitl_stand_in_docs_px4_md_prints_runs_as_printed(capsys):
+    """The offline screen of the PX4 SITL loop flies the 100 Hz file near SITL's roll figure."""
+    import re
+    import shlex
+
+    with open(os.path.join(ROOT, 'docs', 'px4.md'), encoding='utf-8') as fh:
+        blocks = re.findall(r'```text\n(.*?)```', fh.read(), re.S)
+    command = [b for b in blocks if 'rotor.time_constant_scale=2.4' in b]
+    assert len(command) == 1
+    argv = shlex.split(command[0].replace('\\\n', ' '))
+    assert argv[0] == '.venv/bin/dtdo'
+    assert main(argv[1:]) == 0
+    d = json.loads(capsys.readouterr().out)
+    # 0.0176 / 0.0155 / 0.045 rad measured; SITL flew this file at 0.017-0.026 in roll
+    assert not d['diverged'] and 0.012 < d['rms_error_post_fault'][0] < 0.025

@@ -95,8 +95,8 @@ def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
              os.path.join(ROOT, 'config', 'px4', 'offboard.yaml')]
     with open(files[1], encoding='utf-8') as fh:
         layer = flatten(yaml.safe_load(fh)['/**']['ros__parameters'])
-    assert set(layer) == {'model.input_delay', 'state_timeout', 'gains', 'a1', 'zeta',
-                          'lag_compensation', 'observer.bandwidth',
+    assert set(layer) == {'sample_period', 'model.input_delay', 'state_timeout', 'gains', 'a1',
+                          'zeta', 'lag_compensation', 'observer.bandwidth',
                           'command_limit'}   # no physics here
     designed = load('airframe', {}, 'px4_sih').gains.command_limit
     assert layer['command_limit'] == pytest.approx(list(designed), abs=1e-6)  # the design's
@@ -108,6 +108,7 @@ def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
         assert node.get_parameter('model.ixx').value == 0.025   # the airframe's, unchanged
         flown = node.loop.controller
         assert flown.model.input_delay == pytest.approx(0.03, abs=1e-12)
+        assert flown.model.sample_period == 0.004    # SIH's own step (the file says why)
         assert flown.gains.a1 == tuple(layer['a1']) and flown.gains.zeta == tuple(layer['zeta'])
         assert flown.gains.observer_bandwidth == 6.0
         node.destroy_node()

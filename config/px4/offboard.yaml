@@ -18,22 +18,33 @@
 #   * lag_compensation 0.001 (off): the design's 0.7 inverts SIH's 50 ms motors and turned
 #     the 100 Hz odometry's noise into a torque alternating tick to tick (38-50 Hz, 0.7 N m
 #     std in roll); off, the wave is tracked 4-5x tighter;
-#   * yaw poles 0.99 (a1, zeta), roll and pitch 0.95 as the design's: after a rotor fault
-#     PX4's allocator turns yaw torque into roll and pitch (a normalized yaw of 1 also made
-#     0.5 N m of roll), and a yaw loop as fast as roll banged its limit and kept roll and
-#     pitch oscillating at 1 Hz (0.1-0.35 rad); slower, yaw never reached its limit;
+#   * yaw poles 0.99 (a1, zeta; per 10 ms), roll and pitch 0.95 as the design's: after a
+#     rotor fault PX4's allocator turns yaw torque into roll and pitch (a normalized yaw
+#     of 1 also made 0.5 N m of roll), and a yaw loop as fast as roll banged its limit and
+#     kept roll and pitch oscillating at 1 Hz (0.1-0.35 rad); slower, yaw never reached
+#     its limit;
 #   * observer.bandwidth 6 Hz: with the lag compensation off, the faster Q-filter held the
 #     fault best of 1, 2 and 6 Hz;
 #   * command_limit: the design's for SIH's rotors (control units; 1.96 / 1.96 / 0.196 N m).
-# Chosen over about twenty SITL flights of the bench's own scenario; PX4's controller in
+# - sample_period 4 ms (250 Hz): SIH steps its motors' first-order lag only when a new
+#   actuator_outputs arrives (simulator_sih/sih.cpp, read_motors: u += dt / SIH_T_TAU (u_sp - u)
+#   with dt SIH's own 4 ms step), and PX4's allocator publishes one per torque setpoint. At
+#   100 Hz setpoints SIH's 50 ms motors act as about 0.12 s (0.05 * 10 / 4; an excited flight's
+#   likelihood was lowest at 0.10 s); at SIH's own 250 Hz as 50 ms. Seven flights at 250 Hz held
+#   the rotor fault at 0.013-0.017 / 0.012-0.014 / 0.021-0.041 rad, ten at 100 Hz at
+#   0.017-0.026 / 0.015-0.023 / 0.017-0.034 (docs/px4.md; an eleventh was lost to stale
+#   stamps on a loaded machine). The poles are the 100 Hz ones at
+#   the same time constants (0.95 and 0.99 per 10 ms are 0.9797 and 0.996 per 4 ms).
+# Chosen over about thirty-five SITL flights of the bench's own scenario; PX4's controller in
 # the same bench flies its shipped gains, untuned.
 /**:
   ros__parameters:
+    sample_period: 0.004
     model: {input_delay: 0.03}
     state_timeout: 0.1
     gains: manual
-    a1: [-0.95, -0.95, -0.99]
-    zeta: [-0.95, -0.95, -0.99]
+    a1: [-0.9797, -0.9797, -0.996]
+    zeta: [-0.9797, -0.9797, -0.996]
     lag_compensation: 0.001
     observer: {bandwidth: 6.0}
     command_limit: [6.936718, 6.936718, 0.1962]
