@@ -17,11 +17,12 @@
 #   allocator, and on SITL both decided the result:
 #   * lag_compensation 0.001 (off): the design's 0.7 inverts SIH's 50 ms motors and turned
 #     the 100 Hz odometry's noise into a torque alternating tick to tick (38-50 Hz, 0.7 N m
-#     std in roll); off, the wave is tracked 4-5x tighter;
-#   * yaw poles 0.99 (a1, zeta; per 10 ms), roll and pitch 0.95 as the design's: after a
-#     rotor fault PX4's allocator turns yaw torque into roll and pitch (a normalized yaw
-#     of 1 also made 0.5 N m of roll), and a yaw loop as fast as roll banged its limit and
-#     kept roll and pitch oscillating at 1 Hz (0.1-0.35 rad); slower, yaw never reached
+#     std in roll); off, the wave is tracked 4-5x tighter (at 250 Hz, below, where SIH's
+#     motors are the 50 ms they say, 0.5 was worse too: 0.044-0.047 rad in roll);
+#   * yaw poles 0.99 (a1, zeta; per 10 ms, at 100 Hz), roll and pitch 0.95 as the design's:
+#     after a rotor fault PX4's allocator turns yaw torque into roll and pitch (a normalized
+#     yaw of 1 also made 0.5 N m of roll), and a yaw loop as fast as roll banged its limit
+#     and kept roll and pitch oscillating at 1 Hz (0.1-0.35 rad); slower, yaw never reached
 #     its limit;
 #   * observer.bandwidth 6 Hz: with the lag compensation off, the faster Q-filter held the
 #     fault best of 1, 2 and 6 Hz;
@@ -30,12 +31,16 @@
 #   actuator_outputs arrives (simulator_sih/sih.cpp, read_motors: u += dt / SIH_T_TAU (u_sp - u)
 #   with dt SIH's own 4 ms step), and PX4's allocator publishes one per torque setpoint. At
 #   100 Hz setpoints SIH's 50 ms motors act as about 0.12 s (0.05 * 10 / 4; an excited flight's
-#   likelihood was lowest at 0.10 s); at SIH's own 250 Hz as 50 ms. Seven flights at 250 Hz held
-#   the rotor fault at 0.013-0.017 / 0.012-0.014 / 0.021-0.041 rad, ten at 100 Hz at
-#   0.017-0.026 / 0.015-0.023 / 0.017-0.034 (docs/px4.md; an eleventh was lost to stale
-#   stamps on a loaded machine). The poles are the 100 Hz ones at
-#   the same time constants (0.95 and 0.99 per 10 ms are 0.9797 and 0.996 per 4 ms).
-# Chosen over about thirty-five SITL flights of the bench's own scenario; PX4's controller in
+#   likelihood was lowest at 0.10 s); at SIH's own 250 Hz as 50 ms. Seven flights at 250 Hz
+#   (yaw poles 0.996, below) held the rotor fault at 0.013-0.017 / 0.012-0.014 / 0.021-0.041
+#   rad, ten at 100 Hz at 0.017-0.026 / 0.015-0.023 / 0.017-0.034 (docs/px4.md; an eleventh
+#   was lost to stale stamps on a loaded machine). Roll and pitch keep the 100 Hz poles'
+#   time constant (0.95 per 10 ms is 0.9797 per 4 ms).
+# - yaw poles 0.994 per 4 ms (0.985 per 10 ms), a little faster than the 0.99 per 10 ms
+#   (0.996) above: at 0.996 yaw held 0.021-0.041 rad after the fault; at 0.992 0.009 but roll
+#   went to 0.019-0.022; at 0.994 six flights held 0.015-0.017 / 0.011-0.014 / 0.014-0.018,
+#   PX4's own controller 0.057 / 0.039 / 0.073-0.075 in three of them.
+# Chosen over about forty-five SITL flights of the bench's own scenario; PX4's controller in
 # the same bench flies its shipped gains, untuned.
 /**:
   ros__parameters:
@@ -43,8 +48,8 @@
     model: {input_delay: 0.03}
     state_timeout: 0.1
     gains: manual
-    a1: [-0.9797, -0.9797, -0.996]
-    zeta: [-0.9797, -0.9797, -0.996]
+    a1: [-0.9797, -0.9797, -0.994]
+    zeta: [-0.9797, -0.9797, -0.994]
     lag_compensation: 0.001
     observer: {bandwidth: 6.0}
     command_limit: [6.936718, 6.936718, 0.1962]
