@@ -34,13 +34,17 @@
 #   likelihood was lowest at 0.10 s); at SIH's own 250 Hz as 50 ms. Seven flights at 250 Hz
 #   (yaw poles 0.996, below) held the rotor fault at 0.013-0.017 / 0.012-0.014 / 0.021-0.041
 #   rad, ten at 100 Hz at 0.017-0.026 / 0.015-0.023 / 0.017-0.034 (docs/px4.md; an eleventh
-#   was lost to stale stamps on a loaded machine). Roll and pitch keep the 100 Hz poles'
-#   time constant (0.95 per 10 ms is 0.9797 per 4 ms).
+#   was lost to stale stamps on a loaded machine). Those flew the 100 Hz poles' time
+#   constants (0.95 and 0.99 per 10 ms are 0.9797 and 0.996 per 4 ms).
 # - yaw poles 0.994 per 4 ms (0.985 per 10 ms), a little faster than the 0.99 per 10 ms
 #   (0.996) above: at 0.996 yaw held 0.021-0.041 rad after the fault; at 0.992 0.009 but roll
-#   went to 0.019-0.022; at 0.994 six flights held 0.015-0.017 / 0.011-0.014 / 0.014-0.018,
-#   PX4's own controller 0.057 / 0.039 / 0.073-0.075 in three of them.
-# Chosen over about forty-five SITL flights of the bench's own scenario; PX4's controller in
+#   went to 0.019-0.022; at 0.994 (roll and pitch 0.9797) six flights held 0.015-0.017 /
+#   0.011-0.014 / 0.014-0.018.
+# - roll and pitch poles 0.96 per 4 ms (0.90 per 10 ms), faster than the 100 Hz file's:
+#   roll after the fault 0.014-0.017 at 0.975 (four flights), 0.013-0.014 at 0.97 (three),
+#   0.011-0.014 at 0.96 (five: 0.011-0.014 / 0.010-0.013 / 0.012-0.017, PX4's own
+#   controller 0.057 / 0.039 / 0.073 in two of them), no better at 0.95 or 0.94 (two each).
+# Chosen over about sixty SITL flights of the bench's own scenario; PX4's controller in
 # the same bench flies its shipped gains, untuned.
 /**:
   ros__parameters:
@@ -48,8 +52,8 @@
     model: {input_delay: 0.03}
     state_timeout: 0.1
     gains: manual
-    a1: [-0.9797, -0.9797, -0.994]
-    zeta: [-0.9797, -0.9797, -0.994]
+    a1: [-0.96, -0.96, -0.994]
+    zeta: [-0.96, -0.96, -0.994]
     lag_compensation: 0.001
     observer: {bandwidth: 6.0}
     command_limit: [6.936718, 6.936718, 0.1962]

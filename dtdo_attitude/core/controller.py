@@ -135,7 +135,7 @@ class DtdoGains:
         The Q-filter's type: 1 the low-pass :math:`L`, 2 :math:`2L - L^2`
         (follows a ramp fault without a lag).
     angle_gain, rate_gain : float
-        :math:`K_1, K_2` in (0, 1]: how much of a measurement the DTDO takes
+        :math:`K_1, K_2` in [0.001, 1]: how much of a measurement the DTDO takes
         (:meth:`DtdoController.measure`); 1 = the measurement itself, the paper.
         Less than 1 needs a Q-filter (``observer_bandwidth`` > 0).
 
