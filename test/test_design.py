@@ -5,7 +5,7 @@ import pytest
 from dtdo_attitude.analysis import design as dz
 from dtdo_attitude.analysis.stability import analyze, fault_response
 from dtdo_attitude.params.nodes import controller_defaults
-from dtdo_attitude.params.scenario import build_core, design_of, load_airframe
+from dtdo_attitude.params.scenario import build_core, design_of, load_airframe, model_of
 
 AIRFRAMES = ['paper', 'crazyflie', 'hummingbird', 'px4_sih']
 
@@ -13,8 +13,7 @@ AIRFRAMES = ['paper', 'crazyflie', 'hummingbird', 'px4_sih']
 def _node(airframe, **changes):
     """Return the values and the model of a controller node started with an airframe file."""
     values = {**controller_defaults(), **load_airframe(airframe), 'gains': 'auto', **changes}
-    return values, build_core({**values, 'gains': 'manual', 'estimator.angle_gain': 1.0,
-                               'estimator.rate_gain': 1.0})[0]   # the model alone
+    return values, model_of(values)
 
 
 @pytest.mark.parametrize('airframe', AIRFRAMES)

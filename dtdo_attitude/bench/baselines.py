@@ -92,6 +92,7 @@ class BatchDtdo:
         self.model, self.a1, self.zeta, self.bandwidth = model, a1, zeta, observer_bandwidth
         self.gains = DtdoGains(use_observer=use_observer, discretization=discretization,
                                lag_compensation=lag_compensation,
+                               # per run in for_runs; the lowest here meets the blend's check
                                observer_bandwidth=float(np.min(observer_bandwidth)),
                                angle_gain=_one('estimator.angle_gain', angle_gain),
                                rate_gain=_one('estimator.rate_gain', rate_gain))

@@ -23,7 +23,7 @@ from ..core.euler import (body_to_euler_rates, euler_nearest, euler_rates_to_bod
                           quaternion_from_euler)
 from ..core.exceptions import DtdoError
 from ..params.table import CONTROLLER_PARAMETERS
-from ..params.scenario import build_core
+from ..params.scenario import build_core, model_of
 from ..analysis.stability import analyze
 from ..core.types import ZERO3, ReferencePreview
 
@@ -410,7 +410,7 @@ def check_change(current, changes, plant_sampling='zoh', delay_fraction=0.0,
         for name, value in changes.items():
             values[name] = _SPECS[name].coerce(value)
         model, gains = build_core(values)
-        now, _ = build_core(current)
+        now = model_of(current)
     except DtdoError as exc:
         return False, str(exc), None, None
     ratios = [getattr(now, k) / getattr(model, k) for k in ('ixx', 'iyy', 'izz')]

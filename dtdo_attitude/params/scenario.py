@@ -179,6 +179,14 @@ class Scenario:
         return self.fault.onset_time if self.fault.active else None
 
 
+def model_of(values):
+    """Return the controller's :class:`QuadModel` from flat controller parameter values."""
+    return QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
+                     values['model.izz'], values['model.drag_coefficient'],
+                     values['sample_period'], values['model.motor_time_constant'],
+                     values['model.input_delay'])
+
+
 def build_core(values):
     """
     Return ``(QuadModel, DtdoGains)`` from flat controller parameter values.
@@ -187,10 +195,7 @@ def build_core(values):
     (:func:`~dtdo_attitude.analysis.design.design`), the command limit from the
     rotor constants where ``rotor.k_f`` is given (else ``command_limit`` as set).
     """
-    model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
-                      values['model.izz'], values['model.drag_coefficient'],
-                      values['sample_period'], values['model.motor_time_constant'],
-                      values['model.input_delay'])
+    model = model_of(values)
     d = design_of(values, model)
     if d is not None:
         return model, replace(d.gains, rho=values['rho'], rho2=values['rho2'])
@@ -212,8 +217,7 @@ def design_of(values, model=None):
     if values.get('gains', 'manual') != 'auto':
         return None
     if model is None:
-        model = build_core({**values, 'gains': 'manual', 'estimator.angle_gain': 1.0,
-                            'estimator.rate_gain': 1.0})[0]  # the model alone
+        model = model_of(values)
     limit = tuple(values['command_limit'])
     if values.get('rotor.k_f', 0.0) > 0.0:
         limit = command_limit_of(_rotors(values, model), model)
