@@ -29,8 +29,8 @@
   <!-- The installed launch files (launch/*.launch.py). -->
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- pip only, no rosdep key: mcap, mcap-ros2-support (recorder, bag analysis); pinned in
-       requirements.txt. -->
+  <!-- pip only, no rosdep key: mcap, mcap-ros2-support (recorder, bag analysis), pyulog
+       (PX4's log: SIH's ground truth in `dtdo bench px4`); pinned in requirements.txt. -->
 
   <test_depend>ament_flake8</test_depend>
   <test_depend>ament_pep257</test_depend>

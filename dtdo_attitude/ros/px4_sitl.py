@@ -18,8 +18,11 @@ with); 5 s later a rotor fault strikes (``ROTOR_FAULT``). Two flights:
   reference, altitude hold and fault: the native anchor.
 
 Figures per flight: RMS and peak of PX4's own attitude estimate
-(``vehicle_odometry``) against the reference, from 1 s after the fault; the
-odometry's rate and gaps; the acks; exit codes on SIGINT.
+(``vehicle_odometry``, what both pilots fly on) against the reference, from 1 s
+after the fault; the same of SIH's ground truth at each odometry sample's
+instant (``truth``, from PX4's own log: :mod:`~dtdo_attitude.bags.ulog`) and
+the estimate's own error against it (``estimate_error``); the odometry's rate
+and gaps; the acks; exit codes on SIGINT.
 """
 
 import math
@@ -107,9 +110,12 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
            'dtdo': _flight(px4_dir, domain, boot, 'dtdo', args, record)}
     if native:
         out['px4'] = _flight(px4_dir, domain, boot, 'px4', (), None)
-        a, b = out['dtdo'].get('post_fault_rms'), out['px4'].get('post_fault_rms')
-        if a and b:
-            out['px4_over_dtdo'] = [pb / pa if pa > 0 else None for pa, pb in zip(a, b)]
+        for key, pick in (('px4_over_dtdo', lambda f: f.get('post_fault_rms')),
+                          ('px4_over_dtdo_truth',
+                           lambda f: f.get('truth', {}).get('post_fault_rms'))):
+            a, b = pick(out['dtdo']), pick(out['px4'])
+            if a and b:
+                out[key] = [pb / pa if pa > 0 else None for pa, pb in zip(a, b)]
     return out
 
 
@@ -185,7 +191,8 @@ def _flight(px4_dir, domain, boot, pilot, controller_args, record):
     node = rclpy.create_node('px4_bench', context=ctx)
     odom, beats = [], []
     node.create_subscription(VehicleOdometry, '/fmu/out/vehicle_odometry', lambda msg: odom.append(
-        (time.monotonic(), tuple(msg.q), tuple(msg.position))), PX4_OUT_QOS)
+        (time.monotonic(), tuple(msg.q), tuple(msg.position), int(msg.timestamp_sample))),
+        PX4_OUT_QOS)
     node.create_subscription(OffboardControlMode, '/fmu/in/offboard_control_mode',
                              lambda msg: beats.append(time.monotonic()), PX4_IN_QOS)
     modes = []  # (time, nav_state, arming_state, failsafe): does PX4 leave offboard?
@@ -235,7 +242,8 @@ def _flight(px4_dir, domain, boot, pilot, controller_args, record):
         executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    out = _figures(odom, refs, beats, dict(flier.answers), codes[:len(nodes)])
+    out = _figures(odom, refs, beats, dict(flier.answers), codes[:len(nodes)],
+                   _truth(os.path.join(run_dir, 'rootfs')))
     out['fault_set'] = None if state['fault'] is None else state['fault'].wait(10.0)
     if nodes:
         out['after_our_nodes_stopped'] = _left_offboard(modes, stopped, beats)
@@ -266,57 +274,129 @@ def _left_offboard(modes, stopped, beats):
             'status_messages_after': sum(m[0] > stopped for m in modes)}
 
 
+def _truth(rootfs):
+    """Return SIH's ground truth from the flight's PX4 log, or the reason there is none."""
+    from ..bags.ulog import GROUND_TRUTH, newest_log, read_attitudes
+    from ..core.exceptions import BagError
+
+    path = newest_log(rootfs)
+    if path is None:
+        return f'no PX4 log under {rootfs}/log'
+    try:
+        return read_attitudes(path, (GROUND_TRUTH,))[GROUND_TRUTH]
+    except BagError as exc:
+        return str(exc)
+
+
 def _rms(e):
     import numpy as np
 
     return np.sqrt(np.mean(e ** 2, axis=0)).tolist() if len(e) else None
 
 
-def _figures(odom, refs, beats, answers, codes):
-    """Return the bench's figures from what the probe recorded."""
+def _angles(quats, near=None):
+    """
+    Return continuous ZYX angles (FLU in ENU) of PX4 quaternions (w, x, y, z: FRD in NED).
+
+    Each nearest the one before, or nearest ``near`` (an array of angles) where given.
+    """
     import numpy as np
 
     from ..core.euler import euler_nearest
     from ..core.px4 import ned_frd_to_enu_flu as convert
+
+    prev, out = (0.0, 0.0, 0.0), []
+    for i, q in enumerate(quats):
+        prev = euler_nearest(convert(q), prev if near is None else tuple(near[i]))
+        out.append(prev)
+    return np.array(out)
+
+
+def _wrap(e):
+    import numpy as np
+
+    return e - 2 * math.pi * np.round(e / (2 * math.pi))
+
+
+def _figures(odom, refs, beats, answers, codes, truth=None):
+    """
+    Return the bench's figures from what the probe recorded.
+
+    ``odom`` holds (receive time, q, position, ``timestamp_sample``) per
+    odometry message; ``truth`` the flight's ground truth
+    (:class:`~dtdo_attitude.bags.ulog.AttitudeSeries`), or why there is none.
+    """
+    import numpy as np
 
     if not beats or len(odom) < 100:
         return {'flown': False, 'answers': answers, 'exit_codes': codes,
                 'odometry': len(odom), 'heartbeats': len(beats)}
     t0 = beats[0]
     t_o = np.array([o[0] for o in odom]) - t0
-    prev, att = (0.0, 0.0, 0.0), []
-    for o in odom:
-        prev = euler_nearest(convert(o[1]), prev)
-        att.append(prev)
-    att = np.array(att)
+    att = _angles([o[1] for o in odom])
     r = np.array(refs)
     ref = np.column_stack([np.interp(t_o, r[:, 0] - t0, r[:, 1 + j]) for j in range(3)])
-    e = att - ref
-    e = e - 2 * math.pi * np.round(e / (2 * math.pi))
+    e = _wrap(att - ref)
     post = (t_o >= SCHEDULE['fault'] + 1.0) & (t_o <= SCHEDULE['end'])
     if not post.any():  # a schedule without a fault: the whole flight after the climb
         post = t_o >= SCHEDULE['arm'] + 5.0
+    before = (t_o >= SCHEDULE['wave'] + 1.0) & (t_o < SCHEDULE['fault'])
     # The flight's gaps: after its end the probe stops spinning while our nodes are stopped.
     t_f = t_o[t_o <= SCHEDULE['end']]
     gaps = np.diff(t_f) * 1e3
     alt = -(np.array([o[2][2] for o in odom]) - odom[0][2][2])
-    return {'flown': True, 'answers': answers, 'exit_codes': codes,
-            'post_fault_rms': np.sqrt(np.mean(e[post] ** 2, axis=0)).tolist(),
-            'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
-            'wave_rms_before_fault': _rms(e[(t_o >= SCHEDULE['wave'] + 1.0)
-                                            & (t_o < SCHEDULE['fault'])]),
-            'altitude_max': float(np.max(alt)),
-            'error_each_second': [[round(float(v), 4) for v in e[np.argmin(np.abs(t_o - k))]]
-                                  + [round(float(alt[np.argmin(np.abs(t_o - k))]), 2)]
-                                  for k in range(int(SCHEDULE['end']) + 1)],
-            'odometry_hz': float(1e3 / np.mean(gaps)),
-            'odometry_gap_ms': {'p50': float(np.percentile(gaps, 50)),
-                                'p95': float(np.percentile(gaps, 95)),
-                                'max': float(np.max(gaps)),
-                                # when the longest gap ended (s from the first heartbeat)
-                                'max_at_s': float(t_f[1 + int(np.argmax(gaps))]),
-                                'over_50ms_after_arm': int(np.sum(
-                                    (gaps > 50.0) & (t_f[1:] > SCHEDULE['arm'])))}}
+    out = {'flown': True, 'answers': answers, 'exit_codes': codes,
+           'post_fault_rms': _rms(e[post]),
+           'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
+           'wave_rms_before_fault': _rms(e[before]),
+           'altitude_max': float(np.max(alt)),
+           'error_each_second': [[round(float(v), 4) for v in e[np.argmin(np.abs(t_o - k))]]
+                                 + [round(float(alt[np.argmin(np.abs(t_o - k))]), 2)]
+                                 for k in range(int(SCHEDULE['end']) + 1)],
+           'odometry_hz': float(1e3 / np.mean(gaps)),
+           'odometry_gap_ms': {'p50': float(np.percentile(gaps, 50)),
+                               'p95': float(np.percentile(gaps, 95)),
+                               'max': float(np.max(gaps)),
+                               # when the longest gap ended (s from the first heartbeat)
+                               'max_at_s': float(t_f[1 + int(np.argmax(gaps))]),
+                               'over_50ms_after_arm': int(np.sum(
+                                   (gaps > 50.0) & (t_f[1:] > SCHEDULE['arm'])))}}
+    if truth is None or isinstance(truth, str):
+        out['truth'] = {'available': False, 'reason': truth or 'no ground truth read'}
+        return out
+    out.update(_truth_figures(truth, np.array([o[3] for o in odom], dtype=float), att, ref,
+                              post, before))
+    return out
+
+
+def _truth_figures(truth, t_sample, att, ref, post, before):
+    """
+    Return the truth's error against the reference and the estimate's against the truth.
+
+    At each odometry sample's instant (``t_sample``, PX4's clock, µs): SIH's attitude
+    there; windows ``post`` and ``before`` as the odometry's.
+    """
+    import numpy as np
+
+    q = truth.at(t_sample)
+    ok = np.all(np.isfinite(q), axis=1)
+    post, before = post & ok, before & ok
+    if not post.any():
+        return {'truth': {'available': False, 'reason': f'{truth.topic} does not cover the '
+                          f'flight after the fault ({int(ok.sum())} odometry samples inside)'}}
+    true = np.full_like(att, np.nan)
+    true[ok] = _angles(q[ok], near=att[ok])
+    e = _wrap(true - ref)
+    est = _wrap(att - true)   # PX4's estimate, what both pilots fly on, off the truth
+    return {'truth': {'available': True, 'post_fault_rms': _rms(e[post]),
+                      'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
+                      'wave_rms_before_fault': _rms(e[before]),
+                      'samples': int(ok.sum())},
+            'estimate_error': {'post_fault_rms': _rms(est[post]),
+                               'post_fault_mean': np.mean(est[post], axis=0).tolist(),
+                               'before_fault_rms': _rms(est[before]),
+                               'before_fault_mean': np.mean(est[before], axis=0).tolist()
+                               if before.any() else None}}
 
 
 __all__ = ['run_px4_bench']
