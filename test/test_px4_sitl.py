@@ -7,18 +7,28 @@ PX4's attitude against the reference, in the reference's frames and times.
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
+from dtdo_attitude.bags.ulog import ESTIMATE, GROUND_TRUTH, AttitudeSeries, Px4Log
 from dtdo_attitude.core.euler import euler_nearest
 from dtdo_attitude.core.px4 import attitude_setpoint, ned_frd_to_enu_flu
-from dtdo_attitude.bags.ulog import GROUND_TRUTH, AttitudeSeries
 from dtdo_attitude.ros.px4_sitl import SCHEDULE, _figures, _left_offboard, _truth as read_truth
 
 T0 = 1000.0  # the probe's monotonic clock at the first heartbeat (s)
 
 
 PX4_T0_US = 7_000_000  # PX4's clock at the first heartbeat (us): not the probe's
+# uXRCE-DDS stamps on the agent's clock: PX4's minus timesync_status.estimated_offset,
+# which moves by 3 ms at PX4's 12 s (as it drifts on SITL)
+SYNC_T_US, SYNC_OFFSET_US = np.array([0.0, 12e6]), np.array([-1.798e15, -1.798e15 - 3000.0])
+
+
+def _wire(t_px4_us):
+    """Return the stamp uXRCE-DDS sends of PX4's instant ``t_px4_us``."""
+    i = np.searchsorted(SYNC_T_US, t_px4_us, side='right') - 1
+    return int(t_px4_us - SYNC_OFFSET_US[i])
 
 
 def _reference(k):
@@ -34,15 +44,25 @@ def _flight(offset, rate=100.0):
         refs.append((T0 + k, *angles))
         flown = tuple(a + o for a, o in zip(angles, offset))
         odom.append((T0 + k, attitude_setpoint(flown), (0.0, 0.0, -2.0 - 0.01 * k),
-                     PX4_T0_US + int(round(k * 1e6))))
+                     _wire(PX4_T0_US + round(k * 1e6))))
     return odom, refs
 
 
-def _truth(offset, rate=100.0):
-    """Return SIH's ground truth of a vehicle ``offset`` off the reference, on PX4's clock."""
+def _series(topic, offset, rate):
     t = np.arange(-1.0, SCHEDULE['end'] + 1.0, 1.0 / rate)
     q = [attitude_setpoint(tuple(a + o for a, o in zip(_reference(k), offset))) for k in t]
-    return AttitudeSeries(GROUND_TRUTH, PX4_T0_US + np.round(t * 1e6), np.array(q))
+    return AttitudeSeries(topic, PX4_T0_US + np.round(t * 1e6), np.array(q))
+
+
+def _log(true_offset, flown_offset=None, rate=100.0, sync=(SYNC_T_US, SYNC_OFFSET_US)):
+    """
+    Return the PX4 log of a vehicle ``true_offset`` off the reference (SIH's truth).
+
+    Its estimate (what the odometry carries) ``flown_offset`` off, on PX4's clock.
+    """
+    flown = true_offset if flown_offset is None else flown_offset
+    return Px4Log('flight.ulg', _series(GROUND_TRUTH, true_offset, rate),
+                  _series(ESTIMATE, flown, 250.0), *sync)
 
 
 @pytest.mark.parametrize('offset', [(0.0, 0.0, 0.0), (0.01, -0.02, 0.03)])
@@ -62,15 +82,30 @@ def test_the_truth_is_read_at_each_odometry_sample_and_the_estimate_measured_aga
     # the vehicle flies 0.02 / -0.01 / 0.05 rad off the reference; PX4's estimate sees it
     # 0.012 / 0.004 / -0.03 rad further off (a tilt and heading bias, as SIH's EKF has)
     true_off, bias = (0.02, -0.01, 0.05), (0.012, 0.004, -0.03)
-    odom, refs = _flight(tuple(a + b for a, b in zip(true_off, bias)), rate=97.0)
-    out = _figures(odom, refs, [T0], {}, [0, 0], _truth(true_off, rate=250.0))
+    flown = tuple(a + b for a, b in zip(true_off, bias))
+    odom, refs = _flight(flown, rate=97.0)
+    out = _figures(odom, refs, [T0], {}, [0, 0], _log(true_off, flown, rate=250.0))
     assert out['truth']['available'] and out['truth']['samples'] == len(odom)
+    # the odometry's stamps came back to PX4's clock: the logged estimate there is the
+    # odometry's (to the interpolation between 250 Hz samples of the wave)
+    assert out['truth']['clock_check_rad'] < 2e-5
     # ZYX angles of composed small rotations add per axis to well under 1% at these tilts
     assert out['truth']['post_fault_rms'] == pytest.approx(np.abs(true_off), abs=3e-4)
-    assert out['post_fault_rms'] == pytest.approx(np.abs(np.add(true_off, bias)), abs=3e-4)
+    assert out['post_fault_rms'] == pytest.approx(np.abs(flown), abs=3e-4)
     err = out['estimate_error']
     assert err['post_fault_mean'] == pytest.approx(bias, abs=3e-4)
     assert err['before_fault_rms'] == pytest.approx(np.abs(bias), abs=3e-4)
+
+
+def test_stamps_read_on_the_wrong_clock_show_in_the_clock_check():
+    odom, refs = _flight((0.0, 0.0, 0.0))
+    # the synchronization's offset ignored: every instant 1.8e15 us off, none in the log
+    none = _figures(odom, refs, [T0], {}, [0, 0], _log((0.0,) * 3, sync=(np.empty(0),) * 2))
+    assert not none['truth']['available']
+    # its 3 ms step missed: after PX4's 12 s the truth is read 3 ms late, and it shows
+    late = _log((0.0,) * 3, sync=(SYNC_T_US[:1], SYNC_OFFSET_US[:1]))
+    out = _figures(odom, refs, [T0], {}, [0, 0], late)
+    assert out['truth']['clock_check_rad'] > 2e-4   # the wave turns ~0.1 rad/s: 0.3 mrad
 
 
 def test_without_a_ground_truth_the_figures_say_why():
@@ -79,10 +114,11 @@ def test_without_a_ground_truth_the_figures_say_why():
     assert out['truth'] == {'available': False, 'reason': 'no PX4 log under rootfs/log'}
     assert 'estimate_error' not in out and out['post_fault_rms'] is not None
     # a log that ends before the fault (PX4 stopped logging) covers no sample after it
-    short = _truth((0.0, 0.0, 0.0))
-    cut = short.t_us < PX4_T0_US + 1e6 * SCHEDULE['fault']
-    out = _figures(odom, refs, [T0], {}, [0, 0],
-                   AttitudeSeries(GROUND_TRUTH, short.t_us[cut], short.q[cut]))
+    log = _log((0.0, 0.0, 0.0))
+    cut = log.truth.t_us < PX4_T0_US + 1e6 * SCHEDULE['fault']
+    short = replace(log, truth=AttitudeSeries(GROUND_TRUTH, log.truth.t_us[cut],
+                                              log.truth.q[cut]))
+    out = _figures(odom, refs, [T0], {}, [0, 0], short)
     assert not out['truth']['available'] and 'does not cover the flight after the fault' \
         in out['truth']['reason']
 
@@ -91,13 +127,16 @@ def test_the_flight_s_truth_comes_from_the_newest_px4_log_of_its_rootfs(tmp_path
     from test_ulog import write_ulog
 
     assert read_truth(str(tmp_path)) == f'no PX4 log under {tmp_path}/log'
-    truth = _truth((0.01, 0.0, 0.0))
+    log = _log((0.01, 0.0, 0.0))
     (tmp_path / 'log' / '2026-12-24').mkdir(parents=True)
     write_ulog(tmp_path / 'log' / '2026-12-24' / '10_00_00.ulg',
-               {GROUND_TRUTH: (truth.t_us.astype(int), truth.q)})
+               {GROUND_TRUTH: (log.truth.t_us.astype(int), log.truth.q),
+                ESTIMATE: (log.estimate.t_us.astype(int), log.estimate.q)},
+               sync=(SYNC_T_US, SYNC_OFFSET_US))
     got = read_truth(str(tmp_path))
-    assert got.t_us == pytest.approx(truth.t_us, abs=0.0)   # exact: integer microseconds
-    assert got.q == pytest.approx(truth.q, abs=1e-7)        # float32 as PX4 logs it
+    assert got.truth.t_us == pytest.approx(log.truth.t_us, abs=0.0)  # exact: integer us
+    assert got.truth.q == pytest.approx(log.truth.q, abs=1e-7)       # float32 as logged
+    assert got.sync_offset_us == pytest.approx(SYNC_OFFSET_US, abs=0.0)  # exact: int64
     odom, refs = _flight((0.01, 0.0, 0.0))
     out = _figures(odom, refs, [T0], {}, [0, 0], got)
     assert out['truth']['post_fault_rms'] == pytest.approx([0.01, 0.0, 0.0], abs=2e-4)

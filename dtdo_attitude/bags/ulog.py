@@ -30,6 +30,8 @@ from ..core.exceptions import BagError
 
 GROUND_TRUTH = 'vehicle_attitude_groundtruth'
 ESTIMATE = 'vehicle_attitude'
+TIMESYNC = 'timesync_status'
+DDS = 2  # timesync_status.SOURCE_PROTOCOL_DDS
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,68 @@ class AttitudeSeries:
                 t[inside]).as_quat()
             out[inside] = xyzw[:, [3, 0, 1, 2]]
         return out
+
+
+@dataclass(frozen=True)
+class Px4Log:
+    """
+    What a SITL flight's log holds for judging it: truth, estimate, clock offsets.
+
+    Attributes
+    ----------
+    truth, estimate : AttitudeSeries
+        SIH's ground truth and PX4's estimate.
+    sync_t_us, sync_offset_us : numpy.ndarray
+        When (PX4's clock) the DDS time synchronization's offset took each value,
+        and the value (``estimated_offset``, µs); empty without synchronization.
+
+    """
+
+    path: str
+    truth: AttitudeSeries
+    estimate: AttitudeSeries
+    sync_t_us: np.ndarray
+    sync_offset_us: np.ndarray
+
+    def px4_clock(self, stamps_us):
+        """
+        Return PX4's clock (µs) of stamps sent over uXRCE-DDS (the agent's clock, µs).
+
+        :math:`t = s + o(t)`, :math:`o` the offset in force at :math:`t` (the
+        last logged at or before it; the first before that), by two fixed-point
+        steps (the offset moves by milliseconds over seconds).
+        """
+        s = np.asarray(stamps_us, dtype=float)
+        if not self.sync_t_us.size:
+            return s
+        t = s + self.sync_offset_us[0]
+        for _ in range(2):
+            i = np.clip(np.searchsorted(self.sync_t_us, t, side='right') - 1, 0, None)
+            t = s + self.sync_offset_us[i]
+        return t
+
+
+def read_px4_log(path):
+    """
+    Return the :class:`Px4Log` of a PX4 SITL flight's ULog file.
+
+    Raises
+    ------
+    BagError
+        As :func:`read_attitudes`.
+
+    """
+    from pyulog import ULog
+
+    series = read_attitudes(path)
+    sync = [d for d in ULog(os.fspath(path), [TIMESYNC]).data_list if d.name == TIMESYNC]
+    t, off = np.empty(0), np.empty(0)
+    if sync:
+        data = sync[0].data
+        dds = np.asarray(data['source_protocol']) == DDS
+        t = np.asarray(data['timestamp'], dtype=float)[dds]
+        off = np.asarray(data['estimated_offset'], dtype=float)[dds]
+    return Px4Log(os.fspath(path), series[GROUND_TRUTH], series[ESTIMATE], t, off)
 
 
 def newest_log(rootfs):
@@ -111,4 +175,5 @@ def read_attitudes(path, topics=(GROUND_TRUTH, ESTIMATE)):
     return out
 
 
-__all__ = ['ESTIMATE', 'GROUND_TRUTH', 'AttitudeSeries', 'newest_log', 'read_attitudes']
+__all__ = ['ESTIMATE', 'GROUND_TRUTH', 'TIMESYNC', 'AttitudeSeries', 'Px4Log', 'newest_log',
+           'read_attitudes', 'read_px4_log']

@@ -275,15 +275,15 @@ def _left_offboard(modes, stopped, beats):
 
 
 def _truth(rootfs):
-    """Return SIH's ground truth from the flight's PX4 log, or the reason there is none."""
-    from ..bags.ulog import GROUND_TRUTH, newest_log, read_attitudes
+    """Return the flight's PX4 log (SIH's ground truth), or the reason there is none."""
+    from ..bags.ulog import newest_log, read_px4_log
     from ..core.exceptions import BagError
 
     path = newest_log(rootfs)
     if path is None:
         return f'no PX4 log under {rootfs}/log'
     try:
-        return read_attitudes(path, (GROUND_TRUTH,))[GROUND_TRUTH]
+        return read_px4_log(path)
     except BagError as exc:
         return str(exc)
 
@@ -323,8 +323,8 @@ def _figures(odom, refs, beats, answers, codes, truth=None):
     Return the bench's figures from what the probe recorded.
 
     ``odom`` holds (receive time, q, position, ``timestamp_sample``) per
-    odometry message; ``truth`` the flight's ground truth
-    (:class:`~dtdo_attitude.bags.ulog.AttitudeSeries`), or why there is none.
+    odometry message; ``truth`` the flight's PX4 log
+    (:class:`~dtdo_attitude.bags.ulog.Px4Log`), or why there is none.
     """
     import numpy as np
 
@@ -364,34 +364,41 @@ def _figures(odom, refs, beats, answers, codes, truth=None):
     if truth is None or isinstance(truth, str):
         out['truth'] = {'available': False, 'reason': truth or 'no ground truth read'}
         return out
-    out.update(_truth_figures(truth, np.array([o[3] for o in odom], dtype=float), att, ref,
-                              post, before))
+    out.update(_truth_figures(truth, odom, att, ref, post, before))
     return out
 
 
-def _truth_figures(truth, t_sample, att, ref, post, before):
+def _truth_figures(log, odom, att, ref, post, before):
     """
     Return the truth's error against the reference and the estimate's against the truth.
 
-    At each odometry sample's instant (``t_sample``, PX4's clock, µs): SIH's attitude
-    there; windows ``post`` and ``before`` as the odometry's.
+    At each odometry sample's instant (its ``timestamp_sample`` taken back to PX4's
+    clock): SIH's attitude there; windows ``post`` and ``before`` as the odometry's.
+    ``clock_check_rad`` is how far PX4's logged estimate at those instants is from
+    the odometry (median angle; the same estimate, so near zero when the clocks agree).
     """
     import numpy as np
 
-    q = truth.at(t_sample)
+    t = log.px4_clock([o[3] for o in odom])
+    q = log.truth.at(t)
     ok = np.all(np.isfinite(q), axis=1)
     post, before = post & ok, before & ok
     if not post.any():
-        return {'truth': {'available': False, 'reason': f'{truth.topic} does not cover the '
-                          f'flight after the fault ({int(ok.sum())} odometry samples inside)'}}
+        return {'truth': {'available': False, 'reason': f'{log.truth.topic} does not cover '
+                          f'the flight after the fault ({int(ok.sum())} odometry samples '
+                          f'inside)'}}
     true = np.full_like(att, np.nan)
     true[ok] = _angles(q[ok], near=att[ok])
     e = _wrap(true - ref)
     est = _wrap(att - true)   # PX4's estimate, what both pilots fly on, off the truth
+    logged = log.estimate.at(t[ok])
+    flown = np.array([o[1] for o in odom], dtype=float)[ok]
+    cos = np.clip(np.abs(np.sum(logged * flown, axis=1)), 0.0, 1.0)
     return {'truth': {'available': True, 'post_fault_rms': _rms(e[post]),
                       'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
                       'wave_rms_before_fault': _rms(e[before]),
-                      'samples': int(ok.sum())},
+                      'samples': int(ok.sum()), 'log': log.path,
+                      'clock_check_rad': float(np.nanmedian(2.0 * np.arccos(cos)))},
             'estimate_error': {'post_fault_rms': _rms(est[post]),
                                'post_fault_mean': np.mean(est[post], axis=0).tolist(),
                                'before_fault_rms': _rms(est[before]),
