@@ -17,6 +17,7 @@ import argparse
 import json
 import os
 import sys
+import time
 
 from .core.parameters import DISCRETIZATIONS
 from .core.exceptions import DtdoError, ParameterError
@@ -403,6 +404,13 @@ def cmd_bench(args):
         extra = tuple(a for v in args.controller_param for a in ('-p', v))
         result = run_px4_bench(args.px4, controller_args=extra, record=args.record,
                                params_file=args.params_file, native=not args.no_native)
+        if args.save:
+            from .bench import sitl
+            from .bench.benchmark import rerender
+            root = args.root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+            sitl.record(root, result, time.strftime('%Y-%m-%d'), sitl.machine())
+            rerender(root)
+            result['saved'] = os.path.join(root, sitl.FILE)
     elif args.what == 'twins':
         from .bench.benchmark import record_twins
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -587,6 +595,9 @@ def build_parser():
     s.add_argument('--root', help='controllers, twins, timing: where the generated files go')
     s.add_argument('--px4', help='px4: the folder of a PX4 SITL build and agent (docs/px4.md)')
     s.add_argument('--record', help='px4: record the flight to this bag directory')
+    s.add_argument('--save', action='store_true',
+                   help='px4: add the run to benchmarks/px4_sitl.json and re-render '
+                        'BENCHMARKS.md')
     s.add_argument('--no-native', action='store_true',
                    help="px4: skip the flight of PX4's own attitude controller")
     s.add_argument('--params-file', dest='params_file',

@@ -8,7 +8,7 @@ import os
 import numpy as np
 import pytest
 
-from dtdo_attitude.bench import benchmark as bm, render
+from dtdo_attitude.bench import benchmark as bm, render, sitl
 from dtdo_attitude.sim.batch import Conditions
 
 pytestmark = pytest.mark.slow  # whole flights and tuning runs: make test, not test-fast
@@ -24,7 +24,7 @@ def results():
 
 def test_benchmarks_md_is_exactly_the_rendering_of_the_results(results):
     text = open(os.path.join(ROOT, 'BENCHMARKS.md'), encoding='utf-8').read()
-    assert text == render.render_markdown(results, bm.plot_paths())
+    assert text == render.render_markdown(results, bm.plot_paths(), sitl.load(ROOT))
     assert all(os.path.getsize(os.path.join(ROOT, p)) > 10_000 for p in bm.plot_paths())
 
 

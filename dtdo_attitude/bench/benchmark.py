@@ -846,13 +846,21 @@ def regenerate(root, seed=1, budget=BUDGET):
 
 
 def _write_results(results, root, plot_paths):
-    """Write ``benchmarks/results.json`` and render BENCHMARKS.md from it."""
+    """Write ``benchmarks/results.json`` and render BENCHMARKS.md from it (and the SITL runs)."""
+    from . import sitl
     from .render import render_markdown
 
     with open(os.path.join(root, 'benchmarks', 'results.json'), 'w', encoding='utf-8') as fh:
         json.dump(results, fh, indent=1, sort_keys=True)
     with open(os.path.join(root, 'BENCHMARKS.md'), 'w', encoding='utf-8') as fh:
-        fh.write(render_markdown(results, plot_paths))
+        fh.write(render_markdown(results, plot_paths, sitl.load(root)))
+
+
+def rerender(root):
+    """Render BENCHMARKS.md again from the recorded results (a SITL run was added)."""
+    with open(os.path.join(root, 'benchmarks', 'results.json'), encoding='utf-8') as fh:
+        results = json.load(fh)
+    _write_results(results, root, plot_paths())
 
 
 def plot_paths():

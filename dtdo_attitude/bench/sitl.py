@@ -1,0 +1,163 @@
+"""
+The PX4 SITL flights on record: ``benchmarks/px4_sitl.json`` and its BENCHMARKS.md section.
+
+CI has no PX4 SITL, so ``dtdo bench px4 --px4 DIR --save`` keeps each run's
+figures (:func:`summary` of what :func:`~dtdo_attitude.ros.px4_sitl.run_px4_bench`
+returns) in ``benchmarks/px4_sitl.json`` and re-renders BENCHMARKS.md; a test
+re-renders the section from the file and compares, and checks the README's
+table. Only runs of the shipped configuration (both of our files, no ``-p``)
+with PX4's own flight beside ours enter the table; the others are kept, listed
+by their arguments.
+"""
+
+import json
+import os
+
+FILE = os.path.join('benchmarks', 'px4_sitl.json')
+COMMAND = 'dtdo bench px4 --px4 DIR --save'
+FIGURES = ('post_fault_rms', 'post_fault_peak', 'wave_rms_before_fault')
+
+
+def machine():
+    """Return the processor's name (``/proc/cpuinfo``) and its core count, for the record."""
+    name = ''
+    try:
+        with open('/proc/cpuinfo', encoding='utf-8') as fh:
+            name = next((ln.split(':', 1)[1].strip() for ln in fh
+                         if ln.startswith('model name')), '')
+    except OSError:
+        pass
+    return f'{name or "unknown processor"}, {os.cpu_count()} cores'
+
+
+def _pilot(flight):
+    """Return the figures of one pilot's flight worth keeping (no per-second trace)."""
+    if not flight or not flight.get('flown'):
+        return {'flown': False}
+    out = {'flown': True, **{k: flight[k] for k in FIGURES}}
+    truth = flight.get('truth', {})
+    out['truth'] = {k: truth[k] for k in (*FIGURES, 'clock_check_rad') if k in truth} \
+        if truth.get('available') else None
+    err = flight.get('estimate_error')
+    out['estimate_error'] = {k: err[k] for k in ('post_fault_rms', 'post_fault_mean')} \
+        if err else None
+    out['odometry_gap_p95_ms'] = flight['odometry_gap_ms']['p95']
+    out['exit_codes'] = flight['exit_codes']
+    return out
+
+
+def summary(result, date, machine=''):
+    """Return the record of one ``dtdo bench px4`` run (its result as returned)."""
+    shipped = result['controller_args'][:4]
+    return {'date': date, 'machine': machine, 'fault': result['fault'],
+            'controller_args': result['controller_args'],
+            'shipped': len(result['controller_args']) == 4 and
+            [os.path.basename(a) for a in shipped[1::2]] == ['px4_sih.yaml', 'offboard.yaml'],
+            'dtdo': _pilot(result.get('dtdo')), 'px4': _pilot(result.get('px4'))}
+
+
+def load(root):
+    """Return the runs on record under ``root`` (an empty list without the file)."""
+    try:
+        with open(os.path.join(root, FILE), encoding='utf-8') as fh:
+            return json.load(fh)['runs']
+    except FileNotFoundError:
+        return []
+
+
+def record(root, result, date, machine=''):
+    """Add a run to ``benchmarks/px4_sitl.json`` under ``root``; return the runs on record."""
+    runs = load(root) + [summary(result, date, machine)]
+    os.makedirs(os.path.join(root, 'benchmarks'), exist_ok=True)
+    with open(os.path.join(root, FILE), 'w', encoding='utf-8') as fh:
+        json.dump({'runs': runs}, fh, indent=1, sort_keys=True)
+        fh.write('\n')
+    return runs
+
+
+def _compared(runs):
+    """Return the runs of the shipped configuration with both pilots flown and the truth read."""
+    return [r for r in runs if r['shipped'] and r['dtdo']['flown'] and r['px4']['flown']
+            and r['dtdo']['truth'] and r['px4']['truth']]
+
+
+def _axes(v):
+    return ' / '.join(f'{x:.3f}' for x in v)
+
+
+def _span(values):
+    """Return 'lo-hi' per axis of a list of 3-vectors, joined by ' / '."""
+    return ' / '.join(f'{min(v[j] for v in values):.3f}-{max(v[j] for v in values):.3f}'
+                      for j in range(3))
+
+
+def _ratios(runs, key):
+    out = []
+    for r in runs:
+        ours, theirs = r['dtdo'], r['px4']
+        a = ours[key]['post_fault_rms'] if key else ours['post_fault_rms']
+        b = theirs[key]['post_fault_rms'] if key else theirs['post_fault_rms']
+        out.append([y / x for x, y in zip(a, b)])
+    return out
+
+
+def render(runs):
+    """Return the BENCHMARKS.md section of the runs on record (lines)."""
+    compared = _compared(runs)
+    lines = ['## PX4 SITL: ours and PX4\'s own through the same rotor fault', '',
+             'Recorded, not re-flown here (CI has no PX4): `' + COMMAND + '` on PX4 SITL\'s SIH '
+             'quadrotor (docs/px4.md). Ours: `px4_bridge` and `controller` with '
+             '`config/airframes/px4_sih.yaml` and `config/px4/offboard.yaml`, offboard '
+             '`thrust_and_torque`; PX4\'s own: its attitude and rate controllers with the '
+             'gains it ships, offboard `attitude`, the same reference and altitude hold. At '
+             '15 s PX4\'s allocator is told rotor 1 is twice as strong (`CA_ROTOR0_CT` 13). '
+             'RMS (rad, roll / pitch / yaw) from 1 s after the fault: of PX4\'s estimate (the '
+             'odometry both pilots fly on) and of SIH\'s ground truth (from PX4\'s own log, at '
+             'each odometry sample\'s instant).', '']
+    if not compared:
+        return lines + ['No run on record.', '']
+    lines += ['| date | ours, odometry | ours, truth | PX4\'s own, odometry | PX4\'s own, truth '
+              '| PX4 / ours, truth | PX4\'s estimate off the truth (our flight) |',
+              '|---|---|---|---|---|---|---|']
+    for r in compared:
+        ours, theirs = r['dtdo'], r['px4']
+        ratio = [b / a for a, b in zip(ours['truth']['post_fault_rms'],
+                                       theirs['truth']['post_fault_rms'])]
+        lines.append(f'| {r["date"]} | {_axes(ours["post_fault_rms"])} | '
+                     f'{_axes(ours["truth"]["post_fault_rms"])} | '
+                     f'{_axes(theirs["post_fault_rms"])} | '
+                     f'{_axes(theirs["truth"]["post_fault_rms"])} | '
+                     f'{" / ".join(f"{x:.1f}" for x in ratio)} | '
+                     f'{_axes(ours["estimate_error"]["post_fault_rms"])} |')
+    odo, tru = _ratios(compared, None), _ratios(compared, 'truth')
+    lines += ['', f'Over {len(compared)} runs ours is {min(map(min, tru)):.1f}-'
+              f'{max(map(max, tru)):.1f}x tighter than PX4\'s own against the truth and '
+              f'{min(map(min, odo)):.1f}-{max(map(max, odo)):.1f}x on the odometry, on every '
+              'axis. The goal of 2e-3 rad in roll and pitch is not met: ours is at '
+              f'{_span([r["dtdo"]["post_fault_rms"] for r in compared])} on the odometry, and '
+              'PX4\'s estimate is itself '
+              f'{_span([r["dtdo"]["estimate_error"]["post_fault_rms"] for r in compared])} off '
+              'the truth (docs/px4.md).']
+    others = [r for r in runs if r not in compared]
+    if others:
+        lines += ['', f'Other runs on record ({len(others)}): other parameters or one pilot '
+                  'only; their figures are in `' + FILE + '`.']
+    return lines + ['']
+
+
+def readme_table(runs):
+    """Return the README's SITL table: the ranges over the compared runs (lines)."""
+    compared = _compared(runs)
+    if not compared:
+        return []
+    rows = [('ours', 'dtdo'), ('PX4\'s own, shipped gains', 'px4')]
+    out = [f'| SITL, {len(compared)} runs | odometry (rad) | SIH\'s ground truth (rad) |',
+           '|---|---|---|']
+    for label, key in rows:
+        out.append(f'| {label} | {_span([r[key]["post_fault_rms"] for r in compared])} | '
+                   f'{_span([r[key]["truth"]["post_fault_rms"] for r in compared])} |')
+    return out
+
+
+__all__ = ['COMMAND', 'FILE', 'load', 'machine', 'readme_table', 'record', 'render',
+           'summary']

@@ -1,0 +1,99 @@
+"""The PX4 SITL runs on record (bench/sitl.py): what is kept, BENCHMARKS.md's section, README."""
+
+import os
+
+import pytest
+from dtdo_attitude.bench import sitl
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SHIPPED = ['--params-file', '/x/config/airframes/px4_sih.yaml',
+           '--params-file', '/x/config/px4/offboard.yaml']
+
+
+def _flight(rms, truth=None, est=None):
+    f = {'flown': True, 'post_fault_rms': rms, 'post_fault_peak': [3 * v for v in rms],
+         'wave_rms_before_fault': rms, 'odometry_gap_ms': {'p95': 12.5, 'max': 16.0},
+         'exit_codes': [0, 0], 'error_each_second': [[0.0] * 4] * 27, 'answers': {}}
+    f['truth'] = {'available': False, 'reason': 'no log'} if truth is None else {
+        'available': True, 'post_fault_rms': truth, 'post_fault_peak': truth,
+        'wave_rms_before_fault': truth, 'samples': 2500, 'log': 'a.ulg', 'clock_check_rad': 0.0}
+    if est is not None:
+        f['estimate_error'] = {'post_fault_rms': est, 'post_fault_mean': est,
+                               'before_fault_rms': est, 'before_fault_mean': est}
+    return f
+
+
+def _result(args=SHIPPED, native=True):
+    out = {'fault': 'CA_ROTOR0_CT 13.0 at 15 s', 'controller_args': list(args),
+           'dtdo': _flight([0.01, 0.02, 0.03], [0.02, 0.04, 0.06], [0.01, 0.02, 0.03])}
+    if native:
+        out['px4'] = _flight([0.05, 0.04, 0.09], [0.06, 0.04, 0.12], [0.01, 0.0, 0.03])
+    return out
+
+
+def test_a_run_keeps_its_figures_without_the_per_second_trace(tmp_path):
+    runs = sitl.record(str(tmp_path), _result(), '2026-12-24', 'a CPU, 2 cores')
+    assert len(runs) == 1 and sitl.load(str(tmp_path)) == runs
+    run = runs[0]
+    assert run['shipped'] and run['machine'] == 'a CPU, 2 cores'
+    assert run['dtdo']['truth']['post_fault_rms'] == [0.02, 0.04, 0.06]
+    assert run['px4']['estimate_error']['post_fault_mean'] == [0.01, 0.0, 0.03]
+    assert 'error_each_second' not in run['dtdo'] and run['dtdo']['odometry_gap_p95_ms'] == 12.5
+
+
+def test_only_the_shipped_configuration_with_both_pilots_and_the_truth_is_compared(tmp_path):
+    root = str(tmp_path)
+    sitl.record(root, _result(), 'd1')
+    sitl.record(root, _result(SHIPPED + ['-p', 'estimator.rate_gain:=0.5']), 'd2')
+    sitl.record(root, _result(native=False), 'd3')
+    no_truth = _result()
+    no_truth['px4']['truth'] = {'available': False, 'reason': 'no log'}
+    sitl.record(root, no_truth, 'd4')
+    runs = sitl.load(root)
+    assert [r['shipped'] for r in runs] == [True, False, True, True]
+    text = '\n'.join(sitl.render(runs))
+    assert '| d1 |' in text and not any(f'| {d} |' in text for d in ('d2', 'd3', 'd4'))
+    assert 'Other runs on record (3)' in text
+    # the ratio is PX4's RMS over ours, per axis, on the truth
+    assert '| 3.0 / 1.0 / 2.0 |' in text
+    assert 'ours is 1.0-3.0x tighter than PX4\'s own against the truth and 2.0-5.0x on the ' \
+        'odometry' in text
+    assert sitl.readme_table(runs)[2] == '| ours | 0.010-0.010 / 0.020-0.020 / 0.030-0.030 | ' \
+        '0.020-0.020 / 0.040-0.040 / 0.060-0.060 |'
+
+
+def test_without_runs_the_section_says_so_and_the_readme_has_no_table(tmp_path):
+    assert sitl.load(str(tmp_path)) == []
+    assert 'No run on record.' in sitl.render([])
+    assert sitl.readme_table([]) == []
+
+
+def test_benchmarks_md_and_the_readme_show_the_runs_on_record():
+    # BENCHMARKS.md as a whole is re-rendered with them by test_benchmark.py
+    runs = sitl.load(ROOT)
+    assert sitl.readme_table(runs), 'benchmarks/px4_sitl.json: no compared run on record'
+    with open(os.path.join(ROOT, 'BENCHMARKS.md'), encoding='utf-8') as fh:
+        assert '\n'.join(sitl.render(runs)) in fh.read()
+    with open(os.path.join(ROOT, 'README.md'), encoding='utf-8') as fh:
+        assert '\n'.join(sitl.readme_table(runs)) in fh.read()
+
+
+@pytest.mark.parametrize('key', ['post_fault_rms', 'post_fault_peak', 'wave_rms_before_fault'])
+def test_every_run_on_record_has_three_axes_of_finite_figures(key):
+    for run in sitl.load(ROOT):
+        if run['dtdo']['flown']:
+            assert len(run['dtdo'][key]) == 3 and all(0.0 <= v < 10.0 for v in run['dtdo'][key])
+
+
+def test_a_saved_run_re_renders_benchmarks_md_with_it(tmp_path):
+    import shutil
+
+    from dtdo_attitude.bench.benchmark import rerender
+
+    (tmp_path / 'benchmarks').mkdir()
+    shutil.copy(os.path.join(ROOT, 'benchmarks', 'results.json'), tmp_path / 'benchmarks')
+    sitl.record(str(tmp_path), _result(), '2031-01-02')
+    rerender(str(tmp_path))
+    text = (tmp_path / 'BENCHMARKS.md').read_text(encoding='utf-8')
+    assert '| 2031-01-02 | 0.010 / 0.020 / 0.030 | 0.020 / 0.040 / 0.060 |' in text
+    assert text.index('## PX4 SITL') < text.index('## Plots')
