@@ -24,7 +24,7 @@ def results():
 
 def test_benchmarks_md_is_exactly_the_rendering_of_the_results(results):
     text = open(os.path.join(ROOT, 'BENCHMARKS.md'), encoding='utf-8').read()
-    assert text == render.render_markdown(results, bm.plot_paths(), sitl.load(ROOT))
+    assert text == render.render_markdown(results, bm.plot_paths(), sitl.on_record(ROOT))
     assert all(os.path.getsize(os.path.join(ROOT, p)) > 10_000 for p in bm.plot_paths())
 
 

@@ -33,7 +33,7 @@ def _result(args=SHIPPED, native=True):
 
 def test_a_run_keeps_its_figures_without_the_per_second_trace(tmp_path):
     runs = sitl.record(str(tmp_path), _result(), '2026-12-24', 'a CPU, 2 cores')
-    assert len(runs) == 1 and sitl.load(str(tmp_path)) == runs
+    assert len(runs) == 1 and sitl.on_record(str(tmp_path)) == runs
     run = runs[0]
     assert run['shipped'] and run['machine'] == 'a CPU, 2 cores'
     assert run['dtdo']['truth']['post_fault_rms'] == [0.02, 0.04, 0.06]
@@ -49,7 +49,7 @@ def test_only_the_shipped_configuration_with_both_pilots_and_the_truth_is_compar
     no_truth = _result()
     no_truth['px4']['truth'] = {'available': False, 'reason': 'no log'}
     sitl.record(root, no_truth, 'd4')
-    runs = sitl.load(root)
+    runs = sitl.on_record(root)
     assert [r['shipped'] for r in runs] == [True, False, True, True]
     text = '\n'.join(sitl.render(runs))
     assert '| d1 |' in text and not any(f'| {d} |' in text for d in ('d2', 'd3', 'd4'))
@@ -63,14 +63,14 @@ def test_only_the_shipped_configuration_with_both_pilots_and_the_truth_is_compar
 
 
 def test_without_runs_the_section_says_so_and_the_readme_has_no_table(tmp_path):
-    assert sitl.load(str(tmp_path)) == []
+    assert sitl.on_record(str(tmp_path)) == []
     assert 'No run on record.' in sitl.render([])
     assert sitl.readme_table([]) == []
 
 
 def test_benchmarks_md_and_the_readme_show_the_runs_on_record():
     # BENCHMARKS.md as a whole is re-rendered with them by test_benchmark.py
-    runs = sitl.load(ROOT)
+    runs = sitl.on_record(ROOT)
     assert sitl.readme_table(runs), 'benchmarks/px4_sitl.json: no compared run on record'
     with open(os.path.join(ROOT, 'BENCHMARKS.md'), encoding='utf-8') as fh:
         assert '\n'.join(sitl.render(runs)) in fh.read()
@@ -80,7 +80,7 @@ def test_benchmarks_md_and_the_readme_show_the_runs_on_record():
 
 @pytest.mark.parametrize('key', ['post_fault_rms', 'post_fault_peak', 'wave_rms_before_fault'])
 def test_every_run_on_record_has_three_axes_of_finite_figures(key):
-    for run in sitl.load(ROOT):
+    for run in sitl.on_record(ROOT):
         if run['dtdo']['flown']:
             assert len(run['dtdo'][key]) == 3 and all(0.0 <= v < 10.0 for v in run['dtdo'][key])
 

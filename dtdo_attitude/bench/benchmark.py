@@ -853,7 +853,7 @@ def _write_results(results, root, plot_paths):
     with open(os.path.join(root, 'benchmarks', 'results.json'), 'w', encoding='utf-8') as fh:
         json.dump(results, fh, indent=1, sort_keys=True)
     with open(os.path.join(root, 'BENCHMARKS.md'), 'w', encoding='utf-8') as fh:
-        fh.write(render_markdown(results, plot_paths, sitl.load(root)))
+        fh.write(render_markdown(results, plot_paths, sitl.on_record(root)))
 
 
 def rerender(root):

@@ -56,7 +56,7 @@ def summary(result, date, machine=''):
             'dtdo': _pilot(result.get('dtdo')), 'px4': _pilot(result.get('px4'))}
 
 
-def load(root):
+def on_record(root):
     """Return the runs on record under ``root`` (an empty list without the file)."""
     try:
         with open(os.path.join(root, FILE), encoding='utf-8') as fh:
@@ -67,7 +67,7 @@ def load(root):
 
 def record(root, result, date, machine=''):
     """Add a run to ``benchmarks/px4_sitl.json`` under ``root``; return the runs on record."""
-    runs = load(root) + [summary(result, date, machine)]
+    runs = on_record(root) + [summary(result, date, machine)]
     os.makedirs(os.path.join(root, 'benchmarks'), exist_ok=True)
     with open(os.path.join(root, FILE), 'w', encoding='utf-8') as fh:
         json.dump({'runs': runs}, fh, indent=1, sort_keys=True)
@@ -159,5 +159,5 @@ def readme_table(runs):
     return out
 
 
-__all__ = ['COMMAND', 'FILE', 'load', 'machine', 'readme_table', 'record', 'render',
+__all__ = ['COMMAND', 'FILE', 'machine', 'on_record', 'readme_table', 'record', 'render',
            'summary']
