@@ -78,6 +78,29 @@ def test_saturation_clips_and_the_observer_sees_the_applied_command():
     assert ctrl.status.d2_hat == pytest.approx((0.0, 0.0, 0.0), abs=1e-15)
 
 
+def test_with_the_rotors_known_a_command_is_what_they_deliver_together():
+    s = sc.load('airframe', {}, airframe='crazyflie')
+    model = s.model
+    assert model.rotors is not None        # the airframe file gives the rotor constants
+    gains = dataclasses.replace(s.gains, use_observer=False)
+    ref = ReferencePreview.hold((0.3, -0.3, 0.5))   # far off on every axis: each at its limit
+    boxed = DtdoController(dataclasses.replace(model, rotors=None), gains)
+    mixed = DtdoController(model, gains)
+    per_axis = boxed.update(AttitudeState(), ref)
+    u = mixed.update(AttitudeState(), ref)
+    limit = gains.command_limit
+    assert [abs(v) for v in per_axis] == pytest.approx(limit, rel=1e-12)
+    # roll and pitch scaled down together, yaw cut first: PX4's order with air-mode off
+    assert abs(u[0]) / limit[0] == pytest.approx(abs(u[1]) / limit[1], rel=1e-9)
+    assert 0.5 <= abs(u[0]) / limit[0] < 0.6 and abs(u[2]) < 1e-9 * limit[2]
+    assert all(mixed.status.saturated)
+    # what is flown is deliverable: the rotors give it whole
+    moment = model.torque(u)
+    assert mixed._mixer.deliverable(moment, 0.0, 0.0) == pytest.approx(moment, rel=1e-9)
+    # and it is what the controller predicts with: the timeline holds it, not the box
+    assert mixed.timeline.last == pytest.approx(u, rel=1e-12)
+
+
 def test_use_observer_false_ignores_estimates_but_still_reports_them():
     scen, log = _run_paper(1500, use_observer=False)
     st = log[-1][0]

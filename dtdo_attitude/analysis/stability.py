@@ -142,8 +142,9 @@ def _controller_rows(model, gains, axis, age_ns=0):
     check analyses one controller on up to five plants, and probing it was
     three quarters of the check's time.
     """
-    # Linear: probe without the saturation (unit states would hit a small command limit).
-    ctrl = DtdoController(model, replace(gains, command_limit=ZERO3))
+    # Linear: probe without the saturation (unit states would hit a small command limit, or
+    # the rotors' joint one).
+    ctrl = DtdoController(replace(model, rotors=None), replace(gains, command_limit=ZERO3))
     slots = _controller_slots(model, gains, ctrl.period_ns, ctrl._delay_ns + age_ns)
     rows = {name: [] for name in ['u', *_memory(slots)]}
     for probe in slots:

@@ -86,6 +86,7 @@ import numpy as np
 
 from . import defaults as D
 from .exceptions import ParameterError, StateError
+from .mixer import Mixer
 from .model import QuadModel
 from .observer import DisturbanceObserver, propagate
 from .timeline import InputTimeline
@@ -254,6 +255,8 @@ class DtdoController:
         self._zero = np.zeros((self.runs, 3)) if self.runs else ZERO3
         self._beta = self.model.beta_array if self.runs else self.model.beta
         self.observer = DisturbanceObserver(self.model, self.gains.rho, self.gains.rho2)
+        rotors = self.model.rotors
+        self._mixer = None if rotors is None else Mixer(rotors)
         self.timeline = InputTimeline(0.0, self._zero)
         self.set_gains(self.gains)
         self.reset()
@@ -430,6 +433,8 @@ class DtdoController:
         if self._gamma:  # invert the actuator lag: the period average becomes u
             u = each(_invert_lag, u, self.timeline.lagged(t_act), self._gamma)
         out = clip(u, self._limit)
+        if self._mixer is not None:  # what the rotors deliver together, not each axis alone
+            out = self.deliverable(out, x1)
         self.timeline.apply(t_act, out)
         self._tick = int(t_ns)
         if self.runs:
@@ -441,6 +446,26 @@ class DtdoController:
             d2_hat_command=tuple(est2[j] / (t0 * self._beta[j]) for j in range(3)),
             command_raw=u, command=out, saturated=tuple(a != b for a, b in zip(out, u)))
         return out
+
+    def deliverable(self, command, attitude):
+        """
+        Return the part of ``command`` (control units) the rotors deliver at ``attitude``.
+
+        ``command`` itself without ``model.rotors``, or where no rotor saturates
+        (:meth:`~dtdo_attitude.core.mixer.Mixer.deliverable`; the hover demand
+        from the attitude's roll and pitch).
+        """
+        if self._mixer is None:
+            return command
+        m = self.model
+        if self.runs:
+            arm = m.arm_length
+            moment = np.asarray(command, dtype=float) * np.array([arm, arm, 1.0])
+            out = self._mixer.deliverable_array(moment, np.asarray(attitude, dtype=float))
+            return out / np.array([arm, arm, 1.0])
+        moment = m.torque(command)
+        got = self._mixer.deliverable(moment, attitude[0], attitude[1])
+        return command if got == moment else m.command_from_torque(got)
 
     def applied(self, command):
         """Record that the last tick's command was flown as ``command`` (after a limit outside)."""

@@ -28,6 +28,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import defaults as D
+from .airframe import Airframe
+from .exceptions import ParameterError
 from .parameters import checked
 from .validation import positive
 
@@ -64,6 +66,11 @@ class QuadModel:
         Time from a tick to the instant its command starts to act (s): transport,
         the autopilot's mixer, the ESCs. The law runs on the state predicted for
         that instant; 0 is the paper's loop.
+    rotors : Airframe or None
+        The vehicle's rotors, where their constants are known: the controller then
+        limits each command to what they deliver together
+        (:class:`~dtdo_attitude.core.mixer.Mixer`) and records that as flown. None
+        (the paper's vehicle) keeps the per-axis ``command_limit`` alone.
 
     """
 
@@ -75,6 +82,7 @@ class QuadModel:
     sample_period: float = D.SAMPLE_PERIOD
     motor_time_constant: float = D.MOTOR_TIME_CONSTANT
     input_delay: float = 0.0
+    rotors: Airframe = None
     alpha: tuple = field(init=False, repr=False, compare=False)
     beta: tuple = field(init=False, repr=False, compare=False)
     alpha_array: np.ndarray = field(init=False, repr=False, compare=False)
@@ -85,6 +93,9 @@ class QuadModel:
                      'motor_time_constant', 'input_delay'):  # the parameter table's ranges
             key = name if name == 'sample_period' else f'model.{name}'
             object.__setattr__(self, name, checked(key, getattr(self, name)))
+        if self.rotors is not None and not isinstance(self.rotors, Airframe):
+            raise ParameterError(f'model.rotors: expected an Airframe or None, '
+                                 f'got {self.rotors!r}')
         ixx, iyy, izz = self.ixx, self.iyy, self.izz
         # alpha and beta, paper eq. after the continuous model.
         object.__setattr__(self, 'alpha', ((iyy - izz) / ixx, (izz - ixx) / iyy,

@@ -311,6 +311,7 @@ class ControlLoop:
                                    quaternion_from_euler(*preview.angles[0]))
             if u is not None:  # tumbling: the quaternion/body-rate loop flies it back
                 self.excitation.abort('recovery engaged')
+                u = ctrl.deliverable(u, last.attitude)
                 ctrl.timeline.apply(now_ns + ctrl._delay_ns, u)
                 self._judge_trial(now_ns, True)
                 return self._done(ctrl.model.torque(u), Flag.RECOVERY, restarted)

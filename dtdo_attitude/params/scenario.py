@@ -180,11 +180,19 @@ class Scenario:
 
 
 def model_of(values):
-    """Return the controller's :class:`QuadModel` from flat controller parameter values."""
-    return QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
-                     values['model.izz'], values['model.drag_coefficient'],
-                     values['sample_period'], values['model.motor_time_constant'],
-                     values['model.input_delay'])
+    """
+    Return the controller's :class:`QuadModel` from flat controller parameter values.
+
+    With rotor constants (``rotor.k_f`` > 0) the model carries the rotors: the
+    controller limits its commands to what they deliver together.
+    """
+    model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
+                      values['model.izz'], values['model.drag_coefficient'],
+                      values['sample_period'], values['model.motor_time_constant'],
+                      values['model.input_delay'])
+    if values.get('rotor.k_f', 0.0) > 0.0:
+        model = replace(model, rotors=_rotors(values, model))
+    return model
 
 
 def build_core(values):
@@ -219,8 +227,8 @@ def design_of(values, model=None):
     if model is None:
         model = model_of(values)
     limit = tuple(values['command_limit'])
-    if values.get('rotor.k_f', 0.0) > 0.0:
-        limit = command_limit_of(_rotors(values, model), model)
+    if model.rotors is not None:
+        limit = command_limit_of(model.rotors, model)
     age = 1.0 / (values.get('design.imu_rate', 100.0) * model.sample_period)
     return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'],
                   observer_order=values.get('observer.order', 1),
@@ -265,8 +273,8 @@ def _rotors(values, model):
                         values['rotor.k_m'], values['rotor.w_min'], values['rotor.w_max'],
                         model.motor_time_constant)
     except DtdoError as exc:
-        raise ScenarioError(f'gains: auto takes the command limit from the rotors: {exc}') \
-            from None
+        raise ScenarioError(f'the rotor constants (the command limit of gains: auto, and '
+                            f'what the rotors deliver together): {exc}') from None
 
 
 def from_values(values, name='custom'):

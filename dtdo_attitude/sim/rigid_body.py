@@ -49,6 +49,7 @@ from ..core.euler import (body_to_euler_rates, euler_nearest, euler_rates_to_bod
                           quaternion_from_euler)
 from ..core.airframe import GRAVITY, Airframe  # noqa: F401 - re-exported for users
 from ..core.exceptions import ParameterError
+from ..core.mixer import Mixer
 from ..core.validation import positive
 from .disturbances import NoDisturbance, SinusoidalDisturbance
 from .faults import NoFault
@@ -323,12 +324,9 @@ class RigidBodyPlant(_PlantBase):
         self._Jinv = np.linalg.inv(self._J)
         self._J_list, self._Jinv_list = self._J[0].tolist(), self._Jinv[0].tolist()
         self._diagonal = not np.any(self._J * (1.0 - np.eye(3)))  # no products of inertia
-        self._alloc_list = airframe.allocation.tolist()
-        self._alloc = airframe.allocation
-        self._alloc_inv = np.linalg.inv(self._alloc)
-        self._inv_list = self._alloc_inv.tolist()
-        self._f_min = airframe.k_f * airframe.w_min ** 2
-        self._f_max = airframe.k_f * airframe.w_max ** 2
+        self.mixer = Mixer(airframe)
+        self._alloc_list = self.mixer._alloc_list
+        self._alloc = self.mixer.alloc
         arm = model.arm_length
         self._torque_per_unit = np.array([arm, arm, 1.0])  # QuadModel.torque: (l U1, l U2, U3)
         super().__init__(model, disturbance, fault, n, 1.0)
@@ -358,63 +356,17 @@ class RigidBodyPlant(_PlantBase):
         """
         Return rotor thrusts (n, 4) for ``moment`` (n, 3) with hover thrust, and a saturation flag.
 
-        PX4's order with air-mode off (``MC_AIRMODE`` 0): roll and pitch come
-        first, and the collective thrust is lowered (never raised above the
-        demand) to make room for them; if even the whole range of a rotor is
-        too small, roll and pitch are scaled down together. Yaw then takes the
-        room that is left and is cut first. At the bottom of the range the
-        collective is raised as far as roll and pitch need. A tumbling vehicle
-        (hover demand ``m g / (cos roll cos pitch)`` beyond every rotor's
-        limit) so keeps its roll and pitch authority, as on hardware, instead
-        of sitting on full collective with none.
+        PX4's order with air-mode off (:class:`~dtdo_attitude.core.mixer.Mixer`,
+        the one the controller also knows): roll and pitch first, the collective
+        lowered to make room for them, yaw cut first. A tumbling vehicle so keeps
+        its roll and pitch authority, as on hardware, instead of sitting on full
+        collective with none.
         """
-        af = self.airframe
-        tilt = np.maximum(np.cos(attitude[:, 0]) * np.cos(attitude[:, 1]), 0.3)
-        thrust = af.mass * GRAVITY / tilt
-        inv = self._alloc_inv
-        per_thrust = inv[:, 0]                                   # rotor thrust per N, (4,)
-        f_rp = moment[:, 0:1] * inv[:, 1] + moment[:, 1:2] * inv[:, 2]
-        f_y = moment[:, 2:3] * inv[:, 3]
-        lo, hi = self._f_min, self._f_max
-        spread = f_rp.max(axis=1) - f_rp.min(axis=1)
-        s_rp = np.minimum(1.0, np.divide(hi - lo, spread, out=np.ones_like(spread),
-                                         where=spread > 0))[:, None]
-        f_rp = s_rp * f_rp
-        # The collective that fits: (T v_i + rp_i) in [lo, hi] on every rotor.
-        top = ((hi - f_rp) / per_thrust).min(axis=1)
-        bottom = ((lo - f_rp) / per_thrust).max(axis=1)
-        collective = np.maximum(np.minimum(thrust, top), bottom)
-        base = collective[:, None] * per_thrust + f_rp
-        room = np.where(f_y > 0, hi - base, lo - base)
-        up = np.divide(room, f_y, out=np.full(f_y.shape, np.inf), where=f_y != 0)
-        s_y = np.clip(up.min(axis=1), 0.0, 1.0)[:, None]
-        f = np.clip(base + s_y * f_y, lo, hi)
-        return f, (s_rp[:, 0] < 1.0) | (s_y[:, 0] < 1.0) | (collective < thrust * (1 - 1e-12))
+        return self.mixer.allocate(moment, attitude)
 
     def _allocate_one(self, moment, roll, pitch):
         """:meth:`allocate` for one run in plain floats (tested equal); returns (f, saturated)."""
-        af = self.airframe
-        tilt = max(math.cos(roll) * math.cos(pitch), 0.3)
-        thrust = af.mass * GRAVITY / tilt
-        inv = self._inv_list
-        mx, my, mz = moment
-        f_rp = [mx * inv[i][1] + my * inv[i][2] for i in range(4)]
-        f_y = [mz * inv[i][3] for i in range(4)]
-        lo, hi = self._f_min, self._f_max
-        spread = max(f_rp) - min(f_rp)
-        s_rp = min(1.0, (hi - lo) / spread) if spread > 0 else 1.0
-        f_rp = [s_rp * v for v in f_rp]
-        top = min((hi - f_rp[i]) / inv[i][0] for i in range(4))
-        bottom = max((lo - f_rp[i]) / inv[i][0] for i in range(4))
-        collective = max(min(thrust, top), bottom)
-        base = [collective * inv[i][0] + f_rp[i] for i in range(4)]
-        s_y = 1.0
-        for b, e in zip(base, f_y):
-            if e != 0:
-                s_y = min(s_y, ((hi - b) if e > 0 else (lo - b)) / e)
-        s_y = min(max(s_y, 0.0), 1.0)
-        f = [min(max(b + s_y * e, lo), hi) for b, e in zip(base, f_y)]
-        return f, s_rp < 1.0 or s_y < 1.0 or collective < thrust * (1 - 1e-12)
+        return self.mixer.allocate_one(moment, roll, pitch)
 
     def advance(self, command, duration=None, previous=None, switch=0.0):
         """Hold U ``command`` (n, 3) for ``duration``; a delayed command switches at ``switch``."""
