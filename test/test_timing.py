@@ -36,9 +36,9 @@ def test_every_airframe_rate_and_condition_was_flown(results):
         assert len(row['rms']) == len(row['peak']) == 3
 
 
-# A goal met and one missed (bursts of 5 at 100 Hz on the crazyflie). Not the lost ones at
-# 50 Hz: a vehicle that tumbles is chaotic, and its figures move with the processor and its
-# floating point (px4_sih/50/bursts re-flew 20% off on an AMD EPYC, crazyflie/50/bursts 2-7%).
+# A goal met and one missed (bursts of 5 at 100 Hz on the crazyflie). Not the 50 Hz bursts:
+# their transients reach 0.2 rad, where a flight's figures move with the processor and its
+# floating point (when the crazyflie tumbled there, they re-flew 2-20% off on an AMD EPYC).
 @pytest.mark.parametrize('case', [('px4_sih', 100.0, 'jitter', 1.0),
                                   ('crazyflie', 100.0, 'bursts', 1.0)])
 def test_a_recorded_figure_is_what_the_code_computes(results, case):

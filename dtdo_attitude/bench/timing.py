@@ -172,10 +172,12 @@ def render(results, command='dtdo bench timing'):
                 cells += [_fmt(row), f'{ratio:.1f}']
             lines.append(f'| {a} | {r:g} Hz | ' + ' | '.join(cells) + ' |')
     lines += ['', summary_line(results), '',
-              'The 50 Hz bursts on the crazyflie and px4_sih, far off the goal, fly chaotic '
-              'paths: their figures move with the processor and its floating point '
-              '(`px4_sih/50/bursts` re-flew 7-20% off on an AMD EPYC, `crazyflie/50/bursts` '
-              '2-7%); the others reproduce to 1e-7 there.', '']
+              'Bursts of 5 leave the tick 50-100 ms on predictions alone. There the '
+              'controller must know what the rotors deliver together: each axis at its own '
+              'limit at once is more than four rotors give, and a command recorded as flown '
+              'that was not carried the crazyflie off (1.6 rad at 50 Hz, 3.6e-3 at 100 Hz) and '
+              'px4_sih to 2.4e-2 at 50 Hz. With the mixer known (`core/mixer.py`, from the '
+              'rotor constants) the misses are 1.3x, 1.6x and 1.1x the goal.', '']
     return '\n'.join(lines)
 
 
