@@ -126,6 +126,11 @@ class BatchDtdo:
         """Record the command the plant got (after the engine's limit) as flown."""
         self.ctrl.applied(u)
 
+    @property
+    def cut(self):
+        """Tell, per run, whether the last command was limited (per axis or by the rotors)."""
+        return self.ctrl.cut
+
 
 class _Biquad:
     """

@@ -8,7 +8,8 @@ a second on 3- and 4-vectors, where numpy's per-call cost is most of the work:
 
 - the Euler extraction: :func:`~dtdo_attitude.core.euler.euler_nearest` and
   :func:`~dtdo_attitude.sim.rigid_body.euler_nearest_array`;
-- the mixer: ``RigidBodyPlant._allocate_one`` and ``RigidBodyPlant.allocate``;
+- the mixer: :meth:`~dtdo_attitude.core.mixer.Mixer.allocate_one` and
+  :meth:`~dtdo_attitude.core.mixer.Mixer.allocate` (the plant's and the controller's);
 - the rigid-body hold (one physics step): ``_hold_one`` and ``_hold_general``.
 
 Each pair is tested equal (``test/test_rigid_body.py``). :func:`measure` times

@@ -438,6 +438,7 @@ class DtdoController:
         self.timeline.apply(t_act, out)
         self._tick = int(t_ns)
         if self.runs:
+            self.cut = np.any(out != u, axis=1)  # limited, per axis or by the rotors together
             return out
         est1, est2 = self.estimate
         self.status = ControllerStatus(

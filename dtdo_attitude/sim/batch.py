@@ -174,7 +174,8 @@ class BatchResult:
     ``recovery_time`` is the time after the onset until the error stays within
     1 mrad (inf if it never does, nan without a fault window).
     ``saturated_fraction`` is the fraction of control periods with at least
-    one axis at the command limit.
+    one axis at the command limit, or with a command the controller cut to what
+    the rotors deliver together.
     """
 
     rms_pre: np.ndarray
@@ -314,7 +315,10 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         u = np.clip(np.nan_to_num(u, nan=0.0, posinf=lim.max(), neginf=-lim.max()), -lim, lim)
         controller.applied(u)
         peak_u = np.maximum(peak_u, np.abs(u))
-        at_limit += np.any(np.abs(u) >= lim * (1 - 1e-9), axis=1)
+        # At the limit: an axis at the engine's, or (a controller that knows the rotors) a
+        # command it cut to what they deliver together, below each axis's own limit.
+        cut = getattr(controller, 'cut', False)
+        at_limit += np.any(np.abs(u) >= lim * (1 - 1e-9), axis=1) | cut
         if history:
             hist_e.append(e.copy())
             hist_u.append(u.copy())
