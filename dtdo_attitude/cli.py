@@ -408,7 +408,8 @@ def cmd_bench(args):
             from .bench import sitl
             from .bench.benchmark import rerender
             root = args.root or os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-            sitl.record(root, result, time.strftime('%Y-%m-%d'), sitl.machine())
+            sitl.record(root, result, time.strftime('%Y-%m-%d'), sitl.machine(),
+                        sitl.commit(root))
             rerender(root)
             result['saved'] = os.path.join(root, sitl.FILE)
     elif args.what == 'twins':

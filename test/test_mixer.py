@@ -51,8 +51,10 @@ def test_the_runs_kernel_delivers_what_the_one_run_kernel_does(scale, roll, pitc
     mixer, af = _mixer('px4_sih')
     moment = tuple(s * v for s, v in zip(scale, af.moment_limits()))
     one = mixer.deliverable(moment, roll, pitch)
-    many = mixer.deliverable_array(np.array([moment, moment]),
-                                   np.array([[roll, pitch, 0.0], [roll, pitch, 0.0]]))
+    att = np.array([[roll, pitch, 0.0], [roll, pitch, 0.0]])
+    many, whole = mixer.deliverable_array(np.array([moment, moment]), att)
+    # delivered whole exactly where the one-run kernel passes the moment through
+    assert bool(whole[0]) == (one == moment)
     assert many[0] == pytest.approx(one, rel=1e-12, abs=1e-15)
     assert many[1] == pytest.approx(one, rel=1e-12, abs=1e-15)
     # never more than asked, axis by axis, and never the other way (to rounding)

@@ -32,10 +32,10 @@ def _result(args=SHIPPED, native=True):
 
 
 def test_a_run_keeps_its_figures_without_the_per_second_trace(tmp_path):
-    runs = sitl.record(str(tmp_path), _result(), '2026-12-24', 'a CPU, 2 cores')
+    runs = sitl.record(str(tmp_path), _result(), '2026-12-24', 'a CPU, 2 cores', 'abc1234')
     assert len(runs) == 1 and sitl.on_record(str(tmp_path)) == runs
     run = runs[0]
-    assert run['shipped'] and run['machine'] == 'a CPU, 2 cores'
+    assert run['shipped'] and run['machine'] == 'a CPU, 2 cores' and run['commit'] == 'abc1234'
     assert run['dtdo']['truth']['post_fault_rms'] == [0.02, 0.04, 0.06]
     assert run['px4']['estimate_error']['post_fault_mean'] == [0.01, 0.0, 0.03]
     assert 'error_each_second' not in run['dtdo'] and run['dtdo']['odometry_gap_p95_ms'] == 12.5
@@ -52,7 +52,7 @@ def test_only_the_shipped_configuration_with_both_pilots_and_the_truth_is_compar
     runs = sitl.on_record(root)
     assert [r['shipped'] for r in runs] == [True, False, True, True]
     text = '\n'.join(sitl.render(runs))
-    assert '| d1 |' in text and not any(f'| {d} |' in text for d in ('d2', 'd3', 'd4'))
+    assert '| d1, ? |' in text and not any(f'| {d}, ? |' in text for d in ('d2', 'd3', 'd4'))
     assert 'Other runs on record (3)' in text
     # the ratio is PX4's RMS over ours, per axis, on the truth
     assert '| 3.0 / 1.0 / 2.0 |' in text
@@ -95,5 +95,10 @@ def test_a_saved_run_re_renders_benchmarks_md_with_it(tmp_path):
     sitl.record(str(tmp_path), _result(), '2031-01-02')
     rerender(str(tmp_path))
     text = (tmp_path / 'BENCHMARKS.md').read_text(encoding='utf-8')
-    assert '| 2031-01-02 | 0.010 / 0.020 / 0.030 | 0.020 / 0.040 / 0.060 |' in text
+    assert '| 2031-01-02, ? | 0.010 / 0.020 / 0.030 | 0.020 / 0.040 / 0.060 |' in text
     assert text.index('## PX4 SITL') < text.index('## Plots')
+
+
+def test_the_commit_flown_is_the_checkout_s():
+    assert len(sitl.commit(ROOT)) >= 7
+    assert sitl.commit('/') == ''

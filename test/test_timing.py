@@ -55,3 +55,23 @@ def test_a_recorded_figure_is_what_the_code_computes(results, case):
 def test_each_condition_is_the_stream_it_names(condition, field, value):
     spec = tm.timing(100.0, condition)
     assert spec.rate == 100.0 and getattr(spec, field) == pytest.approx(value, abs=1e-12)
+
+
+def test_with_the_rotors_joint_authority_known_bursts_at_50_hz_no_longer_lose_the_crazyflie():
+    # Five samples every 100 ms: the tick flies predictions alone in between. A command each
+    # axis at its own limit at once is more than four rotors give; recorded as flown it
+    # carried the vehicle off (measured: 1.6 rad RMS, peaks past 3 rad). Limited to what
+    # the rotors deliver together (core/mixer.py) it holds: 4.7e-3 rad, peaks 0.26.
+    import dataclasses
+
+    from dtdo_attitude.bench.liveloop import fly
+
+    s = tm.scenario('crazyflie')
+    spec = tm.timing(50.0, 'bursts')
+    held = fly(s, spec, tm.options(spec), seed=1)
+    blind = dataclasses.replace(s, model=dataclasses.replace(s.model, rotors=None))
+    lost = fly(blind, spec, tm.options(spec), seed=1)
+    after = s.fault_time + tm.SETTLE
+    assert not held.diverged and max(held.rms_after(after)) < 1e-2
+    assert max(held.peak_after(s.fault_time)) < 0.5
+    assert max(lost.rms_after(after)) > 0.3

@@ -46,10 +46,21 @@ def _pilot(flight):
     return out
 
 
-def summary(result, date, machine=''):
+def commit(root):
+    """Return the short git commit of ``root`` (the code flown), or '' outside a checkout."""
+    import subprocess
+
+    try:
+        return subprocess.run(['git', '-C', root, 'rev-parse', '--short', 'HEAD'],
+                              capture_output=True, text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return ''
+
+
+def summary(result, date, machine='', code=''):
     """Return the record of one ``dtdo bench px4`` run (its result as returned)."""
     shipped = result['controller_args'][:4]
-    return {'date': date, 'machine': machine, 'fault': result['fault'],
+    return {'date': date, 'commit': code, 'machine': machine, 'fault': result['fault'],
             'controller_args': result['controller_args'],
             'shipped': len(result['controller_args']) == 4 and
             [os.path.basename(a) for a in shipped[1::2]] == ['px4_sih.yaml', 'offboard.yaml'],
@@ -65,9 +76,9 @@ def on_record(root):
         return []
 
 
-def record(root, result, date, machine=''):
+def record(root, result, date, machine='', code=''):
     """Add a run to ``benchmarks/px4_sitl.json`` under ``root``; return the runs on record."""
-    runs = on_record(root) + [summary(result, date, machine)]
+    runs = on_record(root) + [summary(result, date, machine, code)]
     os.makedirs(os.path.join(root, 'benchmarks'), exist_ok=True)
     with open(os.path.join(root, FILE), 'w', encoding='utf-8') as fh:
         json.dump({'runs': runs}, fh, indent=1, sort_keys=True)
@@ -116,14 +127,16 @@ def render(runs):
              'each odometry sample\'s instant).', '']
     if not compared:
         return lines + ['No run on record.', '']
-    lines += ['| date | ours, odometry | ours, truth | PX4\'s own, odometry | PX4\'s own, truth '
-              '| PX4 / ours, truth | PX4\'s estimate off the truth (our flight) |',
+    lines += ['| date, commit | ours, odometry | ours, truth | PX4\'s own, odometry | '
+              'PX4\'s own, truth | PX4 / ours, truth | '
+              'PX4\'s estimate off the truth (our flight) |',
               '|---|---|---|---|---|---|---|']
     for r in compared:
         ours, theirs = r['dtdo'], r['px4']
         ratio = [b / a for a, b in zip(ours['truth']['post_fault_rms'],
                                        theirs['truth']['post_fault_rms'])]
-        lines.append(f'| {r["date"]} | {_axes(ours["post_fault_rms"])} | '
+        lines.append(f'| {r["date"]}, {r.get("commit") or "?"} | '
+                     f'{_axes(ours["post_fault_rms"])} | '
                      f'{_axes(ours["truth"]["post_fault_rms"])} | '
                      f'{_axes(theirs["post_fault_rms"])} | '
                      f'{_axes(theirs["truth"]["post_fault_rms"])} | '
@@ -159,5 +172,5 @@ def readme_table(runs):
     return out
 
 
-__all__ = ['COMMAND', 'FILE', 'machine', 'on_record', 'readme_table', 'record', 'render',
+__all__ = ['COMMAND', 'FILE', 'commit', 'machine', 'on_record', 'readme_table', 'record', 'render',
            'summary']

@@ -460,10 +460,11 @@ class DtdoController:
             return command
         m = self.model
         if self.runs:
-            arm = m.arm_length
-            moment = np.asarray(command, dtype=float) * np.array([arm, arm, 1.0])
-            out = self._mixer.deliverable_array(moment, np.asarray(attitude, dtype=float))
-            return out / np.array([arm, arm, 1.0])
+            per_unit = np.array([m.arm_length, m.arm_length, 1.0])
+            command = np.asarray(command, dtype=float)
+            got, whole = self._mixer.deliverable_array(command * per_unit,
+                                                       np.asarray(attitude, dtype=float))
+            return np.where(whole[:, None], command, got / per_unit)  # exact where whole
         moment = m.torque(command)
         got = self._mixer.deliverable(moment, attitude[0], attitude[1])
         return command if got == moment else m.command_from_torque(got)

@@ -62,7 +62,7 @@ class Mixer:
         with np.errstate(over='ignore'):  # a tiny share over a range is inf, then cut to 1
             return self._allocate(moment, attitude)
 
-    def _allocate(self, moment, attitude):
+    def _allocate(self, moment, attitude, whole=False):
         tilt = np.maximum(np.cos(attitude[:, 0]) * np.cos(attitude[:, 1]), MIN_TILT)
         thrust = self._weight / tilt
         inv = self.alloc_inv
@@ -83,10 +83,17 @@ class Mixer:
         up = np.divide(room, f_y, out=np.full(f_y.shape, np.inf), where=f_y != 0)
         s_y = np.clip(up.min(axis=1), 0.0, 1.0)[:, None]
         f = np.clip(base + s_y * f_y, lo, hi)
+        if whole:  # the moment delivered whole (the collective may be lowered)
+            return f, (s_rp[:, 0] == 1.0) & (s_y[:, 0] == 1.0)
         return f, (s_rp[:, 0] < 1.0) | (s_y[:, 0] < 1.0) | (collective < thrust * (1 - 1e-12))
 
     def allocate_one(self, moment, roll, pitch):
         """Return :meth:`allocate` for one run in plain floats: (thrusts, saturated)."""
+        f, s_rp, s_y, lowered = self._mix_one(moment, roll, pitch)
+        return f, s_rp < 1.0 or s_y < 1.0 or lowered
+
+    def _mix_one(self, moment, roll, pitch):
+        """Return (thrusts, roll-pitch scale, yaw scale, collective lowered) of one run."""
         tilt = max(math.cos(roll) * math.cos(pitch), MIN_TILT)
         thrust = self._weight / tilt
         inv = self._inv_list
@@ -107,24 +114,30 @@ class Mixer:
                 s_y = min(s_y, ((hi - b) if e > 0 else (lo - b)) / e)
         s_y = min(max(s_y, 0.0), 1.0)
         f = [min(max(b + s_y * e, lo), hi) for b, e in zip(base, f_y)]
-        return f, s_rp < 1.0 or s_y < 1.0 or collective < thrust * (1 - 1e-12)
+        return f, s_rp, s_y, collective < thrust * (1 - 1e-12)
 
     def deliverable(self, moment, roll, pitch):
         """
         Return the moment (N m, 3-tuple) the rotors deliver for ``moment`` at this tilt.
 
-        ``moment`` itself, exactly, when no rotor saturates.
+        ``moment`` itself, exactly, when they deliver it whole (a lowered collective
+        costs thrust, not moment).
         """
-        f, saturated = self.allocate_one(moment, roll, pitch)
-        if not saturated:
+        f, s_rp, s_y, _ = self._mix_one(moment, roll, pitch)
+        if s_rp == 1.0 and s_y == 1.0:  # exact: the scales are 1.0 unless a rotor is short
             return tuple(moment)
         a = self._alloc_list
         return tuple(sum(a[row][i] * f[i] for i in range(4)) for row in (1, 2, 3))
 
     def deliverable_array(self, moment, attitude):
-        """Return :meth:`deliverable` for runs: ``moment`` (n, 3) and ``attitude`` (n, 3)."""
-        f, saturated = self.allocate(moment, attitude)
-        return np.where(saturated[:, None], f @ self.alloc[1:].T, moment)
+        """
+        Return :meth:`deliverable` for runs: ``moment`` (n, 3) and ``attitude`` (n, 3).
+
+        Also whether each run's moment was delivered whole ((n,) bool).
+        """
+        with np.errstate(over='ignore'):
+            f, whole = self._allocate(moment, attitude, whole=True)
+        return np.where(whole[:, None], moment, f @ self.alloc[1:].T), whole
 
 
 __all__ = ['MIN_TILT', 'Mixer']
