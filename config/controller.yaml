@@ -13,6 +13,7 @@
     discretization: zoh
     lag_compensation: 1.0
     command_limit: [0.0, 0.0, 0.0]
+    joint_limit: true
     observer: {bandwidth: 0.0, order: 1}
     estimator: {angle_gain: 1.0, rate_gain: 1.0}
     gains: auto

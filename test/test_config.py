@@ -97,7 +97,7 @@ def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
         layer = flatten(yaml.safe_load(fh)['/**']['ros__parameters'])
     assert set(layer) == {'sample_period', 'model.input_delay', 'state_timeout', 'gains', 'a1',
                           'zeta', 'lag_compensation', 'observer.bandwidth',
-                          'command_limit'}   # no physics here
+                          'command_limit', 'joint_limit'}   # no physics here
     designed = load('airframe', {}, 'px4_sih').gains.command_limit
     assert layer['command_limit'] == pytest.approx(list(designed), abs=1e-6)  # the design's
     ctx = Context()
@@ -111,6 +111,7 @@ def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
         assert flown.model.sample_period == 0.004    # SIH's own step (the file says why)
         assert flown.gains.a1 == tuple(layer['a1']) and flown.gains.zeta == tuple(layer['zeta'])
         assert flown.gains.observer_bandwidth == 6.0
+        assert flown.model.rotors is None   # PX4's allocator mixes (the file says why)
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)

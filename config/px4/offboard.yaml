@@ -44,6 +44,11 @@
 #   roll after the fault 0.014-0.017 at 0.975 (four flights), 0.013-0.014 at 0.97 (three),
 #   0.011-0.014 at 0.96 (five: 0.011-0.014 / 0.010-0.013 / 0.012-0.017, PX4's own
 #   controller 0.057 / 0.039 / 0.073 in two of them), no better at 0.95 or 0.94 (two each).
+# - joint_limit false: PX4's allocator mixes the torque setpoint and desaturates it with its
+#   own model of the rotors (CA_*; after this bench's fault, a model that is wrong about rotor
+#   1). With the controller's own joint limit on as well, yaw after the fault was 0.028-0.035
+#   rad in three flights, against 0.017 in two without (roll and pitch alike): the controller
+#   cut yaw that PX4 would have flown. The torque is still limited per axis (command_limit).
 # Chosen over about sixty SITL flights of the bench's own scenario; PX4's controller in
 # the same bench flies its shipped gains, untuned.
 /**:
@@ -57,3 +62,4 @@
     lag_compensation: 0.001
     observer: {bandwidth: 6.0}
     command_limit: [6.936718, 6.936718, 0.1962]
+    joint_limit: false

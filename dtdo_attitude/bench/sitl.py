@@ -153,8 +153,9 @@ def render(runs):
               'the truth (docs/px4.md).']
     others = [r for r in runs if r not in compared]
     if others:
-        lines += ['', f'Other runs on record ({len(others)}): other parameters or one pilot '
-                  'only; their figures are in `' + FILE + '`.']
+        lines += ['', f'Other runs on record ({len(others)}): other parameters, one pilot '
+                  'only, or a configuration no longer shipped (its `note`); their figures are '
+                  'in `' + FILE + '`.']
     return lines + ['']
 
 

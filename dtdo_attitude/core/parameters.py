@@ -172,6 +172,9 @@ CONTROLLER_PARAMETERS = (
               'fraction of model.motor_time_constant the law inverts (1 = exact)', 1e-3, 1.0),
     ParamSpec('command_limit', 'float[3]', (0.0, 0.0, 0.0),
               'per-axis |U| limit (control units: N roll/pitch, N m yaw); 0 = none', 0.0, 1e9),
+    ParamSpec('joint_limit', 'bool', True, 'with the rotor constants, limit each command to '
+              'what the four rotors deliver together and record that as flown; false leaves '
+              "the mixing to the autopilot's allocator (PX4's, through px4_bridge)"),
     ParamSpec('observer.bandwidth', 'float', D.OBSERVER_BANDWIDTH,
               'low-pass Q-filter on the DTDO estimates (Hz); 0 = the paper\'s exact one-step '
               'estimate', 0.0, 1e4),

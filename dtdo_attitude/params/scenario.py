@@ -183,14 +183,14 @@ def model_of(values):
     """
     Return the controller's :class:`QuadModel` from flat controller parameter values.
 
-    With rotor constants (``rotor.k_f`` > 0) the model carries the rotors: the
-    controller limits its commands to what they deliver together.
+    With rotor constants (``rotor.k_f`` > 0) and ``joint_limit`` the model carries
+    the rotors: the controller limits its commands to what they deliver together.
     """
     model = QuadModel(values['model.arm_length'], values['model.ixx'], values['model.iyy'],
                       values['model.izz'], values['model.drag_coefficient'],
                       values['sample_period'], values['model.motor_time_constant'],
                       values['model.input_delay'])
-    if values.get('rotor.k_f', 0.0) > 0.0:
+    if values.get('rotor.k_f', 0.0) > 0.0 and values.get('joint_limit', True):
         model = replace(model, rotors=_rotors(values, model))
     return model
 
@@ -227,8 +227,8 @@ def design_of(values, model=None):
     if model is None:
         model = model_of(values)
     limit = tuple(values['command_limit'])
-    if model.rotors is not None:
-        limit = command_limit_of(model.rotors, model)
+    if values.get('rotor.k_f', 0.0) > 0.0:
+        limit = command_limit_of(model.rotors or _rotors(values, model), model)
     age = 1.0 / (values.get('design.imu_rate', 100.0) * model.sample_period)
     return design(model, limit, Box(age=(0.0, age)), use_observer=values['use_observer'],
                   observer_order=values.get('observer.order', 1),
