@@ -112,7 +112,7 @@ class Px4Log:
 
 def read_px4_log(path):
     """
-    Return the :class:`Px4Log` of a PX4 SITL flight's ULog file.
+    Return the :class:`Px4Log` of a PX4 SITL flight's ULog file (one pass over it).
 
     Raises
     ------
@@ -120,17 +120,15 @@ def read_px4_log(path):
         As :func:`read_attitudes`.
 
     """
-    from pyulog import ULog
-
-    series = read_attitudes(path)
-    sync = [d for d in ULog(os.fspath(path), [TIMESYNC]).data_list if d.name == TIMESYNC]
+    found = _datasets(path, (GROUND_TRUTH, ESTIMATE), optional=(TIMESYNC,))
     t, off = np.empty(0), np.empty(0)
-    if sync:
-        data = sync[0].data
+    if TIMESYNC in found:
+        data = found[TIMESYNC].data
         dds = np.asarray(data['source_protocol']) == DDS
         t = np.asarray(data['timestamp'], dtype=float)[dds]
         off = np.asarray(data['estimated_offset'], dtype=float)[dds]
-    return Px4Log(os.fspath(path), series[GROUND_TRUTH], series[ESTIMATE], t, off)
+    return Px4Log(os.fspath(path), _series(GROUND_TRUTH, found), _series(ESTIMATE, found), t,
+                  off)
 
 
 def newest_log(rootfs):
@@ -151,11 +149,17 @@ def read_attitudes(path, topics=(GROUND_TRUTH, ESTIMATE)):
         the topics it has.
 
     """
+    found = _datasets(path, topics)
+    return {topic: _series(topic, found) for topic in topics}
+
+
+def _datasets(path, topics, optional=()):
+    """Return the parsed datasets (instance 0) of ``topics``, and of ``optional`` if logged."""
     from pyulog import ULog
 
     path = os.fspath(path)
     try:
-        log = ULog(path, list(topics))
+        log = ULog(path, [*topics, *optional])
     except Exception as exc:  # pyulog raises what its parser meets: name the file instead
         raise BagError(f'{path}: not a readable ULog file ({exc})') from None
     found = {d.name: d for d in log.data_list if d.multi_id == 0}
@@ -163,16 +167,18 @@ def read_attitudes(path, topics=(GROUND_TRUTH, ESTIMATE)):
     if missing:
         raise BagError(f'{path}: no {missing} logged (it has {sorted(found)}; PX4 logs '
                        f'{GROUND_TRUTH} on SITL or with SYS_HITL)')
-    out = {}
-    for topic in topics:
-        data = found[topic].data
-        t = np.asarray(data['timestamp_sample'], dtype=float)
-        q = np.column_stack([data[f'q[{i}]'] for i in range(4)]).astype(float)
-        order = np.argsort(t, kind='stable')
-        t, q = t[order], q[order]
-        keep = np.concatenate(([True], np.diff(t) > 0.0))  # one sample per instant
-        out[topic] = AttitudeSeries(topic, t[keep], q[keep])
-    return out
+    return found
+
+
+def _series(topic, found):
+    """Return the :class:`AttitudeSeries` of one parsed topic: by time, one sample per instant."""
+    data = found[topic].data
+    t = np.asarray(data['timestamp_sample'], dtype=float)
+    q = np.column_stack([data[f'q[{i}]'] for i in range(4)]).astype(float)
+    order = np.argsort(t, kind='stable')
+    t, q = t[order], q[order]
+    keep = np.concatenate(([True], np.diff(t) > 0.0))
+    return AttitudeSeries(topic, t[keep], q[keep])
 
 
 __all__ = ['ESTIMATE', 'GROUND_TRUTH', 'TIMESYNC', 'AttitudeSeries', 'Px4Log', 'newest_log',

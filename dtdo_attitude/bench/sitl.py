@@ -102,14 +102,11 @@ def _span(values):
                       for j in range(3))
 
 
-def _ratios(runs, key):
-    out = []
-    for r in runs:
-        ours, theirs = r['dtdo'], r['px4']
-        a = ours[key]['post_fault_rms'] if key else ours['post_fault_rms']
-        b = theirs[key]['post_fault_rms'] if key else theirs['post_fault_rms']
-        out.append([y / x for x, y in zip(a, b)])
-    return out
+def _ratio(run, key=None):
+    """Return PX4's own RMS over ours per axis: on the odometry, or on ``key`` ('truth')."""
+    def rms(flight):
+        return (flight[key] if key else flight)['post_fault_rms']
+    return [b / a for a, b in zip(rms(run['dtdo']), rms(run['px4']))]
 
 
 def render(runs):
@@ -133,16 +130,14 @@ def render(runs):
               '|---|---|---|---|---|---|---|']
     for r in compared:
         ours, theirs = r['dtdo'], r['px4']
-        ratio = [b / a for a, b in zip(ours['truth']['post_fault_rms'],
-                                       theirs['truth']['post_fault_rms'])]
         lines.append(f'| {r["date"]}, {r.get("commit") or "?"} | '
                      f'{_axes(ours["post_fault_rms"])} | '
                      f'{_axes(ours["truth"]["post_fault_rms"])} | '
                      f'{_axes(theirs["post_fault_rms"])} | '
                      f'{_axes(theirs["truth"]["post_fault_rms"])} | '
-                     f'{" / ".join(f"{x:.1f}" for x in ratio)} | '
+                     f'{" / ".join(f"{x:.1f}" for x in _ratio(r, "truth"))} | '
                      f'{_axes(ours["estimate_error"]["post_fault_rms"])} |')
-    odo, tru = _ratios(compared, None), _ratios(compared, 'truth')
+    odo, tru = [_ratio(r) for r in compared], [_ratio(r, 'truth') for r in compared]
     lines += ['', f'Over {len(compared)} runs ours is {min(map(min, tru)):.1f}-'
               f'{max(map(max, tru)):.1f}x tighter than PX4\'s own against the truth and '
               f'{min(map(min, odo)):.1f}-{max(map(max, odo)):.1f}x on the odometry, on every '

@@ -59,10 +59,15 @@ class Mixer:
 
         ``attitude`` (n, 3) Euler angles set the hover demand (roll and pitch).
         """
-        with np.errstate(over='ignore'):  # a tiny share over a range is inf, then cut to 1
-            return self._allocate(moment, attitude)
+        f, s_rp, s_y, lowered = self._mix(moment, attitude)
+        return f, (s_rp < 1.0) | (s_y < 1.0) | lowered
 
-    def _allocate(self, moment, attitude, whole=False):
+    def _mix(self, moment, attitude):
+        """Return (thrusts, roll-pitch scale, yaw scale, collective lowered) of runs."""
+        with np.errstate(over='ignore'):  # a tiny share over a range is inf, then cut to 1
+            return self._mix_runs(moment, attitude)
+
+    def _mix_runs(self, moment, attitude):
         tilt = np.maximum(np.cos(attitude[:, 0]) * np.cos(attitude[:, 1]), MIN_TILT)
         thrust = self._weight / tilt
         inv = self.alloc_inv
@@ -83,9 +88,7 @@ class Mixer:
         up = np.divide(room, f_y, out=np.full(f_y.shape, np.inf), where=f_y != 0)
         s_y = np.clip(up.min(axis=1), 0.0, 1.0)[:, None]
         f = np.clip(base + s_y * f_y, lo, hi)
-        if whole:  # the moment delivered whole (the collective may be lowered)
-            return f, (s_rp[:, 0] == 1.0) & (s_y[:, 0] == 1.0)
-        return f, (s_rp[:, 0] < 1.0) | (s_y[:, 0] < 1.0) | (collective < thrust * (1 - 1e-12))
+        return f, s_rp[:, 0], s_y[:, 0], collective < thrust * (1 - 1e-12)
 
     def allocate_one(self, moment, roll, pitch):
         """Return :meth:`allocate` for one run in plain floats: (thrusts, saturated)."""
@@ -135,8 +138,8 @@ class Mixer:
 
         Also whether each run's moment was delivered whole ((n,) bool).
         """
-        with np.errstate(over='ignore'):
-            f, whole = self._allocate(moment, attitude, whole=True)
+        f, s_rp, s_y, _ = self._mix(moment, attitude)
+        whole = (s_rp == 1.0) & (s_y == 1.0)  # exact, as in deliverable
         return np.where(whole[:, None], moment, f @ self.alloc[1:].T), whole
 
 
