@@ -202,3 +202,33 @@ def test_monte_carlo_conditions_run_on_the_paper_model():
 def test_the_readme_shows_the_benchmark_table_of_the_results(results):
     text = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
     assert '\n'.join(render.readme_table(results)) in text
+
+
+def _fake_flight(vehicle, name, seed=1, budget=bm.BUDGET, draws=bm.DRAWS):
+    gains = {'k': float(len(name) + len(vehicle))}
+    return {'gains': gains}, {'train': {'rms': 1.0}}, {f'{vehicle}_case': {'rms': gains['k']}}
+
+
+def _fake_tick(target, baseline, gains, seed=1, draws=bm.DRAWS):
+    return ({'gains': dict(gains), 'tuned_for': bm.base_vehicle(target)}, {},
+            {f'{target}_case': {'rms': gains['k']}})
+
+
+def test_the_scheduler_flies_every_job_once_and_the_tick_baselines_on_their_tuned_gains(
+        monkeypatch):
+    # The flights are replaced by cheap ones (their figures are checked above against
+    # results.json); what is under test is the job graph and the tables built from it.
+    monkeypatch.setattr(bm, 'vehicles', lambda: ['px4_sih', 'px4_sih_stream'])
+    monkeypatch.setattr(bm, 'fly_controller', _fake_flight)
+    monkeypatch.setattr(bm, 'fly_tick_tuned', _fake_tick)
+    out = bm.run(budget=(2, 1), draws=1, workers=1)
+    for v in ('px4_sih', 'px4_sih_stream'):
+        ticks = [b + bm.TICK for b in bm.BASELINES] if v.endswith(bm.STREAM) else []
+        assert list(out['tuned'][v]) == [*bm.flown(v), *ticks]
+    for b in bm.BASELINES:  # flown on the stream with the gains tuned on the tick
+        tick = out['tuned']['px4_sih_stream'][b + bm.TICK]
+        assert tick == {'gains': out['tuned']['px4_sih'][b]['gains'], 'tuned_for': 'px4_sih'}
+        assert out['table'][b + bm.TICK] == {'px4_sih_stream_case': {'rms': tick['gains']['k']}}
+    jobs = out['seconds']['jobs']
+    assert len(jobs) == len({(v, n) for v, n, _ in jobs}) == 2 * len(bm.flown('px4_sih')) + 3
+    assert 'pid_px4' in bm.flown('px4_sih') and 'pid_crazyflie' not in bm.flown('px4_sih')

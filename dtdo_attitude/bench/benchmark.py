@@ -26,6 +26,7 @@ import functools
 import json
 import math
 import os
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -656,90 +657,128 @@ def _untuned(name, gains, train, seed, vehicle):
             'objective': float(strict[0]) if admissible else waived}, rows
 
 
-def run_vehicle(vehicle, seed=1, budget=BUDGET, draws=DRAWS):
-    """
-    Tune every controller for ``vehicle``; fly its training set and its test cases.
+def flown(vehicle):
+    """Return the controllers flown on ``vehicle``: the tuned, the shipped, its anchors."""
+    return [*CONTROLLERS, *EXTRA, *anchors_of(vehicle)]
 
-    Returns ``(tuned, training, table)``: per controller its gains and tuning
-    record, its training rows, and its rows on the vehicle's test cases (the
+
+def fly_controller(vehicle, name, seed=1, budget=BUDGET, draws=DRAWS):
+    """
+    Tune ``name`` for ``vehicle`` (or fly it as shipped); fly its training and test cases.
+
+    Returns ``(record, training, rows)``: its gains and tuning record, its rows on
+    the vehicle's training set, and its rows on the vehicle's test cases (the
     figures of sensor-noise draw 0 of ``seed``, and ``rms_seeds``: the RMS under
-    each of ``draws`` noise draws).
+    each of ``draws`` noise draws). Each controller draws from its own generator
+    seeded with ``seed``: the figures do not depend on which process, or in which
+    order, the controllers are flown.
     """
     train = training_set(vehicle)
-    tuned, training = {}, {}
-    for name in CONTROLLERS:
+    if name in CONTROLLERS:
         gains, score, evals, admissible, rows = tune(name, seed, budget, train, vehicle)
         if gains is None:  # not one bounded candidate: the box centre, flagged
             gains = {k: float(math.sqrt(lo * hi) if kind == 'log' else 0.5 * (lo + hi))
                      for k, (lo, hi, kind) in SEARCH[name].items()}
             rows = _rows(name, gains, train, seed, post=False)
-        tuned[name] = {'gains': gains, 'objective': score, 'evaluations': evals,
-                       'admissible': admissible}
-        training[name] = rows
-    shipped = [(n, g) for n, (_, g) in EXTRA.items()]
-    shipped += [(n, _anchor_gains(n, vehicle)) for n in anchors_of(vehicle)]
-    for name, gains in shipped:
-        tuned[name], training[name] = _untuned(name, gains, train, seed, vehicle)
+        record = {'gains': gains, 'objective': score, 'evaluations': evals,
+                  'admissible': admissible}
+    else:
+        gains = EXTRA[name][1] if name in EXTRA else _anchor_gains(name, vehicle)
+        record, rows = _untuned(name, gains, train, seed, vehicle)
     test = [c for c in test_set() if c.vehicle == vehicle]
-    table = {n: _rows(n, tuned[n]['gains'], test, seed, draws=draws) for n in tuned}
-    return tuned, training, table
+    return record, rows, _rows(name, record['gains'], test, seed, draws=draws)
 
 
-def _run_vehicle(args):
-    return run_vehicle(*args)
-
-
-def tick_rows(target, base_tuned, seed=1, draws=DRAWS):
+def fly_tick_tuned(target, baseline, gains, seed=1, draws=DRAWS):
     """
-    Fly each baseline with its vehicle's tick-tuned gains on a stream target's cases.
+    Fly ``baseline`` with its vehicle's tick-tuned ``gains`` on a stream target's cases.
 
-    Returns ``(tuned, training, table)`` as :func:`run_vehicle` does, under the names
-    ``BASELINE_tick``: on a stream case the best baseline is the best of its two tunings
-    (the one through the stream trades fault rejection for noise), so that no ratio rests
-    on the weaker.
+    Returns ``(record, training, rows)`` as :func:`fly_controller` does, for the name
+    ``BASELINE_tick``: on a stream case the best baseline is the best of its two
+    tunings (the one through the stream trades fault rejection for noise), so that no
+    ratio rests on the weaker.
     """
     train = training_set(target)
     test = [c for c in test_set() if c.vehicle == target]
-    tuned, training, table = {}, {}, {}
-    for b in BASELINES:
-        name = b + TICK
-        tuned[name], training[name] = _untuned(name, base_tuned[b]['gains'], train, seed,
-                                               target)
-        tuned[name]['tuned_for'] = base_vehicle(target)
-        table[name] = _rows(name, tuned[name]['gains'], test, seed, draws=draws)
-    return tuned, training, table
+    name = baseline + TICK
+    record, rows = _untuned(name, gains, train, seed, target)
+    record['tuned_for'] = base_vehicle(target)
+    return record, rows, _rows(name, gains, test, seed, draws=draws)
 
 
-def _tick_rows(args):
-    return tick_rows(*args)
+def _timed(fn, *args):
+    t0 = time.perf_counter()
+    out = fn(*args)
+    return out, time.perf_counter() - t0
+
+
+def _cost(job):
+    """Guess a job's share of the work, to start the longest first (``seconds`` on record)."""
+    vehicle, name = job
+    rate = 8.0 if name in ANCHORS else 1.0       # the anchors fly at 500-800 Hz
+    stream = 2.0 if vehicle.endswith(STREAM) else 1.0
+    tuned = 3.0 if name in CONTROLLERS else 1.0  # two batches and the constant-fault check
+    return rate * stream * tuned
+
+
+def _schedule(seed, budget, draws, workers):
+    """
+    Fly every (vehicle, controller) job, longest first, on ``workers`` processes.
+
+    Returns ``({(vehicle, name): (record, training, rows)}, {job: seconds})``. A
+    stream vehicle's tick-tuned baselines are queued as soon as their gains are
+    tuned on the base vehicle.
+    """
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    names = vehicles()
+    jobs = sorted(((v, n) for v in names for n in flown(v)), key=_cost, reverse=True)
+    streams = [v for v in names if v.endswith(STREAM)]
+    done, seconds = {}, {}
+
+    def ticks_of(key):  # the tick jobs a finished job makes ready
+        vehicle, name = key
+        if name not in BASELINES:
+            return []
+        gains = done[key][0]['gains']
+        return [((t, name + TICK), (fly_tick_tuned, t, name, gains, seed, draws))
+                for t in streams if base_vehicle(t) == vehicle]
+
+    work = [((v, n), (fly_controller, v, n, seed, budget, draws)) for v, n in jobs]
+    if workers <= 1:
+        while work:
+            key, call = work.pop(0)
+            done[key], seconds[key] = _timed(*call)
+            work += ticks_of(key)
+        return done, seconds
+    with ProcessPoolExecutor(workers) as pool:
+        pending = {pool.submit(_timed, *call): key for key, call in work}
+        while pending:
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                key = pending.pop(future)
+                done[key], seconds[key] = future.result()
+                for tick, call in ticks_of(key):
+                    pending[pool.submit(_timed, *call)] = tick
+    return done, seconds
 
 
 def run(seed=1, budget=BUDGET, draws=DRAWS, workers=2):
     """Tune every controller per vehicle, then run each vehicle's training and test cases."""
-    from concurrent.futures import ProcessPoolExecutor
-
+    t0 = time.perf_counter()
+    done, seconds = _schedule(seed, budget, draws, workers)
     names = vehicles()
-    # The vehicles with anchors (flown at 500-800 Hz) take longest: start them first.
-    order = sorted(names, key=lambda v: -len(anchors_of(v)))
-    jobs = [(v, seed, budget, draws) for v in order]
-    streams = [v for v in names if v.endswith(STREAM)]
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            done = dict(zip(order, pool.map(_run_vehicle, jobs)))
-            extra = dict(zip(streams, pool.map(_tick_rows, [
-                (v, done[base_vehicle(v)][0], seed, draws) for v in streams])))
-    else:
-        done = {v: _run_vehicle(j) for v, j in zip(order, jobs)}
-        extra = {v: tick_rows(v, done[base_vehicle(v)][0], seed, draws) for v in streams}
-    for v, more in extra.items():
-        for mine, theirs in zip(done[v], more):
-            mine.update(theirs)
-    out = [done[v] for v in names]
+    tuned = {v: {} for v in names}
+    training = {v: {} for v in names}
     table = {}
-    for _, _, rows in out:
-        for n, cases in rows.items():
-            table.setdefault(n, {}).update(cases)
+    for v in names:  # in the order of the tables: tuned, shipped, anchors, tick-tuned
+        ticks = [b + TICK for b in BASELINES if (v, b + TICK) in done]
+        for n in [*flown(v), *ticks]:
+            record, rows, test_rows = done[(v, n)]
+            tuned[v][n], training[v][n] = record, rows
+            table.setdefault(n, {}).update(test_rows)
     test = test_set()
+    jobs = sorted(seconds.items(), key=lambda kv: -kv[1])
     return {'protocol': {'command_limit': COMMAND_LIMIT, 'tuning_noise': TUNING_NOISE,
                          'tuning_duration': TUNING_DURATION, 'duration': DURATION,
                          'fault_time': FAULT_TIME, 'budget': list(budget), 'seed': seed,
@@ -748,14 +787,16 @@ def run(seed=1, budget=BUDGET, draws=DRAWS, workers=2):
             'training_set': {v: [[c.name, c.description] for c in training_set(v)]
                              for v in names},
             'scenarios': [[c.name, c.description, c.vehicle] for c in test],
-            'tuned': {v: o[0] for v, o in zip(names, out)},
-            'training': {v: o[1] for v, o in zip(names, out)}, 'table': table}
+            'tuned': tuned, 'training': training, 'table': table,
+            'seconds': {'run': round(time.perf_counter() - t0, 1), 'workers': workers,
+                        'jobs': [[v, n, round(s, 1)] for (v, n), s in jobs]}}
 
 
 DTDO_VARIANTS = ('dtdo', 'dtdo_q', 'dtdo_default')
 BASELINES = ('pid', 'indi', 'ladrc')
 TICKED = tuple(b + TICK for b in BASELINES)  # on stream cases: the tick-tuned baselines
 PID_PAPER_FAULT_GOAL = 1.05e-3  # rad: a hand-set PX4-structured PID's worst axis there
+RUNTIME_GOAL = 600.0  # s: the whole regeneration, on two cores
 
 
 def _fault_scenarios(results):
@@ -825,20 +866,34 @@ def goals(results):
     div = [s for s, row in t[best].items() if row['diverged']]
     out.append((f'no divergence of {best} in any test scenario' +
                 (f' (diverged: {", ".join(div)})' if div else ''), not div))
+    took = results.get('seconds', {}).get('total')
+    if took is not None:  # recorded since the runs were scheduled per controller
+        rec = results['seconds']
+        out.append((f'`dtdo bench controllers` under {RUNTIME_GOAL / 60:g} minutes on two '
+                    f'cores: {took / 60:.1f} min ({rec["workers"]} processes, '
+                    f'{rec.get("machine", "machine not recorded")})', took < RUNTIME_GOAL))
     return out
 
 
 def regenerate(root, seed=1, budget=BUDGET):
     """Run everything and write ``benchmarks/results.json``, the plots and BENCHMARKS.md."""
     from .render import plots
+    from .sitl import machine
     from .twins import measure
 
+    t0 = time.perf_counter()
     results = run(seed, budget)
+    t1 = time.perf_counter()
     results['twins'] = measure()
+    t2 = time.perf_counter()
     folder = os.path.join(root, 'benchmarks')
     os.makedirs(folder, exist_ok=True)
-    _write_results(results, root, [os.path.relpath(q, root)
-                                   for q in plots(results, folder, seed)])
+    paths = [os.path.relpath(q, root) for q in plots(results, folder, seed)]
+    took = results['seconds']
+    took['twins'], took['plots'] = round(t2 - t1, 1), round(time.perf_counter() - t2, 1)
+    took['total'] = round(time.perf_counter() - t0, 1)
+    took['machine'] = machine()
+    _write_results(results, root, paths)
     package = os.path.join(root, 'dtdo_attitude', 'bench')
     if os.path.isdir(package):  # the source tree: refresh the gains the CLI ships
         write_tuned_gains(results, os.path.join(package, TUNED_GAINS_FILE))

@@ -257,8 +257,10 @@ def _case_plot(results, case, folder, seed):
     return path
 
 
-def plots(results, folder, seed=1):
-    """Write the comparison plots; return their paths relative to the repository."""
+def plots(results, folder, seed=1, workers=2):
+    """Write the comparison plots, the cases on ``workers`` processes; return their paths."""
+    from concurrent.futures import ProcessPoolExecutor
+
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
@@ -283,4 +285,10 @@ def plots(results, folder, seed=1):
     bar = os.path.join(folder, 'rms_by_scenario.png')
     fig.savefig(bar, dpi=100)
     plt.close(fig)
-    return [bar] + [_case_plot(results, c, folder, seed) for c in test_set()]
+    cases = test_set()
+    if workers <= 1:
+        return [bar] + [_case_plot(results, c, folder, seed) for c in cases]
+    n = len(cases)
+    with ProcessPoolExecutor(workers) as pool:  # each case re-flies every controller
+        return [bar] + list(pool.map(_case_plot, [results] * n, cases, [folder] * n,
+                                     [seed] * n))
