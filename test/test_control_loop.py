@@ -79,6 +79,55 @@ def test_ticks_without_a_new_sample_fly_the_prediction():
     assert _tick(loop, 6).flag is Flag.FLY and loop.predicted == 1
 
 
+def _measured_stamps(loop):
+    """Record the stamps the DTDO measures at (the real method still runs)."""
+    stamps, measure = [], loop.controller.measure
+
+    def spy(t_ns, attitude, rates):
+        stamps.append(int(t_ns))
+        measure(t_ns, attitude, rates)
+    loop.controller.measure = spy
+    return stamps
+
+
+def _samples(stamps, now_ns):
+    return [(t, LEVEL, (0.0, 0.0, 0.0), now_ns * 1e-9) for t in stamps]
+
+
+@pytest.mark.parametrize('spacing_ms, window, fed', [
+    (20, 0.0, [1, 2, 3, 4, 5]),   # a burst of 5 at 50 Hz: every sample, in order
+    (10, 0.0, [1, 2, 3, 4, 5]),   # at 100 Hz: a period apart, every one still
+    (1, 0.0, [5]),                # a 1 kHz Imu: the newest alone (no shorter difference)
+    (6, 0.0, [2, 5]),             # 6 ms apart: those a period apart, then the newest
+    (20, 0.03, [1, 2, 3, 'window']),  # imu_window: the older ones, then the window's mean
+])
+def test_a_burst_reaches_the_dtdo_sample_by_sample_never_closer_than_a_period(
+        spacing_ms, window, fed):
+    loop = _loop(imu_window=window)
+    for k in range(3):
+        _tick(loop, k)
+    stamps = _measured_stamps(loop)
+    now_ns = EPOCH_NS + 3 * T0_NS + 5 * spacing_ms * 1_000_000
+    burst = [EPOCH_NS + 2 * T0_NS + i * spacing_ms * 1_000_000 for i in range(1, 6)]
+    res = loop.step(now_ns * 1e-9, now_ns, _samples(burst, now_ns),
+                    [(now_ns, (0.0, 0.0, 0.0), now_ns * 1e-9)])
+    assert res.flag is Flag.FLY and not res.restarted
+    kept = [t for t in burst if t >= burst[-1] - int(window * 1e9)]
+    window_mean = kept[-1] + int(round(sum(t - kept[-1] for t in kept) / len(kept)))
+    assert stamps == [window_mean if i == 'window' else burst[i - 1] for i in fed]
+
+
+def test_a_burst_after_a_restart_primes_on_its_newest_sample_only():
+    loop = _loop()
+    stamps = _measured_stamps(loop)
+    now_ns = EPOCH_NS + 10 * T0_NS
+    burst = [now_ns - i * 20_000_000 for i in range(4, -1, -1)]
+    assert loop.step(now_ns * 1e-9, now_ns, _samples(burst, now_ns), []).flag is Flag.ZERO
+    loop.step(now_ns * 1e-9, now_ns, [], [(now_ns, (0.0, 0.0, 0.0), now_ns * 1e-9)])
+    _tick(loop, 11)
+    assert stamps and stamps[0] >= now_ns  # nothing from the burst before the observer began
+
+
 def test_a_stale_imu_gives_zero_torque_with_the_reason_then_a_fresh_observer():
     loop = _loop(state_timeout=0.05)
     for k in range(5):

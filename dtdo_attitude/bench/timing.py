@@ -177,7 +177,15 @@ def render(results, command='dtdo bench timing'):
               'limit at once is more than four rotors give, and a command recorded as flown '
               'that was not carried the crazyflie off (1.6 rad at 50 Hz, 3.6e-3 at 100 Hz) and '
               'px4_sih to 2.4e-2 at 50 Hz. With the mixer known (`core/mixer.py`, from the '
-              'rotor constants) the misses are 1.3x, 1.6x and 1.1x the goal.', '']
+              'rotor constants) the misses were 1.3x, 1.6x and 1.1x the goal. Each sample of '
+              'a burst now reaches the DTDO at its own stamp (`ControlLoop`: those at least '
+              'a period apart), not the newest alone over the whole gap: the fault estimate '
+              'is then that of the last 20 ms, not the mean of the last 100, and at 50 Hz the '
+              'crazyflie went from 4.6e-3 to 3.5e-3 rad (peak 0.26 to 0.2) and px4_sih from '
+              '3.4e-3 to 2.0e-3. What is left on the crazyflie is the fault\'s onset '
+              '(first-order, 0.2 s) seen 50-100 ms late through its 72 ms motors: each '
+              'burst\'s command saturates, and the predicted ticks after it, on an estimate '
+              'that lags the ramp, back off.', '']
     return '\n'.join(lines)
 
 

@@ -295,7 +295,8 @@ CONTROLLER_NODE_PARAMETERS = (
               "the controller's clock are dropped (s); 0 = no check", 0.0, 1e6),
     ParamSpec('imu_window', 'float', 0.0, 'the imu samples of the newest this-many seconds are '
               'averaged into one measurement per tick: less noise, a staler disturbance '
-              'estimate (README, "Sample times"); 0 = the newest sample only', 0.0, 1.0),
+              'estimate (README, "Sample times"); 0 = the newest sample only. Older samples '
+              'at least a period apart (a burst) are measurements of their own', 0.0, 1.0),
     ParamSpec('stability_check.plant', 'str', 'zoh',
               'plant sampling assumed when validating gains: zoh (hardware) or euler (paper)',
               choices=('zoh', 'euler')),

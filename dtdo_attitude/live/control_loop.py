@@ -11,12 +11,15 @@ swaps gains and models.
 A tick, in order:
 
 1. A pending parameter change (already checked) takes effect.
-2. The samples pass :class:`~.loop.ImuGate` and are averaged into one
-   :class:`~.loop.Measurement` at their mean stamp; the references go into
-   :class:`~.loop.ReferenceBuffer`.
+2. The samples pass :class:`~.loop.ImuGate`; the newest ``imu_window``
+   seconds of them are averaged into one :class:`~.loop.Measurement` at their
+   mean stamp (with the default window of 0, the newest sample). Older ones
+   at least a period apart (a burst) are measurements of their own, so that
+   the DTDO differences samples no further apart than they came; the
+   references go into :class:`~.loop.ReferenceBuffer`.
 3. Stale or refused inputs mean zero torque, with the reason; the zero is
    recorded as flown, and the observer starts afresh when inputs return.
-4. The DTDO takes the measurement over the true interval since the previous
+4. The DTDO takes each measurement over the true interval since the previous
    one (:meth:`~dtdo_attitude.core.controller.DtdoController.measure`); the law
    flies the state predicted for the instant its command acts. A tick without
    a new sample flies the prediction (:attr:`Flag.PREDICT`): Imu rate, phase,
@@ -284,8 +287,10 @@ class ControlLoop:
         if self.pending is not None:
             self._apply_pending()
         accepted = self._take(samples, references, now_ns)
+        earlier = []
         if len(accepted) > 1:  # average the newest imu_window seconds of them
             first = accepted[-1][0] - int(self.options.imu_window * 1e9)
+            earlier = self._earlier([a for a in accepted if a[0] < first], first)
             accepted = [a for a in accepted if a[0] >= first]
         measurement = self.gate.measure(accepted, self._prediction(accepted)) \
             if accepted else None
@@ -304,6 +309,8 @@ class ControlLoop:
             measurement = self._restart_on(measurement or self.gate.last, preview)
             restarted = True
         if measurement is not None:
+            for m in () if restarted else earlier:  # a burst's older samples, in order
+                self._measure(m)
             self._measure(measurement)
         last = self.gate.last
         if self.options.recovery_enabled:
@@ -342,6 +349,27 @@ class ControlLoop:
         out = tuple(max(-limit[j], min(limit[j], u[j] + e[j])) for j in range(3))
         ctrl.timeline.apply(now_ns + ctrl._delay_ns, out)  # the observer knows it as flown
         return out, tuple(ctrl.model.torque(e))
+
+    def _earlier(self, older, window_ns):
+        """
+        Return measurements of the ``older`` samples at least a period apart (a burst's).
+
+        Each one is at least a period after the observer's newest measurement (or
+        the one picked before it) and a period before the window's first stamp
+        ``window_ns``: the DTDO then differences intervals no shorter than the law's
+        period (no more noise than the paper's estimate): an Imu faster than the
+        tick is fed its newest sample alone, and a burst each sample it carries.
+        """
+        observer = self.controller.observer
+        if not older or not observer.primed:
+            return []
+        period = self.controller.period_ns
+        previous, out = observer.last[0], []
+        for a in older:
+            if a[0] - previous >= period and window_ns - a[0] >= period:
+                out.append(self.gate.measure([a], self._prediction([a])))
+                previous = a[0]
+        return out
 
     def _prediction(self, accepted):
         """Where the Euler angles are expected: the model across a gap, else the last rates."""
