@@ -128,6 +128,27 @@ def test_a_burst_after_a_restart_primes_on_its_newest_sample_only():
     assert stamps and stamps[0] >= now_ns  # nothing from the burst before the observer began
 
 
+def test_the_law_is_given_the_reference_at_the_instant_its_command_acts():
+    # PX4 through uXRCE-DDS: a 30 ms modelled delay at a 250 Hz tick, a ramp reference
+    # published at 100 Hz stamped when sent. The law's reference is the ramp 30 ms past
+    # the tick, beyond the preview's 3-period (12 ms) horizon past the newest sample.
+    values = sc.resolve(dict(controller_defaults(), gains='manual', sample_period=0.004,
+                             **{'model.input_delay': 0.03}))
+    loop = ControlLoop(*sc.build_core(values), LoopOptions())
+    for k in range(40):  # ticks every 4 ms; the Imu and the reference every 10 ms
+        now_ns = EPOCH_NS + k * 4_000_000
+        ms = k * 4
+        sent = [EPOCH_NS + ms * 1_000_000] if ms % 10 == 0 else \
+            [EPOCH_NS + (ms // 10) * 10_000_000] if ms // 10 > (ms - 4) // 10 else []
+        imu = [(t, LEVEL, (0.0, 0.0, 0.0), now_ns * 1e-9) for t in sent]
+        refs = [(t, (0.5 * (t - EPOCH_NS) * 1e-9, 0.0, 0.0), now_ns * 1e-9) for t in sent]
+        loop.step(now_ns * 1e-9, now_ns, imu, refs)
+    ctrl = loop.controller  # the last tick at 156 ms, the newest reference sent at 150 ms
+    x1, _ = ctrl.predict(now_ns + 30_000_000)
+    law_reference = x1[0] - ctrl.status.tracking_error[0]
+    assert law_reference == pytest.approx(0.5 * (0.156 + 0.03), abs=1e-9)
+
+
 def test_a_stale_imu_gives_zero_torque_with_the_reason_then_a_fresh_observer():
     loop = _loop(state_timeout=0.05)
     for k in range(5):

@@ -42,6 +42,25 @@ def test_an_aged_reference_previews_every_point_on_the_profile():
         assert p.rates[i] == pytest.approx(r, abs=5e-4)
 
 
+def test_the_preview_reaches_past_the_input_delay_on_top_of_its_horizon():
+    # PX4 through uXRCE-DDS: a 30 ms modelled delay at a 250 Hz tick, the reference at
+    # 100 Hz stamped when published. The law's reference is the one at tick + 30 ms; a
+    # 3-period horizon alone (12 ms) handed it the reference 18-28 ms late.
+    ref, epoch = ErfReference(), 1_797_000_000 * 10 ** 9
+    bufs = [ReferenceBuffer(horizon=3) for _ in range(2)]
+    for k in range(60):
+        for buf in bufs:
+            buf.add(epoch + k * 10_000_000, ref.sample(k * 0.01)[0])
+    t = 0.59 + 0.008 + 0.03  # the newest sample 8 ms old at the tick, then the delay
+    at = epoch + int(round(t * 1e9))
+    ahead, clipped = bufs[0].preview(at, 0.004, 0.03), bufs[1].preview(at, 0.004)
+    for i in range(3):
+        assert ahead.angles[i] == pytest.approx(ref.sample(t + 0.004 * i)[0], abs=2e-5)
+    late = ref.sample(0.59 + 0.012)[0]  # where the horizon alone stops
+    assert clipped.angles[0] == pytest.approx(late, abs=2e-5)
+    assert abs(ahead.angles[0][0] - clipped.angles[0][0]) > 1e-3  # 26 ms of the erf's climb
+
+
 def test_a_step_in_the_reference_starts_the_fit_afresh_and_a_smooth_profile_never_does():
     # A quadratic through (0, 0, 0.2) extrapolated 32 ms reads 2.4 rad; the law asked for
     # 125 N m. From the step on, the preview holds the new value, then fits anew.

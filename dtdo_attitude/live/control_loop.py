@@ -303,7 +303,7 @@ class ControlLoop:
                 and now_ns - self._zero_since <= self.options.warm_restart * 1e9
         ctrl = self.controller
         period = ctrl.model.sample_period
-        preview = self.refs.preview(now_ns + ctrl._delay_ns, period)
+        preview = self.refs.preview(now_ns + ctrl._delay_ns, period, ctrl._delay_ns * 1e-9)
         restarted, fresh = False, measurement is not None
         if self._restart or fresh and not ctrl.observer.primed:
             measurement = self._restart_on(measurement or self.gate.last, preview)

@@ -300,15 +300,19 @@ class ReferenceBuffer:
         return (tuple(y2[j] + tau * d1[j] + tau * (tau - t1) * c2[j] for j in range(3)),
                 tuple(d1[j] + (2.0 * tau - t1) * c2[j] for j in range(3)))
 
-    def preview(self, t_ns, period):
+    def preview(self, t_ns, period, ahead=0.0):
         """
         Return the :class:`ReferencePreview` at ``t_ns`` for period ``period`` (s).
 
-        The preview's first point is never extrapolated further than ``horizon``
-        periods past the newest sample (nor before the oldest), the next two
-        one and two periods past it: a reference that stops or is stamped
-        oddly holds its last trend for ``horizon`` periods, then that preview.
-        Angles are clipped to ``max_angle``.
+        The preview's first point is never extrapolated further than ``ahead``
+        (s) plus ``horizon`` periods past the newest sample (nor before the
+        oldest), the next two one and two periods past it: a reference that stops
+        or is stamped oddly holds its last trend for ``horizon`` periods, then
+        that preview. ``ahead`` is how far past the tick the preview is asked for
+        (the model's input delay: the law's reference is the one at the instant
+        its command acts, as its state is); without it a reference stamped at
+        the tick would reach the law that much late. Angles are clipped to
+        ``max_angle``.
         """
         n = len(self.samples)
         if n == 0:
@@ -318,7 +322,7 @@ class ReferenceBuffer:
             return ReferencePreview((a, a, a))
         newest = self.samples[-1][0]
         oldest = (self.samples[0][0] - newest) * 1e-9
-        lead = self.horizon * period
+        lead = ahead + self.horizon * period
         # Plain floats: this runs every tick, and numpy is slower on 3-vectors.
         # Each point clipped on its own horizon: the preview at t + T0 and t + 2 T0 of a
         # sample 12 ms old is exact, not bent onto the first point's limit.
