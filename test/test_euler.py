@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from dtdo_attitude.core.euler import euler_nearest, quaternion_from_euler
+from dtdo_attitude.core.euler import euler_nearest, quaternion_from_euler, wrapped
 
 
 def _sweep(path):
@@ -53,3 +53,12 @@ def test_quaternion_is_unit_and_zyx():
     q = quaternion_from_euler(0.0, 0.0, math.pi / 2)
     assert q == pytest.approx((0.0, 0.0, math.sqrt(0.5), math.sqrt(0.5)))
     assert sum(v * v for v in quaternion_from_euler(0.3, 1.2, -2.0)) == pytest.approx(1.0)
+
+
+@given(st.floats(-50.0, 50.0), st.integers(-5, 5))
+def test_a_wrapped_difference_is_the_same_for_every_whole_turn_and_within_half_a_turn(e, turns):
+    w = wrapped(np.array([e, e + 2.0 * math.pi * turns]))
+    assert abs(w[0]) <= math.pi + 1e-12
+    assert w[1] == pytest.approx(w[0], abs=1e-9) or abs(abs(w[0]) - math.pi) < 1e-9
+    assert math.cos(w[0]) == pytest.approx(math.cos(e), abs=1e-9)
+    assert math.sin(w[0]) == pytest.approx(math.sin(e), abs=1e-9)

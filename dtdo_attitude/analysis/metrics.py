@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from ..core.euler import wrapped
+
 KEYS = ('scenario', 'plant', 'discretization', 'observer', 'duration', 'fault_time', 'diverged',
         'spectral_radius', 'rms_error_pre_fault', 'rms_error_post_fault', 'max_error_post_fault',
         'rms_estimation_error_post_fault', 'max_abs_command')
@@ -149,4 +151,4 @@ def truth_error(t_truth, attitude, t_reference, reference):
     t = t_truth[keep]
     ref = np.column_stack([np.interp(t, t_reference, reference[:, j]) for j in range(3)])
     e = attitude[keep] - ref
-    return t, e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))
+    return t, wrapped(e)

@@ -57,6 +57,16 @@ class BatchController(Protocol):
     def applied(self, u) -> None:
         """Report the command actually sent, after saturation."""
 
+    @property
+    def cut(self):
+        """
+        Tell (per run, or False for all) whether the last command was cut by the controller.
+
+        A controller that knows the rotors limits a command below each axis's own
+        limit to what they deliver together; the engine counts that as a command at
+        the limit. The baselines know no rotors: theirs is the engine's limit alone.
+        """
+
 
 def _g(value, n=None):
     """Gain as an array broadcastable to (n, 3): scalar, (3,), (n,) or (n, 3)."""
@@ -191,6 +201,8 @@ class BatchPid:
     shipped parameters to these units.
     """
 
+    cut = False  # no rotors known: only the engine's per-axis limit
+
     def __init__(self, model: QuadModel, kp_att=6.0, kp_rate=25.0, ki_rate=20.0, kd_rate=0.3,
                  kff_rate=0.0, rate_limit=10.0, integrator_fraction=0.3, d_cutoff=20.0,
                  command_limit=math.inf, integrator_limit=None, gyro_cutoff=0.0,
@@ -270,6 +282,8 @@ class BatchCrazyfliePid:
     the legacy mixer (:func:`~dtdo_attitude.bench.anchors.crazyflie_defaults`).
     """
 
+    cut = False  # no rotors known: only the engine's per-axis limit
+
     def __init__(self, model: QuadModel, kp_att, ki_att, kd_att, att_i_limit, kp_rate, ki_rate,
                  kd_rate, rate_i_limit, unit, ref_rate_ff=0.0):
         self.model, self.t0 = model, model.sample_period
@@ -335,6 +349,8 @@ class BatchIndi:
     increment is taken against the torque the rotors produce at that moment.
     """
 
+    cut = False  # no rotors known: only the engine's per-axis limit
+
     def __init__(self, model: QuadModel, kp_att=8.0, kp_rate=30.0, cutoff=60.0):
         self.model, self.t0 = model, model.sample_period
         self.beta = np.asarray(model.beta)
@@ -381,6 +397,8 @@ class BatchLadrc:
     controller: :math:`\omega_o = k\,\omega_c`, ``observer_ratio`` k (default 5).
     ``omega_o`` (rad/s) given explicitly overrides the ratio.
     """
+
+    cut = False  # no rotors known: only the engine's per-axis limit
 
     def __init__(self, model: QuadModel, omega_c=12.0, observer_ratio=5.0, omega_o=None):
         self.model, self.t0 = model, model.sample_period

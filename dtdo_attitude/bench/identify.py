@@ -31,6 +31,7 @@ import numpy as np
 from . import wilson, write_figures
 from ..analysis.sysid import LinearActuator, RotorActuator, identify
 from ..bags.identify import TuneCheck, physics, read_flight, with_transport
+from ..core.euler import wrapped
 from ..core.exceptions import IdentificationError
 
 VEHICLE = {'sample_period': 0.01, 'plant': 'rigid_body', 'model.arm_length': 0.17,
@@ -550,7 +551,7 @@ def _recorded_rms(flight):
         tr, ref = flight.reference
         keep = (t >= 1.0) & (t <= tr[-1])
         e = att[keep] - np.column_stack([np.interp(t[keep], tr, ref[:, j]) for j in range(3)])
-        e = e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))
+        e = wrapped(e)
         return np.sqrt(np.mean(e * e, axis=0))
     if flight.tracking is not None:
         t, e = flight.tracking

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..core.euler import quaternion_from_euler
+from ..core.euler import quaternion_from_euler, wrapped
 from ..live.control_loop import ControlLoop, Flag, LoopOptions
 from ..sim import build
 from ..sim.plants import EulerPlant
@@ -71,7 +71,7 @@ class LiveResult:
         plants count turns; a rigid body's continuous extraction does too).
         """
         e = self.attitude - self.reference
-        return e - 2.0 * np.pi * np.round(e / (2.0 * np.pi))
+        return wrapped(e)
 
     def error_angle(self, reference):
         """Return the angle (rad) from ``reference`` (x, y, z, w) to the truth, per tick."""

@@ -26,6 +26,17 @@ def quaternion_from_euler(roll, pitch, yaw):
             cr * cp * cy + sr * sp * sy)
 
 
+def wrapped(error):
+    r"""
+    Return angle differences taken to :math:`[-\pi, \pi]`: a whole turn is the same attitude.
+
+    Floats or numpy arrays (elementwise), :math:`e - 2\pi\,\mathrm{round}(e / 2\pi)`.
+    """
+    import numpy as np
+
+    return error - _TWO_PI * np.round(error / _TWO_PI)
+
+
 def _wrap_near(angle, target):
     return angle + _TWO_PI * round((target - angle) / _TWO_PI)
 

@@ -25,12 +25,12 @@ the estimate's own error against it (``estimate_error``); the odometry's rate
 and gaps; the acks; exit codes on SIGINT.
 """
 
-import math
 import os
 import shutil
 import subprocess
 import time
 
+from ..core.euler import wrapped
 from ..core.exceptions import ParameterError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -312,12 +312,6 @@ def _angles(quats, near=None):
     return np.array(out)
 
 
-def _wrap(e):
-    import numpy as np
-
-    return e - 2 * math.pi * np.round(e / (2 * math.pi))
-
-
 def _figures(odom, refs, beats, answers, codes, truth=None):
     """
     Return the bench's figures from what the probe recorded.
@@ -336,7 +330,7 @@ def _figures(odom, refs, beats, answers, codes, truth=None):
     att = _angles([o[1] for o in odom])
     r = np.array(refs)
     ref = np.column_stack([np.interp(t_o, r[:, 0] - t0, r[:, 1 + j]) for j in range(3)])
-    e = _wrap(att - ref)
+    e = wrapped(att - ref)
     post = (t_o >= SCHEDULE['fault'] + 1.0) & (t_o <= SCHEDULE['end'])
     if not post.any():  # a schedule without a fault: the whole flight after the climb
         post = t_o >= SCHEDULE['arm'] + 5.0
@@ -389,8 +383,8 @@ def _truth_figures(log, odom, att, ref, post, before):
                           f'inside)'}}
     true = np.full_like(att, np.nan)
     true[ok] = _angles(q[ok], near=att[ok])
-    e = _wrap(true - ref)
-    est = _wrap(att - true)   # PX4's estimate, what both pilots fly on, off the truth
+    e = wrapped(true - ref)
+    est = wrapped(att - true)   # PX4's estimate, what both pilots fly on, off the truth
     logged = log.estimate.at(t[ok])
     flown = np.array([o[1] for o in odom], dtype=float)[ok]
     cos = np.clip(np.abs(np.sum(logged * flown, axis=1)), 0.0, 1.0)

@@ -317,8 +317,7 @@ def _simulate(controller, model, cond, duration, reference, command_limit, integ
         peak_u = np.maximum(peak_u, np.abs(u))
         # At the limit: an axis at the engine's, or (a controller that knows the rotors) a
         # command it cut to what they deliver together, below each axis's own limit.
-        cut = getattr(controller, 'cut', False)
-        at_limit += np.any(np.abs(u) >= lim * (1 - 1e-9), axis=1) | cut
+        at_limit += np.any(np.abs(u) >= lim * (1 - 1e-9), axis=1) | controller.cut
         if history:
             hist_e.append(e.copy())
             hist_u.append(u.copy())
