@@ -229,7 +229,11 @@ def simulate_batch(controller, model: QuadModel, cond: Conditions, duration=30.0
         shared by the runs) instead of on the tick: each tick gets the newest sample
         delivered by then, the plant's state at its measurement instant (linear
         between the ticks), its noise drawn once per sample; a controller with a
-        ``sample_instant`` attribute is told that instant (s).
+        ``sample_instant`` attribute is told that instant (s). The node's tick feeds
+        its DTDO the older samples of a tick too where they are at least a period
+        apart (a burst); a stream with neither latency spread nor bursts never
+        delivers such, since the samples due in one tick were measured within one
+        period (every stream the benchmark flies).
 
     """
     with np.errstate(over='ignore', invalid='ignore'):  # diverging runs are caught below
