@@ -160,6 +160,29 @@ def test_a_stale_imu_gives_zero_torque_with_the_reason_then_a_fresh_observer():
     assert back.flag is Flag.FLY and back.restarted and loop.faults == 1
 
 
+def test_a_stream_of_bursts_slower_than_the_state_timeout_is_named_with_the_fix():
+    # Five samples 20 ms apart delivered together every 100 ms, the default 50 ms timeout:
+    # the zero torque says so, and what to raise.
+    loop = _loop(state_timeout=0.05)
+    reasons = []
+    for k in range(40):
+        now_ns = EPOCH_NS + k * T0_NS
+        burst = [now_ns - i * 20_000_000 for i in range(4, -1, -1)] if k % 10 == 0 else []
+        res = loop.step(now_ns * 1e-9, now_ns, _samples(burst, now_ns),
+                        [(now_ns, (0.0, 0.0, 0.0), now_ns * 1e-9)])
+        reasons.append(res.reason or '')
+    stale = [r for r in reasons if r.startswith('imu stale')]
+    assert loop.diagnostics(None, TickMonitor(0.01))[2]['imu_samples_per_delivery'] == 5
+    assert stale and stale[-1].endswith('(the imu came 5 samples at a time, 100 ms apart: '
+                                        'raise state_timeout above that)')
+    steady = _loop(state_timeout=0.05)  # one sample a tick, then silence: no such hint
+    for k in range(5):
+        _tick(steady, k)
+    for k in range(5, 12):
+        res = _tick(steady, k, samples=False)
+    assert res.reason == 'imu stale: 70.0 ms > 50 ms'
+
+
 def test_samples_stamped_long_before_the_tick_are_stale_by_their_stamps():
     loop = _loop(state_timeout=0.05)
     res = _tick(loop, 0, stamp_lag=80_000_000)  # arrived now, measured 80 ms ago

@@ -144,6 +144,8 @@ class ControlLoop:
         self._zero_since, self._warm, self.warm_restarts = None, False, 0
         self.last_restart_warm = False
         self._interval = None               # smoothed interval between accepted samples (s)
+        self._delivery = None               # (arrival, samples) of the last tick given samples
+        self._burst = None                  # the last (delivery interval s, samples) seen
         self.last = TickResult(ZERO3, Flag.ZERO, 'not started')
 
     @property
@@ -231,6 +233,9 @@ class ControlLoop:
                 accepted.append(good)
                 rx = arrival
         if rx is not None:
+            if self._delivery is not None and rx > self._delivery[0]:
+                self._burst = (rx - self._delivery[0], self._delivery[1])
+            self._delivery = (rx, len(accepted))
             self.state_rx = rx
         for stamp, angles, arrival in references:
             if self.refs.add(stamp, angles, now_ns):
@@ -246,6 +251,14 @@ class ControlLoop:
         """Return the smoothed rate of the accepted Imu samples (Hz), or None."""
         return None if not self._interval else 1.0 / self._interval
 
+    def _burst_hint(self):
+        """Name a stream that delivers its samples in bursts slower than ``state_timeout``."""
+        burst, timeout = self._burst, self.options.state_timeout
+        if burst is None or burst[1] < 2 or burst[0] < 0.5 * timeout:
+            return ''
+        return (f' (the imu came {burst[1]} samples at a time, {1e3 * burst[0]:.0f} ms apart: '
+                f'raise state_timeout above that)')
+
     def _stale(self, now, now_ns):
         """Return why the inputs cannot be flown now, or None."""
         o = self.options
@@ -253,7 +266,7 @@ class ControlLoop:
             return 'no imu received yet'
         if now - self.state_rx > o.state_timeout:
             return (f'imu stale: {1e3 * (now - self.state_rx):.1f} ms > '
-                    f'{1e3 * o.state_timeout:g} ms')
+                    f'{1e3 * o.state_timeout:g} ms{self._burst_hint()}')
         lag = (now_ns - self.gate.stamp) * 1e-9
         if lag > o.state_timeout:
             return (f'imu stamps lag the clock: the newest is {1e3 * lag:.1f} ms old '
@@ -498,6 +511,9 @@ class ControlLoop:
                   'stale_events': self.faults, 'observer_restarts': self.restarts,
                   'warm_restarts': self.warm_restarts,
                   'predicted_ticks': self.predicted, 'imu_rate_clipped': gate.clipped,
+                  'imu_delivery_ms': 'n/a' if self._burst is None else
+                  f'{1e3 * self._burst[0]:.1f}',
+                  'imu_samples_per_delivery': 'n/a' if self._burst is None else self._burst[1],
                   'recovery_engagements': rec.engagements, 'recovery_ticks': rec.ticks,
                   'discretization': self.controller.gains.discretization,
                   'a1': list(self.controller.gains.a1), 'zeta': list(self.controller.gains.zeta),
