@@ -201,12 +201,12 @@ def test_a_moment_fault_is_added_from_its_onset_after_the_first_heartbeat(ros):
     fake = FakePx4(ros)
     pub = ros.node('controller_side').create_publisher(WrenchStamped, 'torque_command',
                                                        m.RELIABLE_QOS)
-    proc = _bridge(ros, '-p', 'fault.moment:=[0.2, 0.0, -0.01]', '-p', 'fault.onset_time:=0.5')
+    proc = _bridge(ros, '-p', 'fault.moment:=[0.2, 0.0, -0.01]', '-p', 'fault.onset_time:=1.0')
     try:
         assert ros.spin(15.0, until=lambda: pub.get_subscription_count() > 0
                         and fake.node.count_publishers('/fmu/in/vehicle_torque_setpoint') > 0)
         start = time.monotonic()
-        while time.monotonic() - start < 1.5:
+        while time.monotonic() - start < 2.5:
             pub.publish(m.wrench_stamped(ros.nodes[0].get_clock().now().to_msg(), (0, 0, 0)))
             ros.spin(0.01)
         ros.spin(0.2)
@@ -214,6 +214,10 @@ def test_a_moment_fault_is_added_from_its_onset_after_the_first_heartbeat(ros):
         code, out = _stop(proc)
     assert code == 0 and 'fault on' in out, out
     faulted = TorqueNormalizer().normalize(frd_flu((0.2, 0.0, -0.01)), (0.0, 0.0, -0.5))
-    early = [x for t, x in fake.torques if t < start + 0.3]
+    # The first 0.3 s of what reached PX4 (counted from what arrived: best-effort samples
+    # sent before the two sides matched are lost on a loaded machine), within the second
+    # after the first heartbeat in which no fault acts.
+    first = fake.torques[0][0]
+    early = [x for t, x in fake.torques if t < first + 0.3]
     assert early and all(x == pytest.approx((0.0, 0.0, 0.0), abs=1e-9) for x in early)
     assert fake.torques[-1][1] == pytest.approx(faulted, abs=1e-6)
