@@ -12,6 +12,8 @@ defined; the split keeps the prediction's.
 
 import math
 
+import numpy as np
+
 _TWO_PI = 2.0 * math.pi
 
 
@@ -32,8 +34,6 @@ def wrapped(error):
 
     Floats or numpy arrays (elementwise), :math:`e - 2\pi\,\mathrm{round}(e / 2\pi)`.
     """
-    import numpy as np
-
     return error - _TWO_PI * np.round(error / _TWO_PI)
 
 

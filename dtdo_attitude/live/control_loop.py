@@ -144,8 +144,7 @@ class ControlLoop:
         self._zero_since, self._warm, self.warm_restarts = None, False, 0
         self.last_restart_warm = False
         self._interval = None               # smoothed interval between accepted samples (s)
-        self._delivery = None               # (arrival, samples) of the last tick given samples
-        self._burst = None                  # the last (delivery interval s, samples) seen
+        self._burst = None                  # (s since the delivery before, samples) of the last
         self.last = TickResult(ZERO3, Flag.ZERO, 'not started')
 
     @property
@@ -233,9 +232,8 @@ class ControlLoop:
                 accepted.append(good)
                 rx = arrival
         if rx is not None:
-            if self._delivery is not None and rx > self._delivery[0]:
-                self._burst = (rx - self._delivery[0], self._delivery[1])
-            self._delivery = (rx, len(accepted))
+            if self.state_rx is not None and rx > self.state_rx:
+                self._burst = (rx - self.state_rx, len(accepted))
             self.state_rx = rx
         for stamp, angles, arrival in references:
             if self.refs.add(stamp, angles, now_ns):
