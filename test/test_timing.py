@@ -36,7 +36,8 @@ def test_every_airframe_rate_and_condition_was_flown(results):
         assert len(row['rms']) == len(row['peak']) == 3
 
 
-# A goal met and one missed (bursts of 5 at 100 Hz on the crazyflie). Not the 50 Hz bursts:
+# Two goals met, one with room and one closer (bursts of 5 at 100 Hz on the crazyflie,
+# 5.3e-4 against 1e-3). Not the 50 Hz bursts:
 # their transients reach 0.2 rad, where a flight's figures move with the processor and its
 # floating point (when the crazyflie tumbled there, they re-flew 2-20% off on an AMD EPYC).
 @pytest.mark.parametrize('case', [('px4_sih', 100.0, 'jitter', 1.0),
@@ -47,6 +48,26 @@ def test_a_recorded_figure_is_what_the_code_computes(results, case):
     assert row['diverged'] == recorded['diverged']
     assert row['rms'] == pytest.approx(recorded['rms'], rel=1e-6)
     assert row['peak'] == pytest.approx(recorded['peak'], rel=1e-6)
+
+
+@pytest.mark.parametrize('airframe', tm.AIRFRAMES)
+def test_the_bench_flies_the_controller_the_node_ships_with_the_airframe_file(airframe):
+    # `ros2 run dtdo_attitude controller --params-file config/airframes/<airframe>.yaml`:
+    # the node's defaults (its 3 ms model.input_delay), the file, and gains: auto. The bench
+    # flew the paper's 0 ms model once, and with it a 2 Hz Q-filter on the crazyflie, not 4.
+    from dtdo_attitude.params import scenario as sc
+    from dtdo_attitude.params.nodes import controller_defaults
+    from dtdo_attitude.params.table import resolve
+
+    values = controller_defaults()
+    values.update(sc.load_airframe(airframe))
+    node = sc.build_core(resolve(values))
+    s = tm.scenario(airframe)
+    assert s.model == node[0]
+    assert s.gains == node[1]
+    assert tm.TRANSPORT == pytest.approx(node[0].input_delay, abs=1e-12)
+    if airframe == 'crazyflie':
+        assert s.gains.observer_bandwidth == pytest.approx(4.0, abs=1e-12)
 
 
 @pytest.mark.parametrize('condition, field, value', [

@@ -6,9 +6,12 @@ Each shipped lagging airframe flies the airframe scenario (0.2 rad waves, yaw er
 node's own :class:`~dtdo_attitude.live.control_loop.ControlLoop` against the
 rigid body, its Imu at 1000, 250, 100 and 50 Hz, each clean, with a jitter of
 one Imu period, with 5% of the samples dropped, and in bursts of 5; the tick's
-grid offset from the Imu's and 0.5 ms of command transport. The gains are the
-node's as shipped (``gains: auto`` from the file's physics, ``design.imu_rate``
-left at its default); ``state_timeout`` is four delivery intervals
+grid offset from the Imu's. The controller is the node's as shipped: the
+airframe file's physics over the node's defaults, ``model.input_delay``
+:data:`~dtdo_attitude.core.defaults.NODE_INPUT_DELAY` (3 ms, what a command takes
+to act in a ROS loop on one machine) and ``gains: auto`` designed for it
+(``design.imu_rate`` left at its default); each command acts that 3 ms after
+its tick (:data:`TRANSPORT`). ``state_timeout`` is four delivery intervals
 (:func:`options`). The figures come from the plant's truth: the RMS from 1 s
 after the fault's onset (the fault settled, as ``test/test_airframes.py`` takes
 it) and the peak from the onset on (the transient). Then the model's motor time
@@ -22,6 +25,7 @@ The results go to ``benchmarks/timing.json`` and ``docs/timing.md``
 import time
 
 from . import write_figures
+from ..core import defaults as D
 from ..live.control_loop import LoopOptions
 from ..sim.sensor import TimingSpec
 
@@ -30,6 +34,8 @@ CONDITIONS = ('clean', 'jitter', 'drops', 'bursts')
 AIRFRAMES = ('crazyflie', 'hummingbird', 'px4_sih')
 LAG_RATIOS = (0.5, 2.0)
 SETTLE = 1.0  # s after the fault onset: the RMS is of the flight with the fault, settled
+TRANSPORT = D.NODE_INPUT_DELAY  # s from a tick to its command acting: the node's model of it
+LAG_GOAL = 3.0  # the model's motor constant wrong: within this factor of the matched figure
 GOALS = {'fast': (1e-3, 2e-3), 'slow': (3e-3, 3e-3)}  # roll/pitch, yaw (rad): >= / < 100 Hz
 
 
@@ -54,13 +60,20 @@ def options(spec):
 
 
 def scenario(airframe, lag_ratio=1.0):
-    """Return the airframe scenario; the model's motor time constant ``lag_ratio`` x the true."""
+    """
+    Return the airframe scenario with the node's model; its motor time constant ``lag_ratio`` x.
+
+    The node's ``model.input_delay`` (the scenario file's is the paper's 0): the
+    design is the one ``ros2 run dtdo_attitude controller`` flies with the
+    airframe file (on the crazyflie a 4 Hz Q-filter, where a 0 ms model gives 2 Hz).
+    """
     from ..params.scenario import load, load_airframe
 
+    node = {'model.input_delay': D.NODE_INPUT_DELAY}
     if lag_ratio == 1.0:
-        return load('airframe', {}, airframe)
+        return load('airframe', node, airframe)
     tau = load_airframe(airframe)['model.motor_time_constant']
-    return load('airframe', {'model.motor_time_constant': tau * lag_ratio,
+    return load('airframe', {**node, 'model.motor_time_constant': tau * lag_ratio,
                              'rotor.time_constant_scale': 1.0 / lag_ratio}, airframe)
 
 
@@ -70,7 +83,7 @@ def flight(airframe, rate, condition, lag_ratio=1.0, seed=0):
 
     s = scenario(airframe, lag_ratio)
     spec = timing(rate, condition)
-    res = fly(s, spec, options(spec), seed=seed)
+    res = fly(s, spec, options(spec), seed=seed, transport=TRANSPORT)
     ft = s.fault_time
     rms, peak = res.rms_after(ft + SETTLE), res.peak_after(ft)
     return {'rms': [float(v) for v in rms], 'peak': [float(v) for v in peak],
@@ -133,8 +146,10 @@ def render(results, command='dtdo bench timing'):
              f'{results["seed"]}); do not edit by hand.', '',
              'The node\'s own tick (`ControlLoop`, through `bench/liveloop.py`) flies the '
              'rigid body of each airframe file in the airframe scenario (0.2 rad waves, yaw '
-             'erf to 0.5 rad, a 10% moment fault at 5 s), with the gains the node ships '
-             '(`gains: auto` from the file\'s physics, `design.imu_rate` at its default), '
+             'erf to 0.5 rad, a 10% moment fault at 5 s), with the controller the node ships '
+             '(the file\'s physics over the node\'s defaults: `model.input_delay` '
+             f'{1e3 * TRANSPORT:g} ms, `gains: auto` designed for it, `design.imu_rate` at its '
+             f'default), each command acting {1e3 * TRANSPORT:g} ms after its tick, '
              '`state_timeout` four delivery intervals (at least its default 50 ms: a stack '
              'that delivers every 100 ms needs it raised). '
              'The Imu is asynchronous with the tick; jitter is one Imu period; drops are 5% '
@@ -167,9 +182,9 @@ def render(results, command='dtdo bench timing'):
             cells = [_fmt(base)]
             for k in results['lag_ratios']:
                 row = t[key(a, r, 'clean', k)]
-                ratio = (max(row['rms']) / max(base['rms'])
-                         if not (row['diverged'] or base['diverged']) else float('inf'))
-                cells += [_fmt(row), f'{ratio:.1f}']
+                ratio = lag_ratio(base, row)
+                cells += [_fmt(row), f'{ratio:.1f}' + ('' if ratio <= LAG_GOAL else
+                                                       ' (goal not met)')]
             lines.append(f'| {a} | {r:g} Hz | ' + ' | '.join(cells) + ' |')
     lines += ['', summary_line(results), '',
               'Bursts of 5 leave the tick 50-100 ms on predictions alone. There the '
@@ -182,11 +197,27 @@ def render(results, command='dtdo bench timing'):
               'a period apart), not the newest alone over the whole gap: the fault estimate '
               'is then that of the last 20 ms, not the mean of the last 100, and at 50 Hz the '
               'crazyflie went from 4.6e-3 to 3.5e-3 rad (peak 0.26 to 0.2) and px4_sih from '
-              '3.4e-3 to 2.0e-3. What is left on the crazyflie is the fault\'s onset '
-              '(first-order, 0.2 s) seen 50-100 ms late through its 72 ms motors: each '
-              'burst\'s command saturates, and the predicted ticks after it, on an estimate '
-              'that lags the ramp, back off.', '']
+              '3.4e-3 to 2.0e-3.', '',
+              'Until 2026-12-24 this bench flew the scenario file\'s model, without the '
+              'node\'s 3 ms input delay (the paper\'s 0), and commands acting 0.5 ms after '
+              'the tick. For that model the design gives the crazyflie a 2 Hz Q-filter '
+              '(a 4 Hz one is 0.989 in the worst corner of its box, above the 0.98 it '
+              'allows); the node, with its 3 ms, flies 4 Hz (`dtdo design --airframe '
+              'crazyflie`). The slower estimate lagged the fault\'s ramp (first-order, '
+              '0.2 s), and the crazyflie missed both bursts goals: 1.3e-3 rad at 100 Hz, '
+              '3.5e-3 at 50 Hz. The hummingbird\'s Q-filter went from 4 to 8 Hz; '
+              'px4_sih\'s design is the same, its roll at 1 kHz 8.9e-5 (6.4e-5 before). '
+              'With the motor constant 2x the plant\'s the crazyflie flies as before '
+              '(8.4e-4 at 1 kHz, was 7.5e-4): the ratio is over 3x because the matched '
+              'figure halved.', '']
     return '\n'.join(lines)
+
+
+def lag_ratio(matched, row):
+    """Return the worst axis of ``row`` over that of the ``matched`` flight (inf if lost)."""
+    if row['diverged'] or matched['diverged']:
+        return float('inf')
+    return max(row['rms']) / max(matched['rms'])
 
 
 def summary_line(results):
