@@ -7,7 +7,8 @@ from dtdo_attitude.bench import sitl
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = ['--params-file', '/x/config/airframes/px4_sih.yaml',
-           '--params-file', '/x/config/px4/offboard.yaml']
+           '--params-file', '/x/config/px4/offboard.yaml',
+           '--params-file', '/x/config/px4/sih.yaml']
 
 
 def _flight(rms, truth=None, est=None):
@@ -39,6 +40,18 @@ def test_a_run_keeps_its_figures_without_the_per_second_trace(tmp_path):
     assert run['dtdo']['truth']['post_fault_rms'] == [0.02, 0.04, 0.06]
     assert run['px4']['estimate_error']['post_fault_mean'] == [0.01, 0.0, 0.03]
     assert 'error_each_second' not in run['dtdo'] and run['dtdo']['odometry_gap_p95_ms'] == 12.5
+
+
+@pytest.mark.parametrize('args, expected', [
+    (SHIPPED, True),
+    ([a.replace('/x/', '') for a in SHIPPED], True),              # relative, as typed
+    (SHIPPED[:4], False),                                         # before config/px4/sih.yaml
+    (SHIPPED[:2] + SHIPPED[4:] + SHIPPED[2:4], False),            # another order
+    (SHIPPED + ['-p', 'model.ixx:=0.025'], False),                # one more parameter
+    (['--params-file', '/x/tuned.yaml'], False),
+])
+def test_a_run_is_the_shipped_configuration_only_with_its_three_files_in_order(args, expected):
+    assert sitl.shipped(args) is expected
 
 
 def test_only_the_shipped_configuration_with_both_pilots_and_the_truth_is_compared(tmp_path):
@@ -102,3 +115,22 @@ def test_a_saved_run_re_renders_benchmarks_md_with_it(tmp_path):
 def test_the_commit_flown_is_the_checkout_s():
     assert len(sitl.commit(ROOT)) >= 7
     assert sitl.commit('/') == ''
+
+
+def test_a_flight_with_a_changed_tracked_file_is_recorded_dirty(tmp_path):
+    import subprocess
+
+    def git(*args):
+        subprocess.run(['git', '-C', str(tmp_path), '-c', 'user.name=t', '-c',
+                        'user.email=t@example.com', *args], check=True, capture_output=True)
+
+    git('init', '-q')
+    (tmp_path / 'offboard.yaml').write_text('a: 1\n', encoding='utf-8')
+    git('add', 'offboard.yaml')
+    git('commit', '-q', '-m', 'config')
+    clean = sitl.commit(str(tmp_path))
+    assert len(clean) >= 7 and not clean.endswith('-dirty')
+    (tmp_path / 'scratch.txt').write_text('untracked: not part of what flew\n', encoding='utf-8')
+    assert sitl.commit(str(tmp_path)) == clean
+    (tmp_path / 'offboard.yaml').write_text('a: 2\n', encoding='utf-8')
+    assert sitl.commit(str(tmp_path)) == clean + '-dirty'

@@ -27,6 +27,7 @@ def test_the_readme_table_is_the_rendering_of_the_results(results):
     readme = open(os.path.join(ROOT, 'README.md'), encoding='utf-8').read()
     assert tm.readme_table(results) in readme
     assert tm.summary_line(results) in readme
+    assert tm.lag_line(results) in readme
 
 
 def test_every_airframe_rate_and_condition_was_flown(results):

@@ -13,7 +13,10 @@ by their arguments.
 import json
 import os
 
+from ..params.nodes import PX4_SIH_FILES
+
 FILE = os.path.join('benchmarks', 'px4_sitl.json')
+SHIPPED = PX4_SIH_FILES  # the controller's parameter files of the configuration on record
 COMMAND = 'dtdo bench px4 --px4 DIR --save'
 FIGURES = ('post_fault_rms', 'post_fault_peak', 'wave_rms_before_fault')
 
@@ -47,23 +50,39 @@ def _pilot(flight):
 
 
 def commit(root):
-    """Return the short git commit of ``root`` (the code flown), or '' outside a checkout."""
+    """
+    Return the short git commit of ``root`` (the code flown), or '' outside a checkout.
+
+    ``-dirty`` is appended when a tracked file differs from it (as ``git describe
+    --dirty``): the record then says the flight did not fly that commit alone.
+    """
     import subprocess
 
     try:
-        return subprocess.run(['git', '-C', root, 'rev-parse', '--short', 'HEAD'],
+        head = subprocess.run(['git', '-C', root, 'rev-parse', '--short', 'HEAD'],
                               capture_output=True, text=True, check=True).stdout.strip()
+        changed = subprocess.run(['git', '-C', root, 'status', '--porcelain',
+                                  '--untracked-files=no'],
+                                 capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return ''
+    return head + ('-dirty' if changed else '')
+
+
+def shipped(controller_args):
+    """Tell whether ``controller_args`` are the :data:`SHIPPED` files and nothing else."""
+    args = list(controller_args)
+    files = args[1::2]
+    return (len(args) == 2 * len(SHIPPED) and all(a == '--params-file' for a in args[0::2])
+            and all(f == s or f.endswith('/' + s) for f, s in zip(files, SHIPPED)))
 
 
 def summary(result, date, machine='', code=''):
     """Return the record of one ``dtdo bench px4`` run (its result as returned)."""
-    shipped = result['controller_args'][:4]
+    args = result['controller_args']
     return {'date': date, 'commit': code, 'machine': machine, 'fault': result['fault'],
-            'controller_args': result['controller_args'],
-            'shipped': len(result['controller_args']) == 4 and
-            [os.path.basename(a) for a in shipped[1::2]] == ['px4_sih.yaml', 'offboard.yaml'],
+            'controller_args': args,
+            'shipped': shipped(args),
             'dtdo': _pilot(result.get('dtdo')), 'px4': _pilot(result.get('px4'))}
 
 
@@ -115,7 +134,7 @@ def render(runs):
     lines = ['## PX4 SITL: ours and PX4\'s own through the same rotor fault', '',
              'Recorded, not re-flown here (CI has no PX4): `' + COMMAND + '` on PX4 SITL\'s SIH '
              'quadrotor (docs/px4.md). Ours: `px4_bridge` and `controller` with '
-             '`config/airframes/px4_sih.yaml` and `config/px4/offboard.yaml`, offboard '
+             + ', '.join(f'`{f}`' for f in SHIPPED) + ', offboard '
              '`thrust_and_torque`; PX4\'s own: its attitude and rate controllers with the '
              'gains it ships, offboard `attitude`, the same reference and altitude hold. At '
              '15 s PX4\'s allocator is told rotor 1 is twice as strong (`CA_ROTOR0_CT` 13). '
@@ -168,5 +187,5 @@ def readme_table(runs):
     return out
 
 
-__all__ = ['COMMAND', 'FILE', 'commit', 'machine', 'on_record', 'readme_table', 'record', 'render',
-           'summary']
+__all__ = ['COMMAND', 'FILE', 'SHIPPED', 'commit', 'machine', 'on_record', 'readme_table',
+           'record', 'render', 'shipped', 'summary']

@@ -186,7 +186,7 @@ def render(results, command='dtdo bench timing'):
                 cells += [_fmt(row), f'{ratio:.1f}' + ('' if ratio <= LAG_GOAL else
                                                        ' (goal not met)')]
             lines.append(f'| {a} | {r:g} Hz | ' + ' | '.join(cells) + ' |')
-    lines += ['', summary_line(results), '',
+    lines += ['', summary_line(results), '', lag_line(results), '',
               'Bursts of 5 leave the tick 50-100 ms on predictions alone. There the '
               'controller must know what the rotors deliver together: each axis at its own '
               'limit at once is more than four rotors give, and a command recorded as flown '
@@ -218,6 +218,20 @@ def lag_ratio(matched, row):
     if row['diverged'] or matched['diverged']:
         return float('inf')
     return max(row['rms']) / max(matched['rms'])
+
+
+def lag_line(results):
+    """Return one sentence: how many wrong-motor-constant flights are within the goal's factor."""
+    t = results['table']
+    rows = [(a, r, k) for a in results['airframes'] for r in (1000.0, 100.0)
+            for k in results['lag_ratios']]
+    ratios = {c: lag_ratio(t[key(c[0], c[1], 'clean')], t[key(*c[:2], 'clean', c[2])])
+              for c in rows}
+    missed = [f'{a} x{k:g} at {r:g} Hz ({ratios[(a, r, k)]:.1f}x)' for a, r, k in rows
+              if ratios[(a, r, k)] > LAG_GOAL]
+    return (f'The model\'s motor time constant wrong: {len(rows) - len(missed)} of {len(rows)} '
+            f'flights within {LAG_GOAL:g}x of the matched figure'
+            + ('.' if not missed else '; not: ' + ', '.join(missed) + '.'))
 
 
 def summary_line(results):
@@ -261,4 +275,5 @@ def regenerate(root, seed=0):
     return results
 
 
-__all__ = ['cases', 'flight', 'readme_table', 'regenerate', 'render', 'run', 'timing']
+__all__ = ['cases', 'flight', 'lag_line', 'lag_ratio', 'readme_table', 'regenerate', 'render',
+           'run', 'timing']
