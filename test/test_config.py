@@ -83,32 +83,6 @@ def test_launch_file_names_the_contract_nodes():
     compile(text, 'sim.launch.py', 'exec')
 
 
-def test_the_sih_file_layers_only_the_inertia_the_controller_sees_through_the_bridge():
-    """``... offboard.yaml --params-file px4/sih.yaml``: roll and pitch inertia, nothing else."""
-    import rclpy
-    from rclpy.context import Context
-
-    from dtdo_attitude.bench.sitl import SHIPPED
-    from dtdo_attitude.ros.controller_node import ControllerNode
-
-    files = [os.path.join(ROOT, f) for f in SHIPPED]
-    with open(files[2], encoding='utf-8') as fh:
-        layer = flatten(yaml.safe_load(fh)['/**']['ros__parameters'])
-    assert layer == {'model.ixx': 0.05, 'model.iyy': 0.05}
-    ctx = Context()
-    rclpy.init(context=ctx, domain_id=230,
-               args=['--ros-args'] + [a for f in files for a in ('--params-file', f)])
-    try:
-        node = ControllerNode(context=ctx, parameter_overrides=[])
-        flown = node.loop.controller
-        assert (flown.model.ixx, flown.model.iyy, flown.model.izz) == (0.05, 0.05, 0.03)
-        assert flown.model.input_delay == pytest.approx(0.03, abs=1e-12)  # offboard.yaml's
-        assert flown.model.arm_length == pytest.approx(0.2828427, abs=1e-6)  # the airframe's
-        node.destroy_node()
-    finally:
-        rclpy.try_shutdown(context=ctx)
-
-
 def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
     """``--params-file px4_sih.yaml --params-file px4/offboard.yaml``: physics, then overrides."""
     import rclpy

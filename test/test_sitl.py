@@ -7,8 +7,7 @@ from dtdo_attitude.bench import sitl
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = ['--params-file', '/x/config/airframes/px4_sih.yaml',
-           '--params-file', '/x/config/px4/offboard.yaml',
-           '--params-file', '/x/config/px4/sih.yaml']
+           '--params-file', '/x/config/px4/offboard.yaml']
 
 
 def _flight(rms, truth=None, est=None):
@@ -45,12 +44,13 @@ def test_a_run_keeps_its_figures_without_the_per_second_trace(tmp_path):
 @pytest.mark.parametrize('args, expected', [
     (SHIPPED, True),
     ([a.replace('/x/', '') for a in SHIPPED], True),              # relative, as typed
-    (SHIPPED[:4], False),                                         # before config/px4/sih.yaml
-    (SHIPPED[:2] + SHIPPED[4:] + SHIPPED[2:4], False),            # another order
+    (SHIPPED[:2], False),                                         # the airframe alone
+    (SHIPPED[2:] + SHIPPED[:2], False),                           # another order
+    (SHIPPED + ['--params-file', '/x/config/px4/sih.yaml'], False),  # a third file
     (SHIPPED + ['-p', 'model.ixx:=0.025'], False),                # one more parameter
     (['--params-file', '/x/tuned.yaml'], False),
 ])
-def test_a_run_is_the_shipped_configuration_only_with_its_three_files_in_order(args, expected):
+def test_a_run_is_the_shipped_configuration_only_with_its_files_in_order(args, expected):
     assert sitl.shipped(args) is expected
 
 
@@ -125,12 +125,16 @@ def test_a_flight_with_a_changed_tracked_file_is_recorded_dirty(tmp_path):
                         'user.email=t@example.com', *args], check=True, capture_output=True)
 
     git('init', '-q')
-    (tmp_path / 'offboard.yaml').write_text('a: 1\n', encoding='utf-8')
-    git('add', 'offboard.yaml')
+    (tmp_path / 'config').mkdir()
+    (tmp_path / 'config' / 'offboard.yaml').write_text('a: 1\n', encoding='utf-8')
+    (tmp_path / 'README.md').write_text('# x\n', encoding='utf-8')
+    git('add', 'config/offboard.yaml', 'README.md')
     git('commit', '-q', '-m', 'config')
     clean = sitl.commit(str(tmp_path))
     assert len(clean) >= 7 and not clean.endswith('-dirty')
-    (tmp_path / 'scratch.txt').write_text('untracked: not part of what flew\n', encoding='utf-8')
+    (tmp_path / 'config' / 'scratch.yaml').write_text('untracked: not flown\n', encoding='utf-8')
+    (tmp_path / 'README.md').write_text('# a document, and the records --save writes\n',
+                                        encoding='utf-8')
     assert sitl.commit(str(tmp_path)) == clean
-    (tmp_path / 'offboard.yaml').write_text('a: 2\n', encoding='utf-8')
+    (tmp_path / 'config' / 'offboard.yaml').write_text('a: 2\n', encoding='utf-8')
     assert sitl.commit(str(tmp_path)) == clean + '-dirty'

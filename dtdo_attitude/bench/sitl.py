@@ -17,6 +17,7 @@ from ..params.nodes import PX4_SIH_FILES
 
 FILE = os.path.join('benchmarks', 'px4_sitl.json')
 SHIPPED = PX4_SIH_FILES  # the controller's parameter files of the configuration on record
+FLOWN = ('dtdo_attitude', 'config', 'third_party', 'setup.py', 'requirements.txt')  # what flies
 COMMAND = 'dtdo bench px4 --px4 DIR --save'
 FIGURES = ('post_fault_rms', 'post_fault_peak', 'wave_rms_before_fault')
 
@@ -53,8 +54,10 @@ def commit(root):
     """
     Return the short git commit of ``root`` (the code flown), or '' outside a checkout.
 
-    ``-dirty`` is appended when a tracked file differs from it (as ``git describe
-    --dirty``): the record then says the flight did not fly that commit alone.
+    ``-dirty`` is appended when a tracked file of what flies (:data:`FLOWN`: the
+    package, its configuration) differs from it, as ``git describe --dirty`` does:
+    the record then says the flight did not fly that commit alone. The records and
+    documents (this bench's own ``--save`` among them) do not count.
     """
     import subprocess
 
@@ -62,7 +65,7 @@ def commit(root):
         head = subprocess.run(['git', '-C', root, 'rev-parse', '--short', 'HEAD'],
                               capture_output=True, text=True, check=True).stdout.strip()
         changed = subprocess.run(['git', '-C', root, 'status', '--porcelain',
-                                  '--untracked-files=no'],
+                                  '--untracked-files=no', '--', *FLOWN],
                                  capture_output=True, text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return ''
