@@ -137,7 +137,7 @@ def render(runs):
     lines = ['## PX4 SITL: ours and PX4\'s own through the same rotor fault', '',
              'Recorded, not re-flown here (CI has no PX4): `' + COMMAND + '` on PX4 SITL\'s SIH '
              'quadrotor (docs/px4.md). Ours: `px4_bridge` and `controller` with '
-             + ', '.join(f'`{f}`' for f in SHIPPED) + ', offboard '
+             + ', '.join(f'`{f}`' for f in SHIPPED[:-1]) + f' and `{SHIPPED[-1]}`, offboard '
              '`thrust_and_torque`; PX4\'s own: its attitude and rate controllers with the '
              'gains it ships, offboard `attitude`, the same reference and altitude hold. At '
              '15 s PX4\'s allocator is told rotor 1 is twice as strong (`CA_ROTOR0_CT` 13). '
