@@ -183,3 +183,15 @@ def test_px4_leaving_offboard_after_the_heartbeat_stops_is_timed_from_the_last_b
     # still offboard by its mode, but in failsafe: that is leaving it
     held = _left_offboard(modes[:2] + [(T0 + 6.0, 14, 2, True)], stopped, beats)
     assert held['failsafe_after'] and held['left_offboard_s_after_last_heartbeat'] == 1.05
+
+
+def test_px4_logs_its_default_topics_and_the_torque_and_motors_at_full_rate():
+    # SDLOG_PROFILE is a bit mask (PX4 src/modules/logger/logged_topics.h): the SITL default
+    # 131 (default, estimator replay, vision and avoidance) must stay, since the truth is
+    # read from those topics, and bit 3 (system identification) adds the 250 Hz torque
+    # setpoints and motor commands the plant's response is fitted from.
+    from dtdo_attitude.ros.px4_sitl import PX4_PARAMS
+
+    profile = int(PX4_PARAMS['SDLOG_PROFILE'])
+    assert profile & 131 == 131
+    assert profile & (1 << 3)

@@ -38,9 +38,11 @@ ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 # Arming without RC needs NAV_RCL_ACT 0; PX4's offboard-loss action (COM_OBL_RC_ACT 0,
 # position mode) then falls back to NAV_RCL_ACT without RC, and nothing happens: PX4 stayed
 # in offboard with the signal lost (failsafe_flags said so). Hold (5) acts on its own.
+# SDLOG_PROFILE 139: PX4's default log (131) and its system identification topics, so that
+# vehicle_torque_setpoint and actuator_motors are logged at their full rate (docs/px4.md).
 PX4_PARAMS = {'COM_RC_IN_MODE': '4', 'NAV_DLL_ACT': '0', 'NAV_RCL_ACT': '0',
               'COM_RCL_EXCEPT': '4', 'COM_DISARM_PRFLT': '-1', 'COM_OF_LOSS_T': '1.0',
-              'COM_OBL_RC_ACT': '5', 'UXRCE_DDS_PTCFG': '2'}
+              'COM_OBL_RC_ACT': '5', 'UXRCE_DDS_PTCFG': '2', 'SDLOG_PROFILE': '139'}
 SCHEDULE = {'offboard': 1.5, 'arm': 2.5, 'wave': 10.0, 'fault': 15.0, 'end': 26.0}  # s
 # PX4's allocator is told rotor 1 is twice as strong as the others (CA_ROTOR0_CT 6.5
 # shipped): it gets half its share of the thrust, as a damaged propeller would give. Both
