@@ -603,7 +603,8 @@ def build_parser():
                    help="px4: skip the flight of PX4's own attitude controller")
     s.add_argument('--params-file', dest='params_file',
                    help="px4: the controller's parameters file (default "
-                        'config/airframes/px4_sih.yaml with config/px4/offboard.yaml)')
+                        'config/airframes/px4_sih.yaml, config/px4/offboard.yaml and '
+                        'config/px4/sih.yaml)')
     s.add_argument('-p', '--controller-param', action='append', default=[],
                    dest='controller_param', metavar='NAME:=VALUE',
                    help="px4: one more controller parameter (repeatable), as after ros2 run's -p")

@@ -83,6 +83,33 @@ def test_launch_file_names_the_contract_nodes():
     compile(text, 'sim.launch.py', 'exec')
 
 
+def test_the_sih_file_layers_the_motor_lag_as_flown_and_its_poles_on_the_other_two():
+    """``... offboard.yaml --params-file px4/sih.yaml``: SIH's lag through PX4, and its poles."""
+    import rclpy
+    from rclpy.context import Context
+
+    from dtdo_attitude.params.nodes import PX4_SIH_FILES
+    from dtdo_attitude.ros.controller_node import ControllerNode
+
+    files = [os.path.join(ROOT, f) for f in PX4_SIH_FILES]
+    with open(files[2], encoding='utf-8') as fh:
+        layer = flatten(yaml.safe_load(fh)['/**']['ros__parameters'])
+    assert set(layer) == {'model.motor_time_constant', 'a1', 'zeta'}
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=230,
+               args=['--ros-args'] + [a for f in files for a in ('--params-file', f)])
+    try:
+        node = ControllerNode(context=ctx, parameter_overrides=[])
+        flown = node.loop.controller
+        assert flown.model.motor_time_constant == pytest.approx(0.125, abs=1e-12)
+        assert flown.gains.a1 == tuple(layer['a1']) and flown.gains.zeta == tuple(layer['zeta'])
+        assert flown.model.input_delay == pytest.approx(0.03, abs=1e-12)  # offboard.yaml's
+        assert flown.model.ixx == 0.025                                   # the airframe's
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
 def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
     """``--params-file px4_sih.yaml --params-file px4/offboard.yaml``: physics, then overrides."""
     import rclpy

@@ -7,7 +7,8 @@ from dtdo_attitude.bench import sitl
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = ['--params-file', '/x/config/airframes/px4_sih.yaml',
-           '--params-file', '/x/config/px4/offboard.yaml']
+           '--params-file', '/x/config/px4/offboard.yaml',
+           '--params-file', '/x/config/px4/sih.yaml']
 
 
 def _flight(rms, truth=None, est=None):
@@ -44,9 +45,9 @@ def test_a_run_keeps_its_figures_without_the_per_second_trace(tmp_path):
 @pytest.mark.parametrize('args, expected', [
     (SHIPPED, True),
     ([a.replace('/x/', '') for a in SHIPPED], True),              # relative, as typed
-    (SHIPPED[:2], False),                                         # the airframe alone
-    (SHIPPED[2:] + SHIPPED[:2], False),                           # another order
-    (SHIPPED + ['--params-file', '/x/config/px4/sih.yaml'], False),  # a third file
+    (SHIPPED[:4], False),                                         # before config/px4/sih.yaml
+    (SHIPPED[2:4] + SHIPPED[:2] + SHIPPED[4:], False),            # another order
+    (SHIPPED + ['--params-file', '/x/tuned.yaml'], False),        # a fourth file
     (SHIPPED + ['-p', 'model.ixx:=0.025'], False),                # one more parameter
     (['--params-file', '/x/tuned.yaml'], False),
 ])

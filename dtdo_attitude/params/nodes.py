@@ -19,9 +19,10 @@ CONTROLLER_NODE_DEFAULTS = {'a1': D.NODE_A1, 'zeta': D.NODE_ZETA,
                             'model.input_delay': D.NODE_INPUT_DELAY}
 
 # The controller's parameter files beside PX4 SITL's SIH quadrotor, in their order (relative
-# to the package's root): the airframe's physics, then the bridge's overrides (``dtdo bench
-# px4`` flies them; its record calls them shipped).
-PX4_SIH_FILES = ('config/airframes/px4_sih.yaml', 'config/px4/offboard.yaml')
+# to the package's root): the airframe's physics, the bridge's overrides, SIH as flown through
+# PX4 (``dtdo bench px4`` flies them; its record calls them shipped).
+PX4_SIH_FILES = ('config/airframes/px4_sih.yaml', 'config/px4/offboard.yaml',
+                 'config/px4/sih.yaml')
 
 _PLANT_SHARED = ('plant', 'sample_period', 'model.arm_length', 'model.ixx', 'model.iyy',
                  'model.izz', 'model.drag_coefficient', 'model.motor_time_constant',

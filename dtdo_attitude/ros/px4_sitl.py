@@ -10,7 +10,8 @@ reference (0.2 rad waves, yaw erf to 0.5 rad, around the heading PX4 started
 with); 5 s later a rotor fault strikes (``ROTOR_FAULT``). Two flights:
 
 - ``dtdo``: ``px4_bridge`` (``altitude_hold``) and ``controller``
-  (``config/airframes/px4_sih.yaml`` and ``config/px4/offboard.yaml``), each its
+  (``config/airframes/px4_sih.yaml``, ``config/px4/offboard.yaml`` and
+  ``config/px4/sih.yaml``), each its
   own process, offboard
   ``thrust_and_torque``; offboard and arm through the bridge's services;
 - ``px4``: PX4's attitude and rate controllers with its shipped gains, offboard
@@ -100,8 +101,9 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
     ``record`` names a bag directory: the recorder records the contract's topics
     from before the controller starts (``dtdo identify`` reads such a flight when
     ``controller_args`` turn ``sysid.amplitude`` on). ``params_file`` replaces
-    ``config/airframes/px4_sih.yaml`` and ``config/px4/offboard.yaml`` (its overrides
-    for PX4: delay, ``state_timeout``, gains) as the controller's parameters (an
+    ``config/airframes/px4_sih.yaml``, ``config/px4/offboard.yaml`` (its overrides
+    for PX4: delay, ``state_timeout``, gains) and ``config/px4/sih.yaml`` (SIH's
+    motor lag as flown, the poles for it) as the controller's parameters (an
     identified airframe, a tuned file). ``native`` false skips PX4's own flight.
     """
     files = (params_file,) if params_file else tuple(os.path.join(ROOT, f) for f in PX4_SIH_FILES)
