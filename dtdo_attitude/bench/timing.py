@@ -63,13 +63,16 @@ def scenario(airframe, lag_ratio=1.0):
     """
     Return the airframe scenario with the node's model; its motor time constant ``lag_ratio`` x.
 
-    The node's ``model.input_delay`` (the scenario file's is the paper's 0): the
-    design is the one ``ros2 run dtdo_attitude controller`` flies with the
-    airframe file (on the crazyflie a 4 Hz Q-filter, where a 0 ms model gives 2 Hz).
+    The node's defaults where they differ from the paper's
+    (:data:`~dtdo_attitude.params.nodes.CONTROLLER_NODE_DEFAULTS`: its 3 ms
+    ``model.input_delay``, where the scenario file has the paper's 0): the design
+    is the one ``ros2 run dtdo_attitude controller`` flies with the airframe file
+    (on the crazyflie a 4 Hz Q-filter, where a 0 ms model gives 2 Hz).
     """
+    from ..params.nodes import CONTROLLER_NODE_DEFAULTS
     from ..params.scenario import load, load_airframe
 
-    node = {'model.input_delay': D.NODE_INPUT_DELAY}
+    node = dict(CONTROLLER_NODE_DEFAULTS)
     if lag_ratio == 1.0:
         return load('airframe', node, airframe)
     tau = load_airframe(airframe)['model.motor_time_constant']
