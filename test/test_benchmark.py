@@ -139,6 +139,31 @@ def test_a_stream_case_flies_gains_tuned_through_its_stream():
         'paper_stream', 'crazyflie_stream', 'px4_sih_stream']  # the vehicles with stream cases
 
 
+@pytest.mark.parametrize('airframe', ['crazyflie', 'hummingbird', 'px4_sih'])
+def test_the_shipped_configuration_flies_the_design_the_node_makes_with_the_airframe_file(
+        airframe):
+    # `controller --ros-args --params-file config/airframes/<airframe>.yaml`: the node's
+    # defaults (its 3 ms model.input_delay), the file and gains: auto. The bench once flew the
+    # design for the scenario file's 0 ms model: a 2 Hz Q-filter on the crazyflie, not 4, and
+    # 4 Hz on the hummingbird, not 8.
+    from dtdo_attitude.bench.baselines import make
+    from dtdo_attitude.params import scenario as sc
+    from dtdo_attitude.params.nodes import controller_defaults
+    from dtdo_attitude.params.table import resolve
+
+    values = controller_defaults()
+    values.update(sc.load_airframe(airframe))
+    node = sc.build_core(resolve(values))[1]
+    case = next(c for c in bm.test_set() if c.airframe == airframe and c.imu is None)
+    model, _, _, limit, options = bm._setting(case)
+    ctrl = make('dtdo', model, bm._gains_for('dtdo_default', {}, options), limit)
+    assert (ctrl.a1, ctrl.zeta) == (node.a1[0], node.zeta[0])
+    assert ctrl.bandwidth == pytest.approx(node.observer_bandwidth, abs=1e-12)
+    assert ctrl.gains.lag_compensation == pytest.approx(node.lag_compensation, abs=1e-12)
+    assert node.observer_bandwidth == {'crazyflie': 4.0, 'hummingbird': 8.0,
+                                       'px4_sih': 4.0}[airframe]
+
+
 def test_every_test_case_is_flown_by_its_vehicles_anchors_only(results):
     t = results['table']
     for scen, _, vehicle in results['scenarios']:

@@ -309,6 +309,21 @@ def _scenario(airframe, motor_scale=1.0):
     return load('airframe', {'rotor.time_constant_scale': motor_scale}, airframe=airframe)
 
 
+@functools.lru_cache(maxsize=8)
+def shipped_gains(airframe):
+    """
+    Return the gains the node flies with ``airframe``'s file: its ``gains: auto`` design.
+
+    The design for the file's physics over the node's defaults
+    (:func:`~dtdo_attitude.bench.timing.scenario`: its 3 ms ``model.input_delay``,
+    where the scenario file has the paper's 0), as ``ros2 run dtdo_attitude controller
+    --ros-args --params-file config/airframes/NAME.yaml`` designs it.
+    """
+    from .timing import scenario
+
+    return scenario(airframe).gains
+
+
 @functools.lru_cache(maxsize=1)
 def _paper_design():
     """Return what a node started with no parameters flies on the paper's model (gains: auto)."""
@@ -326,10 +341,10 @@ def _setting(case):
     from ..sim.build import reference
 
     s = _scenario(case.airframe, case.motor_scale)
-    options = {'lag_compensation': s.gains.lag_compensation,
-               # the airframe file's own gains: auto design (the ROS configuration)
-               'default': {'a1': s.gains.a1[0], 'zeta': s.gains.zeta[0],
-                           'observer_bandwidth': s.gains.observer_bandwidth}}
+    g = shipped_gains(case.airframe)
+    options = {'lag_compensation': g.lag_compensation,
+               'default': {'a1': g.a1[0], 'zeta': g.zeta[0],
+                           'observer_bandwidth': g.observer_bandwidth}}
     return (s.model, s.airframe, reference(s.reference), np.asarray(s.gains.command_limit),
             options)
 

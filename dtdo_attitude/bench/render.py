@@ -83,10 +83,10 @@ def _protocol_lines(results, best):
         "(not tuned: the node's `gains: auto` design, as a node started without parameters "
         f"flies it: on the paper's model a1 = zeta = {_paper_design()['a1']:g} with a "
         f"{_paper_design()['observer_bandwidth']:g} Hz `observer.bandwidth`, on "
-        "each airframe the design from the file's physics, as `dtdo sim --scenario airframe` "
-        'flies it: with no transport delay in its model, where a ROS node models 3 ms and '
-        'designs a 4 Hz Q-filter on the crazyflie (2 Hz here) and 8 Hz on the hummingbird '
-        "(4 Hz here)). On lagging airframes every DTDO variant uses that design's "
+        "each airframe the design the node makes from the file's physics over its defaults "
+        "(`controller --ros-args --params-file config/airframes/NAME.yaml`: designed for its "
+        "3 ms `model.input_delay`, and flown, like every controller here, on the case's plant "
+        "without transport delay). On lagging airframes every DTDO variant uses that design's "
         '`lag_compensation`.',
         f'- Test figures over t >= the event ({p["fault_time"]:g} s on the paper model, 5 s on '
         'airframes): RMS and peak of the worst axis (rad), recovery time (s until the error '
@@ -119,17 +119,17 @@ def _tuned_lines(results):
 
 def _flown_default(vehicle, gains):
     """Return what ``dtdo_default`` flies on ``vehicle``: the design on an airframe."""
-    from .benchmark import _scenario, base_vehicle
+    from .benchmark import base_vehicle, shipped_gains
 
     vehicle = base_vehicle(vehicle)
     if vehicle == 'paper':
         d = _paper_design()
         return (f'a1={_gain(d["a1"])}, zeta={_gain(d["zeta"])}, observer.bandwidth='
                 f'{_gain(d["observer_bandwidth"])} Hz (the node\'s gains: auto design)')
-    d = _scenario(vehicle).gains  # the gains: auto design from the file's physics
+    d = shipped_gains(vehicle)  # the node's gains: auto design from the file's physics
     return (f'a1={_gain(d.a1[0])}, zeta={_gain(d.zeta[0])}, observer.bandwidth='
             f'{_gain(d.observer_bandwidth)} Hz, lag_compensation={_gain(d.lag_compensation)} '
-            '(the gains: auto design of the file)')
+            "(the node's gains: auto design with the file)")
 
 
 def _gain(value):
