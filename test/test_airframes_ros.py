@@ -16,13 +16,14 @@ import os
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import Vector3Stamped
+from geometry_msgs.msg import Vector3Stamped, WrenchStamped
 from rclpy.parameter import Parameter
 
 from conftest import RosHarness
 from dtdo_attitude.analysis.metrics import truth_error
 from dtdo_attitude.ros import messages as m
 from dtdo_attitude.ros.controller_node import ControllerNode
+from dtdo_attitude.ros.demo import PAPER_CONTROLLER
 from dtdo_attitude.ros.plant_node import PlantNode
 from dtdo_attitude.ros.reference_node import ReferenceNode
 
@@ -89,3 +90,49 @@ def test_crazyflie_with_the_model_lag_half_and_twice_the_motors():
         e, _ = fly('crazyflie', [Parameter('rotor.time_constant_scale', value=scale)])
         rms = np.sqrt(np.mean(e * e, axis=0))
         assert np.all(np.isfinite(e)) and np.all(rms <= 3.0 * base + 1e-5), (scale, rms, base)
+
+
+def test_an_imu_gap_in_the_paper_scenario_through_the_topics_does_not_lose_the_vehicle():
+    # `make demo`'s nodes (quad_plant_sim's paper model, the demo's controller, the erf
+    # reference) in lockstep, the paper's fault on from 3 s; the plant keeps flying while its
+    # Imu goes quiet from 5 s for 0.2 s. Measured with the recovery engaged on the paper's
+    # Euler-angle plant: lost (angles past 3 rad, rates past 500 rad/s); now 6e-5 to 1.2e-4
+    # rad RMS from 1 s after the gap on. A 1 s gap is not held everywhere: its zero torque
+    # leaves the yaw spinning at about 100 rad/s (the fault's 125 rad/s^2), and offline 1 or
+    # 2 of 21 gap phases are lost (docs/validation.md); this lockstep flight is one of them.
+    gap = 0.2
+    ros = RosHarness()
+    try:
+        plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[
+            Parameter('fault.onset_time', value=3.0), Parameter('publish_clock', value=True)]))
+        publish = plant._publish_imu
+
+        def gated(*sample):
+            if not 5.0 <= plant.plant.time < 5.0 + gap:
+                publish(*sample)
+
+        plant._publish_imu = gated
+        ctrl = ros.add(ControllerNode(context=ros.context,
+                                      parameter_overrides=SIM + PAPER_CONTROLLER))
+        ros.add(ReferenceNode(context=ros.context, parameter_overrides=SIM))
+        probe = ros.node('probe')
+        truth, refs, torques = [], [], []
+        probe.create_subscription(Vector3Stamped, 'quad_plant_sim/attitude', lambda msg:
+                                  truth.append((_stamp(msg), plant.plant.time,
+                                                *m.vector3_values(msg))), 100)
+        probe.create_subscription(Vector3Stamped, 'attitude_reference', lambda msg:
+                                  refs.append((_stamp(msg), *m.vector3_values(msg))), 100)
+        probe.create_subscription(WrenchStamped, 'torque_command', lambda msg:
+                                  torques.append(m.wrench_torque(msg)), 100)
+        end = 5.0 + gap + 2.5
+        ros.spin(120.0, until=lambda: plant.plant.time > end or plant.diverged)
+        assert plant.plant.time > end and not plant.diverged
+        tr, rf = np.array(truth), np.array(refs)
+        t, error = truth_error(tr[:, 0], tr[:, 2:], rf[:, 0], rf[:, 1:])
+        late = error[np.interp(t, tr[:, 0], tr[:, 1]) >= 5.0 + gap + 1.0]
+        rms = np.sqrt(np.mean(late * late, axis=0))
+        assert len(late) > 100 and np.all(np.isfinite(late)) and np.all(np.isfinite(torques))
+        assert np.all(rms < 1e-3) and np.max(np.abs(late)) < 5e-3, rms
+        assert ctrl.loop.recovery.engagements == 0
+    finally:
+        ros.close()

@@ -90,6 +90,29 @@ def _measured_stamps(loop):
     return stamps
 
 
+@pytest.mark.parametrize('spike, restarts', [(3.0, 2), (0.9, 0)])
+def test_a_rate_clipped_to_max_rate_is_never_differenced_by_the_dtdo(spike, restarts):
+    # A rate beyond max_rate is clipped to it: the sample measures the limit, not the rate,
+    # and differenced it reads as a disturbance (on the paper's plant after an Imu gap under
+    # its fault: thousands of N m). The DTDO starts afresh on such a sample and on the first
+    # one back within the limit, and the estimate is the level vehicle's again: zero.
+    loop = _loop(max_rate=1.0, recovery_enabled=False)
+    for k in range(20):
+        _tick(loop, k)
+    before = loop.restarts
+    now_ns = EPOCH_NS + 20 * T0_NS
+    loop.step(now_ns * 1e-9, now_ns, [(now_ns, LEVEL, (spike, 0.0, 0.0), now_ns * 1e-9)],
+              [(now_ns, (0.0, 0.0, 0.0), now_ns * 1e-9)])
+    assert loop.gate.clipped == (1 if spike > 1.0 else 0)
+    _tick(loop, 21)
+    assert loop.restarts - before == restarts
+    d1, d2 = loop.controller.estimate
+    if restarts:  # a level vehicle at rest, measured afresh: no disturbance
+        assert np.max(np.abs(np.concatenate([d1, d2]))) < 1e-12
+    else:  # an in-range spike is a measurement: the DTDO reads it
+        assert np.max(np.abs(d2)) > 1e-3
+
+
 def _samples(stamps, now_ns):
     return [(t, LEVEL, (0.0, 0.0, 0.0), now_ns * 1e-9) for t in stamps]
 

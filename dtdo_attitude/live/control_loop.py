@@ -140,6 +140,7 @@ class ControlLoop:
         self.imu_ns = self.ref_ns = 0       # newest stamps taken (accepted or not)
         self.faulted, self.faults, self.restarts, self.predicted = True, 0, 0, 0
         self._restart, self._recovered = True, False
+        self._saturated = False             # the last measurement had a rate clipped
         # A gap of stale inputs no longer than options.warm_restart keeps the estimate.
         self._zero_since, self._warm, self.warm_restarts = None, False, 0
         self.last_restart_warm = False
@@ -297,7 +298,9 @@ class ControlLoop:
         """
         if self.pending is not None:
             self._apply_pending()
+        clipped = self.gate.clipped
         accepted = self._take(samples, references, now_ns)
+        saturated = self.gate.clipped > clipped
         earlier = []
         if len(accepted) > 1:  # average the newest imu_window seconds of them
             first = accepted[-1][0] - int(self.options.imu_window * 1e9)
@@ -316,6 +319,12 @@ class ControlLoop:
         period = ctrl.model.sample_period
         preview = self.refs.preview(now_ns + ctrl._delay_ns, period, ctrl._delay_ns * 1e-9)
         restarted, fresh = False, measurement is not None
+        if fresh and (saturated or self._saturated):
+            # A rate clipped to max_rate measures the limit, not the rate: differenced, the
+            # DTDO reads the missing rate as a disturbance (on the paper's plant after an Imu
+            # gap under its fault, thousands of N m and the vehicle lost). It starts afresh
+            # on each such sample and on the first one back within the limit.
+            self._restart, self._warm, self._saturated = True, False, saturated
         if self._restart or fresh and not ctrl.observer.primed:
             measurement = self._restart_on(measurement or self.gate.last, preview)
             restarted = True

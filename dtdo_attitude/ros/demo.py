@@ -25,6 +25,15 @@ from .recorder_node import RecorderNode
 from .reference_node import ReferenceNode
 from ..params.nodes import DEMO_PARAMETERS
 
+# The controller of the paper scenario, beside quad_plant_sim's paper model (its defaults).
+PAPER_CONTROLLER = [
+    Parameter('design.imu_rate', value=1000.0),  # the plant's Imu
+    # The recovery's quaternion and body-rate law is a rigid body's; the paper's plant takes
+    # moments as Euler-angle accelerations. Engaged there after an Imu gap of 0.2 s under the
+    # fault it lost the vehicle (angles past 3 rad, then rates past 500 rad/s), where the
+    # DTDO started afresh on the Euler angles nearest the reference flies it back.
+    Parameter('recovery.enabled', value=False)]
+
 
 def run_demo(context=None, overrides=None):
     """Run the demo; return ``(metrics or None, run folder)``."""
@@ -46,8 +55,7 @@ def run_demo(context=None, overrides=None):
     sim = [Parameter('use_sim_time', value=True)] if opts['lockstep'] else []
     # The controller first: it designs its gains at configure (gains: auto), and the plant's
     # clock (and its fault) should start when there is a controller to fly it.
-    controller = ControllerNode(context=context, parameter_overrides=sim + [
-        Parameter('design.imu_rate', value=1000.0)])  # the plant's Imu
+    controller = ControllerNode(context=context, parameter_overrides=sim + PAPER_CONTROLLER)
     plant = PlantNode(context=context, parameter_overrides=[
         Parameter('fault.onset_time', value=opts['fault_time']),
         Parameter('publish_clock', value=opts['lockstep'])])
