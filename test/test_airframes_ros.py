@@ -44,6 +44,26 @@ def _stamp(msg):
     return msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
 
 
+class TruthProbe:
+    """The plant's true attitude (with its own time) and the reference, by their stamps."""
+
+    def __init__(self, ros, plant):
+        self.plant, self.node = plant, ros.node('probe')
+        self.truth, self.refs = [], []
+        self.node.create_subscription(Vector3Stamped, 'quad_plant_sim/attitude', lambda msg:
+                                      self.truth.append((_stamp(msg), plant.plant.time,
+                                                         *m.vector3_values(msg))), 100)
+        self.node.create_subscription(Vector3Stamped, 'attitude_reference', lambda msg:
+                                      self.refs.append((_stamp(msg), *m.vector3_values(msg))),
+                                      100)
+
+    def errors_after(self, plant_time):
+        """Return the true tracking errors (n, 3) from ``plant_time`` of the plant's clock on."""
+        tr, rf = np.array(self.truth), np.array(self.refs)
+        t, error = truth_error(tr[:, 0], tr[:, 2:], rf[:, 0], rf[:, 1:])
+        return error[np.interp(t, tr[:, 0], tr[:, 1]) >= plant_time]
+
+
 def fly(airframe, plant_overrides=(), seconds=9.0):
     """Fly ``airframe``; return (true tracking errors (n, 3) 1 s after the fault on, the plant)."""
     path = os.path.join(ROOT, 'config', 'airframes', f'{airframe}.yaml')
@@ -53,20 +73,11 @@ def fly(airframe, plant_overrides=(), seconds=9.0):
             Parameter('publish_clock', value=True)] + list(plant_overrides)))
         ctrl = ros.add(ControllerNode(context=ros.context, parameter_overrides=SIM))
         ros.add(ReferenceNode(context=ros.context, parameter_overrides=WAVE + SIM))
-        probe = ros.node('probe')
-        truth, refs = [], []  # the plant's true attitude and the reference, by their stamps
-        probe.create_subscription(Vector3Stamped, 'quad_plant_sim/attitude', lambda msg:
-                                  truth.append((_stamp(msg), plant.plant.time,
-                                                *m.vector3_values(msg))), 100)
-        probe.create_subscription(Vector3Stamped, 'attitude_reference', lambda msg:
-                                  refs.append((_stamp(msg), *m.vector3_values(msg))), 100)
+        probe = TruthProbe(ros, plant)
         ros.spin(120.0, until=lambda: plant.plant.time > seconds)
         assert plant.plant.time > seconds, 'the plant did not run'
         assert plant.lockstep.timeouts <= 3 and ctrl.monitor.missed == 0  # every period
-        tr, rf = np.array(truth), np.array(refs)
-        t, error = truth_error(tr[:, 0], tr[:, 2:], rf[:, 0], rf[:, 1:])
-        e = error[np.interp(t, tr[:, 0], tr[:, 1]) >= 6.0]
-        return e, plant
+        return probe.errors_after(6.0), plant
     finally:
         ros.close()
 
@@ -115,21 +126,13 @@ def test_an_imu_gap_in_the_paper_scenario_through_the_topics_does_not_lose_the_v
         ctrl = ros.add(ControllerNode(context=ros.context,
                                       parameter_overrides=SIM + PAPER_CONTROLLER))
         ros.add(ReferenceNode(context=ros.context, parameter_overrides=SIM))
-        probe = ros.node('probe')
-        truth, refs, torques = [], [], []
-        probe.create_subscription(Vector3Stamped, 'quad_plant_sim/attitude', lambda msg:
-                                  truth.append((_stamp(msg), plant.plant.time,
-                                                *m.vector3_values(msg))), 100)
-        probe.create_subscription(Vector3Stamped, 'attitude_reference', lambda msg:
-                                  refs.append((_stamp(msg), *m.vector3_values(msg))), 100)
-        probe.create_subscription(WrenchStamped, 'torque_command', lambda msg:
-                                  torques.append(m.wrench_torque(msg)), 100)
+        probe, torques = TruthProbe(ros, plant), []
+        probe.node.create_subscription(WrenchStamped, 'torque_command', lambda msg:
+                                       torques.append(m.wrench_torque(msg)), 100)
         end = 5.0 + gap + 2.5
         ros.spin(120.0, until=lambda: plant.plant.time > end or plant.diverged)
         assert plant.plant.time > end and not plant.diverged
-        tr, rf = np.array(truth), np.array(refs)
-        t, error = truth_error(tr[:, 0], tr[:, 2:], rf[:, 0], rf[:, 1:])
-        late = error[np.interp(t, tr[:, 0], tr[:, 1]) >= 5.0 + gap + 1.0]
+        late = probe.errors_after(5.0 + gap + 1.0)
         rms = np.sqrt(np.mean(late * late, axis=0))
         assert len(late) > 100 and np.all(np.isfinite(late)) and np.all(np.isfinite(torques))
         assert np.all(rms < 1e-3) and np.max(np.abs(late)) < 5e-3, rms
