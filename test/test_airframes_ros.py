@@ -103,15 +103,16 @@ def test_crazyflie_with_the_model_lag_half_and_twice_the_motors():
         assert np.all(np.isfinite(e)) and np.all(rms <= 3.0 * base + 1e-5), (scale, rms, base)
 
 
-def test_an_imu_gap_in_the_paper_scenario_through_the_topics_does_not_lose_the_vehicle():
+@pytest.mark.parametrize('gap', [0.2, 1.0])
+def test_an_imu_gap_in_the_paper_scenario_through_the_topics_does_not_lose_the_vehicle(gap):
     # `make demo`'s nodes (quad_plant_sim's paper model, the demo's controller, the erf
     # reference) in lockstep, the paper's fault on from 3 s; the plant keeps flying while its
-    # Imu goes quiet from 5 s for 0.2 s. Measured with the recovery engaged on the paper's
-    # Euler-angle plant: lost (angles past 3 rad, rates past 500 rad/s); now 6e-5 to 1.2e-4
-    # rad RMS from 1 s after the gap on. A 1 s gap is not held everywhere: its zero torque
-    # leaves the yaw spinning at about 100 rad/s (the fault's 125 rad/s^2), and offline 1 or
-    # 2 of 21 gap phases are lost (docs/validation.md); this lockstep flight is one of them.
-    gap = 0.2
+    # Imu goes quiet from 5 s for `gap` s. Measured with the recovery engaged on the paper's
+    # Euler-angle plant: a 0.2 s gap lost (angles past 3 rad, rates past 500 rad/s). A 1 s
+    # gap's zero torque leaves the yaw spinning at about 100 rad/s (the fault's 125 rad/s^2)
+    # and the pitch near 3 pi / 2, where the Euler solution nearest the model's prediction was
+    # the wrong one: this flight was lost until the loop asked the model which one fits
+    # (live/branch.py).
     ros = RosHarness()
     try:
         plant = ros.add(PlantNode(context=ros.context, parameter_overrides=[

@@ -18,7 +18,9 @@ A tick, in order:
    the DTDO differences samples no further apart than they came; the
    references go into :class:`~.loop.ReferenceBuffer`.
 3. Stale or refused inputs mean zero torque, with the reason; the zero is
-   recorded as flown, and the observer starts afresh when inputs return.
+   recorded as flown, and the observer starts afresh when inputs return. If
+   the model's prediction across the gap missed the Euler solution it chose,
+   :class:`~.branch.BranchCheck` asks the model's fit which of the two it is.
 4. The DTDO takes each measurement over the true interval since the previous
    one (:meth:`~dtdo_attitude.core.controller.DtdoController.measure`); the law
    flies the state predicted for the instant its command acts. A tick without
@@ -40,6 +42,7 @@ from ..core.excitation import Excitation, ExcitationSpec, auto_bit_time
 from ..core.recovery import RecoveryController, RecoveryGains, RecoverySupervisor
 from ..core.trial import GainTrial
 from ..core.types import ZERO3
+from .branch import BranchCheck, other_solution
 from .loop import ImuGate, ReferenceBuffer
 
 _TWO_PI = 2.0 * math.pi
@@ -141,6 +144,7 @@ class ControlLoop:
         self.faulted, self.faults, self.restarts, self.predicted = True, 0, 0, 0
         self._restart, self._recovered = True, False
         self._saturated = False             # the last measurement had a rate clipped
+        self.branch = BranchCheck()         # after a gap: which Euler solution fits the model
         # A gap of stale inputs no longer than options.warm_restart keeps the estimate.
         self._zero_since, self._warm, self.warm_restarts = None, False, 0
         self.last_restart_warm = False
@@ -306,11 +310,12 @@ class ControlLoop:
             first = accepted[-1][0] - int(self.options.imu_window * 1e9)
             earlier = self._earlier([a for a in accepted if a[0] < first], first)
             accepted = [a for a in accepted if a[0] >= first]
-        measurement = self.gate.measure(accepted, self._prediction(accepted)) \
-            if accepted else None
+        prediction = self._prediction(accepted) if accepted else None
+        measurement = self.gate.measure(accepted, prediction) if accepted else None
         reason = self._stale(now, now_ns)
         if reason is not None:
             return self._zero(now_ns, reason)
+        across_gap = self.faulted
         if self.faulted:
             self.faulted, self._restart = False, True
             self._warm = self._zero_since is not None and self.controller.observer.primed \
@@ -325,13 +330,19 @@ class ControlLoop:
             # gap under its fault, thousands of N m and the vehicle lost). It starts afresh
             # on each such sample and on the first one back within the limit.
             self._restart, self._warm, self._saturated = True, False, saturated
+        armed = False
         if self._restart or fresh and not ctrl.observer.primed:
             measurement = self._restart_on(measurement or self.gate.last, preview)
             restarted = True
+            if across_gap and measurement is not None:
+                armed = self.branch.arm(measurement, prediction)
         if measurement is not None:
             for m in () if restarted else earlier:  # a burst's older samples, in order
                 self._measure(m)
             self._measure(measurement)
+            if not armed and self.branch.update(measurement, saturated, ctrl):
+                self._switch_branch(preview)
+                restarted = True
         last = self.gate.last
         if self.options.recovery_enabled:
             u = self.recovery.step(last.quaternion, last.body_rates,
@@ -437,6 +448,14 @@ class ControlLoop:
         m = self.gate.last = _replace_attitude(measurement, _rewrap(measurement.attitude,
                                                                     preview.angles[0]))
         return m
+
+    def _switch_branch(self, preview):
+        """Take the other Euler solution, which the model fits (:mod:`.branch`); DTDO afresh."""
+        last = self.gate.last
+        other, _ = other_solution(last.attitude, last.rates)
+        self.restarts += 1
+        self.controller.reset()
+        self._measure(self.gate.rebase(_rewrap(other, preview.angles[0])))
 
     def _rebase(self, preview):
         """Recovery handed back: the Euler angles nearest the reference, the DTDO afresh."""

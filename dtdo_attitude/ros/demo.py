@@ -32,7 +32,12 @@ PAPER_CONTROLLER = [
     # moments as Euler-angle accelerations. Engaged there after an Imu gap of 0.2 s under the
     # fault it lost the vehicle (angles past 3 rad, then rates past 500 rad/s), where the
     # DTDO started afresh on the Euler angles nearest the reference flies it back.
-    Parameter('recovery.enabled', value=False)]
+    Parameter('recovery.enabled', value=False),
+    # The paper's plant measures its rates exactly; it has no gyro range. After a 1 s Imu gap
+    # under its fault it spins at about 100 rad/s, and a rate clipped to the default 50 is the
+    # limit, not the rate: neither the law nor the check of the Euler solution across the gap
+    # (live/branch.py) can use it (offline, 1 of 21 gap phases lost at 50, none at 1000).
+    Parameter('max_rate', value=1000.0)]
 
 
 def run_demo(context=None, overrides=None):

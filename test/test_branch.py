@@ -1,0 +1,95 @@
+"""
+Tests of the Euler-solution check after a gap (live/branch.py).
+
+The flights tick the node's own loop (:func:`~dtdo_attitude.bench.liveloop.fly`)
+against the paper's continuous Euler-angle plant, errors from the plant's truth.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, strategies as st
+
+from dtdo_attitude.bench.liveloop import fly
+from dtdo_attitude.core.euler import body_to_euler_rates, euler_rates_to_body, \
+    quaternion_from_euler
+from dtdo_attitude.live import branch
+from dtdo_attitude.live.branch import BranchCheck, other_solution
+from dtdo_attitude.live.control_loop import LoopOptions
+from dtdo_attitude.live.loop import Measurement
+from dtdo_attitude.params import scenario as sc
+from dtdo_attitude.params.nodes import CONTROLLER_NODE_DEFAULTS
+from dtdo_attitude.sim.sensor import TimingSpec
+
+angle = st.floats(-3.0, 3.0)
+rate = st.floats(-20.0, 20.0)
+
+
+@given(st.tuples(angle, st.floats(-1.5, 1.5), angle), st.tuples(rate, rate, rate))
+def test_the_other_solution_is_the_same_rotation_and_the_same_body_rates(attitude, rates):
+    other, other_rates = other_solution(attitude, rates)
+    q, q2 = quaternion_from_euler(*attitude), quaternion_from_euler(*other)
+    assert abs(abs(float(np.dot(q, q2))) - 1.0) < 1e-9
+    body = euler_rates_to_body(attitude, rates)
+    np.testing.assert_allclose(euler_rates_to_body(other, other_rates), body, atol=1e-9)
+    if abs(math.cos(attitude[1])) > 0.1:
+        np.testing.assert_allclose(body_to_euler_rates(other, body), other_rates, atol=1e-7)
+
+
+def _measurement(attitude, rates=(0.0, 0.0, 0.0), stamp_ns=0):
+    return Measurement(stamp_ns, tuple(attitude), tuple(rates), (0.0, 0.0, 0.0, 1.0),
+                       (0.0, 0.0, 0.0), stamp_ns, 1, 0.0)
+
+
+@pytest.mark.parametrize('missed, armed', [(0.4, False), (0.6, True), (2.0, True)])
+def test_a_check_runs_only_when_the_prediction_missed_the_chosen_solution(missed, armed):
+    check = BranchCheck()
+    assert check.arm(_measurement((0.1, 0.2, 0.3)), (0.1, 0.2 + missed, 0.3)) is armed
+    assert check.active is armed and check.checks == int(armed)
+    assert not check.arm(_measurement((0.1, 0.2, 0.3)), None)
+
+
+def _paper(gap_start, gap):
+    return sc.load('paper', {**CONTROLLER_NODE_DEFAULTS, 'plant': 'continuous',
+                             'discretization': 'zoh', 'design.imu_rate': 1000.0,
+                             'fault.onset_time': 3.0, 'duration': gap_start + gap + 2.5})
+
+
+def _fly_gap(gap_start, gap, max_rate=1000.0):
+    # The demo's controller (ros.demo.PAPER_CONTROLLER: recovery off, max_rate 1000), a 1 kHz
+    # Imu, the paper's fault on from 3 s, the Imu silent for `gap` s from `gap_start`.
+    return fly(_paper(gap_start, gap), TimingSpec(rate=1000.0),
+               LoopOptions(recovery_enabled=False, max_rate=max_rate),
+               gaps=[(gap_start, gap)], transport=0.0)
+
+
+def test_after_a_one_second_gap_the_model_picks_the_solution_the_prediction_missed(monkeypatch):
+    # Measured: at this phase the Imu came back with the pitch at 4.61 rad (near 3 pi / 2,
+    # the two solutions 0.2 rad apart in pitch) and the prediction 1.5 rad off in pitch and
+    # 4 rad in yaw. The solution nearest it was the wrong one; on it the pitch command acts
+    # with the wrong sign, doubled every tick, and the vehicle was lost within 0.12 s.
+    flight = _fly_gap(5.01, 1.0)
+    assert not flight.diverged
+    assert flight.loop.branch.checks == 1 and flight.loop.branch.switches == 1
+    late = flight.error[flight.t > 7.01]
+    assert np.max(np.abs(late)) < 1e-3
+    monkeypatch.setattr(branch, 'MISSED', math.inf)  # no check: the solution nearest stays
+    assert _fly_gap(5.01, 1.0).diverged
+
+
+def test_a_check_keeps_the_solution_the_model_fits():
+    flight = _fly_gap(5.05, 1.0)  # the prediction missed, and its nearest was the right one
+    assert flight.loop.branch.checks == 1 and flight.loop.branch.switches == 0
+    assert not flight.diverged and np.max(np.abs(flight.error[flight.t > 7.05])) < 1e-3
+
+
+def test_a_short_gap_leaves_the_solution_to_the_prediction():
+    flight = _fly_gap(5.0, 0.2)
+    assert flight.loop.branch.checks == 0 and not flight.diverged
+
+
+def test_intervals_whose_rates_were_clipped_are_not_scored():
+    flight = _fly_gap(5.01, 1.0, max_rate=50.0)  # every rate after the gap at the limit
+    assert flight.loop.branch.checks == 1 and flight.loop.branch.switches == 0
+    assert flight.loop.gate.clipped > 0
