@@ -103,15 +103,15 @@ def test_crazyflie_with_the_model_lag_half_and_twice_the_motors():
         assert np.all(np.isfinite(e)) and np.all(rms <= 3.0 * base + 1e-5), (scale, rms, base)
 
 
-@pytest.mark.parametrize('gap', [0.2, 1.0])
+@pytest.mark.parametrize('gap', [0.2, 1.0, 1.5, 2.0, 2.5])
 def test_an_imu_gap_in_the_paper_scenario_through_the_topics_does_not_lose_the_vehicle(gap):
     # `make demo`'s nodes (quad_plant_sim's paper model, the demo's controller, the erf
     # reference) in lockstep, the paper's fault on from 3 s; the plant keeps flying while its
     # Imu goes quiet from 5 s for `gap` s. Measured with the recovery engaged on the paper's
-    # Euler-angle plant: a 0.2 s gap lost (angles past 3 rad, rates past 500 rad/s). A 1 s
-    # gap's zero torque leaves the yaw spinning at about 100 rad/s (the fault's 125 rad/s^2)
-    # and the pitch near 3 pi / 2, where the Euler solution nearest the model's prediction was
-    # the wrong one: this flight was lost until the loop asked the model which one fits
+    # Euler-angle plant: a 0.2 s gap lost (angles past 3 rad, rates past 500 rad/s). A gap's
+    # zero torque leaves the yaw spinning (the fault's 125 rad/s^2) and the pitch anywhere;
+    # after 1.5 and 2.5 s the Euler solution nearest the model's prediction was the wrong one,
+    # and these flights were lost until the loop asked the model which one fits
     # (live/branch.py).
     ros = RosHarness()
     try:

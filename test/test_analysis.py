@@ -252,7 +252,9 @@ def test_a_truncated_bag_is_recovered_into_one_that_rosbags_and_mcap_open(tmp_pa
     data = open(os.path.join(FIXTURE, 'bag_0.mcap'), 'rb').read()
     cut = tmp_path / 'cut'
     cut.mkdir()
-    (cut / 'cut_0.mcap').write_bytes(data[:len(data) * 4 // 5])   # SIGKILL mid-chunk, post-fault
+    # SIGKILL mid-chunk, post-fault: after the plant's 1 Hz diagnostics that carry the fault's
+    # onset (the fixture's second, at 1.97 s of 2.58; a cut at 4/5 missed it by 20 ms).
+    (cut / 'cut_0.mcap').write_bytes(data[:len(data) * 9 // 10])
     assert main(['analyze', str(cut / 'cut_0.mcap'), '--json', str(tmp_path / 'm.json')]) == 0
     assert 'dtdo bag recover' in capsys.readouterr().err
     with pytest.raises(Exception):                                  # the default reader fails

@@ -160,7 +160,7 @@ def test_the_shipped_configuration_flies_the_design_the_node_makes_with_the_airf
     assert (ctrl.a1, ctrl.zeta) == (node.a1[0], node.zeta[0])
     assert ctrl.bandwidth == pytest.approx(node.observer_bandwidth, abs=1e-12)
     assert ctrl.gains.lag_compensation == pytest.approx(node.lag_compensation, abs=1e-12)
-    assert node.observer_bandwidth == {'crazyflie': 4.0, 'hummingbird': 8.0,
+    assert node.observer_bandwidth == {'crazyflie': 4.0, 'hummingbird': 4.0,
                                        'px4_sih': 4.0}[airframe]
 
 

@@ -64,24 +64,25 @@ def _fly_gap(gap_start, gap, max_rate=1000.0):
                gaps=[(gap_start, gap)], transport=0.0)
 
 
-def test_after_a_one_second_gap_the_model_picks_the_solution_the_prediction_missed(monkeypatch):
-    # Measured: at this phase the Imu came back with the pitch at 4.61 rad (near 3 pi / 2,
-    # the two solutions 0.2 rad apart in pitch) and the prediction 1.5 rad off in pitch and
-    # 4 rad in yaw. The solution nearest it was the wrong one; on it the pitch command acts
-    # with the wrong sign, doubled every tick, and the vehicle was lost within 0.12 s.
-    flight = _fly_gap(5.01, 1.0)
+def test_after_a_long_gap_the_model_picks_the_solution_the_prediction_missed(monkeypatch):
+    # After 2 s of zero torque under the fault the prediction misses by radians, and at this
+    # phase the solution nearest it was the wrong one: on it the pitch command acts with the
+    # wrong sign (the law doubled it every tick) and the vehicle was lost within 0.1 s.
+    flight = _fly_gap(5.0, 2.0)
     assert not flight.diverged
     assert flight.loop.branch.checks == 1 and flight.loop.branch.switches == 1
-    late = flight.error[flight.t > 7.01]
+    late = flight.error[flight.t > 8.0]
     assert np.max(np.abs(late)) < 1e-3
     monkeypatch.setattr(branch, 'MISSED', math.inf)  # no check: the solution nearest stays
-    assert _fly_gap(5.01, 1.0).diverged
+    assert _fly_gap(5.0, 2.0).diverged
 
 
-def test_a_check_keeps_the_solution_the_model_fits():
-    flight = _fly_gap(5.05, 1.0)  # the prediction missed, and its nearest was the right one
+@pytest.mark.parametrize('gap_start, gap', [(5.08, 2.0), (5.05, 1.0)])
+def test_a_check_keeps_the_solution_the_model_fits(gap_start, gap):
+    flight = _fly_gap(gap_start, gap)  # the prediction missed; its nearest was the right one
     assert flight.loop.branch.checks == 1 and flight.loop.branch.switches == 0
-    assert not flight.diverged and np.max(np.abs(flight.error[flight.t > 7.05])) < 1e-3
+    late = flight.error[flight.t > gap_start + gap + 1.0]
+    assert not flight.diverged and np.max(np.abs(late)) < 1e-3
 
 
 def test_a_short_gap_leaves_the_solution_to_the_prediction():
@@ -90,6 +91,8 @@ def test_a_short_gap_leaves_the_solution_to_the_prediction():
 
 
 def test_intervals_whose_rates_were_clipped_are_not_scored():
-    flight = _fly_gap(5.01, 1.0, max_rate=50.0)  # every rate after the gap at the limit
+    # The phase the check saves at max_rate 1000; at 50 every rate after the gap is the limit,
+    # no interval is scored, the solution nearest the prediction stays and the vehicle is lost.
+    flight = _fly_gap(5.02, 2.0, max_rate=50.0)
     assert flight.loop.branch.checks == 1 and flight.loop.branch.switches == 0
-    assert flight.loop.gate.clipped > 0
+    assert flight.loop.gate.clipped > 0 and flight.diverged

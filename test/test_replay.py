@@ -85,3 +85,14 @@ def test_a_gain_set_on_a_gains_auto_bag_starts_from_the_design():
     designed = design_of(values).gains
     assert replay(FIXTURE, {'zeta': designed.zeta}).within(1e-9)
     assert not replay(FIXTURE, {'zeta': tuple(z + 0.1 for z in designed.zeta)}).within(1e-3)
+
+
+def test_a_controller_that_declared_each_parameter_alone_still_takes_the_set_values():
+    # The fixture's controller started after the recorder: each parameter came in an event
+    # of its own, logged after the first tick. Read as changes, those declarations (gains:
+    # auto among them) put the design back over a --set zeta, and the replay passed.
+    from dtdo_attitude.bags.analyze import load, node_parameters
+
+    events = node_parameters(load(FIXTURE).series('parameters'), '/dtdo_controller')
+    assert len(events) > 40
+    assert not replay(FIXTURE, {'zeta': (-0.5, -0.5, -0.5)}).within(1e-3)

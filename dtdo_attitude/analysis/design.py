@@ -39,9 +39,18 @@ from .stability import closed_loop_matrix, fault_response
 
 POLES = (-0.5, -0.6, -0.7, -0.75, -0.8, -0.85, -0.9, -0.93, -0.95)
 LAG_FRACTIONS = (0.3, 0.5, 0.7, 1.0)
-BANDWIDTHS = (0.0, 2.0, 4.0, 8.0, 16.0)   # Hz
+# Hz. 3 Hz since 2026-12-24: for the crazyflie with its model's motor constant 2x, 4 Hz is
+# 0.990 in the box and 2 Hz left the fault's estimate slow (3.8x the matched figure); 3 Hz
+# is as robust as 2 (0.970) and flies 2.3x. A finer grid (6 and 12 Hz too) picked
+# a1 = -0.9 at 6 Hz there, which the fault cost ranks first and which flies 4x: the cost is
+# a unit fault step without the reference, and does not rank every pair as flights do.
+BANDWIDTHS = (0.0, 2.0, 3.0, 4.0, 8.0, 16.0)
 TIE = 0.005                         # spectral radius: designs this close are equally robust
-LIMIT = 0.98                        # spectral radius a robust design stays below on every plant
+# Spectral radius a robust design stays below on every plant of its box. 0.975 since
+# 2026-12-24 (0.98 before): with 3 Hz in the grid, px4_sih's design went to a1 = -0.8 at
+# 3 Hz (0.977), which a 50 Hz Imu in bursts of 5, outside the box, took to 1e-2 rad
+# (-0.85 at 4 Hz, the design at 0.975: 1.4e-3).
+LIMIT = 0.975
 
 
 @dataclass(frozen=True)
@@ -227,9 +236,11 @@ def design(model: QuadModel, command_limit=(0.0, 0.0, 0.0), box=Box(), use_obser
         best = nxt
     worst, _, nominal, where, gains = scored[best]
     if worst > LIMIT:  # none robust: among the most robust, the fastest
-        floor = min(s[0] for s in scored.values())
-        worst, _, nominal, where, gains = min((s for s in scored.values()
-                                              if s[0] <= floor + TIE), key=lambda s: s[2])
+        # The search stopped each evaluation at the first plant past LIMIT: a lower bound.
+        full = [(*evaluate(model, s[4], box), s[4]) for s in scored.values()]
+        floor = min(f[0] for f in full)
+        worst, where, nominal, gains = min((f for f in full if f[0] <= floor + TIE),
+                                           key=lambda f: f[2])
     joint = evaluate(model, gains, box, joint=True)
     return Design(gains, worst, nominal, where, len(scored), box, joint[0], joint[1])
 

@@ -52,13 +52,15 @@ def parameter_value(value):
     return tuple(v) if isinstance(v, (list, tuple)) else v
 
 
-def node_parameters(events, node):
+def node_parameters(events, node, changes_only=False):
     """
     Return ``[(log_ns, {name: value})]`` for ``node`` from /parameter_events, in order.
 
     Only what changes is kept: the recorder's snapshot of a node's parameters
     (:mod:`dtdo_attitude.ros.param_snapshot`) repeats the values its own events
-    already gave, and is then no change at all.
+    already gave, and is then no change at all. With ``changes_only`` the
+    declarations (``new_parameters``: the node's start, whenever the recorder
+    logged them; :func:`declared_parameters`) are not events either.
     """
     out, state = [], {}
     if events is None:
@@ -66,8 +68,12 @@ def node_parameters(events, node):
     for log, ev in sorted(zip(events.log_ns, events.raw), key=lambda pair: int(pair[0])):
         if ev.node != node:
             continue
-        changes = {p.name: parameter_value(p.value)
-                   for p in list(ev.new_parameters) + list(ev.changed_parameters)}
+        declared = {p.name: parameter_value(p.value) for p in ev.new_parameters}
+        changes = {p.name: parameter_value(p.value) for p in ev.changed_parameters}
+        if changes_only:
+            state.update(declared)
+        else:
+            changes = {**declared, **changes}
         changes = {k: v for k, v in changes.items() if k not in state or state[k] != v}
         if changes:
             state.update(changes)

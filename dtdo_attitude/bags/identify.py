@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..analysis.sysid import AXES
-from .analyze import load, node_parameters, _name
+from .analyze import declared_parameters, load, _name
 
 FLIGHT_ROLES = ('imu', 'torque', 'applied', 'sysid', 'reference', 'attitude', 'error',
                 'parameters')
@@ -57,7 +57,7 @@ def read_flight(path, namespace=''):
         s = run.series(key)
         return None if s is None or not len(s.stamp_ns) else (seconds(s.stamp_ns), s.values)
 
-    events = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
+    start = declared_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
     from .replay import _options
     applied = run.series('applied')
     if applied is not None and len(applied.stamp_ns) >= len(torque.stamp_ns) // 2:
@@ -66,7 +66,7 @@ def read_flight(path, namespace=''):
     else:
         cmd_t, transport, clock = _command_times(torque, seconds)
     return Flight(seconds(imu.stamp_ns), w, cmd_t, torque.values,
-                  series('sysid'), run.controller_values(), _options(events),
+                  series('sysid'), run.controller_values(), _options(start),
                   series('reference'), series('attitude'), series('error'), t0, transport,
                   clock)
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..bags.analyze import ANALYSIS_ROLES, _name, load, node_parameters
+from ..bags.analyze import ANALYSIS_ROLES, _name, declared_parameters, load, node_parameters
 from ..core.exceptions import BagError
 from ..live.control_loop import ControlLoop, LoopOptions
 from ..params.nodes import CONTROLLER_NODE_PARAMETERS, node_defaults
@@ -86,6 +86,12 @@ def replay(path, overrides=None, namespace=''):
     if inputs.shape[1] < 6:
         raise BagError(f'{path}: its loop_inputs have {inputs.shape[1]} fields, recorded by an '
                        'older controller; replay needs the 6 of this one (record it again)')
+    # The declarations are the start, whenever the recorder logged them: a controller started
+    # after the recorder declares each parameter in an event of its own, and taken as
+    # changes they (gains: auto among them) overrode the --set values.
+    node = _name(namespace, '/dtdo_controller')
+    start = declared_parameters(run.series('parameters'), node)
+    events = node_parameters(run.series('parameters'), node, changes_only=True)
     values = run.controller_values()
     specs = {p.name: p for p in CONTROLLER_PARAMETERS}
     if set(overrides or {}) & set(DESIGNED) and 'gains' not in (overrides or {}):
@@ -95,11 +101,10 @@ def replay(path, overrides=None, namespace=''):
             raise BagError(f'--set {name}: not a controller parameter '
                            f'(known: {", ".join(specs)})')
         values[name] = specs[name].coerce(value)
-    events = node_parameters(run.series('parameters'), _name(namespace, '/dtdo_controller'))
-    options = _options(events)
+    options = _options(start)
     known = set(specs) | set(options)
     changes = [(t, {k: v for k, v in ch.items() if k in known and k not in (overrides or {})})
-               for t, ch in events[1:]]
+               for t, ch in events]
     loop = ControlLoop(*build_core(values), LoopOptions.from_values(options))
     imu = _imu_rows(run.series('imu'))
     ref = run.series('reference')
@@ -134,11 +139,10 @@ def replay(path, overrides=None, namespace=''):
     return ReplayResult(tuple(float(v) for v in worst), ticks, flying, mismatches)
 
 
-def _options(events):
-    """Return the controller's recorded node options (the node's defaults where missing)."""
+def _options(start):
+    """Return the controller's node options at its start (the node's defaults where missing)."""
     names = {p.name for p in CONTROLLER_NODE_PARAMETERS}
     values = {k: v for k, v in node_defaults(('controller',))['controller'].items()
               if k in names}
-    if events:
-        values.update({k: v for k, v in events[0][1].items() if k in names})
+    values.update({k: v for k, v in start.items() if k in names})
     return values

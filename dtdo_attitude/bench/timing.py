@@ -212,7 +212,14 @@ def render(results, command='dtdo bench timing'):
               'px4_sih\'s design is the same, its roll at 1 kHz 8.9e-5 (6.4e-5 before). '
               'With the motor constant 2x the plant\'s the crazyflie flies as before '
               '(8.4e-4 at 1 kHz, was 7.5e-4): the ratio is over 3x because the matched '
-              'figure halved.', '']
+              'figure halved.', '',
+              'Since 2026-12-24 the design\'s Q-filter grid has 3 Hz (between 2 and 4) and '
+              'its spectral radius limit is 0.975 (0.98). For that 2x model 3 Hz is as robust '
+              'as 2 Hz and flies 5.1e-4 (2.3x). With 3 Hz and the old limit, px4_sih took '
+              'a1 = -0.8 at 3 Hz (0.977 in the box), and its 50 Hz bursts went from 1.4e-3 '
+              'to 1.0e-2 rad: such a stream is outside the box (samples up to 100 ms old). '
+              'At 0.975 px4_sih keeps a1 = -0.85 at 4 Hz; the hummingbird flies a1 = -0.75 '
+              'at 4 Hz instead of -0.8 at 8 Hz, 8.2e-5 where it flew 7.0e-5.', '']
     return '\n'.join(lines)
 
 

@@ -33,10 +33,10 @@ PAPER_CONTROLLER = [
     # fault it lost the vehicle (angles past 3 rad, then rates past 500 rad/s), where the
     # DTDO started afresh on the Euler angles nearest the reference flies it back.
     Parameter('recovery.enabled', value=False),
-    # The paper's plant measures its rates exactly; it has no gyro range. After a 1 s Imu gap
-    # under its fault it spins at about 100 rad/s, and a rate clipped to the default 50 is the
-    # limit, not the rate: neither the law nor the check of the Euler solution across the gap
-    # (live/branch.py) can use it (offline, 1 of 21 gap phases lost at 50, none at 1000).
+    # The paper's plant measures its rates exactly; it has no gyro range. After an Imu gap of
+    # 2 s under its fault it spins at about 250 rad/s, and a rate clipped to the default 50 is
+    # the limit, not the rate: neither the law nor the check of the Euler solution across the
+    # gap (live/branch.py) can use it (offline, 4 of 11 phases lost at 50, none at 1000).
     Parameter('max_rate', value=1000.0)]
 
 
