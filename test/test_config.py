@@ -142,3 +142,38 @@ def test_the_px4_offboard_file_layers_its_overrides_on_the_airframe_file():
         node.destroy_node()
     finally:
         rclpy.try_shutdown(context=ctx)
+
+
+def _node_core(args):
+    import rclpy
+    from rclpy.context import Context
+
+    from dtdo_attitude.ros.controller_node import ControllerNode
+
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=232, args=['--ros-args', *args])
+    try:
+        node = ControllerNode(context=ctx, parameter_overrides=[])
+        core = node.loop.controller.model, node.loop.controller.gains
+        node.destroy_node()
+        return core
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+def _ros_value(v):
+    return '[' + ', '.join(repr(float(x)) for x in v) + ']' if isinstance(v, list) else \
+        (repr(float(v)) if isinstance(v, (int, float)) and not isinstance(v, bool) else str(v))
+
+
+@pytest.mark.parametrize('airframe', ['crazyflie', 'hummingbird', 'px4_sih'])
+def test_an_airframes_physics_through_p_alone_flies_what_its_file_flies(airframe):
+    # The issue's "physics only ... through -p alone": every value of the file typed as
+    # `-p NAME:=VALUE` gives the node the same model and the same gains: auto design, so the
+    # figures `dtdo bench timing` takes through the file hold for it.
+    path = os.path.join(ROOT, 'config', 'airframes', f'{airframe}.yaml')
+    typed = [a for k, v in _file_values(f'airframes/{airframe}').items()
+             for a in ('-p', f'{k}:={_ros_value(v)}')]
+    by_file, by_p = _node_core(['--params-file', path]), _node_core(typed)
+    assert by_p == by_file
+    assert by_file[0].motor_time_constant > 0.0 and by_file[1].observer_bandwidth > 0.0
