@@ -17,7 +17,7 @@ from dtdo_attitude.core.euler import body_to_euler_rates, euler_rates_to_body, \
 from dtdo_attitude.live import branch
 from dtdo_attitude.live.branch import BranchCheck, other_solution
 from dtdo_attitude.live.control_loop import LoopOptions
-from dtdo_attitude.live.loop import Measurement
+from dtdo_attitude.live.loop import Measurement, TickMonitor
 from dtdo_attitude.params import scenario as sc
 from dtdo_attitude.params.nodes import CONTROLLER_NODE_DEFAULTS
 from dtdo_attitude.sim.sensor import TimingSpec
@@ -73,6 +73,8 @@ def test_after_a_long_gap_the_model_picks_the_solution_the_prediction_missed(mon
     assert flight.loop.branch.checks == 1 and flight.loop.branch.switches == 1
     late = flight.error[flight.t > 8.0]
     assert np.max(np.abs(late)) < 1e-3
+    _, _, values = flight.loop.diagnostics(None, TickMonitor(0.01))  # /diagnostics says so
+    assert (values['euler_solution_checks'], values['euler_solution_switches']) == (1, 1)
     monkeypatch.setattr(branch, 'MISSED', math.inf)  # no check: the solution nearest stays
     assert _fly_gap(5.0, 2.0).diverged
 

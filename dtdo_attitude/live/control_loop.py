@@ -541,6 +541,8 @@ class ControlLoop:
                   f'{1e3 * self._burst[0]:.1f}',
                   'imu_samples_per_delivery': 'n/a' if self._burst is None else self._burst[1],
                   'recovery_engagements': rec.engagements, 'recovery_ticks': rec.ticks,
+                  'euler_solution_checks': self.branch.checks,
+                  'euler_solution_switches': self.branch.switches,
                   'discretization': self.controller.gains.discretization,
                   'a1': list(self.controller.gains.a1), 'zeta': list(self.controller.gains.zeta),
                   'lag_compensation': self.controller.gains.lag_compensation,
