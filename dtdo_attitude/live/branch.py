@@ -45,7 +45,9 @@ angles and their rates.
 """
 
 import math
+from dataclasses import replace
 
+from ..core.euler import wrapped
 from ..core.observer import propagate
 
 MISSED = 0.5         # rad: a prediction further from the chosen solution leaves it open
@@ -62,8 +64,7 @@ def other_solution(attitude, rates):
 
 def _distance(a, b):
     """Return the Euclidean distance (rad) of Euler triples, each angle the whole turns nearest."""
-    return math.sqrt(sum((x - t - 2 * math.pi * round((x - t) / (2 * math.pi))) ** 2
-                         for x, t in zip(a, b)))
+    return math.sqrt(sum(float(wrapped(x - t)) ** 2 for x, t in zip(a, b)))
 
 
 class BranchCheck:
@@ -131,12 +132,7 @@ class BranchCheck:
         return False
 
 
-class _Solution:
-    __slots__ = ('attitude', 'rates', 'stamp_ns')
-
-    def __init__(self, attitude, rates, stamp_ns):
-        self.attitude, self.rates, self.stamp_ns = attitude, rates, stamp_ns
-
-
 def _other(m):
-    return _Solution(*other_solution(m.attitude, m.rates), m.stamp_ns)
+    """Return the :class:`~.loop.Measurement` ``m`` on the other solution."""
+    attitude, rates = other_solution(m.attitude, m.rates)
+    return replace(m, attitude=attitude, rates=rates)
