@@ -87,11 +87,12 @@ class BranchCheck:
         self._misfit = [0.0, 0.0]
         self._intervals = 0
 
-    def arm(self, measurement, prediction):
+    def arm(self, measurement, prediction, clipped=False):
         """
         Start a check on ``measurement`` if the ``prediction`` (rad) missed it.
 
-        Returns whether a check runs.
+        ``clipped``: its rates were clipped to ``max_rate`` (the first interval is
+        then not scored). Returns whether a check runs.
         """
         self.active = False
         if prediction is None:
@@ -99,7 +100,7 @@ class BranchCheck:
         if _distance(measurement.attitude, prediction) <= MISSED:
             return False
         self.active, self.checks = True, self.checks + 1
-        self._prev, self._misfit, self._intervals = (measurement, False), [0.0, 0.0], 0
+        self._prev, self._misfit, self._intervals = (measurement, clipped), [0.0, 0.0], 0
         return True
 
     def update(self, measurement, clipped, controller):

@@ -335,7 +335,7 @@ class ControlLoop:
             measurement = self._restart_on(measurement or self.gate.last, preview)
             restarted = True
             if across_gap and measurement is not None:
-                armed = self.branch.arm(measurement, prediction)
+                armed = self.branch.arm(measurement, prediction, saturated)
         if measurement is not None:
             for m in () if restarted else earlier:  # a burst's older samples, in order
                 self._measure(m)
