@@ -13,6 +13,7 @@ by their arguments.
 import json
 import os
 
+from ..core.exceptions import ParameterError
 from ..params.nodes import PX4_SIH_FILES
 
 FILE = os.path.join('benchmarks', 'px4_sitl.json')
@@ -20,6 +21,28 @@ SHIPPED = PX4_SIH_FILES  # the controller's parameter files of the configuration
 FLOWN = ('dtdo_attitude', 'config', 'third_party', 'setup.py', 'requirements.txt')  # what flies
 COMMAND = 'dtdo bench px4 --px4 DIR --save'
 FIGURES = ('post_fault_rms', 'post_fault_peak', 'wave_rms_before_fault')
+# SIH draws its Imu noise with fixed standard deviations (sih.cpp); tools/px4/
+# sih_noise_scale.patch scales them from these variables, for experiments only (docs/px4.md)
+NOISE_SCALES = {'gyro': 'SIH_GYRO_NOISE_SCALE', 'accel': 'SIH_ACCEL_NOISE_SCALE'}
+
+
+def sih_noise_scale(environ=None):
+    """
+    Return ``{'gyro': s, 'accel': s}`` of a SIH patched to scale its noise, or ``{}``.
+
+    Empty when neither variable is set (an unpatched SIH ignores them). A value
+    that is not a number is refused with a ``ParameterError`` naming it.
+    """
+    environ = os.environ if environ is None else environ
+    out = {}
+    for key, name in NOISE_SCALES.items():
+        if name in environ:
+            try:
+                out[key] = float(environ[name])
+            except ValueError:
+                raise ParameterError(f'{name}: expected a number, got {environ[name]!r}') \
+                    from None
+    return {k: out.get(k, 1.0) for k in NOISE_SCALES} if out else {}
 
 
 def machine():
@@ -82,11 +105,14 @@ def shipped(controller_args):
 
 def summary(result, date, machine='', code=''):
     """Return the record of one ``dtdo bench px4`` run (its result as returned)."""
-    args = result['controller_args']
-    return {'date': date, 'commit': code, 'machine': machine, 'fault': result['fault'],
-            'controller_args': args,
-            'shipped': shipped(args),
-            'dtdo': _pilot(result.get('dtdo')), 'px4': _pilot(result.get('px4'))}
+    args, noise = result['controller_args'], result.get('sih_noise_scale') or {}
+    out = {'date': date, 'commit': code, 'machine': machine, 'fault': result['fault'],
+           'controller_args': args,
+           'shipped': shipped(args) and all(v == 1.0 for v in noise.values()),
+           'dtdo': _pilot(result.get('dtdo')), 'px4': _pilot(result.get('px4'))}
+    if noise:
+        out['sih_noise_scale'] = noise
+    return out
 
 
 def on_record(root):
@@ -167,7 +193,9 @@ def render(runs):
               f'{_span([r["dtdo"]["post_fault_rms"] for r in compared])} on the odometry, and '
               'PX4\'s estimate is itself '
               f'{_span([r["dtdo"]["estimate_error"]["post_fault_rms"] for r in compared])} off '
-              'the truth (docs/px4.md).']
+              'the truth. What keeps it from the goal is SIH\'s gyro noise (0.14 / 0.07 / 0.03 '
+              'rad/s a sample when armed, fixed in sih.cpp): docs/px4.md flies SIH with it '
+              'scaled down and zeroed.']
     others = [r for r in runs if r not in compared]
     if others:
         lines += ['', f'Other runs on record ({len(others)}): other parameters, one pilot '

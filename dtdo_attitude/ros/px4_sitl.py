@@ -108,8 +108,11 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
     """
     files = (params_file,) if params_file else tuple(os.path.join(ROOT, f) for f in PX4_SIH_FILES)
     args = tuple(a for f in files for a in ('--params-file', f)) + tuple(controller_args)
+    from ..bench.sitl import sih_noise_scale
+    noise = sih_noise_scale()  # a patched SIH's noise scales, refused before flying if bad
     out = {'fault': f'{ROTOR_FAULT[0]} {ROTOR_FAULT[1]!r} at {SCHEDULE["fault"]:g} s',
            'controller_args': list(args),
+           **({'sih_noise_scale': noise} if noise else {}),
            'dtdo': _flight(px4_dir, domain, boot, 'dtdo', args, record)}
     if native:
         out['px4'] = _flight(px4_dir, domain, boot, 'px4', (), None)
