@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.core.exceptions import ParameterError, ParameterTypeError
 from dtdo_attitude.sim.noise import SensorNoise, gaussian
 
 
@@ -34,3 +34,19 @@ def test_standard_deviations_scale_each_channel():
 def test_negative_std_is_named():
     with pytest.raises(ParameterError, match='noise.angle_std'):
         SensorNoise(angle_std=-1.0)
+
+
+def test_rate_axes_scale_each_body_axis_of_the_rate_noise_alone():
+    plain = SensorNoise(1e-3, 0.1, seed=2)
+    sih = SensorNoise(1e-3, 0.1, seed=2, rate_axes=(1.4, 0.7, 0.3))
+    (pa, pr), (sa, sr) = plain.sample(5), sih.sample(5)
+    assert np.array_equal(pa, sa)                     # the attitude's noise is untouched
+    np.testing.assert_allclose(sr, pr * [1.4, 0.7, 0.3], rtol=1e-15)
+    r = np.array([sih.sample(k)[1][0] for k in range(4000)])
+    np.testing.assert_allclose(r.std(axis=0), [0.14, 0.07, 0.03], rtol=0.05)
+
+
+@pytest.mark.parametrize('axes', [(1.0, 1.0), (1.0, -0.5, 1.0), (1.0, float('nan'), 1.0)])
+def test_rate_axes_that_are_not_three_non_negative_values_are_named(axes):
+    with pytest.raises((ParameterError, ParameterTypeError), match='rate_axes: expected 3'):
+        SensorNoise(0.0, 0.1, rate_axes=axes)

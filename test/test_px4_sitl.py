@@ -195,3 +195,47 @@ def test_px4_logs_its_default_topics_and_the_torque_and_motors_at_full_rate():
     profile = int(PX4_PARAMS['SDLOG_PROFILE'])
     assert profile & 131 == 131
     assert profile & (1 << 3)
+
+
+# SIH's gyro noise when armed (simulator_sih/sih.cpp): 0.14 / 0.07 / 0.03 rad/s a 4 ms step;
+# through PX4's 40 Hz filter its 100 Hz odometry carries about 0.10 / 0.045 / 0.024 rad/s
+SIH_ODOMETRY_RATE_NOISE = 0.10
+SIH_AXES = (1.0, 0.45, 0.24)
+
+
+def _sih_offline(rate_noise):
+    """Fly the bench's scenario offline as SITL does: the three files, SIH's noise and clock."""
+    import os
+
+    import yaml
+    from dtdo_attitude.bench.liveloop import fly
+    from dtdo_attitude.live.control_loop import LoopOptions
+    from dtdo_attitude.params.nodes import PX4_SIH_FILES
+    from dtdo_attitude.params.scenario import flatten, load
+    from dtdo_attitude.sim.noise import SensorNoise
+    from dtdo_attitude.sim.sensor import TimingSpec
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    values = {}
+    for f in PX4_SIH_FILES[1:]:  # offboard.yaml, then sih.yaml, over the airframe's file
+        with open(os.path.join(root, f), encoding='utf-8') as fh:
+            values.update(flatten(yaml.safe_load(fh)['/**']['ros__parameters']))
+    options = LoopOptions(state_timeout=values.pop('state_timeout'))
+    values.pop('joint_limit')
+    scenario = load('airframe', values, 'px4_sih')
+    # SIH steps its 50 ms lag only in the 64% of its steps with a new setpoint (docs/px4.md)
+    scenario = replace(scenario, airframe=replace(scenario.airframe, motor_time_constant=0.078))
+    noise = SensorNoise(2e-4 if rate_noise else 0.0, rate_noise, seed=0, run_ids=[0],
+                        rate_axes=SIH_AXES)
+    odometry = TimingSpec(rate=100.0, latency=0.004, jitter=0.009, drop=0.007)
+    result = fly(scenario, odometry, options, seed=0, transport=0.03, noise=noise)
+    return result.rms_after(scenario.fault_time + 1.0)
+
+
+@pytest.mark.slow
+def test_offline_sih_s_gyro_noise_makes_the_roll_error_sitl_measures_and_twice_pitch_s():
+    """docs/px4.md: the noise, not the loop, is what keeps SITL's roll from 2e-3."""
+    noisy, clean = _sih_offline(SIH_ODOMETRY_RATE_NOISE), _sih_offline(0.0)
+    assert 5e-3 <= noisy[0] <= 1.5e-2      # SITL, on the odometry: 0.0067-0.0091 rad
+    assert noisy[0] >= 1.3 * noisy[1]      # SITL: 1.4-1.9x pitch's
+    assert clean[0] <= 3e-3 and noisy[0] >= 3.0 * clean[0]

@@ -95,7 +95,7 @@ class LiveResult:
 
 def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=None,
         tick_phase=0.0037, tick_jitter=0.0, transport=0.0005, gaps=(), controller=None,
-        reference=None):
+        reference=None, noise=None):
     """
     Fly ``scenario`` through the live tick; return a :class:`LiveResult`.
 
@@ -123,6 +123,8 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
         ``controller(loop)`` hook run after the loop is built (tests swap parts).
     reference : Reference, optional
         Flown instead of the scenario's (a recorded one, say).
+    noise : SensorNoise, optional
+        The Imu's noise instead of the scenario's (one whose axes differ, say).
 
     """
     model, t0 = scenario.model, scenario.model.sample_period
@@ -134,7 +136,8 @@ def fly(scenario, timing=TimingSpec(), options=LoopOptions(), seed=0, duration=N
         controller(loop)
     reference = build.reference(scenario.reference) if reference is None else reference
     rng = np.random.default_rng(seed + 7919)
-    stream = None if paper else ImuStream(plant, timing, build.noise(scenario), seed, gaps)
+    noise = build.noise(scenario) if noise is None else noise
+    stream = None if paper else ImuStream(plant, timing, noise, seed, gaps)
     n_ticks = int(round(duration / t0))
     out = {k: np.zeros((n_ticks, 3)) for k in ('attitude', 'reference', 'torque', 'excitation')}
     imu = []

@@ -9,7 +9,7 @@ The generator is splitmix64 of the counter, then Box-Muller.
 
 import numpy as np
 
-from ..core.validation import positive
+from ..core.validation import positive, positive_vector
 
 _M1, _M2, _G = np.uint64(0xBF58476D1CE4E5B9), np.uint64(0x94D049BB133111EB), \
     np.uint64(0x9E3779B97F4A7C15)
@@ -45,10 +45,13 @@ class SensorNoise:
     run_ids : array of int, optional
         Index of each run (default 0..n-1); the noise of a run depends only
         on (seed, run id, sample index).
+    rate_axes : sequence of 3 floats, optional
+        Multiplies ``rate_std`` per body axis (x, y, z), for a gyro whose axes
+        differ (PX4's SIH draws 0.14 / 0.07 / 0.03 rad/s). Default: equal.
 
     """
 
-    def __init__(self, angle_std=0.0, rate_std=0.0, seed=0, run_ids=None):
+    def __init__(self, angle_std=0.0, rate_std=0.0, seed=0, run_ids=None, rate_axes=None):
         a, r = np.asarray(angle_std, dtype=float), np.asarray(rate_std, dtype=float)
         for name, v in (('noise.angle_std', a), ('noise.rate_std', r)):
             for x in v.reshape(-1):
@@ -58,6 +61,9 @@ class SensorNoise:
             np.asarray(run_ids, dtype=np.int64)
         self.angle_std = np.broadcast_to(a, (len(self.run_ids),))[:, None]
         self.rate_std = np.broadcast_to(r, (len(self.run_ids),))[:, None]
+        if rate_axes is not None:
+            axes = positive_vector('rate_axes', rate_axes, 3, allow_zero=True)
+            self.rate_std = self.rate_std * np.asarray(axes)[None, :]
         self.keys = self.run_ids + _SEED_STRIDE * np.int64(seed)
         self.active = bool(np.any(a > 0.0) or np.any(r > 0.0))
 
