@@ -14,7 +14,8 @@ import pytest
 from dtdo_attitude.bags.ulog import ESTIMATE, GROUND_TRUTH, AttitudeSeries, Px4Log
 from dtdo_attitude.core.euler import euler_nearest
 from dtdo_attitude.core.px4 import attitude_setpoint, ned_frd_to_enu_flu
-from dtdo_attitude.ros.px4_sitl import SCHEDULE, _figures, _left_offboard, _truth as read_truth
+from dtdo_attitude.ros.px4_sitl import (LOOP_S, SCHEDULE, _figures, _left_offboard,
+                                        _truth as read_truth)
 
 T0 = 1000.0  # the probe's monotonic clock at the first heartbeat (s)
 
@@ -95,6 +96,25 @@ def test_the_truth_is_read_at_each_odometry_sample_and_the_estimate_measured_aga
     err = out['estimate_error']
     assert err['post_fault_mean'] == pytest.approx(bias, abs=3e-4)
     assert err['before_fault_rms'] == pytest.approx(np.abs(bias), abs=3e-4)
+    assert err['post_fault_change_rms'] == pytest.approx([0.0] * 3, abs=2e-5)  # a bias stays
+
+
+def test_what_the_estimate_s_error_does_within_the_loop_s_40_ms_is_measured_from_the_log():
+    # PX4's estimate wobbles 2 mrad at 5 Hz in roll about the truth: over 40 ms its error
+    # changes by 2 A sin(pi f D) cos(...), RMS sqrt(2) A sin(pi f D) = 1.66e-3 rad
+    amp, f = 2e-3, 5.0
+    odom, refs = _flight((0.0, 0.0, 0.0), rate=97.0)
+    t = np.arange(-1.0, SCHEDULE['end'] + 1.0, 1.0 / 250.0)
+    wobble = [attitude_setpoint(tuple(a + o for a, o in zip(
+        _reference(k), (amp * math.sin(2 * math.pi * f * k), 0.0, 0.0)))) for k in t]
+    log = Px4Log('flight.ulg', _series(GROUND_TRUTH, (0.0,) * 3, 250.0),
+                 AttitudeSeries(ESTIMATE, PX4_T0_US + np.round(t * 1e6), np.array(wobble)),
+                 SYNC_T_US, SYNC_OFFSET_US)
+    change = _figures(odom, refs, [T0], {}, [0, 0], log)['estimate_error'][
+        'post_fault_change_rms']
+    expected = math.sqrt(2.0) * amp * math.sin(math.pi * f * LOOP_S)
+    assert LOOP_S == 0.04 and change[0] == pytest.approx(expected, rel=0.02)
+    assert change[1:] == pytest.approx([0.0, 0.0], abs=1e-4)  # ZYX coupling at these tilts
 
 
 def test_stamps_read_on_the_wrong_clock_show_in_the_clock_check():

@@ -173,3 +173,17 @@ def test_the_sih_patch_scales_the_noise_sih_draws_by_the_variables_the_bench_rea
     assert any('noiseGauss3f(0.14f, 0.07f, 0.03f)' in ln for ln in removed)  # sih.cpp, armed
     for name in sitl.NOISE_SCALES.values():
         assert f'getenv("{name}")' in patch
+
+
+def test_the_estimate_s_change_within_the_loop_is_kept_and_shown_beside_the_goal(tmp_path):
+    root = str(tmp_path)
+    sitl.record(root, _result(), 'd1')                        # a run from before the figure
+    with_floor = _result()
+    with_floor['dtdo']['estimate_error']['post_fault_change_rms'] = [0.0021, 0.0018, 0.0015]
+    runs = sitl.record(root, with_floor, 'd2')
+    kept = runs[1]['dtdo']['estimate_error']['post_fault_change_rms']
+    assert kept == [0.0021, 0.0018, 0.0015]
+    text = '\n'.join(sitl.render(runs))
+    assert 'within the 40 ms a command takes to act' in text
+    assert '0.0021-0.0021 / 0.0018-0.0018 / 0.0015-0.0015 in our flights (1 of the runs)' in text
+    assert 'within the 40 ms' not in '\n'.join(sitl.render(runs[:1]))

@@ -66,7 +66,8 @@ def _pilot(flight):
     out['truth'] = {k: truth[k] for k in (*FIGURES, 'clock_check_rad') if k in truth} \
         if truth.get('available') else None
     err = flight.get('estimate_error')
-    out['estimate_error'] = {k: err[k] for k in ('post_fault_rms', 'post_fault_mean')} \
+    out['estimate_error'] = {k: err[k] for k in ('post_fault_rms', 'post_fault_mean',
+                                                 'post_fault_change_rms') if k in err} \
         if err else None
     out['odometry_gap_p95_ms'] = flight['odometry_gap_ms']['p95']
     out['exit_codes'] = flight['exit_codes']
@@ -144,10 +145,10 @@ def _axes(v):
     return ' / '.join(f'{x:.3f}' for x in v)
 
 
-def _span(values):
+def _span(values, digits=3):
     """Return 'lo-hi' per axis of a list of 3-vectors, joined by ' / '."""
-    return ' / '.join(f'{min(v[j] for v in values):.3f}-{max(v[j] for v in values):.3f}'
-                      for j in range(3))
+    return ' / '.join(f'{min(v[j] for v in values):.{digits}f}-'
+                      f'{max(v[j] for v in values):.{digits}f}' for j in range(3))
 
 
 def _ratio(run, key=None):
@@ -196,6 +197,12 @@ def render(runs):
               'the truth. What keeps it from the goal is SIH\'s gyro noise (0.14 / 0.07 / 0.03 '
               'rad/s a sample when armed, fixed in sih.cpp): docs/px4.md flies SIH with it '
               'scaled down and zeroed.']
+    floors = [r['dtdo']['estimate_error']['post_fault_change_rms'] for r in compared
+              if 'post_fault_change_rms' in r['dtdo']['estimate_error']]
+    if floors:
+        lines[-1] += (' How far the estimate moves off the truth within the 40 ms a command '
+                      'takes to act, which no pilot flying it can answer, was '
+                      f'{_span(floors, 4)} in our flights ({len(floors)} of the runs).')
     others = [r for r in runs if r not in compared]
     if others:
         lines += ['', f'Other runs on record ({len(others)}): other parameters, one pilot '

@@ -50,6 +50,10 @@ SCHEDULE = {'offboard': 1.5, 'arm': 2.5, 'wave': 10.0, 'fault': 15.0, 'end': 26.
 # pilots fly through that allocator. At SIH's hover it makes 0.28 / 0.28 / 0.028 N m
 # (FLU), about the airframe scenario's 10% moment fault (0.28 / 0.28 / 0.020 N m).
 ROTOR_FAULT = ('CA_ROTOR0_CT', 13.0)
+# A command acts on the vehicle about this long after the odometry sample it answers: the
+# offboard file's 30 ms model.input_delay and the sample's age (docs/px4.md). How much PX4's
+# estimate moves off the truth in that time, no pilot flying the estimate can answer.
+LOOP_S = 0.04
 
 
 def _env(domain):
@@ -376,6 +380,10 @@ def _truth_figures(log, odom, att, ref, post, before):
     clock): SIH's attitude there; windows ``post`` and ``before`` as the odometry's.
     ``clock_check_rad`` is how far PX4's logged estimate at those instants is from
     the odometry (median angle; the same estimate, so near zero when the clocks agree).
+    ``post_fault_change_rms`` is the RMS of the estimate's error's change over
+    :data:`LOOP_S` after the fault, from the log's estimate and truth: the part of
+    the odometry's error that a pilot acting that long after its sample cannot
+    answer, were the vehicle to follow its command at once.
     """
     import numpy as np
 
@@ -394,12 +402,21 @@ def _truth_figures(log, odom, att, ref, post, before):
     logged = log.estimate.at(t[ok])
     flown = np.array([o[1] for o in odom], dtype=float)[ok]
     cos = np.clip(np.abs(np.sum(logged * flown, axis=1)), 0.0, 1.0)
+    t_post = t[post]
+    later = np.full((len(t_post), 3), np.nan)
+    q_late, q_est = log.truth.at(t_post + LOOP_S * 1e6), log.estimate.at(t_post + LOOP_S * 1e6)
+    inside = np.all(np.isfinite(q_late), axis=1) & np.all(np.isfinite(q_est), axis=1)
+    later[inside] = wrapped(_angles(q_est[inside], near=att[post][inside])
+                            - _angles(q_late[inside], near=att[post][inside]))
+    now = wrapped(_angles(log.estimate.at(t_post), near=att[post]) - true[post])
+    change = wrapped(later - now)[inside]
     return {'truth': {'available': True, 'post_fault_rms': _rms(e[post]),
                       'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
                       'wave_rms_before_fault': _rms(e[before]),
                       'samples': int(ok.sum()), 'log': log.path,
                       'clock_check_rad': float(np.nanmedian(2.0 * np.arccos(cos)))},
             'estimate_error': {'post_fault_rms': _rms(est[post]),
+                               'post_fault_change_rms': _rms(change),
                                'post_fault_mean': np.mean(est[post], axis=0).tolist(),
                                'before_fault_rms': _rms(est[before]),
                                'before_fault_mean': np.mean(est[before], axis=0).tolist()
