@@ -31,6 +31,7 @@ import shutil
 import subprocess
 import time
 
+from ..bench.sitl import sih_noise_scale
 from ..core.euler import wrapped
 from ..core.exceptions import ParameterError
 from ..params.nodes import PX4_SIH_FILES
@@ -112,7 +113,6 @@ def run_px4_bench(px4_dir, domain=77, boot=12.0, controller_args=(), record=None
     """
     files = (params_file,) if params_file else tuple(os.path.join(ROOT, f) for f in PX4_SIH_FILES)
     args = tuple(a for f in files for a in ('--params-file', f)) + tuple(controller_args)
-    from ..bench.sitl import sih_noise_scale
     noise = sih_noise_scale()  # a patched SIH's noise scales, refused before flying if bad
     out = {'fault': f'{ROTOR_FAULT[0]} {ROTOR_FAULT[1]!r} at {SCHEDULE["fault"]:g} s',
            'controller_args': list(args),
@@ -372,6 +372,18 @@ def _figures(odom, refs, beats, answers, codes, truth=None):
     return out
 
 
+def _logged_error(log, t_us, near):
+    """Return PX4's logged estimate off SIH's truth at PX4's instants ``t_us`` (NaN outside)."""
+    import numpy as np
+
+    q_true, q_est = log.truth.at(t_us), log.estimate.at(t_us)
+    out = np.full((len(t_us), 3), np.nan)
+    inside = np.all(np.isfinite(q_true), axis=1) & np.all(np.isfinite(q_est), axis=1)
+    out[inside] = wrapped(_angles(q_est[inside], near=near[inside])
+                          - _angles(q_true[inside], near=near[inside]))
+    return out
+
+
 def _truth_figures(log, odom, att, ref, post, before):
     """
     Return the truth's error against the reference and the estimate's against the truth.
@@ -402,14 +414,9 @@ def _truth_figures(log, odom, att, ref, post, before):
     logged = log.estimate.at(t[ok])
     flown = np.array([o[1] for o in odom], dtype=float)[ok]
     cos = np.clip(np.abs(np.sum(logged * flown, axis=1)), 0.0, 1.0)
-    t_post = t[post]
-    later = np.full((len(t_post), 3), np.nan)
-    q_late, q_est = log.truth.at(t_post + LOOP_S * 1e6), log.estimate.at(t_post + LOOP_S * 1e6)
-    inside = np.all(np.isfinite(q_late), axis=1) & np.all(np.isfinite(q_est), axis=1)
-    later[inside] = wrapped(_angles(q_est[inside], near=att[post][inside])
-                            - _angles(q_late[inside], near=att[post][inside]))
-    now = wrapped(_angles(log.estimate.at(t_post), near=att[post]) - true[post])
-    change = wrapped(later - now)[inside]
+    now, later = (_logged_error(log, t[post] + lag, att[post]) for lag in (0.0, LOOP_S * 1e6))
+    change = wrapped(later - now)
+    change = change[np.all(np.isfinite(change), axis=1)]
     return {'truth': {'available': True, 'post_fault_rms': _rms(e[post]),
                       'post_fault_peak': np.max(np.abs(e[post]), axis=0).tolist(),
                       'wave_rms_before_fault': _rms(e[before]),
