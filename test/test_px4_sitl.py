@@ -14,8 +14,10 @@ import pytest
 from dtdo_attitude.bags.ulog import ESTIMATE, GROUND_TRUTH, AttitudeSeries, Px4Log
 from dtdo_attitude.core.euler import euler_nearest
 from dtdo_attitude.core.px4 import attitude_setpoint, ned_frd_to_enu_flu
-from dtdo_attitude.ros.px4_sitl import (LOOP_S, SCHEDULE, _figures, _left_offboard,
-                                        _truth as read_truth)
+from dtdo_attitude.core.exceptions import ParameterError
+from dtdo_attitude.ros.px4_sitl import (LOOP_S, NOISE_SCALES, SCHEDULE, _figures,
+                                        _left_offboard, _truth as read_truth,
+                                        sih_noise_scale)
 
 T0 = 1000.0  # the probe's monotonic clock at the first heartbeat (s)
 
@@ -259,3 +261,29 @@ def test_offline_sih_s_gyro_noise_makes_the_roll_error_sitl_measures_and_twice_p
     assert 5e-3 <= noisy[0] <= 1.5e-2      # SITL, on the odometry: 0.0067-0.0091 rad
     assert noisy[0] >= 1.3 * noisy[1]      # SITL: 1.4-1.9x pitch's
     assert clean[0] <= 3e-3 and noisy[0] >= 3.0 * clean[0]
+
+
+@pytest.mark.parametrize('environ, expected', [
+    ({}, {}),
+    ({'SIH_GYRO_NOISE_SCALE': '0'}, {'gyro': 0.0, 'accel': 1.0}),
+    ({'SIH_GYRO_NOISE_SCALE': '0.5', 'SIH_ACCEL_NOISE_SCALE': '0'}, {'gyro': 0.5, 'accel': 0.0}),
+])
+def test_the_noise_scales_of_a_patched_sih_are_read_from_its_variables(environ, expected):
+    assert sih_noise_scale(environ) == expected
+
+
+def test_a_noise_scale_that_is_not_a_number_is_refused_naming_it():
+    with pytest.raises(ParameterError, match=r"SIH_GYRO_NOISE_SCALE: expected a number, got 'x'"):
+        sih_noise_scale({'SIH_GYRO_NOISE_SCALE': 'x'})
+
+
+def test_the_sih_patch_scales_the_noise_sih_draws_by_the_variables_the_bench_reads():
+    import os
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, 'tools', 'px4', 'sih_noise_scale.patch'), encoding='utf-8') as fh:
+        patch = fh.read()
+    removed = [ln for ln in patch.splitlines() if ln.startswith('-\t')]
+    assert any('noiseGauss3f(0.14f, 0.07f, 0.03f)' in ln for ln in removed)  # sih.cpp, armed
+    for name in NOISE_SCALES.values():
+        assert f'getenv("{name}")' in patch

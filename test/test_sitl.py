@@ -4,7 +4,6 @@ import os
 
 import pytest
 from dtdo_attitude.bench import sitl
-from dtdo_attitude.core.exceptions import ParameterError
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SHIPPED = ['--params-file', '/x/config/airframes/px4_sih.yaml',
@@ -150,29 +149,6 @@ def test_a_run_on_a_sih_with_its_noise_scaled_is_kept_but_never_compared(tmp_pat
     unscaled = dict(_result(), sih_noise_scale={'gyro': 1.0, 'accel': 1.0})  # as SIH ships
     runs = sitl.record(root, unscaled, 'd2')
     assert [r['date'] for r in sitl._compared(runs)] == ['d2']
-
-
-@pytest.mark.parametrize('environ, expected', [
-    ({}, {}),
-    ({'SIH_GYRO_NOISE_SCALE': '0'}, {'gyro': 0.0, 'accel': 1.0}),
-    ({'SIH_GYRO_NOISE_SCALE': '0.5', 'SIH_ACCEL_NOISE_SCALE': '0'}, {'gyro': 0.5, 'accel': 0.0}),
-])
-def test_the_noise_scales_of_a_patched_sih_are_read_from_its_variables(environ, expected):
-    assert sitl.sih_noise_scale(environ) == expected
-
-
-def test_a_noise_scale_that_is_not_a_number_is_refused_naming_it():
-    with pytest.raises(ParameterError, match=r"SIH_GYRO_NOISE_SCALE: expected a number, got 'x'"):
-        sitl.sih_noise_scale({'SIH_GYRO_NOISE_SCALE': 'x'})
-
-
-def test_the_sih_patch_scales_the_noise_sih_draws_by_the_variables_the_bench_reads():
-    with open(os.path.join(ROOT, 'tools', 'px4', 'sih_noise_scale.patch'), encoding='utf-8') as fh:
-        patch = fh.read()
-    removed = [ln for ln in patch.splitlines() if ln.startswith('-\t')]
-    assert any('noiseGauss3f(0.14f, 0.07f, 0.03f)' in ln for ln in removed)  # sih.cpp, armed
-    for name in sitl.NOISE_SCALES.values():
-        assert f'getenv("{name}")' in patch
 
 
 def test_the_estimate_s_change_within_the_loop_is_kept_and_shown_beside_the_goal(tmp_path):

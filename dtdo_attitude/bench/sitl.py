@@ -13,7 +13,6 @@ by their arguments.
 import json
 import os
 
-from ..core.exceptions import ParameterError
 from ..params.nodes import PX4_SIH_FILES
 
 FILE = os.path.join('benchmarks', 'px4_sitl.json')
@@ -21,28 +20,6 @@ SHIPPED = PX4_SIH_FILES  # the controller's parameter files of the configuration
 FLOWN = ('dtdo_attitude', 'config', 'third_party', 'setup.py', 'requirements.txt')  # what flies
 COMMAND = 'dtdo bench px4 --px4 DIR --save'
 FIGURES = ('post_fault_rms', 'post_fault_peak', 'wave_rms_before_fault')
-# SIH draws its Imu noise with fixed standard deviations (sih.cpp); tools/px4/
-# sih_noise_scale.patch scales them from these variables, for experiments only (docs/px4.md)
-NOISE_SCALES = {'gyro': 'SIH_GYRO_NOISE_SCALE', 'accel': 'SIH_ACCEL_NOISE_SCALE'}
-
-
-def sih_noise_scale(environ=None):
-    """
-    Return ``{'gyro': s, 'accel': s}`` of a SIH patched to scale its noise, or ``{}``.
-
-    Empty when neither variable is set (an unpatched SIH ignores them). A value
-    that is not a number is refused with a ``ParameterError`` naming it.
-    """
-    environ = os.environ if environ is None else environ
-    out = {}
-    for key, name in NOISE_SCALES.items():
-        if name in environ:
-            try:
-                out[key] = float(environ[name])
-            except ValueError:
-                raise ParameterError(f'{name}: expected a number, got {environ[name]!r}') \
-                    from None
-    return {k: out.get(k, 1.0) for k in NOISE_SCALES} if out else {}
 
 
 def machine():

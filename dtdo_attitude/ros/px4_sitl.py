@@ -31,7 +31,6 @@ import shutil
 import subprocess
 import time
 
-from ..bench.sitl import sih_noise_scale
 from ..core.euler import wrapped
 from ..core.exceptions import ParameterError
 from ..params.nodes import PX4_SIH_FILES
@@ -55,6 +54,29 @@ ROTOR_FAULT = ('CA_ROTOR0_CT', 13.0)
 # offboard file's 30 ms model.input_delay and the sample's age (docs/px4.md). How much PX4's
 # estimate moves off the truth in that time, no pilot flying the estimate can answer.
 LOOP_S = 0.04
+
+# SIH draws its Imu noise with fixed standard deviations (sih.cpp); tools/px4/
+# sih_noise_scale.patch scales them from these variables, for experiments only (docs/px4.md)
+NOISE_SCALES = {'gyro': 'SIH_GYRO_NOISE_SCALE', 'accel': 'SIH_ACCEL_NOISE_SCALE'}
+
+
+def sih_noise_scale(environ=None):
+    """
+    Return ``{'gyro': s, 'accel': s}`` of a SIH patched to scale its noise, or ``{}``.
+
+    Empty when neither variable is set (an unpatched SIH ignores them). A value
+    that is not a number is refused with a ``ParameterError`` naming it.
+    """
+    environ = os.environ if environ is None else environ
+    out = {}
+    for key, name in NOISE_SCALES.items():
+        if name in environ:
+            try:
+                out[key] = float(environ[name])
+            except ValueError:
+                raise ParameterError(f'{name}: expected a number, got {environ[name]!r}') \
+                    from None
+    return {k: out.get(k, 1.0) for k in NOISE_SCALES} if out else {}
 
 
 def _env(domain):
