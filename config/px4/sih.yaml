@@ -7,7 +7,11 @@
 # - model.motor_time_constant 0.125 s (SIH_T_TAU is 0.05): PX4's log at full rate (the
 #   bench's SDLOG_PROFILE 139), SIH's truth against the moment of its motors' commands over
 #   the waves, fits a first-order lag of 125 ms at unity gain (1.05 / 1.00 / 1.03, residual
-#   0.31 / 0.31 / 0.55). SIH steps its 50 ms lag only on a step with a new actuator_outputs.
+#   0.31 / 0.31 / 0.55). SIH steps its 50 ms lag only on a step with a new actuator_outputs,
+#   and 36% of its 4 ms steps get none (PX4's uxrce_dds_client reads our setpoints only when
+#   a topic it sends updates): about 80 ms, unevenly. The rest of the fit is not explained.
+# - What is left after the fault (0.007-0.009 rad in roll) is SIH's gyro noise, not this
+#   file: docs/px4.md, "What keeps ours from 2e-3".
 # - a1, zeta 0.95 / 0.95 / 0.98 per 4 ms (offboard.yaml's 0.96 / 0.96 / 0.994 are for the
 #   50 ms model): with the slower motor model the yaw loop no longer bangs its limit.
 # Eight flights of each, in turn (`dtdo bench px4 --no-native`), RMS rad after the rotor
