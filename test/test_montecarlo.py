@@ -75,6 +75,43 @@ def test_draws_without_authority_are_counted_apart_from_the_success_rate():
     assert 0.98 < s['success_interval_95'][0] < 1.0 == s['success_interval_95'][1]
 
 
+def test_misses_are_counted_by_the_draw_s_kind_and_axis():
+    cond = mc.draw(400, 5)
+    alive = mc.survivable(cond)
+    yaw = np.where(cond.fault_type == mc.NONE, cond.step_torque[:, 2] != 0.0,
+                   cond.fault_axes[:, 2])
+    res = {'controller': 'x', 'rms_post': np.where(yaw, 1.0, 1e-4),
+           'diverged': np.zeros(400, dtype=bool), 'conditions': cond, 'wall_s': 1.0,
+           'integration_steps': 1}
+    s = mc.summary(res)
+    for kind, code in (('additive', mc.ADDITIVE), ('loss', mc.LOSS), ('step', mc.NONE)):
+        assert s['misses'][f'{kind} yaw'] == (alive & yaw & (cond.fault_type == code)).sum() > 0
+        assert s['misses'][f'{kind} roll'] == 0 == s['misses'][f'{kind} pitch']
+    # exact: counts; the stuck draws are counted apart, not as misses
+    assert sum(s['misses'].values()) == (alive & yaw).sum() < yaw.sum()
+
+
+def test_a_sample_a_period_old_lets_a_yaw_step_grow_about_twice_as_far_as_a_fresh_one():
+    from dtdo_attitude.bench.benchmark import Case, evaluate, imu_stream
+
+    c = mc.sensor_draw(1000, 0)[0].take(np.array([10]))  # a draw of the shipped Monte Carlo
+    assert c.fault_type[0] == mc.NONE and c.step_torque[0, 2] > 7.0  # 25% of the authority
+    c.noise_angle[:], c.noise_rate[:] = 0.0, 0.0
+    gains = {k: np.full(1, v) for k, v in mc.DEFAULT_GAINS['dtdo_default'].items()}
+
+    def peak(imu):
+        res = evaluate('dtdo_default', gains, Case('d', '', c, duration=20.0, imu=imu),
+                       history=True)
+        t, e = np.asarray(res.history['t']), np.asarray(res.history['error'])[:, 0, 2]
+        return np.abs(e[t >= c.fault_onset[0]]).max()
+
+    clean = dict(rate=100.0, latency=0.0, jitter=0.0, drop=0.0)  # the tick's rate, a phase
+    tick, fresh, old = (peak(None), peak(imu_stream(clean, 3, 0.0095)),
+                        peak(imu_stream(clean, 3, 0.0001)))
+    assert fresh == pytest.approx(tick, rel=0.1)  # 0.5 ms old: as on the tick (0.084 rad)
+    assert 1.6 * fresh < old < 2.2 * fresh       # 9.9 ms old: 0.156 rad
+
+
 def test_draws_whose_fault_falls_after_the_run_are_left_out():
     cond = mc.draw(40, 5)
     late = cond.fault_onset > 8.0
@@ -149,3 +186,34 @@ def test_the_monte_carlo_figures_are_rendered_from_their_results():
     assert results['runs'] == 1000
     # On the tick and through the streams, and there the baselines' tick gains as well.
     assert [r['controller'] for r in results['rows']] == [*mc.NAMES, *mc.NAMES, *mc.TICKED]
+    sweep = results['bandwidth_sweep']
+    assert [r['observer_bandwidth'] for r in sweep] == list(mc.SWEEP_BANDWIDTHS)
+    shipped = [r for r in results['rows'] if r['controller'] == 'dtdo_default' and r['sensors']]
+    (row,) = [r for r in sweep if r['shipped']]
+    # exact: the sweep's shipped row is the dtdo_default flight itself, and it is robust
+    assert row['success_rate'] == shipped[0]['success_rate'] and row['robust']
+    with open(os.path.join(root, 'README.md'), encoding='utf-8') as fh:
+        assert '\n'.join(mc.readme_table(results)) in fh.read()
+
+
+def test_the_sweep_s_radii_are_the_node_s_design_analysed_now():
+    import json
+    import os
+    from dataclasses import replace
+
+    from dtdo_attitude.analysis.design import evaluate
+    from dtdo_attitude.params.nodes import controller_defaults
+    from dtdo_attitude.params.scenario import design_of, model_of
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, 'benchmarks', 'montecarlo.json'), encoding='utf-8') as fh:
+        sweep = json.load(fh)['bandwidth_sweep']
+    values = {**controller_defaults(), 'command_limit': (mc.COMMAND_LIMIT,) * 3}
+    d = design_of(values)
+    for r in sweep:
+        assert (r['a1'], r['zeta']) == (d.gains.a1[0], d.gains.zeta[0])  # exact: the design's
+        assert r['shipped'] == (r['observer_bandwidth'] == d.gains.observer_bandwidth)
+        g = replace(d.gains, observer_bandwidth=r['observer_bandwidth'])
+        worst, _, _ = evaluate(model_of(values), g, d.box)
+        # an eigenvalue on another BLAS: a relative 1e-6 (the corner named may tie)
+        assert worst == pytest.approx(r['worst_radius'], rel=1e-6)

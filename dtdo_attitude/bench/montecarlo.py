@@ -37,6 +37,11 @@ NAMES = (*CONTROLLERS, *EXTRA)
 # The Imu streams of the sensor draws (the benchmark's): PX4's odometry and a 250 Hz Imu.
 STREAMS = {'px4_odometry_100hz': PX4_ODOMETRY, 'imu_250hz': CRAZYFLIE_IMU}
 SENSOR_BATCH = 50  # runs per realization of an Imu stream (its timing is one per batch)
+# Hz: the shipped design's Q-filter and faster ones, flown over the sensor draws (the rest of
+# the design kept) beside their spectral radius over the design's box (analysis.design).
+SWEEP_BANDWIDTHS = (4.0, 8.0, 16.0)
+_KINDS = {ADDITIVE: 'additive', LOSS: 'loss', NONE: 'step'}  # the survivable draws' kinds
+_AXES = ('roll', 'pitch', 'yaw')
 
 
 def draw(runs, seed=0, command_limit=COMMAND_LIMIT):
@@ -201,6 +206,12 @@ def summary(result):
     wins, trials = int(ok[alive].sum()), int(alive.sum())
     low, high = wilson(wins, trials)
     streams = result.get('streams')
+    cond = result['conditions']
+    missed = alive & ~ok
+    # Where the misses are: the draw's kind and the axis its fault or step acts on.
+    axis = np.argmax(cond.fault_axes | (cond.step_torque != 0.0), axis=1)
+    misses = {f'{kind} {ax}': int((missed & (cond.fault_type == code) & (axis == j)).sum())
+              for code, kind in _KINDS.items() for j, ax in enumerate(_AXES)}
     by_stream = {}
     for name in ([] if streams is None else STREAMS):  # success per Imu stream
         on = alive & (np.asarray(streams) == name)
@@ -209,7 +220,7 @@ def summary(result):
                            'success_interval_95': list(wilson(k, n))}
     return {'controller': result['controller'], 'airframe': result.get('airframe'),
             'runs': int(len(rms)), 'sensors': streams is not None, 'by_stream': by_stream,
-            'survivable_runs': trials,
+            'survivable_runs': trials, 'misses': misses,
             'success_rate': wins / trials if trials else None,
             'success_interval_95': [low, high],
             'unsurvivable_runs': int(dead.sum()),
@@ -267,7 +278,47 @@ def regenerate(root, runs=1000, seed=0, workers=2, duration=20.0):
             g = tick.get(name.removesuffix(TICK)) if name.endswith(TICK) else gains.get(name)
             res = run(name, runs, seed, g, duration, workers=workers, sensors=sensors)
             out['rows'].append(summary(res))
+    out['bandwidth_sweep'] = bandwidth_sweep(runs, seed, duration, workers, out['rows'])
     write_figures(root, 'montecarlo', out, render(out))
+    return out
+
+
+def bandwidth_sweep(runs=1000, seed=0, duration=20.0, workers=2, rows=()):
+    """
+    Fly the node's design with each Q-filter of :data:`SWEEP_BANDWIDTHS` over the sensor draws.
+
+    Each row has the success through the streams and the largest spectral radius over
+    the design's own box (:func:`~dtdo_attitude.analysis.design.evaluate`; the design
+    keeps it at or below :data:`~dtdo_attitude.analysis.design.LIMIT`). The shipped
+    bandwidth's flight is ``dtdo_default``'s sensor row of ``rows`` where given.
+    """
+    from dataclasses import replace
+
+    from ..analysis.design import LIMIT, evaluate as box_radius
+    from ..params.nodes import controller_defaults
+    from ..params.scenario import design_of, model_of
+
+    values = {**controller_defaults(), 'command_limit': (COMMAND_LIMIT,) * 3}
+    d = design_of(values)
+    model = model_of(values)
+    shipped = next((r for r in rows if r['controller'] == 'dtdo_default' and r['sensors']), None)
+    out = []
+    for bw in SWEEP_BANDWIDTHS:
+        g = replace(d.gains, observer_bandwidth=bw)
+        if bw == d.gains.observer_bandwidth and shipped is not None:
+            s = shipped
+        else:
+            s = summary(run('dtdo_q', runs, seed, {'a1': g.a1[0], 'zeta': g.zeta[0],
+                                                   'observer_bandwidth': bw},
+                            duration, workers=workers, sensors=True))
+        worst, where, _ = box_radius(model, g, d.box)
+        out.append({'observer_bandwidth': bw, 'a1': g.a1[0], 'zeta': g.zeta[0],
+                    'shipped': bw == d.gains.observer_bandwidth,
+                    'success_rate': s['success_rate'],
+                    'success_interval_95': s['success_interval_95'],
+                    'by_stream': {k: v['success_rate'] for k, v in s['by_stream'].items()},
+                    'misses': s['misses'], 'worst_radius': worst, 'worst_case': where,
+                    'robust': worst <= LIMIT})
     return out
 
 
@@ -312,5 +363,78 @@ def render(results, command='dtdo bench montecarlo'):
                 cells += [f'{_pct(s["success_rate"])} of {s["survivable_runs"]}'
                           for s in r['by_stream'].values()]
             lines.append('| ' + ' | '.join(cells) + ' |')
-        lines.append('')
-    return '\n'.join(lines)
+        lines += ['', *_misses_table(rows), '']
+    return '\n'.join(lines + _sweep_lines(results.get('bandwidth_sweep')))
+
+
+README_CONTROLLERS = ('dtdo_default', 'dtdo_q', 'pid', 'indi', 'ladrc')
+
+
+def readme_table(results):
+    """
+    Return the README's lines: success of the shipped DTDO and the tuned controllers.
+
+    On the tick and through the streams (each with its Wilson 95% interval), then the
+    shipped design with the faster Q-filters of the sweep, through the streams only.
+    """
+    def cell(r):
+        lo, hi = r['success_interval_95']
+        return f'{_pct(r["success_rate"])} [{_pct(lo)}, {_pct(hi)}]'
+
+    rows = {(r['controller'], r['sensors']): r for r in results['rows']}
+    lines = ['| Monte Carlo, survivable draws | on the tick | through the streams | ' +
+             ' | '.join(STREAMS) + ' |', '|---|---|---|' + '---|' * len(STREAMS)]
+    for name in README_CONTROLLERS:
+        tick, streamed = rows[(name, False)], rows[(name, True)]
+        label = f'{name} (shipped)' if name == 'dtdo_default' else f'{name} (tuned)'
+        lines.append(f'| {label} | {cell(tick)} | {cell(streamed)} | ' + ' | '.join(
+            _pct(streamed['by_stream'][k]['success_rate']) for k in STREAMS) + ' |')
+    for r in results.get('bandwidth_sweep') or ():
+        if r['shipped']:
+            continue
+        state = 'robust' if r['robust'] else f'worst radius {r["worst_radius"]:.2f} in its box'
+        lines.append(f'| dtdo_default, {r["observer_bandwidth"]:g} Hz Q-filter ({state}) | | '
+                     f'{cell(r)} | ' + ' | '.join(_pct(r['by_stream'][k]) for k in STREAMS)
+                     + ' |')
+    return lines
+
+
+def _misses_table(rows):
+    """Return the lines of a table: each controller's misses by draw kind and axis."""
+    keys = [f'{k} {a}' for k in _KINDS.values() for a in _AXES]
+    lines = ['Misses (survivable draws not within the bound) by what the draw does and on which '
+             'axis: an additive fault, a loss of effectiveness, or no fault but a torque step.',
+             '', '| controller | ' + ' | '.join(keys) + ' |', '|---|' + '---|' * len(keys)]
+    for r in rows:
+        lines.append('| ' + ' | '.join([r['controller'], *(str(r['misses'][k]) for k in keys)])
+                     + ' |')
+    return lines
+
+
+def _sweep_lines(sweep):
+    """Return the section on the shipped design's Q-filter bandwidth (none without rows)."""
+    if not sweep:
+        return []
+    from ..analysis.design import LIMIT
+
+    a1 = sweep[0]['a1']
+    lines = ['## The shipped design\'s Q-filter against the stream draws', '',
+             f'The node\'s design (a1 = zeta = {a1:g}) with faster Q-filters over the same '
+             'draws through the streams, beside the largest spectral radius over the '
+             f'design\'s box (`dtdo design`; a design stays at or below {LIMIT:g}). A faster '
+             'filter rejects a torque step sooner, and leaves the box.', '',
+             '| observer.bandwidth (Hz) | success | Wilson 95% | ' + ' | '.join(STREAMS) +
+             ' | misses: steps / additive / loss | worst radius over the box | |',
+             '|---|---|---|' + '---|' * len(STREAMS) + '---|---|---|']
+    for r in sweep:
+        lo, hi = r['success_interval_95']
+        m = r['misses']
+        kinds = ' / '.join(str(sum(m[f'{k} {a}'] for a in _AXES))
+                           for k in ('step', 'additive', 'loss'))
+        cells = [f'{r["observer_bandwidth"]:g}', _pct(r['success_rate']),
+                 f'[{_pct(lo)}, {_pct(hi)}]', *(_pct(r['by_stream'][k]) for k in STREAMS),
+                 kinds, f'{r["worst_radius"]:.3f} ({r["worst_case"]})',
+                 'shipped' if r['shipped'] else 'robust' if r['robust'] else
+                 'unstable there' if r['worst_radius'] >= 1.0 else 'past the limit']
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    return lines + ['']
