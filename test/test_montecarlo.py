@@ -85,7 +85,8 @@ def test_misses_are_counted_by_the_draw_s_kind_and_axis():
            'integration_steps': 1}
     s = mc.summary(res)
     for kind, code in (('additive', mc.ADDITIVE), ('loss', mc.LOSS), ('step', mc.NONE)):
-        assert s['misses'][f'{kind} yaw'] == (alive & yaw & (cond.fault_type == code)).sum() > 0
+        on = alive & yaw & (cond.fault_type == code)
+        assert s['misses'][f'{kind} yaw'] == on.sum() > 0  # exact: counts
         assert s['misses'][f'{kind} roll'] == 0 == s['misses'][f'{kind} pitch']
     # exact: counts; the stuck draws are counted apart, not as misses
     assert sum(s['misses'].values()) == (alive & yaw).sum() < yaw.sum()
