@@ -203,18 +203,16 @@ def test_the_sweep_s_radii_are_the_node_s_design_analysed_now():
     from dataclasses import replace
 
     from dtdo_attitude.analysis.design import evaluate
-    from dtdo_attitude.params.nodes import controller_defaults
-    from dtdo_attitude.params.scenario import design_of, model_of
+    from dtdo_attitude.bench.benchmark import paper_node_design
 
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     with open(os.path.join(root, 'benchmarks', 'montecarlo.json'), encoding='utf-8') as fh:
         sweep = json.load(fh)['bandwidth_sweep']
-    values = {**controller_defaults(), 'command_limit': (mc.COMMAND_LIMIT,) * 3}
-    d = design_of(values)
+    model, d = paper_node_design()
     for r in sweep:
         assert (r['a1'], r['zeta']) == (d.gains.a1[0], d.gains.zeta[0])  # exact: the design's
         assert r['shipped'] == (r['observer_bandwidth'] == d.gains.observer_bandwidth)
         g = replace(d.gains, observer_bandwidth=r['observer_bandwidth'])
-        worst, _, _ = evaluate(model_of(values), g, d.box)
+        worst, _, _ = evaluate(model, g, d.box)
         # an eigenvalue on another BLAS: a relative 1e-6 (the corner named may tie)
         assert worst == pytest.approx(r['worst_radius'], rel=1e-6)

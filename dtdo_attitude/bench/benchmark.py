@@ -325,12 +325,18 @@ def shipped_gains(airframe):
 
 
 @functools.lru_cache(maxsize=1)
+def paper_node_design():
+    """Return (model, Design) of a node started with no parameters, at the paper's limit."""
+    from ..params.nodes import controller_defaults
+    from ..params.scenario import design_of, model_of
+
+    values = {**controller_defaults(), 'command_limit': (COMMAND_LIMIT,) * 3}
+    return model_of(values), design_of(values)
+
+
 def _paper_design():
     """Return what a node started with no parameters flies on the paper's model (gains: auto)."""
-    from ..params.nodes import controller_defaults
-    from ..params.scenario import design_of
-
-    g = design_of({**controller_defaults(), 'command_limit': (COMMAND_LIMIT,) * 3}).gains
+    g = paper_node_design()[1].gains
     return {'a1': g.a1[0], 'zeta': g.zeta[0], 'observer_bandwidth': g.observer_bandwidth}
 
 

@@ -198,7 +198,8 @@ def summary(result):
     ok = (~div) & (rms < SUCCESS_RMS)
     # A draw whose fault comes after the end of the run (a short --duration) tested nothing.
     event = div | ~np.isnan(rms)
-    can = survivable(result['conditions'])
+    cond = result['conditions']
+    can = survivable(cond)
     alive, dead = can & event, ~can & event
     finite = rms[alive & np.isfinite(rms)]
     pct = {f'p{q}': float(np.percentile(finite, q)) if len(finite) else None
@@ -206,7 +207,6 @@ def summary(result):
     wins, trials = int(ok[alive].sum()), int(alive.sum())
     low, high = wilson(wins, trials)
     streams = result.get('streams')
-    cond = result['conditions']
     missed = alive & ~ok
     # Where the misses are: the draw's kind and the axis its fault or step acts on.
     axis = np.argmax(cond.fault_axes | (cond.step_torque != 0.0), axis=1)
@@ -295,25 +295,23 @@ def bandwidth_sweep(runs=1000, seed=0, duration=20.0, workers=2, rows=()):
     from dataclasses import replace
 
     from ..analysis.design import LIMIT, evaluate as box_radius
-    from ..params.nodes import controller_defaults
-    from ..params.scenario import design_of, model_of
+    from .benchmark import paper_node_design
 
-    values = {**controller_defaults(), 'command_limit': (COMMAND_LIMIT,) * 3}
-    d = design_of(values)
-    model = model_of(values)
-    shipped = next((r for r in rows if r['controller'] == 'dtdo_default' and r['sensors']), None)
+    model, d = paper_node_design()
+    flown = next((r for r in rows if r['controller'] == 'dtdo_default' and r['sensors']), None)
     out = []
     for bw in SWEEP_BANDWIDTHS:
         g = replace(d.gains, observer_bandwidth=bw)
-        if bw == d.gains.observer_bandwidth and shipped is not None:
-            s = shipped
+        shipped = bw == d.gains.observer_bandwidth
+        if shipped and flown is not None:
+            s = flown
         else:
             s = summary(run('dtdo_q', runs, seed, {'a1': g.a1[0], 'zeta': g.zeta[0],
                                                    'observer_bandwidth': bw},
                             duration, workers=workers, sensors=True))
         worst, where, _ = box_radius(model, g, d.box)
         out.append({'observer_bandwidth': bw, 'a1': g.a1[0], 'zeta': g.zeta[0],
-                    'shipped': bw == d.gains.observer_bandwidth,
+                    'shipped': shipped,
                     'success_rate': s['success_rate'],
                     'success_interval_95': s['success_interval_95'],
                     'by_stream': {k: v['success_rate'] for k, v in s['by_stream'].items()},
