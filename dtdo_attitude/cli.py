@@ -237,9 +237,10 @@ def _print_identification(res, source):
     if any(v is not None for v in damping.values()):
         print('  damping              ' + ', '.join(
             f'{axis} {v:.3g}' for axis, v in damping.items() if v is not None) + ' N m s/rad')
-        if any(v is not None and v < 0.0 for v in damping.values()):
-            print('  note: a negative damping is not the air (the bag\'s timing or noise): '
-                  'identify without --damping')
+        if res.extra.get('damping_at_zero'):
+            print(f'  note: damping held at 0 on {", ".join(res.extra["damping_at_zero"])}: '
+                  'the free fit would give a negative one, which is not the air (the bag\'s '
+                  'timing or noise); those axes are the fit without damping')
     where = {'arrival': "arrival (median, the recorder's receive time)",
              'applied': "the plant applying it (median, its applied_torque)"}
     if res.extra.get('command_time') in where:

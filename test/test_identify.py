@@ -159,18 +159,22 @@ def test_the_plant_s_applied_torque_times_each_command_from_when_it_acted():
 
 @pytest.mark.slow
 def test_rotorpys_crazyflie_is_identified_and_tuned_from_a_bag_recorded_over_dds(tmp_path):
-    # Someone else's physics behind the topics in real time: quad_plant_sim steps RotorPy's
-    # own crazyflie (rotor drag included); the controller flies the crazyflie's file with the
-    # excitation on. Three flights here put each inertia 2.2-3.4% above RotorPy's
-    # quad_params and the motor time constant 2.8-3.5% below (held to the issue's 5% and
-    # 10%); the intervals missed those truths (docs/identify.md says so). With --damping:
-    # 1.2-3.8% off, inside the intervals in two of the three.
+    # Someone else's physics behind the topics: quad_plant_sim steps RotorPy's own crazyflie
+    # (rotor drag included); the controller flies the crazyflie's file with the excitation.
+    # In lockstep on the plant's clock: in real time, a loaded machine held the controller
+    # 30-48 ms now and then and the crazyflie swung past recovery's 10 rad/s in the pitch
+    # excitation (this test's CI failure; `dtdo bench identify` flies it in real time).
+    # Four lockstep flights put each inertia 1.4-4.4% above RotorPy's quad_params and the
+    # motor time constant 2.1-3.3% below (held to the issue's 5% and 10%); --damping 0.9-2.4%
+    # off. Three more beside a CPU hog: inertia +2.2-3.0%, tau -2.8 to -3.2%, --damping -0.6
+    # to +2.4%, the tuned file's RMS 0.66x the own file's.
     from dtdo_attitude.bench.identify import rotorpy_check, rotorpy_truth
 
     vehicle = os.path.join(ROOT, 'config', 'airframes', 'crazyflie.yaml')
-    # dtdo bench identify's own sequence
+    # dtdo bench identify's own sequence, on the plant's clock
     r = rotorpy_check(str(tmp_path), vehicle,
-                      functools.partial(record_flight, 200 + random.randrange(20)))
+                      functools.partial(record_flight, 200 + random.randrange(20)),
+                      lockstep=True)
     assert r.exit_codes == [0, 0, 0, 0]
     truth = rotorpy_truth()
     for res in (r.plain, r.damped):  # --damping too: a rate damping per axis
@@ -187,17 +191,21 @@ def test_rotorpys_crazyflie_is_identified_and_tuned_from_a_bag_recorded_over_dds
 
 def test_identify_with_damping_reports_a_damping_per_identified_axis():
     # The recorded DDS flight of our own rigid body (no aerodynamics): with --damping each
-    # axis gets a damping figure, and the inertia stays within 15% of the truth, its
-    # interval wider than without (the damping trades against the motor lag).
-    plain = _run('identify', os.path.join(ROOT, 'test', 'fixtures', 'sysid_bag'), '--json', '-')
-    damped = _run('identify', os.path.join(ROOT, 'test', 'fixtures', 'sysid_bag'), '--damping',
-                  '--json', '-')
-    assert plain.returncode == damped.returncode == 0, damped.stderr
+    # axis gets a damping figure, never negative. Here the free fit would make every
+    # axis' damping negative (the bag's timing and noise, no air): each is held at 0 and
+    # is the fit without it (its inertia and interval within 1e-4: the (tau, delay)
+    # search takes a slightly different path), and the output says so.
+    bag = os.path.join(ROOT, 'test', 'fixtures', 'sysid_bag')
+    plain = _run('identify', bag, '--json', '-')
+    damped = _run('identify', bag, '--damping', '--json', '-')
+    text = _run('identify', bag, '--damping')
+    assert plain.returncode == damped.returncode == text.returncode == 0, damped.stderr
     a, b = json.loads(plain.stdout), json.loads(damped.stdout)
     assert all(v is None for v in a['damping'].values())
-    assert all(isinstance(b['damping'][axis], float) for axis in ('roll', 'pitch', 'yaw'))
+    assert all(b['damping'][axis] >= 0.0 for axis in ('roll', 'pitch', 'yaw')), b['damping']
+    assert b['damping_at_zero'] == ['roll', 'pitch', 'yaw']
+    assert 'damping held at 0 on roll, pitch, yaw' in text.stdout
     for key in ('ixx', 'iyy', 'izz'):
         assert b[key] == pytest.approx(TRUTH[key], rel=0.15), b
-        lo_a, hi_a = a[f'{key}_ci']
-        lo_b, hi_b = b[f'{key}_ci']
-        assert hi_b - lo_b > hi_a - lo_a
+        assert b[key] == pytest.approx(a[key], rel=1e-4)
+        assert b[f'{key}_ci'] == pytest.approx(a[f'{key}_ci'], rel=1e-4)

@@ -2,6 +2,7 @@
 
 import numpy as np
 import pytest
+from scipy import signal
 
 from dtdo_attitude.analysis.sysid import LinearActuator, identify
 from dtdo_attitude.bench.identify import MODEL_OFF, TRANSPORT, TRUTH, flight as _flight
@@ -87,3 +88,53 @@ def test_rates_that_do_not_answer_the_torque_are_not_identified():
     u = rng.choice([-1e-3, 1e-3], size=(20000, 3))
     with pytest.raises(IdentificationError, match=r'no axis identified: roll: '):
         identify(t, rng.normal(0.0, 1e-3, (20000, 3)), t, u, (t, u))
+
+
+def _damped_axes(c, seed, tau=0.04, amp=0.05, window=4.0, dt=2.5e-4):
+    """
+    Return identify's arguments for :math:`J \\dot\\omega = x - c\\,\\omega`, the torque x
+    lagging 100 Hz commands by ``tau``: 40 ms PRBS bits, one axis per ``window``, a
+    250 Hz gyro with 1 mrad/s of noise (``seed``'s). Exact to first order in ``dt``.
+    """
+    rng = np.random.default_rng(seed)
+    bits = rng.choice([-1.0, 1.0], size=int(3 * window / 0.04))
+    cmd_t = np.arange(int(3 * window / 0.01) + 100) * 0.01
+    u, on = np.zeros((len(cmd_t), 3)), cmd_t < 3 * window
+    k = np.minimum((cmd_t // 0.04).astype(int), len(bits) - 1)
+    u[np.where(on)[0], (cmd_t[on] // window).astype(int)] = amp * bits[k[on]]
+    t = np.arange(0.0, cmd_t[-1], dt)
+    a = np.exp(-dt / tau)
+    x = signal.lfilter([0.0, 1.0 - a], [1.0, -a], u[np.searchsorted(cmd_t, t, 'right') - 1],
+                       axis=0)
+    w = np.column_stack([signal.lfilter([0.0, dt / TRUTH_J[j]],
+                                        [1.0, -np.exp(-c[j] / TRUTH_J[j] * dt)], x[:, j])
+                         for j in range(3)])[::16]
+    return t[::16], w + rng.normal(0.0, 1e-3, w.shape), cmd_t, u, (cmd_t, u)
+
+
+@pytest.mark.slow
+def test_a_rate_damping_is_fitted_where_the_body_has_one():
+    # c/J 0.5 /s on every axis (RotorPy's crazyflie: 0.3-0.5). Without the damping the
+    # inertia comes out 1.1-3.2% high on average over the axes (seeds 0-2); with it
+    # 0.7-1.3% off. The damping itself is weakly determined (nearly collinear with the
+    # motor lag over 30 ms segments): positive, not precise (yaw 0.13-0.6 of the truth).
+    errors = []
+    for seed in range(3):
+        args = _damped_axes(0.5 * TRUTH_J, seed)
+        plain, damped = identify(*args), identify(*args, damping=True)
+        assert np.all(damped.damping > 0.0) and damped.extra['damping_at_zero'] == [], damped
+        errors.append([np.mean(np.abs(r.inertia / TRUTH_J - 1.0)) for r in (plain, damped)])
+    plain_err, damped_err = np.array(errors).T
+    assert np.all(damped_err < 0.015) and np.mean(damped_err) < 0.5 * np.mean(plain_err), errors
+
+
+def test_a_damping_the_fit_would_make_negative_is_held_at_zero_the_fit_without_it():
+    # A rate that grows on its own (c < 0: no drag does that) has each axis' free damping
+    # negative: held at the bound c = 0, each axis is then the fit without the damping.
+    args = _damped_axes(-0.5 * TRUTH_J, seed=0)
+    plain, damped = identify(*args), identify(*args, damping=True)
+    assert damped.extra['damping_at_zero'] == ['roll', 'pitch', 'yaw']
+    assert np.all(damped.damping == 0.0)  # exact: the bound itself, no arithmetic
+    np.testing.assert_allclose(damped.inertia, plain.inertia, rtol=1e-9)
+    np.testing.assert_allclose(damped.inertia_ci, plain.inertia_ci, rtol=1e-9)
+    assert damped.motor_time_constant == pytest.approx(plain.motor_time_constant, rel=1e-9)

@@ -136,7 +136,8 @@ class Identification:
         out['imu_rate_hz'] = float(self.imu_rate)
         out['damping'] = dict(zip(AXES, (float(v) if ok and math.isfinite(v) else None
                                          for v, ok in zip(self.damping, self.identified))))
-        for key in ('actuator', 'command_time', 'transport_median', 'delay_after_arrival'):
+        for key in ('actuator', 'command_time', 'transport_median', 'delay_after_arrival',
+                    'damping_at_zero'):
             if key in self.extra:
                 out[key] = self.extra[key]
         return out
@@ -242,7 +243,12 @@ class _Axis:
 
         ``theta`` is 1/J, ``gamma`` the damping's c/J^2 (it enters with a minus),
         ``sxx`` the sum of squares of C once D is partialled out (what theta's
-        precision rests on).
+        precision rests on). The damping is held to :math:`c \\ge 0`: drag opposes
+        the rotation. Where the free fit would give a negative one (the damping is
+        nearly collinear with the motor lag: a flight whose true delay is 0 put the
+        free damping at -1.9e-5 N m s on RotorPy's crazyflie, +5e-6 true, and the
+        inertia 10% off), the least squares on the bound is the fit without it,
+        returned with ``gamma`` 0.
         """
         xr = self._detrend(x)
         sxx, sxy = float(xr @ xr), float(xr @ self.yr)
@@ -255,8 +261,11 @@ class _Axis:
         if z is None or szz <= 0.0 or det <= 1e-12 * sxx * szz:
             theta = sxy / sxx
             return theta, max(self.syy - theta * sxy, 1e-300), sxx, 0.0
-        theta = (szz * sxy - sxz * szy) / det
         minus_gamma = (sxx * szy - sxz * sxy) / det
+        if minus_gamma >= 0.0:  # c < 0 would feed the rate: the bound c = 0 is the optimum
+            theta = sxy / sxx
+            return theta, max(self.syy - theta * sxy, 1e-300), sxx, 0.0
+        theta = (szz * sxy - sxz * szy) / det
         rss = self.syy - theta * sxy - minus_gamma * szy
         return theta, max(rss, 1e-300), det / szz, -minus_gamma
 
@@ -433,6 +442,8 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
         prob.damped = set(joint)
         tau, delay = _search(prob, joint)
     fits = prob.fits(tau, delay)
+    fitted = set(prob.damped)  # the damping reported; those held at c = 0 get no column
+    prob.damped -= {j for j in fitted if not fits[j][3] > 0.0}
     thetas = [fits[j][0] for j in joint]
     sd, clusters = _sandwich(prob, joint, tau, delay, thetas, [fits[j][3] for j in joint])
     half = math.sqrt(CHI2)
@@ -458,8 +469,8 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
                         'sysid.duration')
             continue
         inertia[j], inertia_ci[j], identified[j] = j_hat, (j_lo, j_hi), True
-        if j in prob.damped:
-            damping[j] = gamma * j_hat * j_hat  # gamma = c / J^2
+        if j in fitted:
+            damping[j] = gamma * j_hat * j_hat  # gamma = c / J^2 (0: held at the bound)
     if not any(identified):
         raise IdentificationError('identify: no axis identified: ' + '; '.join(
             f'{AXES[j]}: {notes[j]}' for j in range(3) if notes[j]))
@@ -468,7 +479,8 @@ def identify(imu_t, imu_w, cmd_t, cmd_u, excitation=None, segment=None, margin=0
                           tuple(identified), tuple(notes),
                           np.array([0 if a is None else a.n for a in prob.axes]), rms,
                           float(1.0 / np.median(gaps[gaps > 0])), damping,
-                          {'damped': sorted(AXES[j] for j in prob.damped),
+                          {'damped': sorted(AXES[j] for j in fitted),
+                           'damping_at_zero': [AXES[j] for j in sorted(fitted - prob.damped)],
                            'segments': [0 if a is None else a.segments for a in prob.axes],
                            'clusters': clusters})
 

@@ -166,19 +166,26 @@ def rotorpy_truth():
             'motor_time_constant': float(p['tau_m'])}
 
 
-def rotorpy_ros_args(vehicle_file, rate=250.0):
+def rotorpy_ros_args(vehicle_file, rate=250.0, lockstep=False):
     """
-    Return (plant args, controller args): RotorPy's crazyflie behind the topics, real time.
+    Return (plant args, controller args): RotorPy's crazyflie behind the topics.
 
     ``quad_plant_sim`` steps RotorPy's own equations (rotor drag included) in 4 ms RK4
-    steps woken at 250 Hz (its derivative costs 0.35-0.45 ms a call: no 1 kHz real-time
-    plant), each command acting from the step boundary its ``applied_torque`` gives.
-    The controller flies ``vehicle_file`` (the crazyflie's physics) with the excitation.
+    steps woken at 250 Hz in real time (its derivative costs 0.35-0.45 ms a call: no
+    1 kHz real-time plant), each command acting from the step boundary its
+    ``applied_torque`` gives. The controller flies ``vehicle_file`` (the crazyflie's
+    physics) with the excitation. ``lockstep``: the plant is the time source
+    (``publish_clock``, the others on ``use_sim_time``) in 2 ms steps, each 10 ms
+    period waiting up to 10 s for its command; for a machine whose load starves the
+    real-time flight (two busy cores held the controller 30-48 ms, and the crazyflie,
+    at 100 Hz, swung past recovery's 10 rad/s in the pitch excitation).
     """
     plant, controller = ros_args(vehicle_file)
+    step = ('-p', 'integration_step:=0.002', '-p', 'physics_rate:=500.0', '-p',
+            'lockstep_timeout:=10.0') if lockstep else \
+        ('-p', 'integration_step:=0.004', '-p', 'physics_rate:=250.0')
     plant = (*plant, '-p', 'plant:=rotorpy', '-p', f'rotorpy.vehicle:={ROTORPY_VEHICLE}',
-             '-p', 'integration_step:=0.004', '-p', 'physics_rate:=250.0',
-             '-p', f'imu_rate:={rate}')
+             *step, '-p', f'imu_rate:={rate}')
     return plant, (*controller, '-p', f'design.imu_rate:={rate}')
 
 
@@ -238,14 +245,15 @@ class RotorpyCheck:
     tuned_rms: np.ndarray = None
 
 
-def rotorpy_check(folder, vehicle_file, record):
+def rotorpy_check(folder, vehicle_file, record, lockstep=False):
     """
     Identify RotorPy's crazyflie over DDS, tune from the bag, fly the tune on RotorPy.
 
-    ``record(bag, plant_args, controller_args)`` records ``folder/bag`` over DDS and
-    returns the processes' exit codes (``ros.ros_bench.record_flight`` with a domain:
-    the bench layer does not import ROS). The flight is :func:`rotorpy_ros_args`'s, in
-    real time; the bag is identified with and without the damping, the tune checked, and
+    ``record(bag, plant_args, controller_args, sim_time=lockstep)`` records
+    ``folder/bag`` over DDS and returns the processes' exit codes
+    (``ros.ros_bench.record_flight`` with a domain: the bench layer does not import
+    ROS). The flight is :func:`rotorpy_ros_args`'s, in real time or (``lockstep``) on
+    the plant's clock; the bag is identified with and without the damping, the tune checked, and
     when it passes ``folder/tuned.yaml`` is written and it and ``vehicle_file`` flown on
     RotorPy (:func:`fly_on_rotorpy`): ``dtdo bench identify`` and its test, one sequence.
     """
@@ -254,7 +262,7 @@ def rotorpy_check(folder, vehicle_file, record):
     bag = os.path.join(folder, 'bag')
     shutil.rmtree(bag, ignore_errors=True)
     os.makedirs(folder, exist_ok=True)
-    codes = record(bag, *rotorpy_ros_args(vehicle_file))
+    codes = record(bag, *rotorpy_ros_args(vehicle_file, lockstep=lockstep), sim_time=lockstep)
     plain, flight = identify_bag(bag)
     damped = identify_bag(bag, damping=True)[0]
     check = tune(plain, flight)

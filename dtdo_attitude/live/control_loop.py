@@ -552,6 +552,9 @@ class ControlLoop:
                                       self.controller.gains.rate_gain],
                   'command_limit': [round(v, 6) for v in self.controller.gains.command_limit],
                   'model_input_delay_ms': 1e3 * self.controller.model.input_delay,
+                  'sysid': self.excitation.state,
+                  **({} if self.excitation.reason is None else
+                     {'sysid_reason': self.excitation.reason}),
                   **{f'imu_dropped.{k}': v for k, v in gate.dropped.items()},
                   **{f'reference_dropped.{k}': v for k, v in self.refs.dropped.items()}}
         return level, message, values
