@@ -91,10 +91,12 @@ def test_rates_that_do_not_answer_the_torque_are_not_identified():
 
 
 def _damped_axes(c, seed, tau=0.04, amp=0.05, window=4.0, dt=2.5e-4):
-    """
-    Return identify's arguments for :math:`J \\dot\\omega = x - c\\,\\omega`, the torque x
-    lagging 100 Hz commands by ``tau``: 40 ms PRBS bits, one axis per ``window``, a
-    250 Hz gyro with 1 mrad/s of noise (``seed``'s). Exact to first order in ``dt``.
+    r"""
+    Return identify's arguments for a damped axis.
+
+    :math:`J \dot\omega = x - c\,\omega`, the torque x lagging 100 Hz commands by
+    ``tau``: 40 ms PRBS bits, one axis per ``window``, a 250 Hz gyro with 1 mrad/s of
+    noise (``seed``'s). Exact to first order in ``dt``.
     """
     rng = np.random.default_rng(seed)
     bits = rng.choice([-1.0, 1.0], size=int(3 * window / 0.04))

@@ -238,12 +238,12 @@ class _Axis:
         return vc - slope[self.seg] * self._tc
 
     def fit(self, x, z=None):
-        """
+        r"""
         Return (theta, rss, sxx, gamma) of the rates on ``x`` (C) and ``z`` (D).
 
         ``theta`` is 1/J, ``gamma`` the damping's c/J^2 (it enters with a minus),
         ``sxx`` the sum of squares of C once D is partialled out (what theta's
-        precision rests on). The damping is held to :math:`c \\ge 0`: drag opposes
+        precision rests on). The damping is held to :math:`c \ge 0`: drag opposes
         the rotation. Where the free fit would give a negative one (the damping is
         nearly collinear with the motor lag: a flight whose true delay is 0 put the
         free damping at -1.9e-5 N m s on RotorPy's crazyflie, +5e-6 true, and the
