@@ -1,11 +1,14 @@
 """The identification signal: a PRBS of doublets, axis by axis, known to the observer."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from dtdo_attitude.core.exceptions import ParameterError
 from dtdo_attitude.core.excitation import PRBS, Excitation, ExcitationSpec
 from dtdo_attitude.core.parameters import TABLE
+from dtdo_attitude.live.loop import TickMonitor
 
 MS = 1_000_000
 
@@ -90,6 +93,8 @@ def test_the_tick_flies_the_signal_and_the_observer_takes_it_as_a_flown_command(
     flown = loop.controller.timeline._commands[-1]
     assert flown == pytest.approx(model.command_from_torque(res.torque[-1]), abs=1e-15)
     assert loop.excitation.state == 'done'
+    values = loop.diagnostics(None, TickMonitor(0.01))[2]  # /diagnostics says so
+    assert values['sysid'] == 'done' and 'sysid_reason' not in values
     limit = np.array(loop.controller.gains.command_limit)
     torque_limit = limit * np.array([model.arm_length] * 2 + [1])
     assert np.max(np.abs(res.excitation), axis=0) == pytest.approx(0.2 * torque_limit, rel=1e-9)
@@ -132,6 +137,21 @@ def test_an_axis_without_a_command_limit_refuses_the_excitation_with_the_reason(
     assert exc.state == 'refused' and not exc.active and exc.sample(0) is None
     assert exc.reason.startswith('sysid.amplitude 0.1: a fraction of command_limit') and \
         f'no limit) on {named};' in exc.reason
+
+
+def test_diagnostics_carry_a_refused_excitation_and_its_reason():
+    # A controller whose gains have no limit on pitch, flown with sysid.amplitude 0.1:
+    # /diagnostics carries `sysid: refused` and the excitation's own reason.
+    from dtdo_attitude.live.control_loop import ControlLoop, LoopOptions
+    from dtdo_attitude.params.scenario import load
+
+    s = load('airframe', {}, 'hummingbird')
+    loop = ControlLoop(s.model, dataclasses.replace(s.gains, command_limit=(0.3, 0.0, 0.05)),
+                       LoopOptions(sysid=ExcitationSpec(amplitude=0.1)))
+    values = loop.diagnostics(None, TickMonitor(0.01))[2]
+    assert values['sysid'] == 'refused'
+    reason = values['sysid_reason']
+    assert reason == loop.excitation.reason and 'on pitch;' in reason
 
 
 def test_an_excitation_left_off_the_unlimited_axes_runs():
