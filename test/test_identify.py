@@ -104,6 +104,18 @@ def test_the_identification_figures_are_rendered_from_their_results():
             assert e['motor_time_constant_error'] < 0.10 and e['input_delay_error'] < 2e-3
 
 
+def test_the_rotorpy_section_names_the_axes_whose_damping_was_held_at_zero():
+    from dtdo_attitude.bench.identify import render
+
+    with open(os.path.join(ROOT, 'benchmarks', 'identify.json'), encoding='utf-8') as fh:
+        results = json.load(fh)
+    assert 'Held at 0' not in render(results)  # the run on record: all three positive
+    d = results['rotorpy']['with_damping']
+    d['damping']['pitch'], d['damping_at_zero'] = 0.0, ['pitch']
+    text = render(results)
+    assert 'pitch 0,' in text and 'Held at 0 on pitch: the free fit went negative' in text
+
+
 @pytest.mark.slow
 def test_the_tuned_file_flies_the_true_vehicle_within_one_and_a_half_of_its_true_physics(
         tmp_path):

@@ -380,6 +380,9 @@ def _render_rotorpy(r):
     lines += ['', 'Damping fitted with `--damping` (N m s/rad; RotorPy\'s rotor drag gives about '
               '5e-6 on roll and pitch and 1.4e-5 on yaw at hover, from its k_z, k_d and arm): '
               + ', '.join(f'{a} {v:.3g}' for a, v in damping.items() if v is not None) + '.']
+    if d.get('damping_at_zero'):
+        lines[-1] += (f' Held at 0 on {", ".join(d["damping_at_zero"])}: the free fit went '
+                      'negative there, which is not the air.')
     if r.get('tune_passed'):
         a, b = r['true_file_rms'], r['tuned_file_rms']
         ratio = max(bb / aa for aa, bb in zip(a, b))
