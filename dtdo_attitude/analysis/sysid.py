@@ -258,11 +258,9 @@ class _Axis:
             zr = self._detrend(z)
             sxz, szz, szy = float(xr @ zr), float(zr @ zr), float(zr @ self.yr)
             det = sxx * szz - sxz * sxz
-        if z is None or szz <= 0.0 or det <= 1e-12 * sxx * szz:
-            theta = sxy / sxx
-            return theta, max(self.syy - theta * sxy, 1e-300), sxx, 0.0
-        minus_gamma = (sxx * szy - sxz * sxy) / det
-        if minus_gamma >= 0.0:  # c < 0 would feed the rate: the bound c = 0 is the optimum
+        free = z is not None and szz > 0.0 and det > 1e-12 * sxx * szz
+        minus_gamma = (sxx * szy - sxz * sxy) / det if free else 0.0
+        if minus_gamma >= 0.0:  # no damping, or c < 0 (it would feed the rate): c = 0
             theta = sxy / sxx
             return theta, max(self.syy - theta * sxy, 1e-300), sxx, 0.0
         theta = (szz * sxy - sxz * szy) / det
